@@ -1,0 +1,38 @@
+# GraspZoo: `make demo` and `make test` set everything up from nothing (a .venv in this folder).
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.graspzoo-installed
+DEMO   := checkpoints/demo
+
+.PHONY: venv demo test test-slow test-all bench clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev]"
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	rm -rf $(DEMO)
+	$(PY) -m zoo fit experiment=demo run_dir=$(DEMO)
+	$(PY) -m zoo data make synthetic_planar --out $(DEMO)/scenes --n 1 --size 300x300 --seed 7
+	$(PY) -m zoo predict ckpt=$(DEMO)/checkpoints/last.ckpt input=$(DEMO)/scenes/01/pcd0100d.tiff output=$(DEMO)/overlay.png
+	@echo "demo: checkpoint $(DEMO)/checkpoints/last.ckpt, overlay $(DEMO)/overlay.png"
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q -m "slow or not slow"
+
+bench: $(STAMP)
+	$(PY) benchmarks/synthetic_planar_speed.py
+	$(PY) benchmarks/spine.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis benchmarks/out

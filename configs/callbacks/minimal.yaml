@@ -1,0 +1,4 @@
+# checkpoints only, no progress bar (tests, batch jobs)
+defaults:
+  - default
+rich_progress_bar: null

@@ -1,0 +1,21 @@
+# Composition for `zoo fit` and `zoo test`. Override anything on the command line:
+#   python -m zoo fit model=ggcnn2 data.batch_size=16 trainer.max_epochs=5
+defaults:
+  - data: synthetic_planar
+  - model: ggcnn
+  - trainer: cpu
+  - logger: csv
+  - callbacks: default
+  - experiment: null
+  - _self_
+
+seed: 0
+name: null              # run name; defaults to the model's config name
+runs_root: checkpoints  # each run gets <runs_root>/<name>/<timestamp>/
+run_dir: null           # set to pin the run directory
+ckpt_path: null         # fit: resume from this checkpoint (its run directory is reused)
+ckpt: null              # test: checkpoint to evaluate
+monitor:
+  metric: val/acc       # what the best checkpoint is chosen by
+  mode: max
+matmul_precision: null  # highest | high | medium (torch.set_float32_matmul_precision)

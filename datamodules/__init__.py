@@ -1,0 +1,1 @@
+"""GraspZoo DataModules and dataset readers (real on-disk formats and synthetic generators)."""

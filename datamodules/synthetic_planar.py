@@ -1,0 +1,947 @@
+"""Seeded procedural top-down depth scenes for planar grasp learning, and a Cornell-format writer.
+
+:class:`SyntheticPlanarGenerator` renders a table seen straight down by a pinhole depth camera
+with one to a few objects on it (boxes, cylinders, ellipses, L and T shapes, sticks and mugs
+seen from above) and computes ground-truth grasp rectangles from each object's geometry.
+``generator.sample(i)`` depends only on ``(generator.seed, i)``: every call builds a fresh
+``numpy.random.Generator`` from that pair, so samples are reproducible whatever the call order,
+the worker process or the number of workers.
+
+Conventions (shared with :mod:`zoo.geometry.rectangles`): pixel ``(row, col)`` has its centre at
+``x = col, y = row`` (x right, y down); a grasp is a row ``(cx, cy, angle, width, jaw)`` with the
+angle of the grasp axis counter-clockwise on screen, wrapped to ``[-pi/2, pi/2)``, ``width`` the
+opening along the axis and ``jaw`` the finger size across it.
+
+Ground-truth rules, per shape (``m`` = ``margin_px`` of finger clearance on each side):
+
+* box - across the short side at several positions along the long axis; across the long side
+  only where it fits the gripper;
+* cylinder - standing (a disk from above): through the centre at several angles; lying (a
+  curved height profile): across the diameter at several positions along its length;
+* ellipse - across the minor axis near the centre (chord widths), and across the major axis
+  through the centre where it fits;
+* l_shape / t_shape - across each rectangular arm, at positions clear of the junction;
+* stick - across the stick at several positions along its length;
+* ring_handle (a mug) - across the handle bar, across the ring wall (rim grasps: one finger
+  inside the mug) and across the whole body, away from the handle.
+
+``width = part thickness (px) + 2 m``; a grasp is kept only if ``width <= max_opening_px``, its
+centre lies on its own object and each finger (the two ends of the opening, sampled at the middle
+and both ends of the jaw) lands inside the image on the table or on its own object well below the
+grasped surface (a finger never lands on another object). ``jaw = jaw_ratio * width`` clipped to
+``jaw_range_px``. Every scene has at least one positive grasp.
+
+Negatives are a handful of bad grasps: rectangles on empty table, across the long side of a part
+too wide for the gripper (opening = ``max_opening_px``), positives turned by 90 degrees (wrong
+angle) and, if that gives too few, positives with an opening narrower than the part.
+
+:func:`write_cornell_sample` / :func:`make_cornell_dataset` store samples in the layout of the
+Cornell grasping dataset (``NN/pcdXXXXr.png``, ``pcdXXXX.txt`` PCD v0.7 ASCII cloud,
+``pcdXXXXcpos.txt`` / ``cneg.txt`` corners and the derived ``pcdXXXXd.tiff`` depth image).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import numbers
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import cv2
+import numpy as np
+
+try:
+    from zoo.geometry.rectangles import rect_from_corners, rect_to_corners, wrap_angle
+except ImportError:  # pragma: no cover - zoo.geometry/__init__ may import modules not written yet
+    import importlib.util as _ilu
+
+    _spec = _ilu.spec_from_file_location(
+        "_graspzoo_rectangles", Path(__file__).resolve().parents[1] / "zoo" / "geometry" / "rectangles.py"
+    )
+    _rect_mod = _ilu.module_from_spec(_spec)
+    _spec.loader.exec_module(_rect_mod)
+    rect_from_corners, rect_to_corners, wrap_angle = (
+        _rect_mod.rect_from_corners,
+        _rect_mod.rect_to_corners,
+        _rect_mod.wrap_angle,
+    )
+
+__all__ = [
+    "SHAPES",
+    "CORNELL_SIZE",
+    "Camera",
+    "SyntheticPlanarGenerator",
+    "write_cornell_sample",
+    "make_cornell_dataset",
+    "pack_rgb",
+    "rect_from_corners",
+    "rect_to_corners",
+]
+
+SHAPES = ("box", "cylinder", "ellipse", "l_shape", "t_shape", "stick", "ring_handle")
+CORNELL_SIZE = (480, 640)  # (H, W): Cornell's 640 x 480 images
+PCD_HEADER = (
+    "# .PCD v.7 - Point Cloud Data file format\n"
+    "FIELDS x y z rgb index\n"
+    "SIZE 4 4 4 4 4\n"
+    "TYPE F F F F U\n"
+    "COUNT 1 1 1 1 1\n"
+    "WIDTH {n}\n"
+    "HEIGHT 1\n"
+    "POINTS {n}\n"
+    "DATA ascii\n"
+)
+
+_HALF_PI = math.pi / 2
+_TWO_PI = 2 * math.pi
+
+
+# --------------------------------------------------------------------------------------------
+# camera
+# --------------------------------------------------------------------------------------------
+@dataclass
+class Camera:
+    """Pinhole camera looking straight down at the table (optical axis = table normal, untilted).
+
+    ``fx, fy, cx, cy`` in pixels (pixel centres at integer coordinates), ``height`` = distance
+    from the camera centre to the table in metres. A pixel ``(row, col)`` with z-depth ``Z``
+    back-projects to ``X = (col - cx) Z / fx``, ``Y = (row - cy) Z / fy`` in the camera frame.
+    """
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    height: float
+
+    @classmethod
+    def from_fov(cls, size: tuple[int, int], height: float, fov_metres: float) -> "Camera":
+        """Camera whose image (``size`` = (H, W)) spans ``fov_metres`` of table along its width."""
+        h, w = size
+        f = w * height / fov_metres
+        return cls(fx=float(f), fy=float(f), cx=(w - 1) / 2.0, cy=(h - 1) / 2.0, height=float(height))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def backproject(self, depth: np.ndarray) -> np.ndarray:
+        """``(H, W)`` z-depth -> ``(H, W, 3)`` camera-frame points in the depth's unit."""
+        h, w = depth.shape
+        xn = (np.arange(w, dtype=np.float64) - self.cx) / self.fx
+        yn = (np.arange(h, dtype=np.float64) - self.cy) / self.fy
+        return np.stack([depth * xn[None, :], depth * yn[:, None], depth.astype(np.float64)], -1)
+
+
+# --------------------------------------------------------------------------------------------
+# shapes (geometry in a local metric frame: u along the object's main axis, v at +90 degrees)
+# --------------------------------------------------------------------------------------------
+# A local grasp is (u, v, alpha, thickness, rotatable): centre, axis angle relative to u,
+# thickness of the part between the fingers (metres), and whether turning it by 90 degrees
+# surely makes it bad (used for "wrong angle" negatives).
+HalfJaw = Callable[[float], float]
+
+
+def _positions(rng: np.random.Generator, lo: float, hi: float, n: int) -> np.ndarray:
+    """``n`` jittered, roughly even positions in ``[lo, hi]`` (empty if the range is empty)."""
+    if hi < lo:
+        return np.empty(0)
+    if n <= 1 or hi - lo < 1e-9:
+        return np.array([(lo + hi) / 2 + (hi - lo) / 2 * rng.uniform(-0.5, 0.5)])
+    base = np.linspace(lo, hi, n)
+    step = (hi - lo) / (n - 1)
+    return np.clip(base + rng.uniform(-0.25, 0.25, n) * step, lo, hi)
+
+
+class _Shape:
+    name = ""
+    top: float  # highest point above the table, metres
+    radius: float  # bounding radius about the local origin, metres
+
+    def render(self, u: np.ndarray, v: np.ndarray):  # -> (inside bool array, height array/scalar)
+        raise NotImplementedError
+
+    def grasps(self, rng: np.random.Generator, hj: HalfJaw) -> list[tuple]:
+        raise NotImplementedError
+
+    def spans(self) -> list[tuple]:
+        """Long dimensions ``(u, v, alpha, thickness)`` - candidates for "too wide" negatives."""
+        return []
+
+
+class _Box(_Shape):
+    name = "box"
+
+    def __init__(self, rng, min_part):
+        self.L = rng.uniform(0.04, 0.16)
+        self.Wd = rng.uniform(max(0.02, min_part), max(min(0.08, self.L), min_part))
+        self.top = rng.uniform(0.015, 0.12)
+        self.radius = math.hypot(self.L, self.Wd) / 2
+
+    def render(self, u, v):
+        return (np.abs(u) <= self.L / 2) & (np.abs(v) <= self.Wd / 2), self.top
+
+    def grasps(self, rng, hj):
+        L, Wd = self.L, self.Wd
+        out = [(u, 0.0, _HALF_PI, Wd, True)
+               for u in _positions(rng, -L / 2 + hj(Wd), L / 2 - hj(Wd), int(rng.integers(3, 8)))]
+        out += [(0.0, v, 0.0, L, True)
+                for v in _positions(rng, -Wd / 2 + hj(L), Wd / 2 - hj(L), int(rng.integers(1, 4)))]
+        return out
+
+    def spans(self):
+        return [(0.0, 0.0, 0.0, self.L)]
+
+
+class _Cylinder(_Shape):
+    name = "cylinder"
+
+    def __init__(self, rng, min_part):
+        self.standing = bool(rng.random() < 0.55)
+        if self.standing:
+            self.R = rng.uniform(0.015, 0.05)
+            self.top = rng.uniform(0.03, 0.12)
+            self.radius = self.R
+        else:
+            self.r = rng.uniform(max(0.0075, min_part / 2), 0.04)
+            self.L = rng.uniform(max(0.06, 3 * self.r), 0.2)
+            self.top = 2 * self.r
+            self.radius = math.hypot(self.L / 2, self.r)
+
+    def render(self, u, v):
+        if self.standing:
+            return u * u + v * v <= self.R * self.R, self.top
+        r = self.r
+        inside = (np.abs(u) <= self.L / 2) & (np.abs(v) <= r)
+        return inside, r + np.sqrt(np.maximum(r * r - v * v, 0.0))
+
+    def grasps(self, rng, hj):
+        if self.standing:
+            n = int(rng.integers(4, 9))
+            angles = rng.uniform(0, math.pi / n) + np.arange(n) * (math.pi / n)
+            return [(0.0, 0.0, a, 2 * self.R, False) for a in angles]
+        d = 2 * self.r
+        return [(u, 0.0, _HALF_PI, d, True)
+                for u in _positions(rng, -self.L / 2 + hj(d), self.L / 2 - hj(d), int(rng.integers(4, 9)))]
+
+    def spans(self):
+        return [] if self.standing else [(0.0, 0.0, 0.0, self.L)]
+
+
+class _Ellipse(_Shape):
+    name = "ellipse"
+
+    def __init__(self, rng, min_part):
+        self.a = rng.uniform(0.03, 0.08)
+        self.b = max(self.a * rng.uniform(0.4, 0.8), min_part / 2)
+        self.top = rng.uniform(0.015, 0.06)
+        self.radius = self.a
+
+    def render(self, u, v):
+        rho2 = (u / self.a) ** 2 + (v / self.b) ** 2
+        return rho2 <= 1.0, self.top * (0.6 + 0.4 * np.sqrt(np.clip(1.0 - rho2, 0.0, 1.0)))
+
+    def grasps(self, rng, hj):
+        a, b = self.a, self.b
+        lim = min(0.35 * a, a - hj(2 * b))
+        out = [(u, 0.0, _HALF_PI, 2 * b * math.sqrt(max(1 - (u / a) ** 2, 0.0)), True)
+               for u in _positions(rng, -lim, lim, int(rng.integers(3, 7)))]
+        out.append((0.0, 0.0, 0.0, 2 * a, True))
+        return out
+
+    def spans(self):
+        return [(0.0, 0.0, 0.0, 2 * self.a)]
+
+
+class _LShape(_Shape):
+    # shape coordinates p = u + ou, q = v + ov; arm A: [0, L1] x [0, tA], arm B: [0, tB] x [0, L2]
+    name = "l_shape"
+
+    def __init__(self, rng, min_part):
+        self.L1, self.L2 = rng.uniform(0.07, 0.14, 2)
+        self.tA, self.tB = np.maximum(rng.uniform(0.015, 0.035, 2), min_part)
+        self.top = rng.uniform(0.015, 0.06)
+        self.ou, self.ov = self.L1 / 2, self.L2 / 2
+        self.radius = math.hypot(self.L1, self.L2) / 2
+
+    def render(self, u, v):
+        p, q = u + self.ou, v + self.ov
+        a = (p >= 0) & (p <= self.L1) & (q >= 0) & (q <= self.tA)
+        b = (p >= 0) & (p <= self.tB) & (q >= 0) & (q <= self.L2)
+        return a | b, self.top
+
+    def grasps(self, rng, hj):
+        tA, tB, ou, ov = self.tA, self.tB, self.ou, self.ov
+        out = [(p - ou, tA / 2 - ov, _HALF_PI, tA, True)
+               for p in _positions(rng, tB + hj(tA) + 0.003, self.L1 - hj(tA), int(rng.integers(2, 6)))]
+        out += [(tB / 2 - ou, q - ov, 0.0, tB, True)
+                for q in _positions(rng, tA + hj(tB) + 0.003, self.L2 - hj(tB), int(rng.integers(2, 6)))]
+        return out
+
+    def spans(self):
+        return [(self.L1 / 2 - self.ou, self.tA / 2 - self.ov, 0.0, self.L1),
+                (self.tB / 2 - self.ou, self.L2 / 2 - self.ov, _HALF_PI, self.L2)]
+
+
+class _TShape(_Shape):
+    # shape coordinates p = u, q = v + ov; bar: |p| <= Lb/2, |q| <= tb/2; stem below the bar
+    name = "t_shape"
+
+    def __init__(self, rng, min_part):
+        self.Lb = rng.uniform(0.10, 0.18)
+        self.Ls = rng.uniform(0.05, 0.12)
+        self.tb, self.ts = np.maximum(rng.uniform(0.015, 0.035, 2), min_part)
+        self.top = rng.uniform(0.015, 0.06)
+        self.ov = -self.Ls / 2
+        self.radius = math.hypot(self.Lb / 2, (self.Ls + self.tb) / 2)
+
+    def render(self, u, v):
+        q = v + self.ov
+        bar = (np.abs(u) <= self.Lb / 2) & (np.abs(q) <= self.tb / 2)
+        stem = (np.abs(u) <= self.ts / 2) & (q >= -self.tb / 2 - self.Ls) & (q <= 0)
+        return bar | stem, self.top
+
+    def grasps(self, rng, hj):
+        Lb, tb, ts, Ls, ov = self.Lb, self.tb, self.ts, self.Ls, self.ov
+        hb, hs = hj(tb), hj(ts)
+        out = []
+        for sign in (-1.0, 1.0):
+            for p in _positions(rng, ts / 2 + hb + 0.003, Lb / 2 - hb, int(rng.integers(1, 4))):
+                out.append((sign * p, -ov, _HALF_PI, tb, True))
+        out += [(0.0, q - ov, 0.0, ts, True)
+                for q in _positions(rng, -tb / 2 - Ls + hs, -tb / 2 - hs - 0.003, int(rng.integers(2, 6)))]
+        return out
+
+    def spans(self):
+        return [(0.0, -self.ov, 0.0, self.Lb)]
+
+
+class _Stick(_Shape):
+    name = "stick"
+
+    def __init__(self, rng, min_part):
+        self.L = rng.uniform(0.10, 0.22)
+        self.d = rng.uniform(max(0.015, min_part), max(0.025, min_part))
+        self.top = self.d
+        self.radius = math.hypot(self.L / 2, self.d / 2)
+
+    def render(self, u, v):
+        r = self.d / 2
+        inside = (np.abs(u) <= self.L / 2) & (np.abs(v) <= r)
+        return inside, r + np.sqrt(np.maximum(r * r - v * v, 0.0))
+
+    def grasps(self, rng, hj):
+        d = self.d
+        return [(u, 0.0, _HALF_PI, d, True)
+                for u in _positions(rng, -self.L / 2 + hj(d), self.L / 2 - hj(d), int(rng.integers(4, 9)))]
+
+    def spans(self):
+        return [(0.0, 0.0, 0.0, self.L)]
+
+
+class _RingHandle(_Shape):
+    # a mug from above: ring wall (outer radius R, thickness t), inside bottom, handle bar along +u
+    name = "ring_handle"
+
+    def __init__(self, rng, min_part):
+        self.R = rng.uniform(0.035, 0.055)
+        self.t = rng.uniform(max(0.006, min_part), max(0.012, min_part))
+        self.top = rng.uniform(0.07, 0.12)
+        self.bottom = rng.uniform(0.005, 0.012)
+        self.th = rng.uniform(max(0.008, min_part), max(0.015, min_part))
+        self.p = rng.uniform(0.025, 0.04)
+        self.hh = self.top * rng.uniform(0.6, 0.9)
+        self.radius = self.R + self.p
+
+    def render(self, u, v):
+        R = self.R
+        r2 = u * u + v * v
+        ring = r2 <= R * R
+        handle = (u >= 0) & (u <= R + self.p) & (np.abs(v) <= self.th / 2) & ~ring
+        h = np.where(r2 <= (R - self.t) ** 2, self.bottom, self.top)
+        h = np.where(handle, self.hh, h)
+        return ring | handle, h
+
+    def grasps(self, rng, hj):
+        R, t, th, p = self.R, self.t, self.th, self.p
+        us = _positions(rng, R + hj(th) + 0.002, R + p - hj(th), int(rng.integers(1, 3)))
+        if us.size == 0:
+            us = np.array([R + p / 2])
+        out = [(u, 0.0, _HALF_PI, th, True) for u in us]
+        n = int(rng.integers(4, 9))  # rim grasps, away from the handle (at angle 0)
+        psi = 0.6 + (_TWO_PI - 1.2) * (np.arange(n) + rng.uniform(0.1, 0.9, n)) / n
+        rc = R - t / 2
+        out += [(rc * math.cos(a), rc * math.sin(a), a, t, True) for a in psi]
+        n = int(rng.integers(2, 5))  # across the whole body, both fingers clear of the handle
+        beta = 0.7 + (math.pi - 1.4) * (np.arange(n) + rng.uniform(0.1, 0.9, n)) / n
+        out += [(0.0, 0.0, b, 2 * R, False) for b in beta]
+        return out
+
+
+_SHAPE_CLASSES = {c.name: c for c in (_Box, _Cylinder, _Ellipse, _LShape, _TShape, _Stick, _RingHandle)}
+assert tuple(_SHAPE_CLASSES) == SHAPES
+
+
+# --------------------------------------------------------------------------------------------
+# generator
+# --------------------------------------------------------------------------------------------
+def _f32_inside(x: float, towards: float) -> np.float32:
+    """The float32 nearest ``x`` on the side of ``towards``: ``>= x`` if ``towards > x``, else ``< x``."""
+    y = np.float32(x)
+    while (float(y) - x) * (towards - x) < 0 or (towards < x and float(y) >= x):
+        y = np.nextafter(y, np.float32(towards))
+    return y
+
+
+_ANGLE_LO32 = _f32_inside(-_HALF_PI, 0.0)  # smallest float32 >= -pi/2
+_ANGLE_HI32 = _f32_inside(_HALF_PI, 0.0)  # largest float32 < pi/2
+
+
+def _rects_f32(r: np.ndarray) -> np.ndarray:
+    """float64 rectangles -> float32, keeping angles in [-pi/2, pi/2) after the rounding."""
+    out = np.asarray(r, np.float32).reshape(-1, 5).copy()
+    np.clip(out[:, 2], _ANGLE_LO32, _ANGLE_HI32, out=out[:, 2])
+    return out
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, numbers.Integral) and not isinstance(x, bool)
+
+
+def _is_real(x) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(float(x))
+
+
+class SyntheticPlanarGenerator:
+    """Seeded procedural generator of top-down depth scenes with ground-truth grasp rectangles.
+
+    Args:
+        size: image size ``(H, W)`` (an int for a square image). Cornell's 640 x 480 images are
+            ``CORNELL_SIZE = (480, 640)``.
+        min_objects, max_objects: number of objects per scene (fewer if they do not fit).
+        shapes: shape names to draw from (uniformly; repeat a name to weight it), see ``SHAPES``.
+        camera_height: camera-to-table distance, metres.
+        fov_metres: width of table seen across the image width at the table, metres.
+        noise_std: standard deviation of the Gaussian depth noise, metres.
+        hole_prob: probability that a pixel at a depth edge returns nothing.
+        hole_blobs: ``(min, max)`` number of random missing-depth blobs per image.
+        max_opening_px: widest gripper opening; wider grasps are dropped.
+        margin_px: finger clearance added to each side of the grasped part.
+        jaw_ratio: jaw (finger size) as a fraction of the grasp width ...
+        jaw_range_px: ... clipped to this range of pixels.
+        tilt: largest table slope (dZ/dX, dZ/dY), drawn uniformly per scene.
+        min_gap_px: minimum free gap between objects.
+        seed: non-negative int; ``sample(i)`` depends only on ``(seed, i)``.
+    """
+
+    def __init__(
+        self,
+        size: int | Sequence[int] = (300, 300),
+        min_objects: int = 1,
+        max_objects: int = 3,
+        shapes: Sequence[str] = SHAPES,
+        camera_height: float = 0.65,
+        fov_metres: float = 0.45,
+        noise_std: float = 0.001,
+        hole_prob: float = 0.35,
+        max_opening_px: float = 150,
+        margin_px: float = 6.0,
+        jaw_ratio: float = 0.5,
+        seed: int = 0,
+        hole_blobs: Sequence[int] = (1, 6),
+        jaw_range_px: Sequence[float] = (4.0, 80.0),
+        tilt: float = 0.02,
+        min_gap_px: int = 3,
+    ):
+        if _is_int(size):
+            size = (size, size)
+        try:
+            size = tuple(size)
+        except TypeError:
+            raise ValueError(f"size must be (H, W) positive ints, got {size!r}") from None
+        if len(size) != 2 or not all(_is_int(s) and s > 0 for s in size):
+            raise ValueError(f"size must be (H, W) positive ints, got {size!r}")
+        if not (_is_int(min_objects) and min_objects >= 1):
+            raise ValueError(f"min_objects must be an int >= 1, got {min_objects!r}")
+        if not (_is_int(max_objects) and max_objects >= 1):
+            raise ValueError(f"max_objects must be an int >= 1, got {max_objects!r}")
+        if min_objects > max_objects:
+            raise ValueError(f"min_objects ({min_objects!r}) must be <= max_objects ({max_objects!r})")
+        if isinstance(shapes, str):
+            shapes = (shapes,)
+        shapes = tuple(shapes)
+        if not shapes:
+            raise ValueError(f"shapes must name at least one shape of {SHAPES}, got {shapes!r}")
+        for s in shapes:
+            if s not in _SHAPE_CLASSES:
+                raise ValueError(f"shapes: unknown shape name {s!r}; known: {SHAPES}")
+        for name, val in (("camera_height", camera_height), ("fov_metres", fov_metres)):
+            if not (_is_real(val) and val > 0):
+                raise ValueError(f"{name} must be a positive number, got {val!r}")
+        if not (_is_real(noise_std) and noise_std >= 0):
+            raise ValueError(f"noise_std must be >= 0, got {noise_std!r}")
+        if not (_is_real(hole_prob) and 0 <= hole_prob <= 1):
+            raise ValueError(f"hole_prob must be in [0, 1], got {hole_prob!r}")
+        try:
+            hb = tuple(hole_blobs)
+        except TypeError:
+            hb = ()
+        if len(hb) != 2 or not all(_is_int(b) and b >= 0 for b in hb) or hb[0] > hb[1]:
+            raise ValueError(f"hole_blobs must be (min, max) ints with 0 <= min <= max, got {hole_blobs!r}")
+        if not (_is_real(margin_px) and margin_px >= 0):
+            raise ValueError(f"margin_px must be >= 0, got {margin_px!r}")
+        if not (_is_real(max_opening_px) and max_opening_px > 2 * margin_px):
+            raise ValueError(
+                f"max_opening_px must be a number > 2 * margin_px ({2 * margin_px!r}), got {max_opening_px!r}")
+        if not (_is_real(jaw_ratio) and jaw_ratio > 0):
+            raise ValueError(f"jaw_ratio must be > 0, got {jaw_ratio!r}")
+        try:
+            jr = tuple(jaw_range_px)
+        except TypeError:
+            jr = ()
+        if len(jr) != 2 or not all(_is_real(j) and j > 0 for j in jr) or jr[0] > jr[1]:
+            raise ValueError(f"jaw_range_px must be (min, max) with 0 < min <= max, got {jaw_range_px!r}")
+        if not (_is_real(tilt) and 0 <= tilt < 0.3):
+            raise ValueError(f"tilt must be in [0, 0.3), got {tilt!r}")
+        if not (_is_int(min_gap_px) and min_gap_px >= 0):
+            raise ValueError(f"min_gap_px must be an int >= 0, got {min_gap_px!r}")
+        if not (_is_int(seed) and seed >= 0):
+            raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+
+        self.size = (int(size[0]), int(size[1]))
+        self.min_objects, self.max_objects = int(min_objects), int(max_objects)
+        self.shapes = shapes
+        self.camera_height = float(camera_height)
+        self.fov_metres = float(fov_metres)
+        self.noise_std = float(noise_std)
+        self.hole_prob = float(hole_prob)
+        self.hole_blobs = (int(hb[0]), int(hb[1]))
+        self.max_opening_px = float(max_opening_px)
+        self.margin_px = float(margin_px)
+        self.jaw_ratio = float(jaw_ratio)
+        self.jaw_range_px = (float(jr[0]), float(jr[1]))
+        self.tilt = float(tilt)
+        self.min_gap_px = int(min_gap_px)
+        self.seed = int(seed)
+
+        self._camera = Camera.from_fov(self.size, self.camera_height, self.fov_metres)
+        h, w = self.size
+        cam = self._camera
+        self._xn = ((np.arange(w) - cam.cx) / cam.fx).astype(np.float32)[None, :]
+        self._yn = ((np.arange(h) - cam.cy) / cam.fy).astype(np.float32)[:, None]
+        self._border = int(math.ceil(self.margin_px)) + 2
+        k = 2 * self.min_gap_px + 1
+        self._gap_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+        self._k3 = np.ones((3, 3), np.uint8)
+        # Gaussian noise bank (drawn once from the seed): each sample reads a window of it at a
+        # random offset and orientation - standard-normal draws per pixel would dominate the cost.
+        bank = np.random.default_rng([self.seed, 0x5EED]).standard_normal((2 * h, 2 * w), dtype=np.float32)
+        self._noise_bank = bank
+        self._rgb_noise_bank = np.clip(np.rint(4.0 * bank + 128.0), 0, 255).astype(np.uint8)
+
+    @property
+    def camera(self) -> Camera:
+        return self._camera
+
+    def __repr__(self) -> str:
+        return (f"SyntheticPlanarGenerator(size={self.size}, objects={self.min_objects}..{self.max_objects}, "
+                f"shapes={self.shapes}, seed={self.seed})")
+
+    # ---------------------------------------------------------------------------------------
+    def sample(self, index: int) -> dict:
+        """Scene number ``index`` (deterministic in ``(seed, index)``).
+
+        Returns a dict with ``depth`` float32 (H, W) z-depth in metres (0 = no return), ``rgb``
+        uint8 (H, W, 3), ``grasps`` float32 (G, 5) with G >= 1, ``negatives`` float32 (M, 5),
+        ``mask`` int16 (H, W) object ids (0 = table), ``shapes`` list of str (object i + 1 in
+        ``mask``), and ``grasp_object`` int16 (G,) the object id of each grasp.
+        """
+        if not (_is_int(index) and index >= 0):
+            raise ValueError(f"index must be a non-negative int, got {index!r}")
+        rng = np.random.default_rng([self.seed, int(index)])
+        for _ in range(64):
+            scene = self._scene(rng)
+            if scene is not None:
+                return scene
+        raise RuntimeError(f"could not generate a scene with a feasible grasp for index {index} "
+                           f"(check max_opening_px={self.max_opening_px}, size={self.size})")
+
+    # ---------------------------------------------------------------------------------------
+    def _scene(self, rng: np.random.Generator):
+        H, W = self.size
+        cam = self._camera
+        b = self._border
+        gx, gy = rng.uniform(-self.tilt, self.tilt, 2)
+        table = (np.float32(1.0) - np.float32(gy) * self._yn) - np.float32(gx) * self._xn  # (H, W)
+        np.divide(np.float32(cam.height), table, out=table)  # plane Z = h + gx X + gy Y, exactly
+
+        height = np.zeros((H, W), np.float32)
+        mask = np.zeros((H, W), np.int16)
+        occupied = np.zeros((H, W), np.uint8)
+        objects = []  # (shape, cx, cy, theta, s, (y0, y1, x0, x1))
+        n_obj = int(rng.integers(self.min_objects, self.max_objects + 1))
+        min_part = 4.0 * cam.height / cam.fx  # thin parts at least ~4 px wide
+        for _ in range(n_obj):
+            name = self.shapes[int(rng.integers(len(self.shapes)))]
+            for _attempt in range(25):
+                shape = _SHAPE_CLASSES[name](rng, min_part)
+                theta = rng.uniform(-math.pi, math.pi)
+                cx = rng.uniform(b, W - 1 - b)
+                cy = rng.uniform(b, H - 1 - b)
+                s = cam.fx / (float(table[int(round(cy)), int(round(cx))]) - shape.top)
+                r_px = shape.radius * s + 1.5
+                x0, x1 = max(0, int(cx - r_px)), min(W, int(math.ceil(cx + r_px)) + 1)
+                y0, y1 = max(0, int(cy - r_px)), min(H, int(math.ceil(cy + r_px)) + 1)
+                if x1 <= x0 or y1 <= y0:
+                    continue
+                dx = np.arange(x0, x1, dtype=np.float32)[None, :] - cx
+                dy = np.arange(y0, y1, dtype=np.float32)[:, None] - cy
+                c, sn = math.cos(theta) / s, math.sin(theta) / s
+                u = dx * c - dy * sn
+                v = -dx * sn - dy * c
+                inside, h = shape.render(u, v)
+                rows = np.flatnonzero(inside.any(1))
+                if rows.size == 0:
+                    continue
+                cols = np.flatnonzero(inside.any(0))
+                if (y0 + rows[0] < b or y0 + rows[-1] > H - 1 - b
+                        or x0 + cols[0] < b or x0 + cols[-1] > W - 1 - b):
+                    continue  # touches (or leaves) the image border
+                if (occupied[y0:y1, x0:x1].view(bool) & inside).any():
+                    continue  # overlaps (or is too close to) an object already placed
+                oid = len(objects) + 1
+                hroi = height[y0:y1, x0:x1]
+                hroi[inside] = np.broadcast_to(h, inside.shape)[inside]
+                mask[y0:y1, x0:x1][inside] = oid
+                g = self.min_gap_px
+                if g:
+                    ry0, ry1, rx0, rx1 = max(0, y0 - g), min(H, y1 + g), max(0, x0 - g), min(W, x1 + g)
+                    occupied[ry0:ry1, rx0:rx1] |= cv2.dilate(
+                        (mask[ry0:ry1, rx0:rx1] > 0).astype(np.uint8), self._gap_kernel)
+                else:
+                    occupied[y0:y1, x0:x1] |= inside.astype(np.uint8)
+                objects.append((shape, cx, cy, theta, s, (y0, y1, x0, x1)))
+                break
+        if not objects:
+            return None
+
+        grasps, gobj, rot_ok = self._positives(rng, objects, mask, height)
+        if len(grasps) == 0:
+            return None
+        negatives = self._negatives(rng, objects, grasps, rot_ok, mask)
+
+        # ---- sensor: depth, noise, holes
+        clean = table - height
+        if self.noise_std > 0:
+            oy, ox = int(rng.integers(H + 1)), int(rng.integers(W + 1))
+            noise = self._noise_bank[oy:oy + H, ox:ox + W]
+            fy, fx = rng.integers(2, size=2)
+            noise = noise[:: -1 if fy else 1, :: -1 if fx else 1]
+            depth = clean + np.float32(self.noise_std) * noise
+        else:
+            depth = clean.copy()
+        holes = np.zeros((H, W), np.uint8)
+        edge_idx = np.empty(0, np.intp)
+        if self.hole_prob > 0 or self.hole_blobs[1] > 0:
+            jump = cv2.dilate(clean, self._k3) - cv2.erode(clean, self._k3)
+            edge_idx = np.flatnonzero(jump > 0.008)
+        if self.hole_prob > 0 and edge_idx.size:
+            drop = edge_idx[rng.random(edge_idx.size) < self.hole_prob]
+            holes.ravel()[drop] = 1
+        n_blobs = int(rng.integers(self.hole_blobs[0], self.hole_blobs[1] + 1))
+        if n_blobs:
+            scale = max(1.0, min(H, W) / 300.0)
+            for k in range(n_blobs):
+                if edge_idx.size and rng.random() < 0.5:  # a blob on an object's edge
+                    i = int(edge_idx[rng.integers(edge_idx.size)])
+                    centre = (i % W, i // W)
+                else:
+                    centre = (int(rng.integers(W)), int(rng.integers(H)))
+                axes = (max(1, int(rng.uniform(1, 5) * scale)), max(1, int(rng.uniform(1, 4) * scale)))
+                cv2.ellipse(holes, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        depth[holes.view(bool)] = 0.0
+
+        rgb = self._colour(rng, objects, mask, height)
+        return {
+            "depth": depth,
+            "rgb": rgb,
+            "grasps": grasps,
+            "negatives": negatives,
+            "mask": mask,
+            "shapes": [o[0].name for o in objects],
+            "grasp_object": gobj,
+        }
+
+    # ---------------------------------------------------------------------------------------
+    def _to_pixel(self, local: list[tuple], cx, cy, theta, s) -> np.ndarray:
+        """Local grasps ``(u, v, alpha, thickness, ...)`` -> ``(G, 5)`` pixel rectangles."""
+        a = np.asarray([g[:4] for g in local], np.float64).reshape(-1, 4)
+        c, sn = math.cos(theta), math.sin(theta)
+        px = cx + s * (a[:, 0] * c - a[:, 1] * sn)
+        py = cy + s * (-a[:, 0] * sn - a[:, 1] * c)
+        width = a[:, 3] * s + 2 * self.margin_px
+        jaw = np.clip(self.jaw_ratio * width, *self.jaw_range_px)
+        return np.stack([px, py, wrap_angle(theta + a[:, 2]), width, jaw], -1)
+
+    def _half_jaw(self, s: float) -> HalfJaw:
+        m, ratio, (jlo, jhi) = self.margin_px, self.jaw_ratio, self.jaw_range_px
+
+        def hj(thickness: float) -> float:
+            return min(max(ratio * (thickness * s + 2 * m), jlo), jhi) / (2 * s)
+
+        return hj
+
+    @staticmethod
+    def finger_points(rects: np.ndarray) -> np.ndarray:
+        """``(G, 5)`` -> ``(G, 2, 3, 2)`` finger sample points: for each end of the opening, the
+        middle and both ends of the jaw, as ``(x, y)``."""
+        r = np.asarray(rects, np.float64).reshape(-1, 5)
+        ca, sa = np.cos(r[:, 2]), np.sin(r[:, 2])
+        axis = np.stack([ca, -sa], -1)  # (G, 2)
+        jawd = np.stack([sa, ca], -1)
+        ends = r[:, None, :2] + np.array([-1.0, 1.0])[None, :, None] * (r[:, 3, None, None] / 2) * axis[:, None]
+        offs = np.array([0.0, -1.0, 1.0])[None, :, None] * (r[:, 4, None, None] / 2) * jawd[:, None]
+        return ends[:, :, None, :] + offs[:, None, :, :]
+
+    def _positives(self, rng, objects, mask, height):
+        H, W = self.size
+        rects, ids, rots = [], [], []
+        for oid, (shape, cx, cy, theta, s, _) in enumerate(objects, start=1):
+            local = shape.grasps(rng, self._half_jaw(s))
+            if not local:
+                continue
+            rects.append(self._to_pixel(local, cx, cy, theta, s))
+            ids.append(np.full(len(local), oid, np.int16))
+            rots.append(np.array([g[4] for g in local], bool))
+        if not rects:
+            return np.zeros((0, 5), np.float32), np.zeros(0, np.int16), np.zeros(0, bool)
+        r = np.concatenate(rects)
+        oid = np.concatenate(ids)
+        rot = np.concatenate(rots)
+        keep = r[:, 3] <= self.max_opening_px
+        ci = np.rint(r[:, 0]).astype(np.intp)
+        cj = np.rint(r[:, 1]).astype(np.intp)
+        inb = (ci >= 0) & (ci < W) & (cj >= 0) & (cj < H)
+        keep &= inb
+        ci, cj = np.clip(ci, 0, W - 1), np.clip(cj, 0, H - 1)
+        keep &= mask[cj, ci] == oid
+        h_centre = height[cj, ci]
+        pts = np.rint(self.finger_points(r)).reshape(len(r), -1, 2).astype(np.intp)  # (G, 6, 2)
+        px, py = pts[..., 0], pts[..., 1]
+        keep &= ((px >= 0) & (px < W) & (py >= 0) & (py < H)).all(1)
+        px, py = np.clip(px, 0, W - 1), np.clip(py, 0, H - 1)
+        m = mask[py, px]
+        ok = (m == 0) | ((m == oid[:, None]) & (height[py, px] <= 0.5 * h_centre[:, None]))
+        keep &= ok.all(1)
+        return _rects_f32(r[keep]), oid[keep], rot[keep]
+
+    def _negatives(self, rng, objects, pos, rot_ok, mask):
+        H, W = self.size
+        m, mo = self.margin_px, self.max_opening_px
+        jlo, jhi = self.jaw_range_px
+        out = []
+        # 1) on the empty table, with no object within the opening
+        # (distance to the nearest object on a 4x coarser grid - conservative, and cheap)
+        hc, wc = max(1, H // 4), max(1, W // 4)
+        sy, sx = H / hc, W / wc
+        occ = cv2.resize((mask > 0).astype(np.uint8) * np.uint8(255), (wc, hc),
+                         interpolation=cv2.INTER_AREA)  # > 0 wherever a cell holds some object
+        dist = cv2.distanceTransform((occ == 0).astype(np.uint8), cv2.DIST_L2, 3) * min(sx, sy) - 1.5 * max(sx, sy)
+        cand = np.flatnonzero(dist.ravel() >= 14)
+        for _ in range(int(rng.integers(1, 3)) if cand.size else 0):
+            i = int(cand[rng.integers(cand.size)])
+            d = float(dist.ravel()[i])
+            w = rng.uniform(16.0, max(16.0, min(0.6 * mo, 2 * (d - 4))))
+            x, y = (i % wc + rng.uniform(0.2, 0.8)) * sx, (i // wc + rng.uniform(0.2, 0.8)) * sy
+            out.append((x, y, rng.uniform(-_HALF_PI, _HALF_PI), w, self.jaw_ratio * w))
+        # 2) across the long side of a part too wide for the gripper
+        wide = []
+        for shape, cx, cy, theta, s, _ in objects:
+            sp = [g for g in shape.spans() if g[3] * s + 2 * m > mo]
+            if sp:
+                wide.append(self._to_pixel(sp, cx, cy, theta, s))
+        if wide:
+            wide = np.concatenate(wide)
+            for k in rng.permutation(len(wide))[: int(rng.integers(1, 3))]:
+                out.append((wide[k, 0], wide[k, 1], wide[k, 2], mo, self.jaw_ratio * mo))
+        # 3) wrong angle: a positive turned by 90 degrees
+        cands = np.flatnonzero(rot_ok)
+        for k in rng.permutation(cands)[: int(rng.integers(1, 3))]:
+            g = pos[k]
+            out.append((g[0], g[1], g[2] + _HALF_PI, g[3], g[4]))
+        # 4) too narrow: the fingers close on the part
+        if len(out) < 3:
+            for k in rng.permutation(len(pos))[: 3 - len(out)]:
+                g = pos[k]
+                w = max(0.5 * (g[3] - 2 * m), 2.0)
+                out.append((g[0], g[1], g[2], w, self.jaw_ratio * w))
+        if not out:
+            return np.zeros((0, 5), np.float32)
+        neg = np.asarray(out, np.float64)
+        neg[:, 2] = wrap_angle(neg[:, 2])
+        neg[:, 4] = np.clip(neg[:, 4], jlo, jhi)
+        # never label as bad something that (nearly) coincides with a positive
+        d = np.hypot(neg[:, None, 0] - pos[None, :, 0], neg[:, None, 1] - pos[None, :, 1])
+        da = np.abs(wrap_angle(neg[:, None, 2] - pos[None, :, 2]))
+        dw = np.abs(neg[:, None, 3] - pos[None, :, 3]) / pos[None, :, 3]
+        clash = ((d < 0.3 * pos[None, :, 3]) & (da < math.pi / 6) & (dw < 0.35)).any(1)
+        return _rects_f32(neg[~clash])
+
+    def _colour(self, rng, objects, mask, height):
+        H, W = self.size
+        base = rng.uniform(80, 200, 3) * rng.uniform([0.9, 0.8, 0.6], [1.0, 1.0, 1.0])
+        small = np.clip(base + rng.normal(0.0, 10.0, (5, 5, 3)), 0, 255).astype(np.uint8)
+        img = cv2.resize(small, (W, H), interpolation=cv2.INTER_LINEAR)  # smooth table texture
+        for oid, (shape, cx, cy, theta, s, (y0, y1, x0, x1)) in enumerate(objects, start=1):
+            inside = mask[y0:y1, x0:x1] == oid
+            col = rng.uniform(25, 235, 3)
+            shade = 0.7 + 0.3 * (height[y0:y1, x0:x1][inside] / shape.top)
+            img[y0:y1, x0:x1][inside] = np.clip(shade[:, None] * col[None, :], 0, 255).astype(np.uint8)
+        oy, ox = int(rng.integers(H + 1)), int(rng.integers(W + 1))
+        grain = cv2.cvtColor(np.ascontiguousarray(self._rgb_noise_bank[oy:oy + H, ox:ox + W]), cv2.COLOR_GRAY2BGR)
+        return cv2.addWeighted(img, 1.0, grain, 1.0, -128.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Cornell writer
+# --------------------------------------------------------------------------------------------
+def pack_rgb(rgb: np.ndarray) -> np.ndarray:
+    """``(..., 3)`` uint8 RGB -> the Cornell/PCL ``rgb`` field value ``(R << 16) | (G << 8) | B``.
+
+    Cornell's ASCII files store it as a float number with that integer value (exact in float32,
+    being below 2**24); unpack with ``int(value) >> 16 & 255`` etc.
+    """
+    c = np.asarray(rgb).astype(np.uint32)
+    return (c[..., 0] << 16) | (c[..., 1] << 8) | c[..., 2]
+
+
+def _write_rects(path: Path, rects: np.ndarray) -> None:
+    rects = np.asarray(rects, np.float64).reshape(-1, 5)
+    corners = rect_to_corners(rects).reshape(-1, 2)
+    with open(path, "w") as f:
+        if len(corners):
+            f.write(("%.3f %.3f\n" * len(corners)) % tuple(corners.ravel().tolist()))
+
+
+def write_cornell_sample(root, number: int, sample: dict, camera: Camera) -> str:
+    """Write ``sample`` as Cornell image ``number`` under ``root/<number // 100:02d>/``.
+
+    Files: ``pcdXXXXr.png`` (colour), ``pcdXXXX.txt`` (PCD v0.7 ASCII: ``x y z`` in millimetres in
+    the camera frame back-projected from the z-depth, ``rgb`` packed as in :func:`pack_rgb`,
+    ``index = row * W + col``; pixels without depth are left out), ``pcdXXXXcpos.txt`` /
+    ``pcdXXXXcneg.txt`` (4 corner lines ``x y`` per rectangle, :func:`rect_to_corners` order) and
+    ``pcdXXXXd.tiff`` (float32 z-depth in metres, holes inpainted). Returns ``"pcdXXXX"``.
+    """
+    if not (_is_int(number) and number >= 0):
+        raise ValueError(f"number must be a non-negative int, got {number!r}")
+    folder = Path(root) / f"{number // 100:02d}"
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = f"pcd{number:04d}"
+    depth = np.asarray(sample["depth"], np.float32)
+    rgb = np.asarray(sample["rgb"], np.uint8)
+    H, W = depth.shape
+    if rgb.shape != (H, W, 3):
+        raise ValueError(f"sample['rgb'] must have shape {(H, W, 3)}, got {rgb.shape}")
+
+    if not cv2.imwrite(str(folder / f"{stem}r.png"), np.ascontiguousarray(rgb[..., ::-1])):
+        raise OSError(f"could not write {folder / f'{stem}r.png'}")
+
+    idx = np.flatnonzero(depth.ravel() > 0)
+    z = depth.ravel()[idx].astype(np.float64)
+    rows, cols = np.divmod(idx, W)
+    table = np.empty((idx.size, 5), np.float64)
+    table[:, 0] = (cols - camera.cx) * z / camera.fx * 1000.0
+    table[:, 1] = (rows - camera.cy) * z / camera.fy * 1000.0
+    table[:, 2] = z * 1000.0
+    table[:, 3] = pack_rgb(rgb.reshape(-1, 3)[idx])
+    table[:, 4] = idx
+    line = "%.3f %.3f %.3f %.8g %d\n"
+    with open(folder / f"{stem}.txt", "w") as f:
+        f.write(PCD_HEADER.format(n=idx.size))
+        chunk = 65536  # format in C a chunk at a time (one % over many lines)
+        for k in range(0, idx.size, chunk):
+            block = table[k:k + chunk]
+            f.write((line * len(block)) % tuple(block.ravel().tolist()))
+
+    _write_rects(folder / f"{stem}cpos.txt", sample["grasps"])
+    _write_rects(folder / f"{stem}cneg.txt", sample.get("negatives", np.zeros((0, 5))))
+
+    holes = (depth <= 0).astype(np.uint8)
+    filled = cv2.inpaint(depth, holes, 1, cv2.INPAINT_NS) if holes.any() else depth
+    if not cv2.imwrite(str(folder / f"{stem}d.tiff"), filled.astype(np.float32)):
+        raise OSError(f"could not write {folder / f'{stem}d.tiff'}")
+    return stem
+
+
+_WORKER_STATE: dict = {}
+
+
+def _worker_init(out: str, generator: "SyntheticPlanarGenerator", start: int) -> None:
+    _WORKER_STATE.update(out=out, generator=generator, start=start)
+
+
+def _worker_write(i: int) -> str:
+    st = _WORKER_STATE
+    gen = st["generator"]
+    return write_cornell_sample(st["out"], st["start"] + i, gen.sample(i), gen.camera)
+
+
+def make_cornell_dataset(out, n: int, generator: SyntheticPlanarGenerator | None = None,
+                         start: int = 100, progress: bool = True, workers: int = 1) -> list[str]:
+    """Write ``generator.sample(0 .. n-1)`` as Cornell images numbered ``start .. start+n-1``.
+
+    Also writes ``camera.json`` (intrinsics, image size, units) and ``objects.csv``
+    (``image_id,object_id``; the object id is the sample index - every synthetic scene is its
+    own object set). Without a generator, one of Cornell's size (640 x 480) is used.
+    ``workers > 1`` writes in that many processes (same files: samples depend only on their
+    index). Returns the written ids (``pcd0100``, ...), in order.
+    """
+    if not (_is_int(n) and n >= 0):
+        raise ValueError(f"n must be a non-negative int, got {n!r}")
+    if not (_is_int(start) and start >= 0):
+        raise ValueError(f"start must be a non-negative int, got {start!r}")
+    if not (_is_int(workers) and workers >= 1):
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    if generator is None:
+        generator = SyntheticPlanarGenerator(size=CORNELL_SIZE)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cam = generator.camera
+    H, W = generator.size
+    meta = dict(cam.to_dict(), image_width=W, image_height=H, depth_unit="m (z-depth)",
+                pcd_unit="mm (camera frame)", seed=generator.seed, generator=repr(generator))
+    (out / "camera.json").write_text(json.dumps(meta, indent=2) + "\n")
+
+    def results():
+        if workers == 1 or n <= 1:
+            _worker_init(str(out), generator, start)
+            try:
+                for i in range(n):
+                    yield _worker_write(i)
+            finally:
+                _WORKER_STATE.clear()
+        else:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(workers, initializer=_worker_init,
+                                     initargs=(str(out), generator, start)) as pool:
+                yield from pool.map(_worker_write, range(n), chunksize=max(1, min(16, n // (4 * workers))))
+
+    ids: list[str] = []
+    if progress:
+        from rich.progress import Progress
+
+        with Progress() as bar:
+            task = bar.add_task("writing Cornell samples", total=n)
+            for stem in results():
+                ids.append(stem)
+                bar.advance(task)
+    else:
+        ids.extend(results())
+
+    with open(out / "objects.csv", "w", newline="") as f:
+        wr = csv.writer(f)
+        wr.writerow(["image_id", "object_id"])
+        wr.writerows((stem, str(i)) for i, stem in enumerate(ids))
+    return ids

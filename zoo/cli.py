@@ -1,0 +1,375 @@
+"""``python -m zoo VERB [options] [hydra overrides]``.
+
+Verbs: ``fit``, ``test``, ``predict``, ``models``, ``data``. Overrides use Hydra's syntax
+(``model=ggcnn2 trainer.max_epochs=3 +foo=1``); ``--cfg job`` prints the composed config and
+exits. A bad override, an unknown key or an out-of-range value is a one-line error naming the
+key, with exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import time
+import warnings
+from pathlib import Path
+
+from zoo.errors import ConfigError, DataError
+
+CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parent.parent / "configs"))
+VERBS = ("fit", "test", "predict", "models", "data")
+
+USAGE = """usage: zoo VERB [--cfg job] [overrides ...]
+
+verbs:
+  fit       train a model            zoo fit model=ggcnn2 data.batch_size=16 trainer.max_epochs=5
+  test      evaluate a checkpoint    zoo test ckpt=checkpoints/ggcnn/RUN/checkpoints/last.ckpt
+  predict   grasps of a depth image  zoo predict ckpt=PATH input=depth.tiff n=5
+  models    list the zoo
+  data      make datasets            zoo data make synthetic_planar --out DIR --n 100
+
+Overrides are Hydra syntax; `--cfg job` prints the composed config.
+"""
+
+
+class UsageError(Exception):
+    """A command-line mistake; printed as one line."""
+
+
+def _quiet_libraries() -> None:
+    warnings.filterwarnings("ignore", message=r".*does not have many workers.*")
+    warnings.filterwarnings("ignore", message=r".*number of training batches.*is smaller than the logging interval.*")
+    warnings.filterwarnings("ignore", message=r".*Experiment logs directory .* exists and is not empty.*")
+    warnings.filterwarnings("ignore", message=r".*Checkpoint directory .* exists and is not empty.*")
+    warnings.filterwarnings("ignore", message=r".*GPU available but not used.*")
+    warnings.filterwarnings("ignore", message=r".*treespec, LeafSpec.*")
+    warnings.filterwarnings("ignore", category=UserWarning, module=r"lightning\.pytorch\.trainer\.connectors\.data_connector")
+    import logging
+
+    for name in ("lightning.pytorch.utilities.rank_zero", "lightning.pytorch.accelerators.cuda", "lightning.fabric.utilities.seed"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+
+
+# -- config composition ---------------------------------------------------------------------------
+def _hydra_message(exc: BaseException) -> str:
+    """Condense a Hydra/OmegaConf error into one line that names the key."""
+    text = str(exc).strip()
+    cause = str(exc.__cause__ or "")
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        return type(exc).__name__
+    m = re.search(r"Could not override '([^']+)'", text)
+    if m:
+        key = m.group(1)
+        if "not in struct" in cause or "To append" in text:
+            return f"{key}: unknown config key (to add a new key use +{key}=...)"
+        reason = cause.strip().splitlines()[0] if cause.strip() else lines[0]
+        return f"{key}: {reason}"
+    m = re.search(r"Could not find '([^']+)'", text)
+    if m:
+        group, _, choice = m.group(1).rpartition("/")
+        options = re.search(r"Available options in '[^']+':(.*?)(Config search path|$)", text, re.S)
+        avail = ", ".join(options.group(1).split()) if options else ""
+        return f"{group or m.group(1)}: no config named {choice!r}" + (f"; available: {avail}" if avail else "")
+    if type(exc).__name__ == "OverrideParseException":
+        return f"bad override syntax: {lines[0]}"
+    m = re.search(r"full_key: (\S+)", text)
+    if m:
+        return f"{m.group(1)}: {lines[0]}"
+    return " ".join(lines[:2])
+
+
+def compose(config_name: str, overrides: list[str]):
+    """Compose ``configs/<config_name>.yaml`` with overrides; returns ``(cfg, choices)``."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf, open_dict
+
+    if not CONFIG_DIR.is_dir():
+        raise UsageError(f"config directory not found: {CONFIG_DIR} (set GRASPZOO_CONFIGS)")
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+            cfg = hydra_compose(config_name=config_name, overrides=list(overrides), return_hydra_config=True)
+    except Exception as exc:  # Hydra raises several types; all are user errors here
+        raise UsageError(_hydra_message(exc)) from None
+    choices = dict(OmegaConf.to_container(cfg.hydra.runtime.choices)) if "hydra" in cfg else {}
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return cfg, choices
+
+
+def _instantiate(node, key: str, **kwargs):
+    from hydra.utils import instantiate
+
+    try:
+        return instantiate(node, **kwargs)
+    except Exception as exc:
+        cause = exc
+        while cause.__cause__ is not None:
+            cause = cause.__cause__
+        if isinstance(cause, ConfigError):
+            raise cause from None
+        msg = str(cause).strip().splitlines()[0] if str(cause).strip() else type(cause).__name__
+        raise ConfigError(key, msg) from None
+
+
+def _print_cfg(cfg) -> None:
+    from omegaconf import OmegaConf
+
+    print(OmegaConf.to_yaml(cfg), end="")
+
+
+def _split_args(argv: list[str], verb: str) -> tuple[list[str], bool]:
+    overrides, show = [], False
+    it = iter(argv)
+    for a in it:
+        if a == "--cfg":
+            what = next(it, None)
+            if what != "job":
+                raise UsageError("--cfg takes 'job'")
+            show = True
+        elif a.startswith("--cfg="):
+            if a.split("=", 1)[1] != "job":
+                raise UsageError("--cfg takes 'job'")
+            show = True
+        elif a in ("-h", "--help"):
+            print(USAGE)
+            raise SystemExit(0)
+        elif a.startswith("-"):
+            raise UsageError(f"unknown option {a!r} (overrides are key=value)")
+        else:
+            overrides.append(a)
+    return overrides, show
+
+
+# -- run directories --------------------------------------------------------------------------------
+def _new_run_dir(root: Path, name: str, suffix: str = "") -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S") + suffix
+    path = root / name / stamp
+    k = 1
+    while path.exists():
+        path = root / name / f"{stamp}-{k}"
+        k += 1
+    return path
+
+
+def _prepare_run(cfg, choices: dict, verb: str) -> Path:
+    from omegaconf import OmegaConf, open_dict
+
+    with open_dict(cfg):
+        cfg.name = cfg.name or choices.get("model") or "run"
+        if cfg.run_dir is None:
+            resume = Path(cfg.ckpt_path) if (verb == "fit" and cfg.get("ckpt_path")) else None
+            if resume is not None and (resume.parent.parent / "config.yaml").is_file():
+                cfg.run_dir = str(resume.parent.parent)
+            else:
+                cfg.run_dir = str(_new_run_dir(Path(cfg.runs_root), cfg.name, "-test" if verb == "test" else ""))
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / ("config.yaml" if verb == "fit" else f"{verb}_config.yaml")).write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    return run_dir
+
+
+def _build_trainer(cfg):
+    callbacks = [_instantiate(c, f"callbacks.{k}") for k, c in cfg.callbacks.items() if c is not None]
+    loggers = [_instantiate(c, f"logger.{k}") for k, c in cfg.logger.items() if c is not None]
+    if cfg.get("matmul_precision"):
+        import torch
+
+        torch.set_float32_matmul_precision(cfg.matmul_precision)
+    return _instantiate(cfg.trainer, "trainer", callbacks=callbacks, logger=loggers or False, default_root_dir=cfg.run_dir)
+
+
+def _metrics_table(title: str, metrics: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for k in sorted(metrics):
+        table.add_row(k, f"{metrics[k]:.4f}")
+    Console(stderr=False).print(table)
+
+
+def _scalar_metrics(trainer, prefix: str) -> dict:
+    return {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith(prefix) and getattr(v, "numel", lambda: 1)() == 1}
+
+
+# -- verbs ------------------------------------------------------------------------------------------
+def cmd_fit(argv: list[str]) -> int:
+    overrides, show = _split_args(argv, "fit")
+    cfg, choices = compose("fit", overrides)
+    if show:
+        _print_cfg(cfg)
+        return 0
+    if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
+        raise ConfigError("ckpt_path", f"checkpoint not found: {cfg.ckpt_path}")
+    _quiet_libraries()
+    import lightning as L
+
+    run_dir = _prepare_run(cfg, choices, "fit")
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    datamodule = _instantiate(cfg.data, "data")
+    model = _instantiate(cfg.model, "model")
+    trainer = _build_trainer(cfg)
+    trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    metrics = _scalar_metrics(trainer, "val/")
+    ckpt_cb = trainer.checkpoint_callback
+    summary = {
+        "run_dir": str(run_dir),
+        "best_checkpoint": getattr(ckpt_cb, "best_model_path", "") or None,
+        "last_checkpoint": str(run_dir / "checkpoints" / "last.ckpt") if (run_dir / "checkpoints" / "last.ckpt").is_file() else None,
+        "epochs": trainer.current_epoch,
+        "val": metrics,
+    }
+    (run_dir / "fit_summary.json").write_text(json.dumps(summary, indent=2))
+    if trainer.is_global_zero:
+        if metrics:
+            _metrics_table(f"validation after epoch {trainer.current_epoch}", metrics)
+        print(f"run directory: {run_dir}")
+        if summary["best_checkpoint"]:
+            print(f"best checkpoint: {summary['best_checkpoint']}")
+    return 0
+
+
+def cmd_test(argv: list[str]) -> int:
+    overrides, show = _split_args(argv, "test")
+    cfg, choices = compose("fit", overrides)
+    if show:
+        _print_cfg(cfg)
+        return 0
+    if not cfg.get("ckpt"):
+        raise ConfigError("ckpt", "zoo test needs ckpt=PATH to a checkpoint")
+    _quiet_libraries()
+    import lightning as L
+    from omegaconf import open_dict
+
+    import zoo
+
+    model = zoo.load(cfg.ckpt)
+    mode = getattr(model.hparams, "input_mode", None)
+    with open_dict(cfg):
+        if mode and not any(o.startswith("data.input=") for o in overrides):
+            cfg.data.input = mode
+        cfg.name = cfg.name or model.zoo_name
+    run_dir = _prepare_run(cfg, choices, "test")
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    datamodule = _instantiate(cfg.data, "data")
+    trainer = _build_trainer(cfg)
+    trainer.test(model, datamodule=datamodule, verbose=False)
+    metrics = _scalar_metrics(trainer, "test/")
+    (run_dir / "test_metrics.json").write_text(json.dumps({"ckpt": str(cfg.ckpt), "test": metrics}, indent=2))
+    if trainer.is_global_zero:
+        _metrics_table(f"test: {cfg.ckpt}", metrics)
+        print(f"run directory: {run_dir}")
+    return 0
+
+
+def cmd_predict(argv: list[str]) -> int:
+    overrides, show = _split_args(argv, "predict")
+    cfg, _ = compose("predict", overrides)
+    if show:
+        _print_cfg(cfg)
+        return 0
+    from omegaconf import MissingMandatoryValue
+
+    try:
+        ckpt, inp = cfg.ckpt, cfg.input
+    except MissingMandatoryValue as exc:
+        key = re.search(r"full_key: (\S+)", str(exc))
+        raise ConfigError(key.group(1) if key else "predict", "is required (zoo predict ckpt=PATH input=FILE)") from None
+    if int(cfg.n) < 1:
+        raise ConfigError("n", f"must be >= 1, got {cfg.n}")
+    import cv2
+    import numpy as np
+
+    import zoo
+    from datamodules.images import read_depth_image, read_rgb_image
+    from zoo.viz import draw_grasps
+
+    model = zoo.load(ckpt, map_location=cfg.device)
+    depth = read_depth_image(inp) if getattr(model.hparams, "input_mode", "depth") != "rgb" else None
+    rgb = read_rgb_image(cfg.rgb) if cfg.get("rgb") else None
+    grasps = model.predict_grasps(depth, rgb=rgb, n=int(cfg.n))
+    out = Path(cfg.output) if cfg.get("output") else Path(inp).with_name(Path(inp).stem + "_grasps.png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    background = depth if depth is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    cv2.imwrite(str(out), draw_grasps(background, grasps))
+    keys = ("cx", "cy", "angle", "width", "jaw", "quality")
+    result = {"input": str(inp), "ckpt": str(ckpt), "overlay": str(out),
+              "grasps": [dict(zip(keys, map(float, np.round(row, 5)))) for row in grasps]}
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def cmd_models(argv: list[str]) -> int:
+    if argv:
+        raise UsageError(f"zoo models takes no arguments, got {' '.join(argv)}")
+    from rich.console import Console
+    from rich.table import Table
+
+    from zoo.registry import describe
+
+    table = Table(title="GraspZoo models")
+    for col, justify in (("name", "left"), ("thread", "left"), ("parameters", "right"), ("input", "left")):
+        table.add_column(col, justify=justify)
+    for row in describe():
+        table.add_row(row["name"], row["thread"], f"{row['parameters']:,}", row["input"])
+    Console().print(table)
+    return 0
+
+
+def cmd_data(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="zoo data", description="make or convert datasets")
+    sub = parser.add_subparsers(dest="action", required=True)
+    make = sub.add_parser("make", help="write a synthetic dataset to disk")
+    make.add_argument("kind", choices=["synthetic_planar"])
+    make.add_argument("--out", required=True, help="output directory")
+    make.add_argument("--n", type=int, default=100, help="number of images")
+    make.add_argument("--seed", type=int, default=0)
+    make.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (Cornell's 640x480 by default)")
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        if exc.code:
+            raise UsageError("bad arguments to zoo data (see zoo data --help)") from None
+        raise
+    if args.n < 1:
+        raise ConfigError("--n", f"must be >= 1, got {args.n}")
+    m = re.fullmatch(r"(\d+)x(\d+)", args.size)
+    if not m:
+        raise ConfigError("--size", f"expected WIDTHxHEIGHT such as 640x480, got {args.size!r}")
+    from datamodules.synthetic_planar import SyntheticPlanarGenerator, make_cornell_dataset
+
+    width, height = int(m.group(1)), int(m.group(2))
+    gen = SyntheticPlanarGenerator(size=(height, width), seed=args.seed)
+    ids = make_cornell_dataset(args.out, args.n, gen, progress=True)
+    print(f"wrote {len(ids)} images in Cornell's layout to {args.out}")
+    return 0
+
+
+HANDLERS = {"fit": cmd_fit, "test": cmd_test, "predict": cmd_predict, "models": cmd_models, "data": cmd_data}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(USAGE)
+        return 0
+    verb, rest = argv[0], argv[1:]
+    if verb not in HANDLERS:
+        print(f"zoo: error: unknown verb {verb!r}; expected one of: {', '.join(VERBS)}", file=sys.stderr)
+        return 2
+    try:
+        return int(HANDLERS[verb](rest) or 0)
+    except (UsageError, ConfigError, DataError, FileNotFoundError) as exc:
+        print(f"zoo {verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"zoo {verb}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,4 @@
+"""Evaluation metrics for grasp learning."""
+from zoo.metrics.rectangle import RectangleAccuracy, rectangle_accuracy_collection
+
+__all__ = ["RectangleAccuracy", "rectangle_accuracy_collection"]

@@ -1,0 +1,6 @@
+"""Planar grasp detection: dense quality/angle/width maps -> oriented grasp rectangles."""
+from zoo.planar.ggcnn import GGCNN
+from zoo.planar.ggcnn2 import GGCNN2
+from zoo.planar.module import PlanarGraspModule
+
+__all__ = ["GGCNN", "GGCNN2", "PlanarGraspModule"]

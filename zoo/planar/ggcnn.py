@@ -1,0 +1,56 @@
+"""GG-CNN (Morrison, Corke, Leitner, "Closing the Loop for Robotic Grasping: A Real-time,
+Generative Grasp Synthesis Approach", RSS 2018).
+
+The published network (Fig. 3 of the paper): three strided convolutions (9×9/3, 5×5/2,
+3×3/2 with 32, 16, 8 filters), three transposed convolutions mirroring them (8, 16, 32 filters)
+and four 2×2 output heads — grasp quality, cos 2θ, sin 2θ and width. 62,420 parameters for a
+depth input (1 channel); 300×300 in, 300×300 out (any multiple of 12 works).
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from zoo.planar.module import PlanarGraspModule
+
+__all__ = ["GGCNNNet", "GGCNN"]
+
+
+class GGCNNNet(nn.Module):
+    """The GG-CNN network: ``(B, C, H, W)`` -> dict of four ``(B, 1, H, W)`` maps."""
+
+    def __init__(self, input_channels: int = 1, filters=(32, 16, 8, 8, 16, 32), kernels=(9, 5, 3, 3, 5, 9), strides=(3, 2, 2, 2, 2, 3)):
+        super().__init__()
+        f, k, s = filters, kernels, strides
+        self.encoder = nn.Sequential(
+            nn.Conv2d(input_channels, f[0], k[0], stride=s[0], padding=3), nn.ReLU(inplace=True),
+            nn.Conv2d(f[0], f[1], k[1], stride=s[1], padding=2), nn.ReLU(inplace=True),
+            nn.Conv2d(f[1], f[2], k[2], stride=s[2], padding=1), nn.ReLU(inplace=True),
+        )
+        self.decoder = nn.Sequential(
+            nn.ConvTranspose2d(f[2], f[3], k[3], stride=s[3], padding=1, output_padding=1), nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(f[3], f[4], k[4], stride=s[4], padding=2, output_padding=1), nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(f[4], f[5], k[5], stride=s[5], padding=3, output_padding=1), nn.ReLU(inplace=True),
+        )
+        self.heads = nn.ModuleDict({name: nn.Conv2d(f[5], 1, kernel_size=2) for name in ("quality", "cos", "sin", "width")})
+        for m in self.modules():
+            if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+                nn.init.xavier_uniform_(m.weight, gain=1)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """Encoder output (``(B, 8, H/12, W/12)``), the descriptor used by the orthographic K-NN study."""
+        return self.encoder(x)
+
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        y = self.decoder(self.encoder(x))
+        return {name: head(y) for name, head in self.heads.items()}
+
+
+class GGCNN(PlanarGraspModule):
+    """GG-CNN as a zoo entry; see :class:`~zoo.planar.module.PlanarGraspModule` for the arguments."""
+
+    zoo_name = "ggcnn"
+    size_multiple = 12
+
+    def build_network(self) -> nn.Module:
+        return GGCNNNet(self.input_channels)

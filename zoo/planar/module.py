@@ -1,0 +1,216 @@
+"""The planar grasp LightningModule that every planar network plugs into.
+
+A subclass supplies ``build_network()`` (a plain ``nn.Module`` mapping a normalised
+``(B, C, H, W)`` image to dense maps) and, when its maps differ from GG-CNN's, overrides
+``compute_loss`` and ``grasp_maps``. The module owns everything model-specific around the
+network: input normalisation, target encoding from the raw rectangles of the batch, the loss,
+decoding to rectangles, the rectangle-accuracy metrics and ``predict_grasps``.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import lightning as L
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from zoo.errors import check
+from zoo.metrics import rectangle_accuracy_collection
+from zoo.planar.decode import decode_grasps, gaussian_blur
+from zoo.planar.preprocess import INPUT_CHANNELS, inpaint_depth, normalise_image
+from zoo.planar.targets import ggcnn_targets
+
+__all__ = ["PlanarGraspModule"]
+
+VAL_IOUS = (0.25, 0.30, 0.35, 0.40, 0.45)
+TEST_ANGLES = (30, 20, 15)
+
+
+class PlanarGraspModule(L.LightningModule):
+    """Base class of the planar zoo entries.
+
+    Args:
+        input_mode: ``depth`` (1 channel), ``rgb`` (3) or ``rgbd`` (4, depth first).
+        max_width: gripper opening in pixels that the width map's 1.0 stands for.
+        lr, weight_decay: Adam settings.
+        quality_sigma: Gaussian smoothing of the quality map before peak finding (2.0 in GG-CNN).
+        angle_sigma: smoothing of the angle vector field (cos 2θ, sin 2θ) before reading angles.
+        width_sigma: smoothing of the width map (1.0 in GG-CNN).
+        nms_window: non-maximum suppression window in pixels.
+        quality_threshold: minimum peak quality for a grasp to be returned.
+        jaw_ratio: decoded finger size as a fraction of the opening.
+        band: fraction of each rectangle's opening labelled graspable (1/3 in GG-CNN).
+    """
+
+    zoo_name: ClassVar[str] = ""
+    thread: ClassVar[str] = "planar"
+    input_size: ClassVar[tuple[int, int]] = (300, 300)
+    size_multiple: ClassVar[int] = 1
+
+    def __init__(
+        self,
+        input_mode: str = "depth",
+        max_width: float = 150.0,
+        lr: float = 1e-3,
+        weight_decay: float = 0.0,
+        quality_sigma: float = 2.0,
+        angle_sigma: float = 2.0,
+        width_sigma: float = 1.0,
+        nms_window: int = 21,
+        quality_threshold: float = 0.2,
+        jaw_ratio: float = 0.5,
+        band: float = 1.0 / 3.0,
+        **kwargs: Any,
+    ):
+        super().__init__()
+        check(input_mode in INPUT_CHANNELS, "model.input_mode", f"must be one of {sorted(INPUT_CHANNELS)}, got {input_mode!r}")
+        check(max_width > 0, "model.max_width", f"must be > 0 pixels, got {max_width}")
+        check(lr > 0, "model.lr", f"must be > 0, got {lr}")
+        check(weight_decay >= 0, "model.weight_decay", f"must be >= 0, got {weight_decay}")
+        for key, val in (("quality_sigma", quality_sigma), ("angle_sigma", angle_sigma), ("width_sigma", width_sigma)):
+            check(val >= 0, f"model.{key}", f"must be >= 0, got {val}")
+        check(int(nms_window) >= 1, "model.nms_window", f"must be >= 1 pixel, got {nms_window}")
+        check(0 <= quality_threshold < 1, "model.quality_threshold", f"must be in [0, 1), got {quality_threshold}")
+        check(jaw_ratio > 0, "model.jaw_ratio", f"must be > 0, got {jaw_ratio}")
+        check(0 < band <= 1, "model.band", f"must be in (0, 1], got {band}")
+        self.save_hyperparameters()
+        self.input_channels = INPUT_CHANNELS[input_mode]
+        self.net = self.build_network()
+        self.val_metrics = rectangle_accuracy_collection(VAL_IOUS, prefix="val/")
+        self.test_metrics = rectangle_accuracy_collection(
+            VAL_IOUS, angles=tuple(math.radians(a) for a in TEST_ANGLES), prefix="test/"
+        )
+
+    # -- to be provided by subclasses --------------------------------------------------------
+    def build_network(self) -> nn.Module:
+        raise NotImplementedError
+
+    # -- network ------------------------------------------------------------------------------
+    def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Raw (un-normalised, metres) ``(B, C, H, W)`` image -> dict of ``(B, 1, H, W)`` maps."""
+        x = normalise_image(image, self.hparams.input_mode)
+        return self.net(x)
+
+    def encode_targets(self, grasps: torch.Tensor, size: tuple[int, int]) -> dict[str, torch.Tensor]:
+        return ggcnn_targets(grasps, size, max_width=self.hparams.max_width, band=self.hparams.band)
+
+    def compute_loss(self, outputs: dict[str, torch.Tensor], grasps: torch.Tensor) -> dict[str, torch.Tensor]:
+        """GG-CNN loss: the sum of the mean squared errors of the four maps."""
+        targets = self.encode_targets(grasps, outputs["quality"].shape[-2:])
+        parts = {k: F.mse_loss(outputs[k], targets[k]) for k in ("quality", "cos", "sin", "width")}
+        parts["loss"] = sum(parts.values())
+        return parts
+
+    def grasp_maps(self, outputs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Network outputs -> smoothed ``(quality, angle [rad], width [px])``, each ``(B, H, W)``."""
+        hp = self.hparams
+        q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
+        cs = gaussian_blur(torch.cat([outputs["cos"], outputs["sin"]], 1), hp.angle_sigma)
+        angle = 0.5 * torch.atan2(cs[:, 1], cs[:, 0])
+        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * hp.max_width
+        return q, angle, width
+
+    def decode(self, outputs: dict[str, torch.Tensor], n: int = 1) -> torch.Tensor:
+        """Outputs -> ``(B, n, 6)`` rectangles ``(cx, cy, angle, width, jaw, quality)``, NaN where none."""
+        q, angle, width = self.grasp_maps(outputs)
+        hp = self.hparams
+        return decode_grasps(q, angle, width, n=n, window=hp.nms_window, threshold=hp.quality_threshold, jaw_ratio=hp.jaw_ratio)
+
+    # -- Lightning hooks ------------------------------------------------------------------------
+    def _check_batch(self, image: torch.Tensor) -> None:
+        if image.shape[1] != self.input_channels:
+            raise ValueError(
+                f"model {self.zoo_name or type(self).__name__} was built for input_mode="
+                f"{self.hparams.input_mode!r} ({self.input_channels} channels) but the data yields "
+                f"{image.shape[1]} channels; set model.input_mode to match data.input"
+            )
+
+    def _shared_step(self, batch: dict, stage: str) -> tuple[dict, dict]:
+        image = batch["image"]
+        self._check_batch(image)
+        outputs = self(image)
+        losses = self.compute_loss(outputs, batch["grasps"])
+        bs = image.shape[0]
+        self.log(f"{stage}/loss", losses["loss"], prog_bar=True, batch_size=bs, sync_dist=stage != "train")
+        for k, v in losses.items():
+            if k != "loss":
+                self.log(f"{stage}/loss_{k}", v, batch_size=bs, sync_dist=stage != "train")
+        return outputs, losses
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        _, losses = self._shared_step(batch, "train")
+        return losses["loss"]
+
+    def _eval_step(self, batch: dict, stage: str, metrics) -> None:
+        outputs, _ = self._shared_step(batch, stage)
+        top1 = self.decode(outputs, n=1)[:, 0, :5]
+        metrics.update(top1, batch["grasps"])
+        self.log_dict(metrics, batch_size=batch["image"].shape[0])
+        self.log(f"{stage}/acc", metrics[f"acc_iou25"], prog_bar=True, batch_size=batch["image"].shape[0])
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        self._eval_step(batch, "val", self.val_metrics)
+
+    def test_step(self, batch: dict, batch_idx: int) -> None:
+        self._eval_step(batch, "test", self.test_metrics)
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["zoo_model"] = self.zoo_name
+
+    # -- inference ------------------------------------------------------------------------------
+    def image_tensor(self, depth: np.ndarray | None, rgb: np.ndarray | None = None) -> torch.Tensor:
+        """Numpy depth (H, W) metres and/or RGB (H, W, 3) -> ``(1, C, H, W)`` float tensor for this model."""
+        mode = self.hparams.input_mode
+        chans = []
+        shape = None
+        if mode in ("depth", "rgbd"):
+            if depth is None:
+                raise ValueError(f"input_mode {mode!r} needs a depth image")
+            d = np.asarray(depth, dtype=np.float32)
+            d = d[..., 0] if d.ndim == 3 and d.shape[-1] == 1 else d
+            if d.ndim != 2 or d.size == 0:
+                raise ValueError(f"depth must be a non-empty (H, W) array, got shape {d.shape}")
+            chans.append(inpaint_depth(d)[None])
+            shape = d.shape
+        if mode in ("rgb", "rgbd"):
+            if rgb is None:
+                raise ValueError(f"input_mode {mode!r} needs an RGB image")
+            c = np.asarray(rgb)
+            if c.ndim != 3 or c.shape[-1] != 3 or (shape is not None and c.shape[:2] != shape):
+                raise ValueError(f"rgb must be (H, W, 3) matching the depth image, got shape {c.shape}")
+            c = c.astype(np.float32) / (255.0 if c.dtype == np.uint8 else 1.0)
+            chans.append(np.transpose(c, (2, 0, 1)))
+        return torch.from_numpy(np.concatenate(chans, 0)[None])
+
+    @torch.no_grad()
+    def predict_grasps(self, depth: np.ndarray | None, rgb: np.ndarray | None = None, n: int = 5) -> np.ndarray:
+        """Best ``n`` grasps of one image, as ``(k, 6)`` rows ``(cx, cy, angle, width, jaw, quality)``.
+
+        Rectangles are in the input image's pixels; ``k <= n`` (peaks below the quality threshold
+        are not returned). Missing depth (0 or NaN) is inpainted first. Any image size works: the
+        image is padded to the network's size multiple and the maps cropped back.
+        """
+        if n < 1:
+            raise ValueError(f"n must be >= 1, got {n}")
+        was_training = self.training
+        self.eval()
+        x = self.image_tensor(depth, rgb).to(self.device)
+        h, w = x.shape[-2:]
+        m = self.size_multiple
+        ph, pw = (-h) % m, (-w) % m
+        if ph or pw:
+            x = F.pad(x, (0, pw, 0, ph), mode="replicate")
+        outputs = self(x)
+        outputs = {k: v[..., :h, :w] if v.shape[-2:] == x.shape[-2:] else
+                   F.interpolate(v, size=x.shape[-2:], mode="bilinear", align_corners=False)[..., :h, :w]
+                   for k, v in outputs.items()}
+        rows = self.decode(outputs, n=n)[0].cpu().numpy()
+        if was_training:
+            self.train()
+        return rows[np.isfinite(rows).all(1)]
