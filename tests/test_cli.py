@@ -23,6 +23,7 @@ def test_bad_override_is_a_one_line_error_naming_the_key(override, key, tmp_path
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, out.stderr
     assert lines[0].startswith("zoo fit: error:") and key in lines[0]
+    assert not any(tmp_path.iterdir())       # a refused config leaves no run directory behind
 
 
 def test_cfg_job_prints_the_composed_config(run_zoo):

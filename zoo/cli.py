@@ -28,7 +28,8 @@ verbs:
   test      evaluate a checkpoint    zoo test ckpt=checkpoints/ggcnn/RUN/checkpoints/last.ckpt
   predict   grasps of a depth image  zoo predict ckpt=PATH input=depth.tiff n=5
   models    list the zoo
-  data      make datasets            zoo data make synthetic_planar --out DIR --n 100
+  data      make/convert datasets    zoo data make synthetic_planar --out DIR --n 100
+                                     zoo data convert cornell ROOT [--force]
 
 Overrides are Hydra syntax; `--cfg job` prints the composed config.
 """
@@ -123,7 +124,7 @@ def _print_cfg(cfg) -> None:
     print(OmegaConf.to_yaml(cfg), end="")
 
 
-def _split_args(argv: list[str], verb: str) -> tuple[list[str], bool]:
+def _split_args(argv: list[str]) -> tuple[list[str], bool]:
     overrides, show = [], False
     it = iter(argv)
     for a in it:
@@ -157,8 +158,9 @@ def _new_run_dir(root: Path, name: str, suffix: str = "") -> Path:
     return path
 
 
-def _prepare_run(cfg, choices: dict, verb: str) -> Path:
-    from omegaconf import OmegaConf, open_dict
+def _resolve_run(cfg, choices: dict, verb: str) -> Path:
+    """Fill in ``cfg.name`` and ``cfg.run_dir`` (nothing is created yet)."""
+    from omegaconf import open_dict
 
     with open_dict(cfg):
         cfg.name = cfg.name or choices.get("model") or "run"
@@ -168,14 +170,21 @@ def _prepare_run(cfg, choices: dict, verb: str) -> Path:
                 cfg.run_dir = str(resume.parent.parent)
             else:
                 cfg.run_dir = str(_new_run_dir(Path(cfg.runs_root), cfg.name, "-test" if verb == "test" else ""))
+    return Path(cfg.run_dir)
+
+
+def _write_run_config(cfg, verb: str) -> None:
+    """Create the run directory and save the resolved config (after the config has been validated)."""
+    from omegaconf import OmegaConf
+
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / ("config.yaml" if verb == "fit" else f"{verb}_config.yaml")).write_text(OmegaConf.to_yaml(cfg, resolve=True))
-    return run_dir
 
 
-def _build_trainer(cfg):
+def _build_trainer(cfg, extra_callbacks: list | None = None):
     callbacks = [_instantiate(c, f"callbacks.{k}") for k, c in cfg.callbacks.items() if c is not None]
+    callbacks += list(extra_callbacks or [])
     loggers = [_instantiate(c, f"logger.{k}") for k, c in cfg.logger.items() if c is not None]
     if cfg.get("matmul_precision"):
         import torch
@@ -201,21 +210,30 @@ def _scalar_metrics(trainer, prefix: str) -> dict:
 
 
 # -- verbs ------------------------------------------------------------------------------------------
-def cmd_fit(argv: list[str]) -> int:
-    overrides, show = _split_args(argv, "fit")
-    cfg, choices = compose("fit", overrides)
+def _compose_verb(argv: list[str], config_name: str):
+    """Overrides -> ``(cfg, choices, overrides)``; ``None`` for cfg when ``--cfg job`` printed it."""
+    overrides, show = _split_args(argv)
+    cfg, choices = compose(config_name, overrides)
     if show:
         _print_cfg(cfg)
+        return None, choices, overrides
+    return cfg, choices, overrides
+
+
+def cmd_fit(argv: list[str]) -> int:
+    cfg, choices, _ = _compose_verb(argv, "fit")
+    if cfg is None:
         return 0
     if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
         raise ConfigError("ckpt_path", f"checkpoint not found: {cfg.ckpt_path}")
     _quiet_libraries()
     import lightning as L
 
-    run_dir = _prepare_run(cfg, choices, "fit")
+    run_dir = _resolve_run(cfg, choices, "fit")
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = _instantiate(cfg.data, "data")
     model = _instantiate(cfg.model, "model")
+    _write_run_config(cfg, "fit")
     trainer = _build_trainer(cfg)
     trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
     metrics = _scalar_metrics(trainer, "val/")
@@ -238,10 +256,8 @@ def cmd_fit(argv: list[str]) -> int:
 
 
 def cmd_test(argv: list[str]) -> int:
-    overrides, show = _split_args(argv, "test")
-    cfg, choices = compose("fit", overrides)
-    if show:
-        _print_cfg(cfg)
+    cfg, choices, overrides = _compose_verb(argv, "fit")
+    if cfg is None:
         return 0
     if not cfg.get("ckpt"):
         raise ConfigError("ckpt", "zoo test needs ckpt=PATH to a checkpoint")
@@ -257,24 +273,32 @@ def cmd_test(argv: list[str]) -> int:
         if mode and not any(o.startswith("data.input=") for o in overrides):
             cfg.data.input = mode
         cfg.name = cfg.name or model.zoo_name
-    run_dir = _prepare_run(cfg, choices, "test")
+    extra = []
+    if cfg.get("jacquard_output"):
+        if cfg.data.get("source") != "jacquard":
+            raise ConfigError("jacquard_output", f"writes Jacquard grasp files, needs data=jacquard (source is {cfg.data.get('source')!r})")
+        from datamodules.jacquard import JacquardPredictionWriter
+
+        extra.append(JacquardPredictionWriter(cfg.jacquard_output))
+    run_dir = _resolve_run(cfg, choices, "test")
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = _instantiate(cfg.data, "data")
-    trainer = _build_trainer(cfg)
+    _write_run_config(cfg, "test")
+    trainer = _build_trainer(cfg, extra)
     trainer.test(model, datamodule=datamodule, verbose=False)
     metrics = _scalar_metrics(trainer, "test/")
     (run_dir / "test_metrics.json").write_text(json.dumps({"ckpt": str(cfg.ckpt), "test": metrics}, indent=2))
     if trainer.is_global_zero:
         _metrics_table(f"test: {cfg.ckpt}", metrics)
+        if extra:
+            print(f"Jacquard grasp files: {extra[0].written} in {extra[0].out_dir}")
         print(f"run directory: {run_dir}")
     return 0
 
 
 def cmd_predict(argv: list[str]) -> int:
-    overrides, show = _split_args(argv, "predict")
-    cfg, _ = compose("predict", overrides)
-    if show:
-        _print_cfg(cfg)
+    cfg, _, _ = _compose_verb(argv, "predict")
+    if cfg is None:
         return 0
     from omegaconf import MissingMandatoryValue
 
@@ -333,12 +357,23 @@ def cmd_data(argv: list[str]) -> int:
     make.add_argument("--n", type=int, default=100, help="number of images")
     make.add_argument("--seed", type=int, default=0)
     make.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (Cornell's 640x480 by default)")
+    conv = sub.add_parser("convert", help="derive files a reader needs (Cornell: depth tiffs from the point clouds)")
+    conv.add_argument("kind", choices=["cornell"])
+    conv.add_argument("root", help="root folder of the dataset copy")
+    conv.add_argument("--force", action="store_true", help="rewrite depth images that exist")
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:
         if exc.code:
             raise UsageError("bad arguments to zoo data (see zoo data --help)") from None
         raise
+    if args.action == "convert":
+        from datamodules.cornell import convert_cornell
+
+        res = convert_cornell(args.root, force=args.force, progress=True)
+        print(f"Cornell depth images in {args.root}: {res['converted']} converted, "
+              f"{res['skipped']} skipped (already there; --force rewrites them)")
+        return 0
     if args.n < 1:
         raise ConfigError("--n", f"must be >= 1, got {args.n}")
     m = re.fullmatch(r"(\d+)x(\d+)", args.size)
