@@ -25,6 +25,19 @@ Ground-truth rules, per shape (``m`` = ``margin_px`` of finger clearance on each
 * ring_handle (a mug) - across the handle bar, across the ring wall (rim grasps: one finger
   inside the mug) and across the whole body, away from the handle.
 
+Two more shapes are not drawn by default (``EXTRA_SHAPES``; name them in ``shapes``):
+
+* arc - a curved bar (a bent tube, a banana seen from above: an annular sector): across the
+  bar, radially, at several positions along the curve;
+* wire - a thin flat bar only 0.5-1x the usual thinnest part (2-4 px at the default scale):
+  across it at several positions along its length.
+
+Clutter options (off by default): ``overlap > 0`` lets an object rest partly on objects placed
+before it (it is lifted onto the highest point beneath it and occludes what it covers; each
+earlier object keeps at least half of its visible area), and ``debris`` scatters small,
+ungraspable bumps on the table (``mask`` -1). With either option on, a grasp is also dropped when
+anything but its own object lies between the fingers.
+
 ``width = part thickness (px) + 2 m``; a grasp is kept only if ``width <= max_opening_px``, its
 centre lies on its own object and each finger (the two ends of the opening, sampled at the middle
 and both ends of the jaw) lands inside the image on the table or on its own object well below the
@@ -52,24 +65,12 @@ from typing import Callable, Sequence
 import cv2
 import numpy as np
 
-try:
-    from zoo.geometry.rectangles import rect_from_corners, rect_to_corners, wrap_angle
-except ImportError:  # pragma: no cover - zoo.geometry/__init__ may import modules not written yet
-    import importlib.util as _ilu
-
-    _spec = _ilu.spec_from_file_location(
-        "_graspzoo_rectangles", Path(__file__).resolve().parents[1] / "zoo" / "geometry" / "rectangles.py"
-    )
-    _rect_mod = _ilu.module_from_spec(_spec)
-    _spec.loader.exec_module(_rect_mod)
-    rect_from_corners, rect_to_corners, wrap_angle = (
-        _rect_mod.rect_from_corners,
-        _rect_mod.rect_to_corners,
-        _rect_mod.wrap_angle,
-    )
+from zoo.geometry.rectangles import rect_from_corners, rect_to_corners, wrap_angle
+from zoo.planar.preprocess import inpaint_depth
 
 __all__ = [
     "SHAPES",
+    "EXTRA_SHAPES",
     "CORNELL_SIZE",
     "Camera",
     "SyntheticPlanarGenerator",
@@ -81,6 +82,7 @@ __all__ = [
 ]
 
 SHAPES = ("box", "cylinder", "ellipse", "l_shape", "t_shape", "stick", "ring_handle")
+EXTRA_SHAPES = ("arc", "wire")  # accepted in ``shapes``, not drawn by default
 CORNELL_SIZE = (480, 640)  # (H, W): Cornell's 640 x 480 images
 PCD_HEADER = (
     "# .PCD v.7 - Point Cloud Data file format\n"
@@ -379,8 +381,58 @@ class _RingHandle(_Shape):
         return out
 
 
-_SHAPE_CLASSES = {c.name: c for c in (_Box, _Cylinder, _Ellipse, _LShape, _TShape, _Stick, _RingHandle)}
-assert tuple(_SHAPE_CLASSES) == SHAPES
+class _Arc(_Shape):
+    # an annular sector: centre-line radius Rc, thickness t, angular span phi, symmetric about +u;
+    # the circle's centre sits at (-xm, 0) so that the local origin is mid-way along the bulge
+    name = "arc"
+
+    def __init__(self, rng, min_part):
+        self.Rc = rng.uniform(0.045, 0.09)
+        self.t = rng.uniform(max(0.012, min_part), max(0.025, min_part))
+        self.phi = rng.uniform(1.0, 2.4)
+        self.top = self.t
+        half = self.phi / 2
+        self.xm = self.Rc * (1 + math.cos(half)) / 2
+        end = math.hypot(self.Rc * math.cos(half) - self.xm, self.Rc * math.sin(half))
+        self.radius = max(end, self.Rc - self.xm) + self.t / 2 + 1e-3
+
+    def render(self, u, v):
+        p, q = u + self.xm, v
+        rho = np.sqrt(p * p + q * q)
+        r = self.t / 2
+        inside = (np.abs(rho - self.Rc) <= r) & (np.abs(np.arctan2(q, p)) <= self.phi / 2)
+        return inside, r + np.sqrt(np.maximum(r * r - (rho - self.Rc) ** 2, 0.0))
+
+    def grasps(self, rng, hj):
+        t, Rc = self.t, self.Rc
+        lim = self.phi / 2 - (hj(t) + 0.002) / (Rc - t / 2)
+        return [(Rc * math.cos(psi) - self.xm, Rc * math.sin(psi), psi, t, True)
+                for psi in _positions(rng, -lim, lim, int(rng.integers(3, 8)))]
+
+
+class _Wire(_Shape):
+    name = "wire"
+
+    def __init__(self, rng, min_part):
+        self.L = rng.uniform(0.08, 0.2)
+        self.d = rng.uniform(0.5 * min_part, min_part)
+        self.top = rng.uniform(0.012, 0.022)
+        self.radius = math.hypot(self.L / 2, self.d / 2)
+
+    def render(self, u, v):
+        return (np.abs(u) <= self.L / 2) & (np.abs(v) <= self.d / 2), self.top
+
+    def grasps(self, rng, hj):
+        d = self.d
+        return [(u, 0.0, _HALF_PI, d, True)
+                for u in _positions(rng, -self.L / 2 + hj(d), self.L / 2 - hj(d), int(rng.integers(4, 9)))]
+
+    def spans(self):
+        return [(0.0, 0.0, 0.0, self.L)]
+
+
+_SHAPE_CLASSES = {c.name: c for c in (_Box, _Cylinder, _Ellipse, _LShape, _TShape, _Stick, _RingHandle, _Arc, _Wire)}
+assert tuple(_SHAPE_CLASSES) == SHAPES + EXTRA_SHAPES
 
 
 # --------------------------------------------------------------------------------------------
@@ -420,7 +472,8 @@ class SyntheticPlanarGenerator:
         size: image size ``(H, W)`` (an int for a square image). Cornell's 640 x 480 images are
             ``CORNELL_SIZE = (480, 640)``.
         min_objects, max_objects: number of objects per scene (fewer if they do not fit).
-        shapes: shape names to draw from (uniformly; repeat a name to weight it), see ``SHAPES``.
+        shapes: shape names to draw from (uniformly; repeat a name to weight it), see ``SHAPES``
+            and ``EXTRA_SHAPES``.
         camera_height: camera-to-table distance, metres.
         fov_metres: width of table seen across the image width at the table, metres.
         noise_std: standard deviation of the Gaussian depth noise, metres.
@@ -431,7 +484,10 @@ class SyntheticPlanarGenerator:
         jaw_ratio: jaw (finger size) as a fraction of the grasp width ...
         jaw_range_px: ... clipped to this range of pixels.
         tilt: largest table slope (dZ/dX, dZ/dY), drawn uniformly per scene.
-        min_gap_px: minimum free gap between objects.
+        min_gap_px: minimum free gap between objects (when they may not overlap).
+        overlap: largest fraction of a new object's footprint that may lie on objects placed
+            before it (0: objects never touch); see the module docstring.
+        debris: ``(min, max)`` number of small ungraspable bumps on the table per scene.
         seed: non-negative int; ``sample(i)`` depends only on ``(seed, i)``.
     """
 
@@ -453,6 +509,8 @@ class SyntheticPlanarGenerator:
         jaw_range_px: Sequence[float] = (4.0, 80.0),
         tilt: float = 0.02,
         min_gap_px: int = 3,
+        overlap: float = 0.0,
+        debris: Sequence[int] = (0, 0),
     ):
         if _is_int(size):
             size = (size, size)
@@ -475,7 +533,7 @@ class SyntheticPlanarGenerator:
             raise ValueError(f"shapes must name at least one shape of {SHAPES}, got {shapes!r}")
         for s in shapes:
             if s not in _SHAPE_CLASSES:
-                raise ValueError(f"shapes: unknown shape name {s!r}; known: {SHAPES}")
+                raise ValueError(f"shapes: unknown shape name {s!r}; known: {SHAPES + EXTRA_SHAPES}")
         for name, val in (("camera_height", camera_height), ("fov_metres", fov_metres)):
             if not (_is_real(val) and val > 0):
                 raise ValueError(f"{name} must be a positive number, got {val!r}")
@@ -508,6 +566,14 @@ class SyntheticPlanarGenerator:
             raise ValueError(f"min_gap_px must be an int >= 0, got {min_gap_px!r}")
         if not (_is_int(seed) and seed >= 0):
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+        if not (_is_real(overlap) and 0 <= overlap <= 0.9):
+            raise ValueError(f"overlap must be in [0, 0.9], got {overlap!r}")
+        try:
+            db = tuple(debris)
+        except TypeError:
+            db = ()
+        if len(db) != 2 or not all(_is_int(b) and b >= 0 for b in db) or db[0] > db[1]:
+            raise ValueError(f"debris must be (min, max) ints with 0 <= min <= max, got {debris!r}")
 
         self.size = (int(size[0]), int(size[1]))
         self.min_objects, self.max_objects = int(min_objects), int(max_objects)
@@ -523,6 +589,8 @@ class SyntheticPlanarGenerator:
         self.jaw_range_px = (float(jr[0]), float(jr[1]))
         self.tilt = float(tilt)
         self.min_gap_px = int(min_gap_px)
+        self.overlap = float(overlap)
+        self.debris = (int(db[0]), int(db[1]))
         self.seed = int(seed)
 
         self._camera = Camera.from_fov(self.size, self.camera_height, self.fov_metres)
@@ -608,11 +676,16 @@ class SyntheticPlanarGenerator:
                 if (y0 + rows[0] < b or y0 + rows[-1] > H - 1 - b
                         or x0 + cols[0] < b or x0 + cols[-1] > W - 1 - b):
                     continue  # touches (or leaves) the image border
+                lift = 0.0
                 if (occupied[y0:y1, x0:x1].view(bool) & inside).any():
-                    continue  # overlaps (or is too close to) an object already placed
+                    if not self.overlap:
+                        continue  # overlaps (or is too close to) an object already placed
+                    lift = self._lift(inside, mask[y0:y1, x0:x1], height[y0:y1, x0:x1], mask)
+                    if lift is None:
+                        continue  # would cover too much
                 oid = len(objects) + 1
                 hroi = height[y0:y1, x0:x1]
-                hroi[inside] = np.broadcast_to(h, inside.shape)[inside]
+                hroi[inside] = np.broadcast_to(h, inside.shape)[inside] + np.float32(lift)
                 mask[y0:y1, x0:x1][inside] = oid
                 g = self.min_gap_px
                 if g:
@@ -625,6 +698,8 @@ class SyntheticPlanarGenerator:
                 break
         if not objects:
             return None
+        if self.debris[1]:
+            self._scatter_debris(rng, mask, height)
 
         grasps, gobj, rot_ok = self._positives(rng, objects, mask, height)
         if len(grasps) == 0:
@@ -674,6 +749,35 @@ class SyntheticPlanarGenerator:
         }
 
     # ---------------------------------------------------------------------------------------
+    def _lift(self, inside, mask_roi, height_roi, mask):
+        """Height the new object (footprint ``inside`` in the ROI) rests at on the objects beneath,
+        or None if it would cover more than ``overlap`` of its footprint or half of an earlier
+        object's visible area."""
+        under = inside & (mask_roi > 0)
+        if not under.any():
+            return 0.0  # only within the gap: touching is fine when overlapping is
+        if under.sum() > self.overlap * inside.sum():
+            return None
+        ids, covered = np.unique(mask_roi[under], return_counts=True)
+        visible = np.bincount(mask[mask > 0].ravel(), minlength=int(ids.max()) + 1)[ids]
+        if (covered > 0.5 * visible).any():
+            return None
+        return float(height_roi[under].max())
+
+    def _scatter_debris(self, rng, mask, height) -> None:
+        """Small bumps (radius 1.5-4 px, 3-12 mm high) on free table, marked -1 in ``mask``."""
+        H, W = self.size
+        scale = max(1.0, min(H, W) / 300.0)
+        bump = np.zeros((H, W), np.uint8)
+        for _ in range(int(rng.integers(self.debris[0], self.debris[1] + 1))):
+            bump[:] = 0
+            axes = (max(1, int(round(rng.uniform(1.5, 4) * scale))), max(1, int(round(rng.uniform(1.5, 4) * scale))))
+            centre = (int(rng.integers(W)), int(rng.integers(H)))
+            cv2.ellipse(bump, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+            free = bump.view(bool) & (mask == 0)
+            height[free] = np.float32(rng.uniform(0.003, 0.012))
+            mask[free] = -1
+
     def _to_pixel(self, local: list[tuple], cx, cy, theta, s) -> np.ndarray:
         """Local grasps ``(u, v, alpha, thickness, ...)`` -> ``(G, 5)`` pixel rectangles."""
         a = np.asarray([g[:4] for g in local], np.float64).reshape(-1, 4)
@@ -734,6 +838,12 @@ class SyntheticPlanarGenerator:
         m = mask[py, px]
         ok = (m == 0) | ((m == oid[:, None]) & (height[py, px] <= 0.5 * h_centre[:, None]))
         keep &= ok.all(1)
+        if self.overlap or self.debris[1]:  # nothing but the own object between the fingers
+            ax = np.stack([np.cos(r[:, 2]), -np.sin(r[:, 2])], -1)
+            t = np.linspace(-0.5, 0.5, 17)[None, :, None] * r[:, 3, None, None]
+            pts = np.rint(r[:, None, :2] + t * ax[:, None]).astype(np.intp)
+            between = mask[np.clip(pts[..., 1], 0, H - 1), np.clip(pts[..., 0], 0, W - 1)]
+            keep &= ((between == 0) | (between == oid[:, None])).all(1)
         return _rects_f32(r[keep]), oid[keep], rot[keep]
 
     def _negatives(self, rng, objects, pos, rot_ok, mask):
@@ -798,6 +908,8 @@ class SyntheticPlanarGenerator:
             col = rng.uniform(25, 235, 3)
             shade = 0.7 + 0.3 * (height[y0:y1, x0:x1][inside] / shape.top)
             img[y0:y1, x0:x1][inside] = np.clip(shade[:, None] * col[None, :], 0, 255).astype(np.uint8)
+        if self.debris[1] and (mask < 0).any():
+            img[mask < 0] = rng.uniform(40, 220, 3).astype(np.uint8)
         oy, ox = int(rng.integers(H + 1)), int(rng.integers(W + 1))
         grain = cv2.cvtColor(np.ascontiguousarray(self._rgb_noise_bank[oy:oy + H, ox:ox + W]), cv2.COLOR_GRAY2BGR)
         return cv2.addWeighted(img, 1.0, grain, 1.0, -128.0)
@@ -831,7 +943,8 @@ def write_cornell_sample(root, number: int, sample: dict, camera: Camera) -> str
     the camera frame back-projected from the z-depth, ``rgb`` packed as in :func:`pack_rgb`,
     ``index = row * W + col``; pixels without depth are left out), ``pcdXXXXcpos.txt`` /
     ``pcdXXXXcneg.txt`` (4 corner lines ``x y`` per rectangle, :func:`rect_to_corners` order) and
-    ``pcdXXXXd.tiff`` (float32 z-depth in metres, holes inpainted). Returns ``"pcdXXXX"``.
+    ``pcdXXXXd.tiff`` (float32 distance from the camera in metres, holes inpainted — what
+    ``zoo data convert cornell`` derives from the point cloud). Returns ``"pcdXXXX"``.
     """
     if not (_is_int(number) and number >= 0):
         raise ValueError(f"number must be a non-negative int, got {number!r}")
@@ -867,8 +980,11 @@ def write_cornell_sample(root, number: int, sample: dict, camera: Camera) -> str
     _write_rects(folder / f"{stem}cpos.txt", sample["grasps"])
     _write_rects(folder / f"{stem}cneg.txt", sample.get("negatives", np.zeros((0, 5))))
 
-    holes = (depth <= 0).astype(np.uint8)
-    filled = cv2.inpaint(depth, holes, 1, cv2.INPAINT_NS) if holes.any() else depth
+    # the derived depth image holds the distance per pixel, as `zoo data convert cornell` makes it
+    # from the point cloud (the GG-CNN convention), so both routes give the same file
+    dist = np.zeros_like(depth)
+    dist.ravel()[idx] = np.sqrt((table[:, :3] ** 2).sum(1)) / 1000.0
+    filled = inpaint_depth(dist)
     if not cv2.imwrite(str(folder / f"{stem}d.tiff"), filled.astype(np.float32)):
         raise OSError(f"could not write {folder / f'{stem}d.tiff'}")
     return stem

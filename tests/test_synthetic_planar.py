@@ -282,9 +282,10 @@ def test_cornell_writer_files_and_contents(tmp_path):
         tiff = cv2.imread(f"{base}d.tiff", cv2.IMREAD_UNCHANGED)
         assert tiff.dtype == np.float32 and tiff.shape == (H, W)
         assert (tiff > 0).all() and np.isfinite(tiff).all()
-        np.testing.assert_array_equal(tiff[d > 0], d[d > 0])
+        dist = np.sqrt((g.camera.backproject(d) ** 2).sum(-1))        # the distance per pixel
+        np.testing.assert_allclose(tiff[d > 0], dist[d > 0], atol=2e-6)
         holes = d == 0
-        assert tiff[holes].min() > g.camera_height - 0.13 and tiff[holes].max() < g.camera_height * 1.05
+        assert tiff[holes].min() > g.camera_height - 0.13 and tiff[holes].max() < g.camera_height * 1.1  # distance: up to ~5% past z at the corners
 
 
 def test_write_cornell_sample_single(tmp_path):

@@ -12,6 +12,8 @@ __all__ = ["MODELS", "models", "get", "load", "describe"]
 MODELS: dict[str, str] = {
     "ggcnn": "zoo.planar.ggcnn:GGCNN",
     "ggcnn2": "zoo.planar.ggcnn2:GGCNN2",
+    "grconvnet": "zoo.planar.grconvnet:GRConvNet",
+    "gaussian_gcnn": "zoo.planar.gaussian_gcnn:GaussianGCNN",
 }
 
 
@@ -50,15 +52,21 @@ def load(path: str | Path, map_location: str | torch.device = "cpu"):
 
 
 def describe() -> list[dict]:
-    """One row per model: name, thread, parameter count (default constructor), input size."""
+    """One row per model: name, thread, parameter count (default constructor), input size.
+
+    A class with ``variants`` (name -> constructor flags, e.g. the ablation rows of
+    :class:`~zoo.planar.GaussianGCNN`) gets one more row per variant, named ``model:variant``.
+    """
     rows = []
     for name in models():
         cls = get(name)
-        model = cls()
-        rows.append({
-            "name": name,
-            "thread": cls.thread,
-            "parameters": sum(p.numel() for p in model.parameters()),
-            "input": "x".join(str(s) for s in cls.input_size) + f" {getattr(model.hparams, 'input_mode', '')}".rstrip(),
-        })
+        configs = [(name, {})] + [(f"{name}:{v}", flags) for v, flags in getattr(cls, "variants", {}).items()]
+        for row_name, flags in configs:
+            model = cls(**flags)
+            rows.append({
+                "name": row_name,
+                "thread": cls.thread,
+                "parameters": sum(p.numel() for p in model.parameters()),
+                "input": "x".join(str(s) for s in cls.input_size) + f" {getattr(model.hparams, 'input_mode', '')}".rstrip(),
+            })
     return rows

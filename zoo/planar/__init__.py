@@ -1,6 +1,8 @@
 """Planar grasp detection: dense quality/angle/width maps -> oriented grasp rectangles."""
+from zoo.planar.gaussian_gcnn import GaussianGCNN
 from zoo.planar.ggcnn import GGCNN
 from zoo.planar.ggcnn2 import GGCNN2
+from zoo.planar.grconvnet import GRConvNet
 from zoo.planar.module import PlanarGraspModule
 
-__all__ = ["GGCNN", "GGCNN2", "PlanarGraspModule"]
+__all__ = ["GGCNN", "GGCNN2", "GRConvNet", "GaussianGCNN", "PlanarGraspModule"]

@@ -5,31 +5,77 @@ The GG-CNN reference smooths the quality map with a Gaussian, finds local maxima
 batch at once on any device: Gaussian smoothing, max-pool non-maximum suppression (a pixel is a
 peak when it equals the maximum of its ``window × window`` neighbourhood and exceeds
 ``threshold``), top-``n`` peaks, and a gather of angle and width at those pixels.
+
+Models whose angle head is a K-way classification over angle bins (Gaussian-guided GCNN) turn
+their bin scores into an angle map first with :func:`angle_from_bins` (argmax, or a circular
+soft-argmax around it). :func:`grasps_to_metric` converts decoded rectangles to metres given the
+camera intrinsics and the depth image.
 """
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
-__all__ = ["gaussian_blur", "find_peaks", "decode_grasps"]
+__all__ = ["gaussian_blur", "gaussian_blur_at", "find_peaks", "decode_grasps", "bin_centres", "angle_from_bins",
+           "grasps_to_metric"]
+
+
+def _gaussian_kernel(sigma: float, device, dtype) -> tuple[torch.Tensor, int]:
+    """Normalised 1-D Gaussian taps over ``[-radius, radius]``, ``radius = ceil(3 sigma)``."""
+    radius = max(1, int(math.ceil(3 * sigma)))
+    t = torch.arange(-radius, radius + 1, device=device, dtype=dtype)
+    k = torch.exp(-0.5 * (t / sigma) ** 2)
+    return k / k.sum(), radius
 
 
 def gaussian_blur(x: torch.Tensor, sigma: float) -> torch.Tensor:
     """Separable Gaussian blur of ``(B, C, H, W)`` maps (reflect padding); ``sigma <= 0`` is identity."""
     if sigma <= 0:
         return x
-    radius = max(1, int(math.ceil(3 * sigma)))
-    t = torch.arange(-radius, radius + 1, device=x.device, dtype=x.dtype)
-    k = torch.exp(-0.5 * (t / sigma) ** 2)
-    k = k / k.sum()
+    k, radius = _gaussian_kernel(sigma, x.device, x.dtype)
     c = x.shape[1]
     pad_mode = "reflect" if min(x.shape[-2:]) > radius else "replicate"
     y = F.pad(x, (radius, radius, 0, 0), mode=pad_mode)
     y = F.conv2d(y, k.view(1, 1, 1, -1).expand(c, 1, 1, -1), groups=c)
     y = F.pad(y, (0, 0, radius, radius), mode=pad_mode)
     return F.conv2d(y, k.view(1, 1, -1, 1).expand(c, 1, -1, 1), groups=c)
+
+
+def gaussian_blur_at(x: torch.Tensor, index: torch.Tensor, sigma: float) -> torch.Tensor:
+    """``gaussian_blur(x, sigma)`` read at a few pixels only: ``(B, C, H, W)`` maps and ``(B, n)``
+    flat pixel indices -> ``(B, C, n)``.
+
+    Same kernel and border padding as :func:`gaussian_blur` (so the values agree to rounding),
+    at the cost of ``n`` windows instead of whole maps - for many-channel maps (angle bins) read
+    at the top-``n`` peaks.
+    """
+    b, c, h, w = x.shape
+    n = index.shape[1]
+    if sigma <= 0:
+        return torch.gather(x.reshape(b, c, -1), 2, index[:, None].expand(b, c, n))
+    k, radius = _gaussian_kernel(sigma, x.device, x.dtype)
+    pad_mode = "reflect" if min(h, w) > radius else "replicate"
+    padded = F.pad(x, (radius, radius, radius, radius), mode=pad_mode)
+    pw = w + 2 * radius
+    y, xx = torch.div(index, w, rounding_mode="floor"), index % w        # window rows y .. y + 2r (padded)
+    span = torch.arange(2 * radius + 1, device=x.device)
+    flat = ((y[..., None, None] + span[:, None]) * pw + xx[..., None, None] + span).reshape(b, 1, -1)
+    vals = torch.gather(padded.reshape(b, c, -1), 2, flat.expand(b, c, -1)).reshape(b, c, n, -1)
+    return (vals * (k[:, None] * k).reshape(-1)).sum(-1)
+
+
+def _box_max(x: torch.Tensor, window: int) -> torch.Tensor:
+    """Maximum over the ``window × window`` neighbourhood of ``(B, H, W)`` maps (stride 1, same size).
+
+    The maximum is separable: a ``window × 1`` pool then a ``1 × window`` pool give the same
+    values as the square pool at a fraction of its cost.
+    """
+    pad = window // 2
+    y = F.max_pool2d(x[:, None], (window, 1), stride=1, padding=(pad, 0))
+    return F.max_pool2d(y, (1, window), stride=1, padding=(0, pad))[:, 0]
 
 
 def find_peaks(quality: torch.Tensor, n: int, window: int, threshold: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -39,14 +85,13 @@ def find_peaks(quality: torch.Tensor, n: int, window: int, threshold: float) -> 
     """
     b, h, w = quality.shape
     window = max(1, int(window) | 1)  # odd
-    pad = window // 2
-    pooled = F.max_pool2d(quality[:, None], window, stride=1, padding=pad)[:, 0]
+    pooled = _box_max(quality, window)
     is_peak = (quality >= pooled) & (quality > threshold)
     # Peaks closer than the window have equal values (each is the other's window maximum): a
     # flat plateau. Keep the first of them in raster order, with a second (min-)pool over the
     # peaks' flat indices, so that a plateau yields one peak per window, not one per pixel.
     flat = torch.arange(h * w, device=quality.device, dtype=quality.dtype).view(1, h, w).expand(b, h, w)
-    first = -F.max_pool2d(-torch.where(is_peak, flat, torch.full_like(flat, h * w))[:, None], window, stride=1, padding=pad)[:, 0]
+    first = -_box_max(-torch.where(is_peak, flat, torch.full_like(flat, h * w)), window)
     is_peak &= flat == first
     scores = torch.where(is_peak, quality, torch.full_like(quality, -math.inf)).reshape(b, -1)
     k = min(n, h * w)
@@ -92,3 +137,91 @@ def decode_grasps(
         pad = torch.full((b, n - rows.shape[1], 6), math.nan, dtype=rows.dtype, device=rows.device)
         rows = torch.cat([rows, pad], 1)
     return rows
+
+
+def bin_centres(bins: int, device=None, dtype=torch.float32) -> torch.Tensor:
+    """Centres of ``bins`` angle bins over ``[-pi/2, pi/2)``: bin ``k`` covers
+    ``[-pi/2 + k pi/K, -pi/2 + (k+1) pi/K)``."""
+    return -math.pi / 2 + (torch.arange(bins, device=device, dtype=dtype) + 0.5) * (math.pi / bins)
+
+
+def angle_from_bins(scores: torch.Tensor, readout: str = "argmax", window: int = 2) -> torch.Tensor:
+    """``(B, K, H, W)`` angle-bin scores -> ``(B, H, W)`` angles in radians, in ``[-pi/2, pi/2)``.
+
+    ``argmax``: the centre of the best bin. ``soft``: a circular soft-argmax over the best bin and
+    its ``window`` neighbours on each side (bins wrap around): the mean direction of the doubled
+    bin angles weighted by the (non-negative part of the) scores, so the angle is read between
+    bin centres; the window keeps a second, distant mode from pulling it away.
+    """
+    if readout not in ("argmax", "soft"):
+        raise ValueError(f"angle readout must be 'argmax' or 'soft', got {readout!r}")
+    k = scores.shape[1]
+    centres = bin_centres(k, device=scores.device, dtype=scores.dtype)
+    best = scores.argmax(1)                                                   # (B, H, W)
+    if readout == "argmax" or window < 1:
+        return centres[best]
+    offsets = torch.arange(-window, window + 1, device=scores.device).view(1, -1, 1, 1)
+    idx = torch.remainder(best[:, None] + offsets, k)                         # (B, 2w+1, H, W)
+    wts = torch.gather(scores, 1, idx).clamp(min=0)
+    phi = 2 * centres[idx]
+    c, s = (wts * torch.cos(phi)).sum(1), (wts * torch.sin(phi)).sum(1)
+    soft = 0.5 * torch.atan2(s, c)
+    soft = torch.where(soft >= math.pi / 2, soft - math.pi, soft)
+    return torch.where(wts.sum(1) > 0, soft, centres[best])
+
+
+def grasps_to_metric(rows, depth, fx: float, fy: float, cx: float, cy: float, window: int = 5) -> np.ndarray:
+    """Decoded rectangles (pixels) -> grasps in the camera frame (metres).
+
+    Args:
+        rows: ``(k, 5+)`` rows ``(cx, cy, angle, width, jaw[, quality])`` in the depth image's pixels.
+        depth: ``(H, W)`` z-depth in metres (0 / NaN = missing).
+        fx, fy, cx, cy: pinhole intrinsics in pixels.
+        window: side of the window around each centre whose median valid depth is the grasp depth.
+
+    Returns:
+        ``(k, 7)`` rows ``(x, y, z, angle, width_m, jaw_m, quality)``: the grasp centre
+        back-projected at depth ``z``, the image-plane angle unchanged, opening and finger size
+        converted at that depth (``quality`` NaN when the rows carry none). Rows whose window holds
+        no valid depth are NaN.
+    """
+    r = np.asarray(rows, dtype=np.float64)
+    if r.size == 0:
+        r = r.reshape(0, 6)
+    if r.ndim != 2 or r.shape[1] < 5:
+        raise ValueError(f"rows must be (k, 5+) rectangles (cx, cy, angle, width, jaw[, quality]), got shape {r.shape}")
+    d = np.asarray(depth, dtype=np.float64)
+    if d.ndim != 2:
+        raise ValueError(f"depth must be (H, W), got shape {d.shape}")
+    for name, val in (("fx", fx), ("fy", fy)):
+        if not val > 0:
+            raise ValueError(f"{name} must be > 0 pixels, got {val}")
+    d = np.where(np.isfinite(d) & (d > 0), d, np.nan)
+    h, w = d.shape
+    out = np.full((len(r), 7), np.nan)
+    ok = np.isfinite(r[:, :5]).all(1)
+    if not ok.any():
+        return out
+    g = r[ok]
+    half = max(0, int(window) // 2)
+    offs = np.arange(-half, half + 1)
+    iu = np.rint(g[:, 0]).astype(np.intp)[:, None, None] + offs[None, None, :]
+    iv = np.rint(g[:, 1]).astype(np.intp)[:, None, None] + offs[None, :, None]
+    inside = (iu >= 0) & (iu < w) & (iv >= 0) & (iv < h)
+    patch = np.where(inside, d[iv.clip(0, h - 1), iu.clip(0, w - 1)], np.nan).reshape(len(g), -1)
+    has = ~np.isnan(patch).all(1)
+    z = np.full(len(g), np.nan)
+    z[has] = np.nanmedian(patch[has], axis=1)
+    ca, sa = np.cos(g[:, 2]), np.sin(g[:, 2])
+    metric = np.stack([
+        (g[:, 0] - cx) * z / fx,
+        (g[:, 1] - cy) * z / fy,
+        z,
+        g[:, 2],
+        g[:, 3] * z * np.hypot(ca / fx, sa / fy),
+        g[:, 4] * z * np.hypot(sa / fx, ca / fy),
+        g[:, 5] if g.shape[1] > 5 else np.full(len(g), np.nan),
+    ], -1)
+    metric[~has] = np.nan
+    out[ok] = metric
+    return out

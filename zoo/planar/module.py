@@ -19,7 +19,7 @@ from torch import nn
 
 from zoo.errors import check
 from zoo.metrics import rectangle_accuracy_collection
-from zoo.planar.decode import decode_grasps, gaussian_blur
+from zoo.planar.decode import decode_grasps, gaussian_blur, grasps_to_metric
 from zoo.planar.preprocess import INPUT_CHANNELS, inpaint_depth, normalise_image
 from zoo.planar.targets import ggcnn_targets
 
@@ -144,18 +144,22 @@ class PlanarGraspModule(L.LightningModule):
         _, losses = self._shared_step(batch, "train")
         return losses["loss"]
 
-    def _eval_step(self, batch: dict, stage: str, metrics) -> None:
+    def _eval_step(self, batch: dict, stage: str, metrics) -> dict:
         outputs, _ = self._shared_step(batch, stage)
-        top1 = self.decode(outputs, n=1)[:, 0, :5]
-        metrics.update(top1, batch["grasps"])
-        self.log_dict(metrics, batch_size=batch["image"].shape[0])
-        self.log(f"{stage}/acc", metrics[f"acc_iou25"], prog_bar=True, batch_size=batch["image"].shape[0])
+        top = self.decode(outputs, n=1)
+        metrics.update(top[:, 0, :5], batch["grasps"])
+        bs = batch["image"].shape[0]
+        self.log_dict(metrics, batch_size=bs)
+        self.log(f"{stage}/acc", metrics["acc_iou25"], prog_bar=True, batch_size=bs)
+        return {"grasps": top.detach()}
 
-    def validation_step(self, batch: dict, batch_idx: int) -> None:
-        self._eval_step(batch, "val", self.val_metrics)
+    def validation_step(self, batch: dict, batch_idx: int) -> dict:
+        """Logs loss and rectangle accuracy; returns ``{"grasps": (B, 1, 6)}`` (top-1, network-input pixels)."""
+        return self._eval_step(batch, "val", self.val_metrics)
 
-    def test_step(self, batch: dict, batch_idx: int) -> None:
-        self._eval_step(batch, "test", self.test_metrics)
+    def test_step(self, batch: dict, batch_idx: int) -> dict:
+        """As :meth:`validation_step`, at IoU 0.25-0.45 x angle 30/20/15 degrees; callbacks get the grasps."""
+        return self._eval_step(batch, "test", self.test_metrics)
 
     def configure_optimizers(self):
         return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
@@ -214,3 +218,18 @@ class PlanarGraspModule(L.LightningModule):
         if was_training:
             self.train()
         return rows[np.isfinite(rows).all(1)]
+
+    def predict_grasps_metric(self, depth: np.ndarray, camera, rgb: np.ndarray | None = None, n: int = 5) -> np.ndarray:
+        """:meth:`predict_grasps` in metres: ``(k, 7)`` rows ``(x, y, z, angle, width_m, jaw_m, quality)``.
+
+        ``camera`` holds the pinhole intrinsics ``fx, fy, cx, cy`` (pixels) as attributes (e.g. the
+        synthetic generator's :class:`~datamodules.synthetic_planar.Camera`) or keys; ``depth`` is
+        the z-depth in metres. See :func:`~zoo.planar.decode.grasps_to_metric`.
+        """
+        get = camera.get if isinstance(camera, dict) else (lambda k: getattr(camera, k))
+        try:
+            fx, fy, cx, cy = (float(get(k)) for k in ("fx", "fy", "cx", "cy"))
+        except (AttributeError, TypeError, ValueError):
+            raise ValueError(f"camera must give fx, fy, cx, cy (pixels), got {camera!r}") from None
+        rows = self.predict_grasps(depth, rgb=rgb, n=n)
+        return grasps_to_metric(rows, depth, fx, fy, cx, cy)

@@ -11,12 +11,22 @@ rectangles overlap the later one wins, as when they are drawn in order.
 
 Rendering is vectorised over pixels, rectangles and the batch; rectangles are processed in
 chunks to bound memory.
+
+:func:`ggt_targets` implements Gaussian-guided training (Li et al., 2022, "A Novel Generative
+Convolutional Neural Network for Robot Grasp Detection on Gaussian Guidance", Sec. III-C): the
+same central band is graspable, but inside it the quality label decays as a Gaussian of the
+distance from the rectangle's centre line, and the angle is a K-way circular classification whose
+label is a Gaussian over the circular bin distance. :func:`scale_rects` maps rectangles to the
+pixels of a coarser output scale, so the targets of every scale of a multi-scale network come
+from the same rectangles.
 """
 from __future__ import annotations
 
+import math
+
 import torch
 
-__all__ = ["pixel_grid", "rect_local_coords", "ggcnn_targets"]
+__all__ = ["pixel_grid", "rect_local_coords", "ggcnn_targets", "scale_rects", "angle_bin_labels", "ggt_targets"]
 
 
 def pixel_grid(height: int, width: int, device=None, dtype=torch.float32) -> torch.Tensor:
@@ -89,3 +99,101 @@ def ggcnn_targets(
         "width": torch.where(hit, (gathered[..., 3] / max_width).clamp(0, 1), zeros),
     }
     return {k: m.reshape(b, 1, h, w).float() for k, m in maps.items()}
+
+
+def scale_rects(grasps: torch.Tensor, factor: float) -> torch.Tensor:
+    """Rectangles in input pixels -> the pixels of a map ``factor`` times as large (e.g. 0.5).
+
+    A map pixel ``i`` at scale ``factor = 1/s`` covers input pixels ``s*i .. s*i + s - 1``, so
+    centres map as ``x' = (x + 0.5) * factor - 0.5``; width and jaw scale by ``factor``; angles
+    and NaN padding rows are kept.
+    """
+    if factor == 1:
+        return grasps
+    out = grasps.clone()
+    out[..., 0:2] = (grasps[..., 0:2] + 0.5) * factor - 0.5
+    out[..., 3:5] = grasps[..., 3:5] * factor
+    return out
+
+
+def angle_bin_labels(angle: torch.Tensor, bins: int, sigma: float) -> torch.Tensor:
+    """Gaussian labels over ``bins`` circular angle bins: ``(...,)`` radians -> ``(..., bins)``.
+
+    Bin ``k`` covers ``[-pi/2 + k pi/K, -pi/2 + (k+1) pi/K)``; the label of bin ``k`` is
+    ``exp(-d^2 / (2 sigma^2))`` with ``d`` the circular distance (period ``K``, in bins) from
+    the angle's position ``(angle + pi/2) K / pi`` to the bin centre ``k + 1/2``. It is largest
+    (close to 1) in the bin that holds the angle and symmetric about the angle.
+    """
+    pos = (angle + math.pi / 2) * (bins / math.pi)
+    centres = torch.arange(bins, device=angle.device, dtype=angle.dtype) + 0.5
+    d = torch.remainder(pos[..., None] - centres + bins / 2, bins) - bins / 2
+    return torch.exp(-0.5 * (d / sigma) ** 2)
+
+
+def ggt_targets(
+    grasps: torch.Tensor,
+    size: tuple[int, int],
+    angle_bins: int = 18,
+    sigma_q: float = 1.0 / 12.0,
+    sigma_a: float = 1.0,
+    sigma_jaw: float = 1.0,
+    max_width: float = 150.0,
+    band: float = 1.0 / 3.0,
+    chunk: int = 16,
+) -> dict[str, torch.Tensor]:
+    """Gaussian-guided target maps from NaN-padded rectangles.
+
+    In each rectangle's frame (``u`` along the grasp axis, ``v`` along the jaw, from the centre;
+    see :func:`rect_local_coords`) the graspable pixels are the central band
+    ``|u| <= band * width / 2``, ``|v| <= jaw / 2``, as in GG-CNN. Inside the band
+
+    - quality ``= exp(-u^2 / (2 (sigma_q width)^2)) * exp(-v^2 / (2 (sigma_jaw jaw)^2))``: 1 on
+      the rectangle's centre line (``u = 0``, the line through the centre along the jaw) at its
+      centre, decaying as a Gaussian of the perpendicular distance to that line. ``sigma_q`` is a
+      fraction of the rectangle's opening (the default 1/12 puts the band's edge at 2 sigma, where
+      the label is ``e^-2 = 0.14``), so the label has the same shape at every object size and at
+      every output scale. The second factor is a shallow decay along the jaw (``0.88`` at the
+      jaw's end for ``sigma_jaw = 1``) whose only role is to make the rectangle's centre the
+      single maximum of the map (along the centre line the label would otherwise be flat);
+      ``sigma_jaw = inf`` switches it off;
+    - angle: ``angle_bins`` channels holding :func:`angle_bin_labels` of the rectangle's angle;
+    - width: ``width / max_width`` clipped to ``[0, 1]``.
+
+    Outside every band all maps are 0. Where bands overlap a pixel takes the largest quality and
+    the angle and width of the rectangle that gives it (the earlier one on a tie).
+
+    Returns:
+        dict of float maps ``quality`` ``(B, 1, H, W)``, ``angle`` ``(B, K, H, W)`` and ``width``
+        ``(B, 1, H, W)``.
+    """
+    b, g, _ = grasps.shape
+    h, w = size
+    device = grasps.device
+    grid = pixel_grid(h, w, device=device)
+    best = torch.zeros((b, h * w), device=device)
+    owner = torch.full((b, h * w), -1, dtype=torch.long, device=device)
+    valid = torch.isfinite(grasps).all(-1)
+    safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps)).float()
+    for s in range(0, g, chunk):
+        r = safe[:, s : s + chunk]
+        u, v = rect_local_coords(r, grid)
+        wid, jaw = r[..., 3:4], r[..., 4:5]
+        inside = (u.abs() <= wid * band / 2) & (v.abs() <= jaw / 2) & valid[:, s : s + chunk, None]
+        su = (sigma_q * wid).clamp(min=1e-6)
+        logq = -0.5 * (u / su) ** 2
+        if math.isfinite(sigma_jaw):
+            logq = logq - 0.5 * (v / (sigma_jaw * jaw).clamp(min=1e-6)) ** 2
+        q = torch.where(inside, torch.exp(logq), torch.full_like(u, -1.0))
+        top, arg = q.max(1)                                                    # (B, P)
+        better = top > best
+        best = torch.where(better, top, best)
+        owner = torch.where(better, arg + s, owner)
+    hit = owner >= 0
+    gathered = torch.gather(safe, 1, owner.clamp(min=0)[..., None].expand(-1, -1, 5))  # (B, P, 5)
+    angle = angle_bin_labels(gathered[..., 2], angle_bins, sigma_a) * hit[..., None]   # (B, P, K)
+    width = torch.where(hit, (gathered[..., 3] / max_width).clamp(0, 1), torch.zeros_like(best))
+    return {
+        "quality": best.reshape(b, 1, h, w),
+        "angle": angle.permute(0, 2, 1).reshape(b, angle_bins, h, w).contiguous(),
+        "width": width.reshape(b, 1, h, w),
+    }

@@ -1,0 +1,364 @@
+"""Gaussian-guided generative grasp CNN (Li et al., 2022, "A Novel Generative Convolutional
+Neural Network for Robot Grasp Detection on Gaussian Guidance"), with each of its parts a flag.
+
+Network (:class:`GaussianGCNNNet`, channel width ``C``, 16 by default):
+
+- feature extractor: a 9×9 stem (``C``), four stride-2 3×3 downsamplings to 1/2, 1/4, 1/8 and
+  1/16 of the input (``2C``, ``4C``, ``4C``, ``8C``; the last stage is a stride-2 and a stride-1
+  convolution), each convolution followed by batch norm and ReLU, then five residual blocks
+  (GR-ConvNet's, :class:`~zoo.planar.blocks.ResidualBlock`) at ``8C`` and 1/16;
+- ``dcn``: the two convolutions of the last stage are deformable
+  (``torchvision.ops.DeformConv2d``, DCN v1) with their sampling offsets predicted by a regular
+  3×3 convolution on the same input; the offset convolutions start at zero, so training starts
+  from the regular network;
+- reconstruction: four stride-2 4×4 transposed convolutions (with batch norm and ReLU) back to
+  full resolution, ``4C``, ``4C``, ``2C``, ``C``; the encoder's features of the same resolution
+  are added to each output (a U-Net-style skip);
+- ``glff``: after the first two of them (1/8 and 1/4) a GLFF module, a Global Feature
+  Aggregation Block — channel weights from ``Conv3×3 + ReLU → global average pool → FC →
+  sigmoid`` multiplying a local ``Conv3×3 + ReLU`` projection, added to the input — followed by
+  a Local Feature Enhancement Block: three densely connected 3×3 convolutions (growth ``C'/2``),
+  a 1×1 fusion and a residual connection;
+- ``scales``: heads for quality, angle and width (3×3 convolutions) at full resolution only
+  (``scales=1``) or at 1/4, 1/2 and full resolution (``scales=3``, deep supervision);
+- ``ggt``: the angle head is ``angle_bins`` channels (scores of the K angle bins, Gaussian
+  labels from :func:`~zoo.planar.targets.ggt_targets`); without GGT it is ``cos 2θ`` and
+  ``sin 2θ`` with GG-CNN targets (:func:`~zoo.planar.targets.ggcnn_targets`), so the ablation
+  isolates the encoding.
+
+Loss: Smooth-L1 of every head at every scale, the angle bins summed, weighted per head
+(``head_weights``) and per scale (``scale_weights``). Decoding: Gaussian smoothing, max-pool
+non-maximum suppression on the full-resolution quality map (``nms_window``), angle by
+``angle_readout`` (argmax, or a circular soft-argmax over the best bin and its neighbours) and
+width from the width map; rectangles in input pixels ranked by quality
+(:meth:`~zoo.planar.module.PlanarGraspModule.predict_grasps`), or in metres given the camera
+intrinsics (:meth:`~zoo.planar.module.PlanarGraspModule.predict_grasps_metric`).
+
+Parameters for a depth input at ``C = 16``, ``K = 18`` (counted by ``tests/test_gaussian_gcnn.py``):
+
+============  =====  =====  =====  ==========
+variant       GLFF   GGT    DCN    parameters
+============  =====  =====  =====  ==========
+baseline      -      -      -      2,003,612
++GLFF         yes    -      -      2,346,332
++GGT          -      yes    -      2,019,788
++DCN          -      -      yes    2,034,752
+GLFF+GGT      yes    yes    -      2,362,508
+full          yes    yes    yes    2,393,648
+============  =====  =====  =====  ==========
+
+(all with ``scales=3``; ``scales=1`` removes the two coarse head sets, e.g. 2,376,328 for the
+full model; GR-ConvNet has 1,893,124 for depth.)
+"""
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torchvision.ops import DeformConv2d
+
+from zoo.errors import ConfigError, check
+from zoo.planar.blocks import ResidualBlock, conv_bn_relu, pad_to_multiple
+from zoo.planar.decode import angle_from_bins, decode_grasps, gaussian_blur, gaussian_blur_at
+from zoo.planar.module import PlanarGraspModule
+from zoo.planar.preprocess import normalise_image
+from zoo.planar.targets import ggcnn_targets, ggt_targets, scale_rects
+
+__all__ = ["ABLATIONS", "DeformConvBNReLU", "GlobalFeatureAggregation", "LocalFeatureEnhancement", "GLFF",
+           "GaussianGCNNNet", "GaussianGCNN"]
+
+# The rows of the ablation table: flags of each (configs/experiment/ablation_*.yaml mirror these).
+ABLATIONS: dict[str, dict[str, bool]] = {
+    "baseline": {"glff": False, "ggt": False, "dcn": False},
+    "glff": {"glff": True, "ggt": False, "dcn": False},
+    "ggt": {"glff": False, "ggt": True, "dcn": False},
+    "dcn": {"glff": False, "ggt": False, "dcn": True},
+    "glff_ggt": {"glff": True, "ggt": True, "dcn": False},
+    "full": {"glff": True, "ggt": True, "dcn": True},
+}
+STRIDES = (1, 2, 4)     # output scales, as input pixels per map pixel (finest first)
+
+
+class DeformConvBNReLU(nn.Module):
+    """Deformable 3×3 convolution (offsets from a regular convolution) -> BatchNorm -> ReLU."""
+
+    def __init__(self, cin: int, cout: int, stride: int = 1, kernel: int = 3):
+        super().__init__()
+        self.offset = nn.Conv2d(cin, 2 * kernel * kernel, kernel, stride=stride, padding=kernel // 2)
+        nn.init.zeros_(self.offset.weight)
+        nn.init.zeros_(self.offset.bias)
+        self.conv = DeformConv2d(cin, cout, kernel, stride=stride, padding=kernel // 2, bias=False)
+        self.bn = nn.BatchNorm2d(cout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(self.bn(self.conv(x, self.offset(x))))
+
+
+class GlobalFeatureAggregation(nn.Module):
+    """GFAB: ``x + ReLU(Conv3×3(x)) * sigmoid(FC(GAP(ReLU(Conv3×3(x)))))`` (channel weights from the
+    whole image re-weight a local projection)."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.global_conv = nn.Conv2d(channels, channels, 3, padding=1)
+        self.fc = nn.Linear(channels, channels)
+        self.local_conv = nn.Conv2d(channels, channels, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        weights = torch.sigmoid(self.fc(F.relu(self.global_conv(x)).mean(dim=(2, 3))))
+        return x + F.relu(self.local_conv(x)) * weights[..., None, None]
+
+
+class LocalFeatureEnhancement(nn.Module):
+    """LFEB: densely connected 3×3 convolutions (each sees the input and all earlier outputs), a
+    1×1 fusion of them all, and a residual connection."""
+
+    def __init__(self, channels: int, growth: int | None = None, layers: int = 3):
+        super().__init__()
+        g = growth or max(1, channels // 2)
+        self.convs = nn.ModuleList(
+            nn.Sequential(nn.Conv2d(channels + i * g, g, 3, padding=1), nn.ReLU(inplace=True)) for i in range(layers)
+        )
+        self.fuse = nn.Conv2d(channels + layers * g, channels, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        feats = [x]
+        for conv in self.convs:
+            feats.append(conv(torch.cat(feats, 1)))
+        return x + self.fuse(torch.cat(feats, 1))
+
+
+class GLFF(nn.Sequential):
+    """Global and local feature fusion: :class:`GlobalFeatureAggregation` then
+    :class:`LocalFeatureEnhancement`."""
+
+    def __init__(self, channels: int):
+        super().__init__(GlobalFeatureAggregation(channels), LocalFeatureEnhancement(channels))
+
+
+def _up(cin: int, cout: int) -> nn.Sequential:
+    return nn.Sequential(nn.ConvTranspose2d(cin, cout, 4, stride=2, padding=1, bias=False),
+                         nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class GaussianGCNNNet(nn.Module):
+    """``(B, C, H, W)`` -> dict of maps; see the module docstring.
+
+    Keys: ``quality`` ``(B, 1, H, W)``, ``angle`` ``(B, K, H, W)`` (``ggt``) or ``cos`` and
+    ``sin``, ``width``; with ``scales=3`` and ``all_scales`` also ``s2/<head>`` and ``s4/<head>``
+    at ``ceil(H/2)`` and ``ceil(H/4)``. Any input size works (padded to a multiple of 16 inside,
+    maps cropped back).
+    """
+
+    def __init__(self, input_channels: int = 1, channels: int = 16, dcn: bool = True, glff: bool = True,
+                 ggt: bool = True, scales: int = 3, angle_bins: int = 18, dropout: float = 0.0):
+        super().__init__()
+        c = channels
+        widths = (c, 2 * c, 4 * c, 4 * c, 8 * c)          # at 1, 1/2, 1/4, 1/8, 1/16
+        self.stem = conv_bn_relu(input_channels, widths[0], 9)
+        self.down1 = conv_bn_relu(widths[0], widths[1], 3, 2)
+        self.down2 = conv_bn_relu(widths[1], widths[2], 3, 2)
+        self.down3 = conv_bn_relu(widths[2], widths[3], 3, 2)
+        block = DeformConvBNReLU if dcn else (lambda i, o, stride=1: conv_bn_relu(i, o, 3, stride))
+        self.down4 = nn.Sequential(block(widths[3], widths[4], stride=2), block(widths[4], widths[4]))
+        self.residual = nn.Sequential(*[ResidualBlock(widths[4]) for _ in range(5)])
+        self.up4 = _up(widths[4], widths[3])
+        self.glff4 = GLFF(widths[3]) if glff else nn.Identity()
+        self.up3 = _up(widths[3], widths[2])
+        self.glff3 = GLFF(widths[2]) if glff else nn.Identity()
+        self.up2 = _up(widths[2], widths[1])
+        self.up1 = _up(widths[1], widths[0])
+        self.strides = STRIDES[:scales]
+        head_channels = {1: widths[0], 2: widths[1], 4: widths[2]}
+        angle = {"angle": angle_bins} if ggt else {"cos": 1, "sin": 1}
+        outs = {"quality": 1, **angle, "width": 1}
+        self.heads = nn.ModuleDict({
+            str(s): nn.ModuleDict({k: nn.Conv2d(head_channels[s], n, 3, padding=1) for k, n in outs.items()})
+            for s in self.strides
+        })
+        self.dropout = nn.Dropout(p=dropout)
+
+    def forward(self, x: torch.Tensor, all_scales: bool = True) -> dict[str, torch.Tensor]:
+        h, w = x.shape[-2:]
+        x = pad_to_multiple(x, 16)
+        e0 = self.stem(x)
+        e1 = self.down1(e0)
+        e2 = self.down2(e1)
+        e3 = self.down3(e2)
+        y = self.residual(self.down4(e3))
+        y = self.glff4(self.up4(y) + e3)
+        d4 = self.glff3(self.up3(y) + e2)
+        d2 = self.up2(d4) + e1
+        d1 = self.up1(d2) + e0
+        feats = {1: d1, 2: d2, 4: d4}
+        out = {}
+        for s in (self.strides if all_scales else (1,)):
+            f = self.dropout(feats[s])
+            hs, ws = -(-h // s), -(-w // s)
+            prefix = "" if s == 1 else f"s{s}/"
+            for k, head in self.heads[str(s)].items():
+                out[prefix + k] = head(f)[..., :hs, :ws]
+        return out
+
+
+class GaussianGCNN(PlanarGraspModule):
+    """The Gaussian-guided GCNN as a zoo entry (every part a flag; defaults: the full model).
+
+    Args:
+        dcn: deformable convolutions in the last stage of the feature extractor.
+        glff: GLFF modules (global feature aggregation + local feature enhancement) while
+            reconstructing.
+        ggt: Gaussian-guided targets (Gaussian quality about the centre line, K-bin Gaussian angle
+            labels); ``False`` trains on GG-CNN targets (binary band, ``cos 2θ`` / ``sin 2θ``).
+        scales: output scales, 1 (full resolution) or 3 (1/4, 1/2 and full, each supervised).
+        angle_bins: K, the number of angle bins over ``[-π/2, π/2)`` (``ggt`` only).
+        sigma_q: σ of the quality Gaussian across the centre line, as a fraction of each
+            rectangle's opening (``ggt`` only; see :func:`~zoo.planar.targets.ggt_targets`).
+        sigma_a: σ of the angle label, in bins (``ggt`` only).
+        sigma_jaw: σ of the shallow decay along the jaw that makes the centre the label's single
+            maximum, as a multiple of the jaw size (``ggt`` only; ``inf`` = none).
+        channels: channel width ``C`` of the stem (the network widens to ``8C``).
+        scale_weights: loss weights of the full, 1/2 and 1/4 scales (the first ``scales`` used).
+        head_weights: loss weights of the quality, angle and width heads.
+        angle_readout: ``soft`` (circular soft-argmax around the best bin) or ``argmax``
+            (``ggt`` only).
+        dropout: dropout probability before the heads.
+        **kwargs: :class:`~zoo.planar.module.PlanarGraspModule` arguments (input mode, band,
+            decoding: ``nms_window``, ``quality_threshold``, smoothing, ``jaw_ratio``).
+    """
+
+    zoo_name = "gaussian_gcnn"
+    input_size = (224, 224)
+    size_multiple = 16
+    variants: ClassVar[dict[str, dict[str, bool]]] = ABLATIONS
+
+    def __init__(
+        self,
+        dcn: bool = True,
+        glff: bool = True,
+        ggt: bool = True,
+        scales: int = 3,
+        angle_bins: int = 18,
+        sigma_q: float = 1.0 / 12.0,
+        sigma_a: float = 1.0,
+        sigma_jaw: float = 1.0,
+        channels: int = 16,
+        scale_weights: tuple[float, ...] = (1.0, 0.5, 0.25),
+        head_weights: tuple[float, float, float] = (1.0, 1.0, 1.0),
+        angle_readout: str = "soft",
+        dropout: float = 0.0,
+        **kwargs: Any,
+    ):
+        for key, val in (("dcn", dcn), ("glff", glff), ("ggt", ggt)):
+            check(isinstance(val, bool), f"model.{key}", f"must be true or false, got {val!r}")
+
+        def is_int(v):
+            return isinstance(v, int) and not isinstance(v, bool)
+
+        check(is_int(scales) and scales in (1, 3), "model.scales", f"must be 1 or 3, got {scales!r}")
+        check(is_int(angle_bins) and angle_bins >= 2, "model.angle_bins", f"must be an int >= 2, got {angle_bins!r}")
+        for key, val in (("sigma_q", sigma_q), ("sigma_a", sigma_a), ("sigma_jaw", sigma_jaw)):
+            check(isinstance(val, (int, float)) and not math.isnan(val) and val > 0, f"model.{key}",
+                  f"must be > 0, got {val!r}")
+        check(is_int(channels) and channels >= 1, "model.channels", f"must be an int >= 1, got {channels!r}")
+        for key, val in (("scale_weights", scale_weights), ("head_weights", head_weights)):
+            try:
+                [float(v) for v in val]
+            except (TypeError, ValueError):
+                raise ConfigError(f"model.{key}", f"must be a list of numbers, got {val!r}") from None
+        scale_weights, head_weights = [float(v) for v in scale_weights], [float(v) for v in head_weights]
+        check(len(scale_weights) >= scales and all(v >= 0 for v in scale_weights) and sum(scale_weights[:scales]) > 0,
+              "model.scale_weights", f"needs {scales} weights >= 0 (full, 1/2, 1/4) not all 0, got {scale_weights}")
+        check(len(head_weights) == 3 and all(v >= 0 for v in head_weights) and sum(head_weights) > 0,
+              "model.head_weights", f"needs 3 weights >= 0 (quality, angle, width) not all 0, got {head_weights}")
+        check(angle_readout in ("soft", "argmax"), "model.angle_readout", f"must be 'soft' or 'argmax', got {angle_readout!r}")
+        check(0 <= dropout < 1, "model.dropout", f"must be in [0, 1), got {dropout}")
+        sigma_q, sigma_a, sigma_jaw, dropout = float(sigma_q), float(sigma_a), float(sigma_jaw), float(dropout)
+        super().__init__(**kwargs)
+        self._finest_only = False
+
+    def build_network(self) -> nn.Module:
+        hp = self.hparams
+        return GaussianGCNNNet(self.input_channels, hp.channels, dcn=hp.dcn, glff=hp.glff, ggt=hp.ggt,
+                               scales=hp.scales, angle_bins=hp.angle_bins, dropout=hp.dropout)
+
+    def forward(self, image: torch.Tensor, all_scales: bool | None = None) -> dict[str, torch.Tensor]:
+        """Raw ``(B, C, H, W)`` image -> maps of every output scale, or only the full-resolution
+        ones (all that decoding needs) with ``all_scales=False`` and inside :meth:`predict_grasps`."""
+        if all_scales is None:
+            all_scales = not self._finest_only
+        return self.net(normalise_image(image, self.hparams.input_mode), all_scales=all_scales)
+
+    def encode_targets(self, grasps: torch.Tensor, size: tuple[int, int], stride: int = 1) -> dict[str, torch.Tensor]:
+        """Targets of the maps at ``stride`` (1, 2, 4) from rectangles in input pixels."""
+        hp = self.hparams
+        rects = scale_rects(grasps, 1.0 / stride)
+        if hp.ggt:
+            return ggt_targets(rects, size, angle_bins=hp.angle_bins, sigma_q=hp.sigma_q, sigma_a=hp.sigma_a,
+                               sigma_jaw=hp.sigma_jaw, max_width=hp.max_width / stride, band=hp.band)
+        return ggcnn_targets(rects, size, max_width=hp.max_width / stride, band=hp.band)
+
+    def compute_loss(self, outputs: dict[str, torch.Tensor], grasps: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Weighted sum over scales and heads of the Smooth-L1 losses (angle bins summed)."""
+        hp = self.hparams
+        wq, wa, ww = hp.head_weights
+        parts = {"quality": 0.0, "angle": 0.0, "width": 0.0}
+        for stride, ws in zip(self.net.strides, hp.scale_weights):
+            pre = "" if stride == 1 else f"s{stride}/"
+            t = self.encode_targets(grasps, outputs[pre + "quality"].shape[-2:], stride)
+            parts["quality"] = parts["quality"] + ws * wq * F.smooth_l1_loss(outputs[pre + "quality"], t["quality"])
+            if hp.ggt:
+                la = F.smooth_l1_loss(outputs[pre + "angle"], t["angle"], reduction="none").sum(1).mean()
+            else:
+                la = F.smooth_l1_loss(outputs[pre + "cos"], t["cos"]) + F.smooth_l1_loss(outputs[pre + "sin"], t["sin"])
+            parts["angle"] = parts["angle"] + ws * wa * la
+            parts["width"] = parts["width"] + ws * ww * F.smooth_l1_loss(outputs[pre + "width"], t["width"])
+        parts["loss"] = parts["quality"] + parts["angle"] + parts["width"]
+        return parts
+
+    @property
+    def _angle_window(self) -> int:
+        return max(1, math.ceil(2 * self.hparams.sigma_a))     # soft-argmax: bins within 2 sigma_a
+
+    def grasp_maps(self, outputs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Full-resolution maps -> smoothed ``(quality, angle [rad], width [px])``, each ``(B, H, W)``
+        (whole maps, e.g. to draw them; :meth:`decode` reads the angle bins at the peaks only)."""
+        hp = self.hparams
+        if not hp.ggt:
+            return super().grasp_maps(outputs)
+        q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
+        bins = gaussian_blur(outputs["angle"], hp.angle_sigma)
+        angle = angle_from_bins(bins, hp.angle_readout, window=self._angle_window)
+        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * hp.max_width
+        return q, angle, width
+
+    def decode(self, outputs: dict[str, torch.Tensor], n: int = 1) -> torch.Tensor:
+        """Outputs -> ``(B, n, 6)`` rectangles ``(cx, cy, angle, width, jaw, quality)``, NaN where none.
+
+        With GGT the K angle-bin maps are smoothed and read at the ``n`` peaks only (the same
+        values as :meth:`grasp_maps` gives there, without smoothing K whole maps).
+        """
+        hp = self.hparams
+        if not hp.ggt:
+            return super().decode(outputs, n)
+        q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
+        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * hp.max_width
+        rows = decode_grasps(q, torch.zeros_like(q), width, n=n, window=hp.nms_window,
+                             threshold=hp.quality_threshold, jaw_ratio=hp.jaw_ratio)   # angles filled in below
+        found = torch.isfinite(rows[..., 0])
+        idx = torch.where(found, rows[..., 1] * q.shape[-1] + rows[..., 0], torch.zeros_like(rows[..., 0])).long()
+        scores = gaussian_blur_at(outputs["angle"], idx, hp.angle_sigma)                  # (B, K, n)
+        angle = angle_from_bins(scores[..., None], hp.angle_readout, window=self._angle_window)[..., 0]
+        rows[..., 2] = torch.where(found, angle, rows[..., 2])
+        return rows
+
+    def predict_grasps(self, depth, rgb=None, n: int = 5):
+        """As :meth:`PlanarGraspModule.predict_grasps`; only the full-resolution heads are run."""
+        self._finest_only = True
+        try:
+            return super().predict_grasps(depth, rgb=rgb, n=n)
+        finally:
+            self._finest_only = False
