@@ -33,6 +33,8 @@ test-all: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/synthetic_planar_speed.py
 	$(PY) benchmarks/spine.py
+	$(PY) benchmarks/planar_latency.py
+	$(PY) benchmarks/planar_readers.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis benchmarks/out

@@ -1,13 +1,13 @@
 # Composition for `zoo fit` and `zoo test`. Override anything on the command line:
 #   python -m zoo fit model=ggcnn2 data.batch_size=16 trainer.max_epochs=5
 defaults:
+  - _self_              # first, so that experiment files (e.g. their `name`) override these values
   - data: synthetic_planar
   - model: ggcnn
   - trainer: cpu
   - logger: csv
   - callbacks: default
   - experiment: null
-  - _self_
 
 seed: 0
 name: null              # run name; defaults to the model's config name

@@ -191,3 +191,12 @@ def test_load_rejects_foreign_files(tmp_path):
     torch.save({"state_dict": {}}, tmp_path / "plain.ckpt")
     with pytest.raises(ValueError, match="not a GraspZoo checkpoint"):
         zoo.load(tmp_path / "plain.ckpt")
+
+
+@pytest.mark.parametrize("window", [1, 3, 7, 21])
+def test_separable_box_max_equals_the_square_max_pool(window):
+    from zoo.planar.decode import _box_max
+
+    x = torch.rand(3, 41, 57)
+    ref = torch.nn.functional.max_pool2d(x[:, None], window, stride=1, padding=window // 2)[:, 0]
+    assert torch.equal(_box_max(x, window), ref)

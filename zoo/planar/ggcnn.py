@@ -13,11 +13,37 @@ from torch import nn
 
 from zoo.planar.module import PlanarGraspModule
 
-__all__ = ["GGCNNNet", "GGCNN"]
+__all__ = ["MAP_NAMES", "DenseMapNet", "GGCNNNet", "GGCNN"]
+
+MAP_NAMES = ("quality", "cos", "sin", "width")
 
 
-class GGCNNNet(nn.Module):
-    """The GG-CNN network: ``(B, C, H, W)`` -> dict of four ``(B, 1, H, W)`` maps."""
+class DenseMapNet(nn.Module):
+    """An ``encoder`` -> ``decoder`` network with one single-channel conv head per GG-CNN map.
+
+    Subclasses build ``encoder`` and ``decoder`` then call :meth:`_add_heads`.
+    """
+
+    encoder: nn.Module
+    decoder: nn.Module
+
+    def _add_heads(self, channels: int, kernel_size: int) -> None:
+        self.heads = nn.ModuleDict({name: nn.Conv2d(channels, 1, kernel_size=kernel_size) for name in MAP_NAMES})
+        for m in self.modules():
+            if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+                nn.init.xavier_uniform_(m.weight, gain=1)
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """Encoder output, the descriptor used by the orthographic K-NN study."""
+        return self.encoder(x)
+
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        y = self.decoder(self.encoder(x))
+        return {name: head(y) for name, head in self.heads.items()}
+
+
+class GGCNNNet(DenseMapNet):
+    """The GG-CNN network: ``(B, C, H, W)`` -> dict of four ``(B, 1, H, W)`` maps (encoder output ``(B, 8, H/12, W/12)``)."""
 
     def __init__(self, input_channels: int = 1, filters=(32, 16, 8, 8, 16, 32), kernels=(9, 5, 3, 3, 5, 9), strides=(3, 2, 2, 2, 2, 3)):
         super().__init__()
@@ -32,18 +58,7 @@ class GGCNNNet(nn.Module):
             nn.ConvTranspose2d(f[3], f[4], k[4], stride=s[4], padding=2, output_padding=1), nn.ReLU(inplace=True),
             nn.ConvTranspose2d(f[4], f[5], k[5], stride=s[5], padding=3, output_padding=1), nn.ReLU(inplace=True),
         )
-        self.heads = nn.ModuleDict({name: nn.Conv2d(f[5], 1, kernel_size=2) for name in ("quality", "cos", "sin", "width")})
-        for m in self.modules():
-            if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
-                nn.init.xavier_uniform_(m.weight, gain=1)
-
-    def features(self, x: torch.Tensor) -> torch.Tensor:
-        """Encoder output (``(B, 8, H/12, W/12)``), the descriptor used by the orthographic K-NN study."""
-        return self.encoder(x)
-
-    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        y = self.decoder(self.encoder(x))
-        return {name: head(y) for name, head in self.heads.items()}
+        self._add_heads(f[5], kernel_size=2)
 
 
 class GGCNN(PlanarGraspModule):

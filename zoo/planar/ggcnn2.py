@@ -8,15 +8,15 @@ input; any input size that is a multiple of 4.
 """
 from __future__ import annotations
 
-import torch
 from torch import nn
 
+from zoo.planar.ggcnn import DenseMapNet
 from zoo.planar.module import PlanarGraspModule
 
 __all__ = ["GGCNN2Net", "GGCNN2"]
 
 
-class GGCNN2Net(nn.Module):
+class GGCNN2Net(DenseMapNet):
     def __init__(self, input_channels: int = 1, filters=(16, 16, 32, 16), l3_kernel: int = 5, dilations=(2, 4)):
         super().__init__()
         f = filters
@@ -37,17 +37,7 @@ class GGCNN2Net(nn.Module):
             nn.Upsample(scale_factor=2, mode="bilinear", align_corners=True),
             nn.Conv2d(f[3], f[3], 3, padding=1), relu(),
         )
-        self.heads = nn.ModuleDict({name: nn.Conv2d(f[3], 1, kernel_size=1) for name in ("quality", "cos", "sin", "width")})
-        for m in self.modules():
-            if isinstance(m, nn.Conv2d):
-                nn.init.xavier_uniform_(m.weight, gain=1)
-
-    def features(self, x: torch.Tensor) -> torch.Tensor:
-        return self.encoder(x)
-
-    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        y = self.decoder(self.encoder(x))
-        return {name: head(y) for name, head in self.heads.items()}
+        self._add_heads(f[3], kernel_size=1)
 
 
 class GGCNN2(PlanarGraspModule):
