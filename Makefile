@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.graspzoo-installed
 DEMO   := checkpoints/demo
 
-.PHONY: venv demo test test-slow test-all bench clean
+.PHONY: venv demo test bench clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -23,12 +23,6 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
-
-test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
-
-test-all: $(STAMP)
-	$(PY) -m pytest -q -m "slow or not slow"
 
 bench: $(STAMP)
 	$(PY) benchmarks/synthetic_planar_speed.py

@@ -42,7 +42,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from datamodules.images import read_depth_image, read_rgb_image
+from datamodules.images import read_depth_image, read_rgb_image, read_text_lines
 from datamodules.planar import FilePlanarDataset
 from zoo.errors import DataError
 from zoo.geometry import rect_from_corners
@@ -82,14 +82,7 @@ def read_cornell_rectangles(path: str | Path, return_skipped: bool = False, warn
     a :class:`DataError` naming the file and line.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: rectangle file not found")
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not a readable text file ({exc})") from None
-    while lines and not lines[-1].strip():
-        lines.pop()
+    lines = read_text_lines(path, "rectangle file")
     values = np.empty((len(lines), 2), np.float64)
     for n, line in enumerate(lines, 1):
         f = line.split()

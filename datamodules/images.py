@@ -1,4 +1,4 @@
-"""Reading depth images from disk, with errors that name the file."""
+"""Reading depth images and label text files from disk, with errors that name the file."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,7 +8,21 @@ import numpy as np
 
 from zoo.errors import DataError
 
-__all__ = ["read_depth_image", "read_rgb_image"]
+__all__ = ["read_depth_image", "read_rgb_image", "read_text_lines"]
+
+
+def read_text_lines(path: str | Path, what: str) -> list[str]:
+    """Lines of a text file, trailing blank lines dropped; ``what`` names the file's role in errors."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: {what} not found")
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not a readable text file ({exc})") from None
+    while lines and not lines[-1].strip():
+        lines.pop()
+    return lines
 
 
 def read_depth_image(path: str | Path) -> np.ndarray:

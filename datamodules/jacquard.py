@@ -38,7 +38,7 @@ import cv2
 import lightning as L
 import numpy as np
 
-from datamodules.images import read_depth_image, read_rgb_image
+from datamodules.images import read_depth_image, read_rgb_image, read_text_lines
 from datamodules.planar import FilePlanarDataset
 from zoo.errors import DataError
 from zoo.geometry import wrap_angle
@@ -70,14 +70,7 @@ def read_jacquard_grasps(path: str | Path, return_skipped: bool = False, warn: b
     :class:`DataError` naming the file and line. Trailing blank lines are allowed.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: grasp file not found")
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: not a readable text file ({exc})") from None
-    while lines and not lines[-1].strip():
-        lines.pop()
+    lines = read_text_lines(path, "grasp file")
     rows = np.empty((len(lines), 5), np.float64)
     for n, line in enumerate(lines, 1):
         f = line.strip().split(";")

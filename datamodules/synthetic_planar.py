@@ -465,6 +465,19 @@ def _is_real(x) -> bool:
     return isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(float(x))
 
 
+def _range_pair(value, name: str, integer: bool) -> tuple:
+    """Validate a ``(min, max)`` pair: ints >= 0 (``integer``) or reals > 0, with min <= max."""
+    try:
+        pair = tuple(value)
+    except TypeError:
+        pair = ()
+    ok = _is_int if integer else _is_real
+    if len(pair) != 2 or not all(ok(x) and (x >= 0 if integer else x > 0) for x in pair) or pair[0] > pair[1]:
+        rule = "ints with 0 <= min <= max" if integer else "with 0 < min <= max"
+        raise ValueError(f"{name} must be (min, max) {rule}, got {value!r}")
+    return pair
+
+
 class SyntheticPlanarGenerator:
     """Seeded procedural generator of top-down depth scenes with ground-truth grasp rectangles.
 
@@ -541,12 +554,7 @@ class SyntheticPlanarGenerator:
             raise ValueError(f"noise_std must be >= 0, got {noise_std!r}")
         if not (_is_real(hole_prob) and 0 <= hole_prob <= 1):
             raise ValueError(f"hole_prob must be in [0, 1], got {hole_prob!r}")
-        try:
-            hb = tuple(hole_blobs)
-        except TypeError:
-            hb = ()
-        if len(hb) != 2 or not all(_is_int(b) and b >= 0 for b in hb) or hb[0] > hb[1]:
-            raise ValueError(f"hole_blobs must be (min, max) ints with 0 <= min <= max, got {hole_blobs!r}")
+        hb = _range_pair(hole_blobs, "hole_blobs", integer=True)
         if not (_is_real(margin_px) and margin_px >= 0):
             raise ValueError(f"margin_px must be >= 0, got {margin_px!r}")
         if not (_is_real(max_opening_px) and max_opening_px > 2 * margin_px):
@@ -554,12 +562,7 @@ class SyntheticPlanarGenerator:
                 f"max_opening_px must be a number > 2 * margin_px ({2 * margin_px!r}), got {max_opening_px!r}")
         if not (_is_real(jaw_ratio) and jaw_ratio > 0):
             raise ValueError(f"jaw_ratio must be > 0, got {jaw_ratio!r}")
-        try:
-            jr = tuple(jaw_range_px)
-        except TypeError:
-            jr = ()
-        if len(jr) != 2 or not all(_is_real(j) and j > 0 for j in jr) or jr[0] > jr[1]:
-            raise ValueError(f"jaw_range_px must be (min, max) with 0 < min <= max, got {jaw_range_px!r}")
+        jr = _range_pair(jaw_range_px, "jaw_range_px", integer=False)
         if not (_is_real(tilt) and 0 <= tilt < 0.3):
             raise ValueError(f"tilt must be in [0, 0.3), got {tilt!r}")
         if not (_is_int(min_gap_px) and min_gap_px >= 0):
@@ -568,12 +571,7 @@ class SyntheticPlanarGenerator:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         if not (_is_real(overlap) and 0 <= overlap <= 0.9):
             raise ValueError(f"overlap must be in [0, 0.9], got {overlap!r}")
-        try:
-            db = tuple(debris)
-        except TypeError:
-            db = ()
-        if len(db) != 2 or not all(_is_int(b) and b >= 0 for b in db) or db[0] > db[1]:
-            raise ValueError(f"debris must be (min, max) ints with 0 <= min <= max, got {debris!r}")
+        db = _range_pair(debris, "debris", integer=True)
 
         self.size = (int(size[0]), int(size[1]))
         self.min_objects, self.max_objects = int(min_objects), int(max_objects)
