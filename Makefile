@@ -17,7 +17,7 @@ venv: $(STAMP)
 demo: $(STAMP)
 	rm -rf $(DEMO)
 	$(PY) -m zoo fit experiment=demo run_dir=$(DEMO)
-	$(PY) -m zoo data make synthetic_planar --out $(DEMO)/scenes --n 1 --size 300x300 --seed 7
+	$(PY) -m zoo data make synthetic_planar --out $(DEMO)/scenes --n 1 --size 300x300 --seed 7 --depth z
 	$(PY) -m zoo predict ckpt=$(DEMO)/checkpoints/last.ckpt input=$(DEMO)/scenes/01/pcd0100d.tiff output=$(DEMO)/overlay.png
 	@echo "demo: checkpoint $(DEMO)/checkpoints/last.ckpt, overlay $(DEMO)/overlay.png"
 

@@ -934,18 +934,25 @@ def _write_rects(path: Path, rects: np.ndarray) -> None:
             f.write(("%.3f %.3f\n" * len(corners)) % tuple(corners.ravel().tolist()))
 
 
-def write_cornell_sample(root, number: int, sample: dict, camera: Camera) -> str:
+DEPTH_KINDS = ("distance", "z")
+
+
+def write_cornell_sample(root, number: int, sample: dict, camera: Camera, depth_kind: str = "distance") -> str:
     """Write ``sample`` as Cornell image ``number`` under ``root/<number // 100:02d>/``.
 
     Files: ``pcdXXXXr.png`` (colour), ``pcdXXXX.txt`` (PCD v0.7 ASCII: ``x y z`` in millimetres in
     the camera frame back-projected from the z-depth, ``rgb`` packed as in :func:`pack_rgb`,
     ``index = row * W + col``; pixels without depth are left out), ``pcdXXXXcpos.txt`` /
     ``pcdXXXXcneg.txt`` (4 corner lines ``x y`` per rectangle, :func:`rect_to_corners` order) and
-    ``pcdXXXXd.tiff`` (float32 distance from the camera in metres, holes inpainted — what
-    ``zoo data convert cornell`` derives from the point cloud). Returns ``"pcdXXXX"``.
+    ``pcdXXXXd.tiff`` (float32 metres, holes inpainted): with ``depth_kind="distance"`` the
+    distance from the camera per pixel — what ``zoo data convert cornell`` derives from the point
+    cloud, the GG-CNN convention — or with ``"z"`` the z-depth the synthetic DataModule trains on
+    (up to ~5% less at the image corners). Returns ``"pcdXXXX"``.
     """
     if not (_is_int(number) and number >= 0):
         raise ValueError(f"number must be a non-negative int, got {number!r}")
+    if depth_kind not in DEPTH_KINDS:
+        raise ValueError(f"depth_kind must be one of {DEPTH_KINDS}, got {depth_kind!r}")
     folder = Path(root) / f"{number // 100:02d}"
     folder.mkdir(parents=True, exist_ok=True)
     stem = f"pcd{number:04d}"
@@ -980,9 +987,12 @@ def write_cornell_sample(root, number: int, sample: dict, camera: Camera) -> str
 
     # the derived depth image holds the distance per pixel, as `zoo data convert cornell` makes it
     # from the point cloud (the GG-CNN convention), so both routes give the same file
-    dist = np.zeros_like(depth)
-    dist.ravel()[idx] = np.sqrt((table[:, :3] ** 2).sum(1)) / 1000.0
-    filled = inpaint_depth(dist)
+    if depth_kind == "distance":
+        image = np.zeros_like(depth)
+        image.ravel()[idx] = np.sqrt((table[:, :3] ** 2).sum(1)) / 1000.0
+    else:
+        image = depth
+    filled = inpaint_depth(image)
     if not cv2.imwrite(str(folder / f"{stem}d.tiff"), filled.astype(np.float32)):
         raise OSError(f"could not write {folder / f'{stem}d.tiff'}")
     return stem
@@ -991,25 +1001,27 @@ def write_cornell_sample(root, number: int, sample: dict, camera: Camera) -> str
 _WORKER_STATE: dict = {}
 
 
-def _worker_init(out: str, generator: "SyntheticPlanarGenerator", start: int) -> None:
-    _WORKER_STATE.update(out=out, generator=generator, start=start)
+def _worker_init(out: str, generator: "SyntheticPlanarGenerator", start: int, depth_kind: str = "distance") -> None:
+    _WORKER_STATE.update(out=out, generator=generator, start=start, depth_kind=depth_kind)
 
 
 def _worker_write(i: int) -> str:
     st = _WORKER_STATE
     gen = st["generator"]
-    return write_cornell_sample(st["out"], st["start"] + i, gen.sample(i), gen.camera)
+    return write_cornell_sample(st["out"], st["start"] + i, gen.sample(i), gen.camera, st["depth_kind"])
 
 
 def make_cornell_dataset(out, n: int, generator: SyntheticPlanarGenerator | None = None,
-                         start: int = 100, progress: bool = True, workers: int = 1) -> list[str]:
+                         start: int = 100, progress: bool = True, workers: int = 1,
+                         depth_kind: str = "distance") -> list[str]:
     """Write ``generator.sample(0 .. n-1)`` as Cornell images numbered ``start .. start+n-1``.
 
     Also writes ``camera.json`` (intrinsics, image size, units) and ``objects.csv``
     (``image_id,object_id``; the object id is the sample index - every synthetic scene is its
     own object set). Without a generator, one of Cornell's size (640 x 480) is used.
     ``workers > 1`` writes in that many processes (same files: samples depend only on their
-    index). Returns the written ids (``pcd0100``, ...), in order.
+    index). ``depth_kind`` chooses what the depth tiffs hold (see :func:`write_cornell_sample`).
+    Returns the written ids (``pcd0100``, ...), in order.
     """
     if not (_is_int(n) and n >= 0):
         raise ValueError(f"n must be a non-negative int, got {n!r}")
@@ -1017,19 +1029,21 @@ def make_cornell_dataset(out, n: int, generator: SyntheticPlanarGenerator | None
         raise ValueError(f"start must be a non-negative int, got {start!r}")
     if not (_is_int(workers) and workers >= 1):
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    if depth_kind not in DEPTH_KINDS:
+        raise ValueError(f"depth_kind must be one of {DEPTH_KINDS}, got {depth_kind!r}")
     if generator is None:
         generator = SyntheticPlanarGenerator(size=CORNELL_SIZE)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cam = generator.camera
     H, W = generator.size
-    meta = dict(cam.to_dict(), image_width=W, image_height=H, depth_unit="m (z-depth)",
+    meta = dict(cam.to_dict(), image_width=W, image_height=H, depth_unit=f"m ({'distance per pixel' if depth_kind == 'distance' else 'z-depth'})",
                 pcd_unit="mm (camera frame)", seed=generator.seed, generator=repr(generator))
     (out / "camera.json").write_text(json.dumps(meta, indent=2) + "\n")
 
     def results():
         if workers == 1 or n <= 1:
-            _worker_init(str(out), generator, start)
+            _worker_init(str(out), generator, start, depth_kind)
             try:
                 for i in range(n):
                     yield _worker_write(i)
@@ -1039,7 +1053,7 @@ def make_cornell_dataset(out, n: int, generator: SyntheticPlanarGenerator | None
             from concurrent.futures import ProcessPoolExecutor
 
             with ProcessPoolExecutor(workers, initializer=_worker_init,
-                                     initargs=(str(out), generator, start)) as pool:
+                                     initargs=(str(out), generator, start, depth_kind)) as pool:
                 yield from pool.map(_worker_write, range(n), chunksize=max(1, min(16, n // (4 * workers))))
 
     ids: list[str] = []

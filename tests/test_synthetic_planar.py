@@ -309,3 +309,17 @@ def test_cornell_dataset_workers_write_the_same_files(tmp_path):
 
 def test_cornell_size_constant():
     assert CORNELL_SIZE == (480, 640)  # (H, W) of Cornell's 640 x 480 images
+
+
+def test_cornell_writer_depth_kinds(tmp_path):
+    g = SyntheticPlanarGenerator(size=(64, 80), seed=4)
+    s = g.sample(0)
+    for kind in ("distance", "z"):
+        write_cornell_sample(tmp_path / kind, 100, s, g.camera, depth_kind=kind)
+    z = cv2.imread(str(tmp_path / "z" / "01" / "pcd0100d.tiff"), cv2.IMREAD_UNCHANGED)
+    dist = cv2.imread(str(tmp_path / "distance" / "01" / "pcd0100d.tiff"), cv2.IMREAD_UNCHANGED)
+    valid = s["depth"] > 0
+    np.testing.assert_array_equal(z[valid], s["depth"][valid])
+    assert (dist[valid] >= z[valid] - 1e-6).all() and (dist[valid] > z[valid]).any()
+    with pytest.raises(ValueError, match="depth_kind"):
+        write_cornell_sample(tmp_path / "bad", 100, s, g.camera, depth_kind="disparity")

@@ -357,6 +357,8 @@ def cmd_data(argv: list[str]) -> int:
     make.add_argument("--n", type=int, default=100, help="number of images")
     make.add_argument("--seed", type=int, default=0)
     make.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (Cornell's 640x480 by default)")
+    make.add_argument("--depth", choices=["distance", "z"], default="distance",
+                      help="what the depth tiffs hold: distance per pixel (Cornell's convention, default) or z-depth (what the synthetic DataModule trains on)")
     conv = sub.add_parser("convert", help="derive files a reader needs (Cornell: depth tiffs from the point clouds)")
     conv.add_argument("kind", choices=["cornell"])
     conv.add_argument("root", help="root folder of the dataset copy")
@@ -383,7 +385,7 @@ def cmd_data(argv: list[str]) -> int:
 
     width, height = int(m.group(1)), int(m.group(2))
     gen = SyntheticPlanarGenerator(size=(height, width), seed=args.seed)
-    ids = make_cornell_dataset(args.out, args.n, gen, progress=True)
+    ids = make_cornell_dataset(args.out, args.n, gen, progress=True, depth_kind=args.depth)
     print(f"wrote {len(ids)} images in Cornell's layout to {args.out}")
     return 0
 
