@@ -26,3 +26,24 @@ def _run_zoo(*args, cwd=None, timeout=300):
 def run_zoo():
     """`run_zoo("fit", "model=ggcnn", ...)` runs the CLI in a fresh process."""
     return _run_zoo
+
+
+def _train_steps(model, batch, steps: int, lr: float) -> list[float]:
+    """Adam steps of ``model.compute_loss`` on one batch; the loss before each step."""
+    import torch
+
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    losses = []
+    for _ in range(steps):
+        loss = model.compute_loss(model(batch["image"]), batch["grasps"])["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    return losses
+
+
+@pytest.fixture
+def train_steps():
+    """`train_steps(model, batch, steps, lr)` -> losses of fitting one batch."""
+    return _train_steps

@@ -327,17 +327,9 @@ def test_loss_is_weighted_over_scales(batch):
     assert w.compute_loss(out, batch["grasps"])["loss"] > a["loss"]
 
 
-def test_full_model_fits_one_batch(batch):
+def test_full_model_fits_one_batch(batch, train_steps):
     torch.manual_seed(0)
-    m = GaussianGCNN()
-    opt = torch.optim.Adam(m.parameters(), lr=2e-3)
-    losses = []
-    for _ in range(25):
-        loss = m.compute_loss(m(batch["image"]), batch["grasps"])["loss"]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    losses = train_steps(GaussianGCNN(), batch, steps=25, lr=2e-3)
     assert losses[-1] < 0.3 * losses[0]
 
 

@@ -105,21 +105,13 @@ def test_find_peaks_suppresses_neighbours_and_thresholds():
     assert rows[0, 0, :2].tolist() == [10, 10]
 
 
-def test_fit_one_batch_lowers_the_loss():
+def test_fit_one_batch_lowers_the_loss(train_steps):
     from datamodules.planar import PlanarGraspDataModule
 
     torch.manual_seed(0)
     dm = PlanarGraspDataModule(n_train=4, n_val=4, n_test=1, batch_size=4, num_workers=0, image_size=144)
     batch = next(iter(dm.val_dataloader()))
-    m = GGCNN(lr=3e-3)
-    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
-    losses = []
-    for _ in range(80):
-        loss = m.compute_loss(m(batch["image"]), batch["grasps"])["loss"]
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    losses = train_steps(GGCNN(), batch, steps=80, lr=3e-3)
     assert losses[-1] < 0.5 * losses[0]
 
 
