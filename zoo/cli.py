@@ -1,6 +1,6 @@
 """``python -m zoo VERB [options] [hydra overrides]``.
 
-Verbs: ``fit``, ``test``, ``predict``, ``models``, ``data``. Overrides use Hydra's syntax
+Verbs: ``fit``, ``test``, ``predict``, ``models``, ``data``, ``sweep``. Overrides use Hydra's syntax
 (``model=ggcnn2 trainer.max_epochs=3 +foo=1``); ``--cfg job`` prints the composed config and
 exits. A bad override, an unknown key or an out-of-range value is a one-line error naming the
 key, with exit status 2.
@@ -19,7 +19,7 @@ from pathlib import Path
 from zoo.errors import ConfigError, DataError
 
 CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parent.parent / "configs"))
-VERBS = ("fit", "test", "predict", "models", "data")
+VERBS = ("fit", "test", "predict", "models", "data", "sweep")
 
 USAGE = """usage: zoo VERB [--cfg job] [overrides ...]
 
@@ -30,6 +30,9 @@ verbs:
   models    list the zoo
   data      make/convert datasets    zoo data make synthetic_planar --out DIR --n 100
                                      zoo data convert cornell ROOT [--force]
+  sweep     Optuna study of fit runs zoo sweep sweeps/gaussian_sigma.yaml [--trials N] [--workers N]
+                                       [--storage URL] [--study NAME] [size=smoke|full] [overrides ...]
+                                     zoo sweep report NAME_or_SPEC [--storage URL]
 
 Overrides are Hydra syntax; `--cfg job` prints the composed config.
 """
@@ -220,10 +223,8 @@ def _compose_verb(argv: list[str], config_name: str):
     return cfg, choices, overrides
 
 
-def cmd_fit(argv: list[str]) -> int:
-    cfg, choices, _ = _compose_verb(argv, "fit")
-    if cfg is None:
-        return 0
+def fit_run(cfg, choices: dict, extra_callbacks: list | None = None):
+    """Train one composed ``fit`` config; returns ``(trainer, summary)`` (also used by ``zoo sweep``)."""
     if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
         raise ConfigError("ckpt_path", f"checkpoint not found: {cfg.ckpt_path}")
     _quiet_libraries()
@@ -234,7 +235,7 @@ def cmd_fit(argv: list[str]) -> int:
     datamodule = _instantiate(cfg.data, "data")
     model = _instantiate(cfg.model, "model")
     _write_run_config(cfg, "fit")
-    trainer = _build_trainer(cfg)
+    trainer = _build_trainer(cfg, extra_callbacks)
     trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
     metrics = _scalar_metrics(trainer, "val/")
     ckpt_cb = trainer.checkpoint_callback
@@ -246,10 +247,19 @@ def cmd_fit(argv: list[str]) -> int:
         "val": metrics,
     }
     (run_dir / "fit_summary.json").write_text(json.dumps(summary, indent=2))
+    return trainer, summary
+
+
+def cmd_fit(argv: list[str]) -> int:
+    cfg, choices, _ = _compose_verb(argv, "fit")
+    if cfg is None:
+        return 0
+    trainer, summary = fit_run(cfg, choices)
+    metrics = summary["val"]
     if trainer.is_global_zero:
         if metrics:
             _metrics_table(f"validation after epoch {trainer.current_epoch}", metrics)
-        print(f"run directory: {run_dir}")
+        print(f"run directory: {summary['run_dir']}")
         if summary["best_checkpoint"]:
             print(f"best checkpoint: {summary['best_checkpoint']}")
     return 0
@@ -390,7 +400,14 @@ def cmd_data(argv: list[str]) -> int:
     return 0
 
 
-HANDLERS = {"fit": cmd_fit, "test": cmd_test, "predict": cmd_predict, "models": cmd_models, "data": cmd_data}
+def cmd_sweep(argv: list[str]) -> int:
+    from zoo.sweep import cmd_sweep as run_sweep
+
+    return run_sweep(argv)
+
+
+HANDLERS = {"fit": cmd_fit, "test": cmd_test, "predict": cmd_predict, "models": cmd_models, "data": cmd_data,
+            "sweep": cmd_sweep}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,163 @@
+"""zoo sweep: specs, workers, resume, pruning, reports and the group tests of zoo/stats.py."""
+import json
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from zoo.cli import main
+
+TINY = ["trainer=debug", "trainer.limit_train_batches=1", "callbacks=minimal", "logger=none", "data.n_train=4",
+        "data.n_val=2", "data.n_test=2", "data.batch_size=2", "data.num_workers=0", "data.image_size=96"]
+
+
+def _spec(tmp_path: Path, name: str, **fields) -> Path:
+    spec = {"base": ["model=ggcnn"], "metric": "val/loss", "direction": "minimize", "pruner": {"type": "none"},
+            "sizes": {"smoke": TINY, "full": ["trainer=gpu"]}, **fields}
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def _trials(path: Path, study: str):
+    import optuna
+
+    from zoo.sweep import default_storage, open_storage
+
+    return optuna.load_study(study_name=study, storage=open_storage(default_storage(path.parent, study))).get_trials()
+
+
+@pytest.mark.timeout(240)
+def test_grid_with_two_workers_runs_each_point_once(tmp_path):
+    space = {"model.lr": {"type": "categorical", "choices": [0.001, 0.002]}, "seed": {"type": "int", "low": 0, "high": 1}}
+    path = _spec(tmp_path, "grid2", space=space, sampler={"type": "grid"}, trials=10)
+    assert main(["sweep", str(path), "--workers", "2"]) == 0
+    assert (tmp_path / "grid2.journal").is_file()
+    trials = _trials(path, "grid2")
+    done = [t for t in trials if t.state.name == "COMPLETE"]
+    assert len(done) == 4 and len(trials) == 4                      # the grid has 4 points: trials is clipped
+    assert len({tuple(sorted(t.params.items())) for t in done}) == 4
+    assert {t.user_attrs["worker"]["pid"] for t in done}.__len__() >= 1
+    for t in done:
+        assert Path(t.user_attrs["run_dir"]).name == f"trial-{t.number:04d}"
+        assert (Path(t.user_attrs["run_dir"]) / "fit_summary.json").is_file()
+
+
+def test_resume_runs_only_the_missing_trials_and_report(tmp_path):
+    space = {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True}}
+    path = _spec(tmp_path, "tpe", space=space, sampler={"type": "tpe", "seed": 0}, trials=3)
+    assert main(["sweep", str(path), "--trials", "2"]) == 0
+    first = {t.number: t.datetime_complete for t in _trials(path, "tpe")}
+    assert len(first) == 2
+    assert main(["sweep", str(path)]) == 0
+    trials = _trials(path, "tpe")
+    assert [t.state.name for t in trials] == ["COMPLETE"] * 3
+    assert all(t.datetime_complete == first[t.number] for t in trials if t.number in first)   # none re-run
+    assert main(["sweep", str(path)]) == 0                            # nothing left to do
+    assert len(_trials(path, "tpe")) == 3
+    t = trials[0]
+    assert set(t.user_attrs) >= {"metric", "run_dir", "overrides", "config"}
+    assert f"model.lr={t.params['model.lr']!r}" in t.user_attrs["overrides"]
+
+    assert main(["sweep", "report", str(path)]) == 0
+    out = tmp_path / "reports" / "tpe"
+    md = (out / "report.md").read_text()
+    assert "| number | model.lr | val/loss | state |" in md and md.count("| COMPLETE |") == 3
+    assert "## Best configuration" in md
+    for png in ("history.png", "param_model_lr.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_pruner_prunes(tmp_path):
+    space = {"model.lr": {"type": "categorical", "choices": [0.001, 0.002]}}
+    path = _spec(tmp_path, "prune", space=space, sampler={"type": "grid"}, trials=2,
+                 pruner={"type": "threshold", "upper": -1.0})          # every reported val/loss is above it
+    assert main(["sweep", str(path)]) == 0
+    assert [t.state.name for t in _trials(path, "prune")] == ["PRUNED", "PRUNED"]
+
+
+def test_failed_trial_is_recorded_and_study_goes_on(tmp_path):
+    space = {"model.lr": {"type": "categorical", "choices": [0.001]}}
+    path = _spec(tmp_path, "fail", space=space, sampler={"type": "grid"}, trials=1, metric="val/nope")
+    assert main(["sweep", str(path)]) == 0
+    trials = _trials(path, "fail")
+    assert trials and all(t.state.name == "FAIL" for t in trials)
+    assert "val/nope" in trials[0].user_attrs["error"]
+
+
+@pytest.mark.parametrize("fields,key", [
+    ({"bogus": 1}, "spec.bogus"),
+    ({"space": {}}, "spec.space"),
+    ({"direction": "up"}, "spec.direction"),
+    ({"sampler": {"type": "annealing"}}, "spec.sampler.type"),
+    ({"space": {"model.lr": {"type": "float", "low": 1.0, "high": 0.1}}}, "spec.space.model.lr.low"),
+    ({"space": {"model.lr": {"type": "beta"}}}, "spec.space.model.lr.type"),
+    ({"trials": 0}, "spec.trials"),
+    ({"sampler": {"type": "repeat", "configs": [], "seeds": [0]}}, "spec.sampler.configs"),
+])
+def test_bad_spec_is_one_line_error_naming_the_field(tmp_path, capsys, fields, key):
+    base = {"space": {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2}}, "sampler": {"type": "tpe"}}
+    path = _spec(tmp_path, "bad", **{**base, **fields})
+    assert main(["sweep", str(path)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith("zoo sweep: error:") and key in err[0], err
+    assert not list(tmp_path.glob("*.db")) and not (tmp_path / "runs").exists()
+
+
+def test_bad_override_in_spec_is_refused_before_any_trial(tmp_path, capsys):
+    path = _spec(tmp_path, "badkey", space={"model.nope": {"type": "int", "low": 1, "high": 2}})
+    assert main(["sweep", str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "model.nope" in err[0]
+
+
+def test_repeat_spec_grid_of_configs_and_seeds(tmp_path):
+    from zoo.sweep import load_spec
+
+    path = _spec(tmp_path, "rep", sampler={"type": "repeat", "configs": [{"model.lr": 0.001}, {"model.lr": 0.01}],
+                                          "seeds": [0, 1, 2]}, trials=100)
+    spec = load_spec(path)
+    assert spec.grid() == {"config": [0, 1], "seed": [0, 1, 2]} and spec.n_target() == 6
+    assert spec.overrides()[-len(TINY):] == TINY
+
+
+def test_shipped_specs_load(root):
+    from zoo.sweep import load_spec
+
+    for name in ("gaussian_sigma", "angle_bins", "gaussian_ablation"):
+        for size in ("smoke", "full"):
+            spec = load_spec(root / "sweeps" / f"{name}.yaml", size=size)
+            assert "model=gaussian_gcnn" in spec.base and spec.study == name
+    assert load_spec(root / "sweeps" / "gaussian_ablation.yaml").n_target() == 8
+
+
+def test_anova_when_normal_matches_scipy():
+    from scipy import stats
+
+    from zoo.stats import compare_groups
+
+    rng = np.random.default_rng(0)
+    groups = {"a": list(rng.normal(0.0, 1.0, 12)), "b": list(rng.normal(0.5, 1.0, 12)), "c": list(rng.normal(1.0, 1.0, 12))}
+    assert all(stats.shapiro(v).pvalue > 0.05 for v in groups.values())
+    res = compare_groups(groups)
+    ref = stats.f_oneway(*groups.values())
+    assert res["test"] == "anova" and res["normal"]
+    assert res["statistic"] == pytest.approx(ref.statistic) and res["p"] == pytest.approx(ref.pvalue)
+
+
+def test_kruskal_when_a_group_is_not_normal_or_too_small():
+    from scipy import stats
+
+    from zoo.stats import compare_groups
+
+    skewed = [0.0] * 9 + [10.0, 11.0, 50.0]
+    assert stats.shapiro(skewed).pvalue < 0.05
+    groups = {"a": [1.0, 1.2, 0.9, 1.1, 1.05, 0.95, 1.0, 1.15, 0.85, 1.1, 1.0, 0.9], "b": skewed}
+    res = compare_groups(groups)
+    ref = stats.kruskal(*groups.values())
+    assert res["test"] == "kruskal" and not res["normal"]
+    assert res["statistic"] == pytest.approx(ref.statistic) and res["p"] == pytest.approx(ref.pvalue)
+    small = compare_groups({"a": [1.0, 2.0], "b": [3.0, 4.0, 5.0]})    # n < 3: normality cannot be shown
+    assert small["test"] == "kruskal" and small["shapiro"]["a"] is None

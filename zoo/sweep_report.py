@@ -1,0 +1,167 @@
+"""``zoo sweep report``: a study -> ``report.md`` (trials table, best configuration, tests) and PNG plots.
+
+Plots are drawn with OpenCV (already a dependency): the optimisation history (metric per trial and
+the best so far) and, per parameter, parameter vs metric.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+W, H, M = 640, 420, 60          # canvas and margin (px)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _plot(path: Path, title: str, xlabel: str, ylabel: str, xs: list, ys: list[float],
+          line: list[float] | None = None, labels: list[str] | None = None) -> None:
+    """Scatter (and optional step line) on a white canvas; ``labels`` name integer x positions."""
+    import cv2
+    import numpy as np
+
+    img = np.full((H, W, 3), 255, np.uint8)
+    pts = [(float(x), float(y)) for x, y in zip(xs, ys) if y is not None and math.isfinite(y)]
+    allx = [p[0] for p in pts] or [0.0, 1.0]
+    ally = [p[1] for p in pts] + [v for v in (line or []) if v is not None and math.isfinite(v)] or [0.0, 1.0]
+    x0, x1 = min(allx), max(allx)
+    y0, y1 = min(ally), max(ally)
+    if x1 == x0:
+        x0, x1 = x0 - 0.5, x1 + 0.5
+    if y1 == y0:
+        y0, y1 = y0 - 0.5, y1 + 0.5
+
+    def px(x, y):
+        return (int(M + (x - x0) / (x1 - x0) * (W - 2 * M)), int(H - M - (y - y0) / (y1 - y0) * (H - 2 * M)))
+
+    cv2.rectangle(img, (M, M), (W - M, H - M), (0, 0, 0), 1)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(img, title[:70], (M, 30), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, xlabel[:60], (W // 2 - 60, H - 12), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, ylabel[:30], (5, M - 8), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    for frac in (0.0, 0.5, 1.0):
+        yv = y0 + frac * (y1 - y0)
+        cv2.putText(img, f"{yv:.3g}", (2, px(x0, yv)[1] + 4), font, 0.35, (60, 60, 60), 1, cv2.LINE_AA)
+    if labels:
+        for i, lab in enumerate(labels):
+            cv2.putText(img, str(lab)[:10], (px(i, y0)[0] - 12, H - M + 16), font, 0.35, (60, 60, 60), 1, cv2.LINE_AA)
+    else:
+        for frac in (0.0, 0.5, 1.0):
+            xv = x0 + frac * (x1 - x0)
+            cv2.putText(img, f"{xv:.3g}", (px(xv, y0)[0] - 12, H - M + 16), font, 0.35, (60, 60, 60), 1, cv2.LINE_AA)
+    if line:
+        seq = [(x, y) for x, y in zip(xs, line) if y is not None and math.isfinite(y)]
+        for (xa, ya), (xb, yb) in zip(seq, seq[1:]):
+            cv2.line(img, px(xa, ya), px(xb, ya), (40, 40, 200), 1, cv2.LINE_AA)
+            cv2.line(img, px(xb, ya), px(xb, yb), (40, 40, 200), 1, cv2.LINE_AA)
+    for x, y in pts:
+        cv2.circle(img, px(x, y), 4, (200, 90, 30), -1, cv2.LINE_AA)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), img)
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
+
+
+def write_report(study, out_dir: Path, spec=None) -> Path:
+    """Write ``out_dir/report.md`` and the PNGs; returns the path of ``report.md``."""
+    from optuna.trial import TrialState
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    trials = study.get_trials(deepcopy=False)
+    metric = spec.metric if spec else "value"
+    maximize = study.direction.name.lower() == "maximize"
+    params = sorted({k for t in trials for k in t.params})
+
+    def value(t):
+        if t.state == TrialState.COMPLETE:
+            return t.value
+        if t.state == TrialState.PRUNED and t.intermediate_values:
+            return t.intermediate_values[max(t.intermediate_values)]
+        return None
+
+    lines = [f"# Sweep report: {study.study_name}", ""]
+    if spec is not None:
+        lines += [f"Spec: `{spec.path}` · metric `{spec.metric}` ({spec.direction}) · sampler `{spec.sampler['type']}` · "
+                  f"target {spec.n_target()} trials", ""]
+    counts = {s.name: sum(t.state == s for t in trials) for s in TrialState}
+    lines += ["States: " + ", ".join(f"{k.lower()} {v}" for k, v in counts.items() if v), ""]
+    lines += ["## Trials", "", "| number | " + " | ".join(params) + f" | {metric} | state |",
+              "|---:|" + "---|" * len(params) + "---:|---|"]
+    for t in trials:
+        v = value(t)
+        cells = [_fmt(t.params.get(p, "")) for p in params]
+        vtxt = "" if v is None else f"{v:.4f}"
+        if t.state == TrialState.FAIL and t.user_attrs.get("error"):
+            vtxt = t.user_attrs["error"].replace("|", "/")[:80]
+        lines.append(f"| {t.number} | " + " | ".join(cells) + f" | {vtxt} | {t.state.name} |")
+    lines.append("")
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    if complete:
+        best = study.best_trial
+        lines += ["## Best configuration", "", f"Trial {best.number}: {metric} = {best.value:.4f}", "",
+                  "```json", json.dumps(best.user_attrs.get("config", best.params), indent=2, default=str), "```", "",
+                  f"Run directory: `{best.user_attrs.get('run_dir', '')}`", ""]
+        if best.user_attrs.get("overrides"):
+            lines += ["Reproduce: `zoo fit " + " ".join(o for o in best.user_attrs["overrides"] if not o.startswith("run_dir=")) + "`", ""]
+    else:
+        lines += ["## Best configuration", "", "No trial completed.", ""]
+
+    # plots
+    done = [t for t in trials if value(t) is not None]
+    ys = [value(t) for t in done]
+    best_so_far, cur = [], None
+    for t, y in zip(done, ys):
+        if t.state == TrialState.COMPLETE:
+            cur = y if cur is None else (max(cur, y) if maximize else min(cur, y))
+        best_so_far.append(cur)
+    pngs = ["history.png"]
+    _plot(out_dir / "history.png", f"{study.study_name}: optimisation history", "trial", metric,
+          [t.number for t in done], ys, line=best_so_far)
+    for p in params:
+        vals = [t.params.get(p) for t in done]
+        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals if v is not None)
+        if numeric:
+            xs, labels = vals, None
+        else:
+            cats = sorted({str(v) for v in vals})
+            xs, labels = [cats.index(str(v)) for v in vals], cats
+        name = f"param_{_safe(p)}.png"
+        _plot(out_dir / name, f"{p} vs {metric}", p, metric, xs, ys, labels=labels)
+        pngs.append(name)
+    lines += ["## Plots", ""] + [f"![{n}]({n})" for n in pngs] + [""]
+
+    if spec is not None and spec.sampler["type"] == "repeat":
+        lines += _repeat_section(spec, complete)
+    (out_dir / "report.md").write_text("\n".join(lines))
+    return out_dir / "report.md"
+
+
+def _repeat_section(spec, complete) -> list[str]:
+    from zoo.stats import compare_groups
+
+    groups: dict[str, list[float]] = {}
+    for i, cfg in enumerate(spec.sampler["configs"]):
+        label = " ".join(f"{k}={v}" for k, v in cfg.items()) or f"config {i}"
+        vals = [t.value for t in complete if t.params.get("config") == i]
+        if vals:
+            groups[label] = vals
+    lines = ["## Statistical test", ""]
+    if len(groups) < 2:
+        return lines + ["Fewer than two configurations have completed trials; no test.", ""]
+    res = compare_groups(groups)
+    lines += ["| configuration | n | mean | Shapiro–Wilk p |", "|---|---:|---:|---:|"]
+    for k in groups:
+        sp = res["shapiro"][k]
+        lines.append(f"| {k} | {res['n'][k]} | {res['mean'][k]:.4f} | {'n/a' if sp is None else f'{sp:.4f}'} |")
+    name = "one-way ANOVA" if res["test"] == "anova" else "Kruskal–Wallis"
+    stat = "F" if res["test"] == "anova" else "H"
+    why = "every group passes Shapiro–Wilk (alpha 0.05)" if res["normal"] else "normality not shown for every group (Shapiro–Wilk alpha 0.05, n >= 3)"
+    lines += ["", f"Test: **{name}** ({why}): {stat} = {res['statistic']:.4f}, p = {res['p']:.4g}", ""]
+    return lines
