@@ -47,3 +47,16 @@ def _train_steps(model, batch, steps: int, lr: float) -> list[float]:
 def train_steps():
     """`train_steps(model, batch, steps, lr)` -> losses of fitting one batch."""
     return _train_steps
+
+
+@pytest.fixture
+def quiet_trainer(tmp_path):
+    """`quiet_trainer(max_steps)`: a Lightning Trainer with one val/test batch and no logging or checkpoints."""
+    import lightning as L
+
+    def make(max_steps: int):
+        return L.Trainer(max_steps=max_steps, limit_val_batches=1, limit_test_batches=1, logger=False,
+                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                         num_sanity_val_steps=0, default_root_dir=tmp_path)
+
+    return make

@@ -397,7 +397,7 @@ def test_ablation_experiments_set_the_flags_of_their_row(row):
     assert isinstance(model.hparams.scale_weights, list)
 
 
-def test_ablation_row_fits_and_tests_with_the_threshold_table(tmp_path):
+def test_ablation_row_fits_and_tests_with_the_threshold_table(tmp_path, quiet_trainer):
     import lightning as L
     from hydra.utils import instantiate
 
@@ -405,9 +405,7 @@ def test_ablation_row_fits_and_tests_with_the_threshold_table(tmp_path):
                              "data.n_test=2", "data.batch_size=2", "data.num_workers=0")
     L.seed_everything(0, verbose=False)
     dm, model = instantiate(cfg.data), instantiate(cfg.model)
-    trainer = L.Trainer(max_steps=2, limit_val_batches=1, limit_test_batches=1, logger=False,
-                        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                        num_sanity_val_steps=0, default_root_dir=tmp_path)
+    trainer = quiet_trainer(2)
     trainer.fit(model, datamodule=dm)
     metrics = trainer.test(model, datamodule=dm, verbose=False)[0]
     for iou in (25, 30, 35, 40, 45):

@@ -72,7 +72,7 @@ def test_decoding_a_target_map_returns_its_rectangle(a):
     assert rect_match(best[:5], g[0]) and abs(best[3] - 60) <= 1.5
 
 
-def test_ablation_row_trains_tests_saves_and_reloads_in_a_fresh_process(tmp_path):
+def test_ablation_row_trains_tests_saves_and_reloads_in_a_fresh_process(tmp_path, quiet_trainer):
     import lightning as L
     from hydra.utils import instantiate
 
@@ -83,9 +83,7 @@ def test_ablation_row_trains_tests_saves_and_reloads_in_a_fresh_process(tmp_path
     assert cfg.name == "ablation_grconvnet" and cfg.model._target_ == "zoo.planar.GRConvNet"
     L.seed_everything(0, verbose=False)
     dm, model = instantiate(cfg.data), instantiate(cfg.model)
-    trainer = L.Trainer(max_steps=3, limit_val_batches=1, limit_test_batches=1, logger=False,
-                        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
-                        num_sanity_val_steps=0, default_root_dir=tmp_path)
+    trainer = quiet_trainer(3)
     trainer.fit(model, datamodule=dm)
     metrics = trainer.test(model, datamodule=dm, verbose=False)[0]
     assert {"test/acc_iou25", "test/acc_iou45_ang15", "test/acc_iou35_ang20"} <= set(metrics)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from datamodules import synthetic_planar as sp
+from grasp_probes import lookup, raised_along_opening
 from datamodules.synthetic_planar import (
     CORNELL_SIZE,
     SHAPES,
@@ -27,11 +28,6 @@ def _finger_ends(r: np.ndarray) -> np.ndarray:
     """(G, 5) -> (G, 2, 2): the two ends of the opening, (x, y)."""
     ax = np.stack([np.cos(r[:, 2]), -np.sin(r[:, 2])], -1)
     return r[:, None, :2] + np.array([-0.5, 0.5])[None, :, None] * r[:, 3, None, None] * ax[:, None]
-
-
-def _lookup(img: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    ij = np.rint(xy).astype(int)
-    return img[np.clip(ij[..., 1], 0, img.shape[0] - 1), np.clip(ij[..., 0], 0, img.shape[1] - 1)]
 
 
 @pytest.fixture(scope="module")
@@ -117,12 +113,12 @@ def test_camera_matches_size_and_fov(gen):
 def test_grasps_lie_on_objects(samples):
     for s in samples:
         g, m, oid = s["grasps"], s["mask"], s["grasp_object"].astype(int)
-        centre = _lookup(m, g[:, :2])
+        centre = lookup(m, g[:, :2])
         assert (centre > 0).all()
         np.testing.assert_array_equal(centre, oid)
         ends = _finger_ends(g.astype(np.float64))
         assert ((ends >= -0.5) & (ends <= np.array([m.shape[1], m.shape[0]]) - 0.5)).all()
-        at = _lookup(m, ends)
+        at = lookup(m, ends)
         assert ((at == 0) | (at == oid[:, None])).all(), "a finger lands on another object"
 
 
@@ -140,17 +136,13 @@ def test_every_shape_has_grasps_across_its_parts():
             r = s["grasps"].astype(np.float64)
             n_total += len(r)
             for cx, cy, a, w, _ in r:
-                t = np.arange(-w / 2, w / 2 + 1e-9, 0.25)
-                pts = np.stack([cx + t * math.cos(a), cy - t * math.sin(a)], -1)
-                hs = _lookup(height, pts)
-                hc = _lookup(height, np.array([cx, cy]))
-                high = hs > 0.3 * hc
+                high = raised_along_opening(height, cx, cy, a, w)
                 assert not high[0] and not high[-1], f"{name}: a finger touches the grasped part"
-                mid = len(t) // 2
+                mid = len(high) // 2
                 lo, hi = mid, mid
                 while lo > 0 and high[lo - 1]:
                     lo -= 1
-                while hi < len(t) - 1 and high[hi + 1]:
+                while hi < len(high) - 1 and high[hi + 1]:
                     hi += 1
                 thickness = (hi - lo + 1) * 0.25
                 assert thickness == pytest.approx(w - 2 * g.margin_px, abs=2.5), name

@@ -6,13 +6,9 @@ import pytest
 from omegaconf import OmegaConf
 
 from datamodules.synthetic_planar import EXTRA_SHAPES, SHAPES, SyntheticPlanarGenerator
+from grasp_probes import lookup, raised_along_opening
 
 ROOT_CFG = "configs/data/synthetic_planar_hard.yaml"
-
-
-def _lookup(img, xy):
-    ij = np.rint(xy).astype(int)
-    return img[np.clip(ij[..., 1], 0, img.shape[0] - 1), np.clip(ij[..., 0], 0, img.shape[1] - 1)]
 
 
 def hard_kwargs(root):
@@ -38,9 +34,7 @@ def test_extra_shapes_have_grasps_across_their_parts(name):
         height = g.camera_height - s["depth"].astype(np.float64)
         for cx, cy, a, w, _ in s["grasps"].astype(np.float64):
             total += 1
-            t = np.arange(-w / 2, w / 2 + 1e-9, 0.25)
-            hs = _lookup(height, np.stack([cx + t * math.cos(a), cy - t * math.sin(a)], -1))
-            high = hs > 0.3 * _lookup(height, np.array([cx, cy]))
+            high = raised_along_opening(height, cx, cy, a, w)
             assert not high[0] and not high[-1], f"{name}: a finger touches the part"
             assert high.sum() * 0.25 == pytest.approx(w - 2 * g.margin_px, abs=2.5), name
     assert total >= 12
@@ -71,11 +65,11 @@ def test_overlap_lets_objects_occlude_each_other():
             assert set(np.unique(m)) == set(range(len(s["shapes"]) + 1))   # every object stays visible
             g_ = s["grasps"].astype(np.float64)
             oid = s["grasp_object"].astype(int)
-            assert (_lookup(m, g_[:, :2]) == oid).all()
+            assert (lookup(m, g_[:, :2]) == oid).all()
             for k in range(len(g_)):   # nothing but the own object between the fingers
                 t = np.linspace(-0.5, 0.5, 17) * g_[k, 3]
                 line = np.stack([g_[k, 0] + t * math.cos(g_[k, 2]), g_[k, 1] - t * math.sin(g_[k, 2])], -1)
-                assert set(np.unique(_lookup(m, line))) <= {0, oid[k]}
+                assert set(np.unique(lookup(m, line))) <= {0, oid[k]}
     assert touching > 0
 
 
@@ -89,8 +83,8 @@ def test_debris_is_ungraspable_and_marked():
         rise = g.camera_height - s["depth"][bumps]
         assert rise.min() >= 0.003 - 1e-6 and rise.max() <= 0.012 + 1e-6
         ends = SyntheticPlanarGenerator.finger_points(s["grasps"]).reshape(-1, 2)
-        assert (_lookup(s["mask"], ends) != -1).all()
-        assert (_lookup(s["mask"], s["grasps"][:, :2]) > 0).all()
+        assert (lookup(s["mask"], ends) != -1).all()
+        assert (lookup(s["mask"], s["grasps"][:, :2]) > 0).all()
 
 
 @pytest.mark.parametrize("kwargs,name", [(dict(overlap=1.5), "overlap"), (dict(overlap=-0.1), "overlap"),
