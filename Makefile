@@ -9,7 +9,7 @@ DEMO   := checkpoints/demo
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev]"
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,sim,export,3d]"
 	@touch $(STAMP)
 
 venv: $(STAMP)

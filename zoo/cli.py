@@ -19,7 +19,7 @@ from pathlib import Path
 from zoo.errors import ConfigError, DataError
 
 CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parent.parent / "configs"))
-VERBS = ("fit", "test", "predict", "models", "data", "sweep")
+VERBS = ("fit", "test", "predict", "models", "data", "sweep", "classify", "simulate", "plan", "export")
 
 USAGE = """usage: zoo VERB [--cfg job] [overrides ...]
 
@@ -406,8 +406,28 @@ def cmd_sweep(argv: list[str]) -> int:
     return run_sweep(argv)
 
 
+# Verbs that live beside their thread: "module:function", imported when the verb is used, each
+# taking the argument list and returning the exit status.
+LAZY_HANDLERS = {
+    "classify": "zoo.ortho.cli:cmd_classify",
+    "simulate": "zoo.sim.cli:cmd_simulate",
+    "plan": "zoo.tog.plan_cli:cmd_plan",
+    "export": "zoo.planar.export:cmd_export",
+}
+
+
+def _lazy(target: str):
+    def handler(argv: list[str]) -> int:
+        import importlib
+
+        module, func = target.split(":")
+        return getattr(importlib.import_module(module), func)(argv)
+
+    return handler
+
+
 HANDLERS = {"fit": cmd_fit, "test": cmd_test, "predict": cmd_predict, "models": cmd_models, "data": cmd_data,
-            "sweep": cmd_sweep}
+            "sweep": cmd_sweep, **{verb: _lazy(target) for verb, target in LAZY_HANDLERS.items()}}
 
 
 def main(argv: list[str] | None = None) -> int:
