@@ -316,6 +316,33 @@ def _lock(path: Path | None):
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
+@contextlib.contextmanager
+def _pg_lock(storage, study: str):
+    """A PostgreSQL session advisory lock keyed by the study name: the same atomic count-and-ask
+    for workers on many machines (the server is the one thing they share)."""
+    import zlib
+
+    from sqlalchemy import text
+
+    key = zlib.crc32(f"graspzoo-sweep:{study}".encode())
+    with storage.engine.connect() as conn:
+        conn.execute(text("SELECT pg_advisory_lock(:k)"), {"k": key})
+        try:
+            yield
+        finally:
+            conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": key})
+            conn.commit()
+
+
+def _study_lock(spec: Spec, storage, storage_url: str):
+    """The lock that serialises ``ask`` across workers for this storage."""
+    if "://" not in storage_url or storage_url.startswith("sqlite:"):
+        return _lock(spec.root / f".{spec.study}.lock")
+    if storage_url.startswith("postgresql"):
+        return _pg_lock(storage, spec.study)
+    return _lock(None)
+
+
 def _counts(study) -> dict:
     from optuna.trial import TrialState
 
@@ -425,12 +452,10 @@ def run_worker(spec: Spec, storage_url: str, worker: int = 0, log=print) -> dict
 
     storage = open_storage(storage_url)
     study = _open_study(spec, storage, worker)
-    local = "://" not in storage_url or storage_url.startswith("sqlite:")
-    lock = (spec.root / f".{spec.study}.lock") if local else None
     target = spec.n_target()
     failures = ran = 0
     while failures < STALL_FAILURES:
-        with _lock(lock):
+        with _study_lock(spec, storage, storage_url):
             _reap(study)
             c = _counts(study)
             if c["COMPLETE"] + c["PRUNED"] + c["RUNNING"] >= target:
@@ -583,13 +608,18 @@ def run_workers(argv: list[str], storage_url: str, n: int, timeout: float | None
 def cmd_report(argv: list[str]) -> int:
     from zoo.cli import UsageError
 
-    name, storage, size = None, None, "smoke"
+    name, storage, size, study_opt = None, None, "smoke", None
     it = iter(argv)
     for a in it:
-        if a == "--storage" or a.startswith("--storage="):
-            storage = a.split("=", 1)[1] if "=" in a else next(it, None)
-            if storage is None:
-                raise UsageError("--storage needs a value")
+        if a in ("--storage", "--study") or a.startswith(("--storage=", "--study=")):
+            key = a.split("=", 1)[0]
+            val = a.split("=", 1)[1] if "=" in a else next(it, None)
+            if val is None:
+                raise UsageError(f"{key} needs a value")
+            if key == "--storage":
+                storage = val
+            else:
+                study_opt = val
         elif a.startswith("-"):
             raise UsageError(f"unknown option {a!r} for zoo sweep report")
         elif a.startswith("size="):
@@ -599,9 +629,9 @@ def cmd_report(argv: list[str]) -> int:
         else:
             raise UsageError(f"unexpected argument {a!r}")
     if name is None:
-        raise UsageError("zoo sweep report needs a study: zoo sweep report NAME_or_SPEC [--storage URL]")
+        raise UsageError("zoo sweep report needs a study: zoo sweep report NAME_or_SPEC [--storage URL] [--study NAME]")
     try:
-        spec = load_spec(_find_spec(name), size=size)
+        spec = load_spec(_find_spec(name), size=size, study=study_opt)
     except FileNotFoundError:
         if storage is None:
             raise

@@ -1,0 +1,94 @@
+"""zoo sweep at scale: a killed worker loses nothing, and workers share a PostgreSQL study.
+
+The PostgreSQL test needs a server: `.ci/run` starts one (``.ci/postgres.sh``) and exports its URL
+as ``GRASPZOO_TEST_POSTGRES``; without a reachable server the test is skipped with the reason.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from test_sweep import _spec, _trials
+from zoo.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+PG_URL = os.environ.get("GRASPZOO_TEST_POSTGRES", "postgresql://postgres@127.0.0.1:55432/graspzoo_test")
+
+
+def _states(path, study):
+    return [t.state.name for t in _trials(path, study)]
+
+
+@pytest.mark.timeout(300)
+def test_killed_worker_mid_study_then_rerun_completes_with_nothing_lost_or_repeated(tmp_path):
+    space = {"model.lr": {"type": "categorical", "choices": [0.001, 0.002, 0.003]}}
+    path = _spec(tmp_path, "crash", space=space, sampler={"type": "grid"}, trials=3)
+    storage = str(tmp_path / "crash.journal")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    worker = subprocess.Popen([sys.executable, "-m", "zoo", "sweep", str(path), "--storage", storage, "--worker", "0"],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 200
+        while time.time() < deadline:           # kill it while its second (or later) trial runs
+            time.sleep(0.3)
+            if Path(storage).exists():
+                states = _states(path, "crash")
+                if states.count("COMPLETE") >= 1 and "RUNNING" in states:
+                    break
+            assert worker.poll() is None, "the worker ended before it could be killed"
+        else:
+            pytest.fail("no trial was running within 200 s")
+        worker.send_signal(signal.SIGKILL)
+        worker.wait()
+    finally:
+        if worker.poll() is None:
+            worker.kill()
+    before = {t.number: (t.params["model.lr"], t.datetime_complete) for t in _trials(path, "crash") if t.state.name == "COMPLETE"}
+    assert "RUNNING" in _states(path, "crash")                   # the killed trial is left running ...
+
+    assert main(["sweep", str(path), "--storage", storage]) == 0
+    trials = _trials(path, "crash")
+    done = [t for t in trials if t.state.name == "COMPLETE"]
+    assert sorted(t.params["model.lr"] for t in done) == [0.001, 0.002, 0.003]      # every point once
+    assert all((t.params["model.lr"], t.datetime_complete) == before[t.number] for t in done if t.number in before)
+    failed = [t for t in trials if t.state.name == "FAIL"]
+    assert failed and all("died" in t.user_attrs.get("error", "") for t in failed)  # ... then failed and retried
+    assert not [t for t in trials if t.state.name == "RUNNING"]
+
+
+def _postgres_reachable(url: str) -> str | None:
+    try:
+        import psycopg
+    except ImportError:
+        return "psycopg is not installed (pip install -e '.[dev]')"
+    try:
+        psycopg.connect(url, connect_timeout=2).close()
+    except Exception as exc:
+        return f"no PostgreSQL server at {url} ({str(exc).strip().splitlines()[0]}); start one with .ci/postgres.sh"
+    return None
+
+
+@pytest.mark.timeout(300)
+def test_two_workers_share_a_postgresql_study(tmp_path):
+    reason = _postgres_reachable(PG_URL)
+    if reason:
+        pytest.skip(reason)
+    import optuna
+
+    study = f"pg-grid-{uuid.uuid4().hex[:8]}"
+    space = {"model.lr": {"type": "categorical", "choices": [0.001, 0.002]}, "seed": {"type": "int", "low": 0, "high": 1}}
+    path = _spec(tmp_path, "pg", space=space, sampler={"type": "grid"}, trials=4)
+    assert main(["sweep", str(path), "--workers", "2", "--storage", PG_URL, "--study", study]) == 0
+    trials = optuna.load_study(study_name=study, storage=PG_URL).get_trials()
+    done = [t for t in trials if t.state.name == "COMPLETE"]
+    assert len(done) == 4 and len(trials) == 4
+    assert len({tuple(sorted(t.params.items())) for t in done}) == 4
+    assert len({t.user_attrs["worker"]["pid"] for t in done}) == 2      # both workers took trials
+    assert main(["sweep", "report", str(path), "--storage", PG_URL, "--study", study]) == 0
+    assert (tmp_path / "reports" / study / "report.md").read_text().count("| COMPLETE |") == 4
+    optuna.delete_study(study_name=study, storage=PG_URL)
