@@ -43,6 +43,15 @@ def test_grid_with_two_workers_runs_each_point_once(tmp_path):
     for t in done:
         assert Path(t.user_attrs["run_dir"]).name == f"trial-{t.number:04d}"
         assert (Path(t.user_attrs["run_dir"]) / "fit_summary.json").is_file()
+    assert main(["sweep", "report", str(path)]) == 0
+    md = (tmp_path / "reports" / "grid2" / "report.md").read_text()
+    table = md.split("## Grid table", 1)[1].split("\n\n")[2].splitlines()
+    assert table[0].startswith("| model.lr | n | val/loss |") and "val/acc_iou25" in table[0]
+    rows = {r.split("|")[1].strip(): r.split("|") for r in table[2:]}
+    assert set(rows) == {"0.001", "0.002"} and all(r[2].strip() == "2" for r in rows.values())
+    for lr, r in rows.items():                                      # the mean and spread of the two seeds
+        vals = sorted(t.value for t in done if t.params["model.lr"] == float(lr))
+        assert r[3].strip() == f"{np.mean(vals):.4f} ± {np.std(vals, ddof=1):.4f}"
 
 
 def test_resume_runs_only_the_missing_trials_and_report(tmp_path):

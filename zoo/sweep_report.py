@@ -137,6 +137,8 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
         pngs.append(name)
     lines += ["## Plots", ""] + [f"![{n}]({n})" for n in pngs] + [""]
 
+    if spec is not None and spec.sampler["type"] == "grid":
+        lines += grid_table(complete, metric)
     if spec is not None and spec.sampler["type"] == "repeat":
         lines += _repeat_section(spec, complete)
     (out_dir / "report.md").write_text("\n".join(lines))
@@ -165,3 +167,30 @@ def _repeat_section(spec, complete) -> list[str]:
     why = "every group passes Shapiro–Wilk (alpha 0.05)" if res["normal"] else "normality not shown for every group (Shapiro–Wilk alpha 0.05, n >= 3)"
     lines += ["", f"Test: **{name}** ({why}): {stat} = {res['statistic']:.4f}, p = {res['p']:.4g}", ""]
     return lines
+
+
+def grid_table(complete, metric: str, seed_key: str = "seed") -> list[str]:
+    """The ablation table of a grid study: one row per grid point (seeds pooled), the objective's
+    mean ± standard deviation over seeds, and the mean of every other validation metric the trials
+    logged (e.g. rectangle accuracy as the IoU and angle thresholds tighten)."""
+    import numpy as np
+
+    rows: dict[tuple, list] = {}
+    for t in complete:
+        key = tuple(sorted((k, v) for k, v in t.params.items() if k != seed_key))
+        rows.setdefault(key, []).append(t)
+    if not rows:
+        return []
+    extra = sorted({k for ts in rows.values() for t in ts for k in (t.user_attrs.get("val") or {}) if k != metric})
+    names = [k for k, _ in next(iter(rows))]
+    lines = ["## Grid table", "", f"Seeds pooled per row; `{metric}` as mean ± standard deviation, other columns are means.", "",
+             "| " + " | ".join(names + ["n", metric] + extra) + " |", "|" + "---|" * len(names) + "---:|" * (2 + len(extra))]
+    for key, ts in sorted(rows.items(), key=lambda kv: str(kv[0])):
+        vals = np.array([t.value for t in ts], float)
+        cell = f"{vals.mean():.4f} ± {vals.std(ddof=1):.4f}" if len(vals) > 1 else f"{vals.mean():.4f}"
+        means = []
+        for k in extra:
+            xs = [float(t.user_attrs["val"][k]) for t in ts if k in (t.user_attrs.get("val") or {})]
+            means.append(f"{np.mean(xs):.4f}" if xs else "")
+        lines.append("| " + " | ".join([_fmt(v) for _, v in key] + [str(len(ts)), cell] + means) + " |")
+    return lines + [""]

@@ -1,0 +1,234 @@
+"""PointNet++ point operations in plain torch (Qi, Yi, Su, Guibas, "PointNet++: Deep Hierarchical
+Feature Learning on Point Sets in a Metric Space", NeurIPS 2017).
+
+Everything is batched, channels-last (``(B, N, C)``) and device-agnostic; neighbour searches are
+``cdist`` + ``topk`` (no custom kernels, no Python loops over points). Farthest point sampling
+loops over the number of *samples*, each iteration vectorised over the batch and the points.
+
+- :func:`farthest_point_sample` — iterative FPS (Sec. 3.2 of the paper, "sampling layer").
+- :func:`ball_query` — the first ``k`` points within ``radius`` of each centre ("grouping layer").
+- :func:`knn` — the ``k`` nearest points, sorted by distance.
+- :func:`index_points` / :func:`group` — gathering of points or features by index.
+- :class:`SetAbstraction` (single-scale grouping) and :class:`SetAbstractionMSG` (multi-scale
+  grouping, Sec. 3.3) — sample, group, shared MLP, max-pool.
+- :func:`three_interpolate` and :class:`FeaturePropagation` — inverse-distance weighted
+  interpolation from the k = 3 nearest coarse points (Eq. 2 of the paper, p = 2), skip link, MLP.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torch import nn
+
+__all__ = [
+    "square_distance", "farthest_point_sample", "ball_query", "knn", "index_points", "group",
+    "three_interpolate", "mlp", "SetAbstraction", "SetAbstractionMSG", "FeaturePropagation",
+]
+
+
+def square_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Squared Euclidean distances ``(B, N, M)`` between ``a (B, N, C)`` and ``b (B, M, C)``.
+
+    Computed as ``‖a‖² + ‖b‖² − 2 a·b`` (one matmul, as ``torch.cdist`` does) and clamped at 0.
+    """
+    d = (a * a).sum(-1, keepdim=True) + (b * b).sum(-1).unsqueeze(-2) - 2.0 * a @ b.transpose(-1, -2)
+    return d.clamp_min_(0.0)
+
+
+def farthest_point_sample(xyz: torch.Tensor, n: int, first: int = 1) -> torch.Tensor:
+    """Indices ``(B, n)`` (int64) of ``n`` points of ``xyz (B, N, 3)`` chosen by farthest point sampling.
+
+    The first ``first`` points of each cloud (indices ``0 .. first-1``) are taken as they are, in
+    order — ``first=1`` is PointNet++'s deterministic start at point 0; TOG-v1 passes 6 so that the
+    gripper's control points, placed first, are always centres. Every further pick is the point
+    whose distance to the picked set is largest (ties: lowest index). ``n`` may exceed ``N``
+    (points then repeat once all are picked, at distance 0).
+    """
+    b, num, _ = xyz.shape
+    if not 1 <= first <= n:
+        raise ValueError(f"first must be in [1, n={n}], got {first}")
+    if first > num:
+        raise ValueError(f"first={first} exceeds the number of points {num}")
+    idx = torch.empty(b, n, dtype=torch.long, device=xyz.device)
+    idx[:, :first] = torch.arange(first, device=xyz.device)
+    dist = square_distance(xyz, xyz[:, :first]).amin(-1)  # (B, N) distance to the picked set
+    for i in range(first, n):
+        nxt = dist.argmax(-1)
+        idx[:, i] = nxt
+        centre = xyz.gather(1, nxt.view(b, 1, 1).expand(b, 1, xyz.shape[-1]))
+        dist = torch.minimum(dist, ((xyz - centre) ** 2).sum(-1))
+    return idx
+
+
+def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, k: int) -> torch.Tensor:
+    """Indices ``(B, M, k)`` of up to ``k`` points of ``xyz (B, N, 3)`` within ``radius`` of each centre.
+
+    The in-radius points (``‖p − c‖ ≤ radius``) are taken in increasing index order, the first
+    ``k`` of them; when fewer than ``k`` lie within the radius the row is padded by repeating the
+    first in-radius index (PointNet++'s convention, so that max-pooling is unaffected). A centre
+    with no point within the radius gets its nearest point in every slot. Centres ``(B, M, 3)``.
+    """
+    num = xyz.shape[1]
+    d2 = square_distance(centres, xyz)  # (B, M, N)
+    inside = d2 <= radius * radius
+    order = torch.arange(num, device=xyz.device).expand_as(d2)
+    key = torch.where(inside, order, torch.full_like(order, num))
+    kk = min(k, num)
+    idx = key.topk(kk, dim=-1, largest=False, sorted=True).values  # first kk in-radius indices
+    if kk < k:
+        idx = torch.cat([idx, idx.new_full((*idx.shape[:2], k - kk), num)], -1)
+    first = idx[..., :1]
+    first = torch.where(first == num, d2.argmin(-1, keepdim=True), first)
+    return torch.where(idx == num, first.expand_as(idx), idx)
+
+
+def knn(query: torch.Tensor, xyz: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ``k`` nearest points of ``xyz (B, N, 3)`` to each of ``query (B, M, 3)``.
+
+    Returns ``(d2, idx)``, both ``(B, M, k)``: squared distances ascending and the indices.
+    """
+    if k > xyz.shape[1]:
+        raise ValueError(f"k={k} exceeds the number of points {xyz.shape[1]}")
+    d2 = square_distance(query, xyz)
+    return d2.topk(k, dim=-1, largest=False, sorted=True)
+
+
+def index_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """Gather rows: ``points (B, N, C)``, ``idx (B, *S)`` int64 -> ``(B, *S, C)``."""
+    b, c = points.shape[0], points.shape[-1]
+    flat = idx.reshape(b, -1)
+    out = points.gather(1, flat.unsqueeze(-1).expand(-1, -1, c))
+    return out.view(*idx.shape, c)
+
+
+def group(xyz: torch.Tensor, features: torch.Tensor | None, centres: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+    """PointNet++ grouping: ``(B, M, K, 3 + C)`` of neighbour coordinates relative to their centre
+    (``xyz[idx] − centre``) followed by the neighbours' features (none when ``features`` is None).
+
+    ``xyz (B, N, 3)``, ``features (B, N, C)``, ``centres (B, M, 3)``, ``idx (B, M, K)``.
+    """
+    rel = index_points(xyz, idx) - centres.unsqueeze(2)
+    if features is None:
+        return rel
+    return torch.cat([rel, index_points(features, idx)], -1)
+
+
+def three_interpolate(xyz: torch.Tensor, known_xyz: torch.Tensor, known_feats: torch.Tensor,
+                      k: int = 3, p: float = 2.0, eps: float = 1e-8) -> torch.Tensor:
+    """Features at ``xyz (B, N, 3)`` interpolated from ``known_feats (B, M, C)`` at ``known_xyz (B, M, 3)``.
+
+    Eq. 2 of PointNet++: ``f(x) = Σ_i w_i f_i / Σ_i w_i`` over the ``k`` nearest known points,
+    ``w_i = 1 / (d(x, x_i)^p + eps)`` with ``p = 2`` (the paper's default) and ``k = 3``. With a
+    single known point (global features) every point gets its features.
+    """
+    m = known_xyz.shape[1]
+    if m == 1:
+        return known_feats.expand(-1, xyz.shape[1], -1)
+    d2, idx = knn(xyz, known_xyz, min(k, m))
+    w = 1.0 / (d2.pow(p / 2.0) + eps)
+    w = w / w.sum(-1, keepdim=True)
+    return (index_points(known_feats, idx) * w.unsqueeze(-1)).sum(-2)
+
+
+def _norm(kind: str, c: int) -> nn.Module:
+    if kind == "layer":
+        return nn.LayerNorm(c)
+    if kind == "none":
+        return nn.Identity()
+    raise ValueError(f"norm must be 'layer' or 'none', got {kind!r}")
+
+
+def mlp(channels: Sequence[int], norm: str = "layer", last_act: bool = True) -> nn.Sequential:
+    """Shared (point-wise, channels-last) MLP ``Linear → norm → ReLU`` per layer.
+
+    ``norm="layer"`` (LayerNorm) keeps every point, grasp and cloud independent of the others in
+    the batch — in training too — which the TOG models rely on (a grasp's score must not depend
+    on which other grasps are scored with it); ``"none"`` drops it. ``last_act=False`` leaves the
+    last layer linear (a head).
+    """
+    layers: list[nn.Module] = []
+    for i, (cin, cout) in enumerate(zip(channels[:-1], channels[1:])):
+        layers.append(nn.Linear(cin, cout))
+        if last_act or i < len(channels) - 2:
+            layers += [_norm(norm, cout), nn.ReLU(inplace=True)]
+    return nn.Sequential(*layers)
+
+
+class SetAbstraction(nn.Module):
+    """Single-scale-grouping set abstraction: FPS ``npoint`` centres, ball query, shared MLP, max-pool.
+
+    Args:
+        npoint: number of centres (ignored when ``group_all``).
+        radius, nsample: ball radius (metres) and neighbours per centre.
+        in_channels: feature channels of the input points (0 for coordinates only).
+        channels: MLP widths after the ``3 + in_channels`` input.
+        group_all: one centre at the origin grouping every point (the global feature layer; the
+            coordinates are used as they are, relative to the origin).
+        first: points taken first by FPS (see :func:`farthest_point_sample`).
+        norm: see :func:`mlp`.
+
+    ``forward(xyz (B, N, 3), features (B, N, C) | None)`` -> ``(new_xyz (B, M, 3), new_features
+    (B, M, channels[-1]))``.
+    """
+
+    def __init__(self, npoint: int | None, radius: float | None, nsample: int | None, in_channels: int,
+                 channels: Sequence[int], group_all: bool = False, first: int = 1, norm: str = "layer"):
+        super().__init__()
+        self.npoint, self.radius, self.nsample, self.group_all, self.first = npoint, radius, nsample, group_all, first
+        self.mlp = mlp([3 + in_channels, *channels], norm=norm)
+        self.out_channels = channels[-1]
+
+    def forward(self, xyz: torch.Tensor, features: torch.Tensor | None = None):
+        if self.group_all:
+            new_xyz = xyz.new_zeros(xyz.shape[0], 1, 3)
+            grouped = xyz.unsqueeze(1) if features is None else torch.cat([xyz, features], -1).unsqueeze(1)
+        else:
+            new_xyz = index_points(xyz, farthest_point_sample(xyz, self.npoint, self.first))
+            idx = ball_query(xyz, new_xyz, self.radius, self.nsample)
+            grouped = group(xyz, features, new_xyz, idx)
+        return new_xyz, self.mlp(grouped).amax(2)
+
+
+class SetAbstractionMSG(nn.Module):
+    """Multi-scale-grouping set abstraction (Sec. 3.3 of PointNet++): one FPS, then per scale a
+    ball query of its own radius and size and its own MLP; the scales' pooled features are
+    concatenated. ``radii``, ``nsamples`` and ``channels`` have one entry per scale.
+    """
+
+    def __init__(self, npoint: int, radii: Sequence[float], nsamples: Sequence[int], in_channels: int,
+                 channels: Sequence[Sequence[int]], first: int = 1, norm: str = "layer"):
+        super().__init__()
+        if not len(radii) == len(nsamples) == len(channels) >= 1:
+            raise ValueError(f"radii, nsamples and channels need one entry per scale, got {len(radii)}, {len(nsamples)}, {len(channels)}")
+        self.npoint, self.radii, self.nsamples, self.first = npoint, list(radii), list(nsamples), first
+        self.mlps = nn.ModuleList(mlp([3 + in_channels, *c], norm=norm) for c in channels)
+        self.out_channels = sum(c[-1] for c in channels)
+
+    def forward(self, xyz: torch.Tensor, features: torch.Tensor | None = None):
+        new_xyz = index_points(xyz, farthest_point_sample(xyz, self.npoint, self.first))
+        out = []
+        for radius, k, layer in zip(self.radii, self.nsamples, self.mlps):
+            idx = ball_query(xyz, new_xyz, radius, k)
+            out.append(layer(group(xyz, features, new_xyz, idx)).amax(2))
+        return new_xyz, torch.cat(out, -1)
+
+
+class FeaturePropagation(nn.Module):
+    """PointNet++ feature propagation: interpolate coarse features to the dense points
+    (:func:`three_interpolate`), concatenate the dense level's own (skip) features, shared MLP.
+
+    ``forward(xyz (B, N, 3), known_xyz (B, M, 3), skip (B, N, Cs) | None, known (B, M, Ck))`` ->
+    ``(B, N, channels[-1])``; ``in_channels = Cs + Ck``.
+    """
+
+    def __init__(self, in_channels: int, channels: Sequence[int], norm: str = "layer"):
+        super().__init__()
+        self.mlp = mlp([in_channels, *channels], norm=norm)
+        self.out_channels = channels[-1]
+
+    def forward(self, xyz, known_xyz, skip, known):
+        f = three_interpolate(xyz, known_xyz, known)
+        if skip is not None:
+            f = torch.cat([skip, f], -1)
+        return self.mlp(f)
