@@ -11,3 +11,28 @@ __all__ = [
     "rect_match",
     "rect_match_batch",
 ]
+from zoo.geometry.poses import (
+    GRASP_DEPTH_RATIO,
+    GRIPPER_DEPTH,
+    GRIPPER_WIDTH,
+    canonical_control_points,
+    control_points,
+    grasp_pose,
+    invert_pose,
+    look_at,
+    rotation_z,
+    transform_points,
+)
+
+__all__ += [
+    "GRIPPER_WIDTH",
+    "GRIPPER_DEPTH",
+    "GRASP_DEPTH_RATIO",
+    "canonical_control_points",
+    "control_points",
+    "transform_points",
+    "invert_pose",
+    "look_at",
+    "rotation_z",
+    "grasp_pose",
+]

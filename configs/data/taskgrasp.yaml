@@ -1,0 +1,25 @@
+# @package _global_
+# The TaskGrasp dataset as released (datamodules/taskgrasp.py). Required: data.root=/path/to/taskgrasp
+# (scans/, task2_results.txt, splits_final/{i,o,t}/<fold>/{train,val,test}_split.txt).
+data:
+  _target_: datamodules.tog.TOGDataModule
+  _convert_: all
+  source: taskgrasp
+  root: null
+  split: instance         # instance | task | class -> splits_final/i | t | o
+  folds: 4                # the release has 4 folds per protocol
+  fold: 0
+  views: complete
+  num_points: 1024
+  grasps_per_sample: 32
+  batch_size: 8
+  num_workers: 0
+  seed: ${seed}
+  max_cloud_points: 16384 # clouds subsampled on load
+  augment:
+    rotate_z: 180.0
+    jitter: 0.002
+    jitter_clip: 0.005
+monitor:
+  metric: val/instance_map
+  mode: max

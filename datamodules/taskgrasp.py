@@ -1,0 +1,339 @@
+"""Reader of the TaskGrasp dataset (Murali et al. 2020, "Same Object, Different Grasps") and a fixture writer.
+
+On-disk layout (as released)::
+
+    ROOT/scans/<obj>/fused_pc_clean.npy           (N, 6) float: xyz (metres) + rgb
+    ROOT/scans/<obj>/grasps/<id>/grasp.npy        (4, 4) grasp pose in the cloud's frame
+    ROOT/task2_results.txt                        lines  <obj>-<grasp id>-<task>:<label>
+    ROOT/splits_final/<i|o|t>/<fold>/{train,val,test}_split.txt
+
+``<obj>`` is ``<number>_<class>`` (``124_paint_roller`` -> class ``paint_roller``: the part after
+the first underscore). Labels: ``1`` True, ``0`` Weak True, ``-1`` Weak False, ``-2`` False; only
+``1`` is positive (as in the release's own loader), every other label is a negative.
+
+Split files. Each line of a ``*_split.txt`` is one annotation in the same
+``<obj>-<grasp id>-<task>:<label>`` form as ``task2_results.txt`` (the release writes its split
+files that way; they also hold the stage-1 negatives ``<obj>-<id>-<task>:-1`` of object-task
+pairs rejected before grasp annotation, which are not in ``task2_results.txt``). The reader keys
+on the whole line: the (object, grasp id, task) triple *and* the label are taken from the split
+file's line as given; ``task2_results.txt`` is read when no split is asked for (``split=None``).
+The split folders are ``i`` = held-out instances, ``o`` = held-out object classes, ``t`` =
+held-out tasks.
+
+Frames. Clouds are centred (the mean of the finite points moved to the origin) and the grasps
+moved with them. TaskGrasp grasps use the release's gripper frame — approach ``+x``, closing
+``+y``, fingers from ``x = -0.03`` to ``x = +0.03`` around the origin (its visualisation's control
+points) — which :data:`TASKGRASP_TO_GRIPPER` maps to the gripper frame of
+:mod:`zoo.geometry.poses` (approach ``+z``, closing ``+x``, the origin ``0.75 depth`` behind the
+held point), so models see one convention whatever the source.
+
+Bad input is never dropped in silence: a malformed line is a :class:`~zoo.errors.DataError`
+naming ``file:line``; a missing cloud or grasp file, non-finite grasps, NaN cloud rows and
+duplicate lines are skipped and counted in ``dataset.skipped`` (``"<path>: <what>" -> count``,
+the count being the annotation lines left out because of that file — or, for ``non-finite
+points``, the cloud rows dropped) with one warning.
+"""
+from __future__ import annotations
+
+import re
+import warnings
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from zoo.errors import ConfigError, DataError
+from zoo.geometry.poses import GRASP_DEPTH_RATIO, GRIPPER_DEPTH, invert_pose
+
+__all__ = ["LABELS", "SPLIT_DIRS", "TASKGRASP_TO_GRIPPER", "parse_annotation", "object_class", "TaskGraspDataset",
+           "taskgrasp_vocab", "write_taskgrasp_fixture"]
+
+#: TaskGrasp label -> meaning; only 1 counts as positive
+LABELS = {1: "True", 0: "Weak True", -1: "Weak False", -2: "False"}
+SPLIT_DIRS = {"instance": "i", "class": "o", "task": "t", "i": "i", "o": "o", "t": "t"}
+PARTS = ("train", "val", "test")
+
+#: pose of the GraspZoo gripper frame in the TaskGrasp gripper frame: ``T_zoo = T_taskgrasp @ this``
+TASKGRASP_TO_GRIPPER = np.array([[0.0, 0.0, 1.0, -GRASP_DEPTH_RATIO * GRIPPER_DEPTH],
+                                 [1.0, 0.0, 0.0, 0.0],
+                                 [0.0, 1.0, 0.0, 0.0],
+                                 [0.0, 0.0, 0.0, 1.0]])
+
+_LINE = re.compile(r"^(?P<obj>[^-\s:]+)-(?P<gid>\d+)-(?P<task>[^-\s:]+):(?P<label>-?\d+)$")
+
+
+def object_class(obj: str) -> str:
+    """``124_paint_roller`` -> ``paint_roller`` (the part after the first underscore)."""
+    head, sep, tail = obj.partition("_")
+    if not sep or not tail:
+        raise ValueError(f"object name {obj!r} is not <number>_<class>")
+    return tail
+
+
+def parse_annotation(line: str, where: str = "") -> tuple[str, int, str, int]:
+    """``'<obj>-<id>-<task>:<label>'`` -> ``(obj, grasp id, task, label)``; DataError naming ``where`` otherwise."""
+    m = _LINE.match(line.strip())
+    if m is None:
+        raise DataError(f"{where}: expected '<object>-<grasp id>-<task>:<label>', got {line.strip()!r}")
+    label = int(m["label"])
+    if label not in LABELS:
+        raise DataError(f"{where}: label must be one of {sorted(LABELS)} (True, Weak True, Weak False, False), "
+                        f"got {label} in {line.strip()!r}")
+    try:
+        object_class(m["obj"])
+    except ValueError as exc:
+        raise DataError(f"{where}: {exc}") from None
+    return m["obj"], int(m["gid"]), m["task"], label
+
+
+def _annotation_file(root: Path, split: str | None, fold: int, part: str | None) -> Path:
+    if split is None:
+        return root / "task2_results.txt"
+    if split not in SPLIT_DIRS:
+        raise ConfigError("data.split", f"must be one of instance, task, class (or i, t, o), got {split!r}")
+    folder = root / "splits_final" / SPLIT_DIRS[split] / str(int(fold))
+    if not folder.is_dir():
+        have = sorted(p.name for p in (root / "splits_final" / SPLIT_DIRS[split]).glob("*") if p.is_dir())
+        raise ConfigError("data.fold", f"no split folder {folder} (folds found: {have or 'none'})")
+    if part not in PARTS:
+        raise ConfigError("data.part", f"must be one of {list(PARTS)}, got {part!r}")
+    return folder / f"{part}_split.txt"
+
+
+def _read_lines(path: Path) -> list[tuple[int, str]]:
+    if not path.is_file():
+        raise DataError(f"{path}: annotation file not found")
+    return [(n, ln) for n, ln in enumerate(path.read_text().splitlines(), 1) if ln.strip() and not ln.lstrip().startswith("#")]
+
+
+def taskgrasp_vocab(root, split: str | None = None, fold: int = 0) -> tuple[list[str], list[str]]:
+    """Sorted task and class names of every annotation of ``split``/``fold`` (all three parts) and ``task2_results.txt``.
+
+    The vocabulary is the same for the train, val and test parts, so held-out tasks or classes
+    still have ids.
+    """
+    root = Path(root)
+    files = [root / "task2_results.txt"] if (root / "task2_results.txt").is_file() else []
+    if split is not None:
+        files += [_annotation_file(root, split, fold, p) for p in PARTS]
+    tasks, classes = set(), set()
+    for f in files:
+        for n, ln in _read_lines(f):
+            obj, _, task, _ = parse_annotation(ln, f"{f}:{n}")
+            tasks.add(task)
+            classes.add(object_class(obj))
+    return sorted(tasks), sorted(classes)
+
+
+class TaskGraspDataset:
+    """TaskGrasp annotations of one split part, grouped into samples.
+
+    One sample is one (object, task) pair with up to ``grasps_per_sample`` of its annotated
+    grasps (pairs with more grasps become several samples of consecutive grasp ids, so no
+    annotation is dropped). ``record(i)`` gives the raw TOG record of :mod:`datamodules.tog`
+    (``part_labels`` all -1: TaskGrasp has no part labels); ``items[i]`` the index entry
+    (``instance_id``, ``class_name``, ``task``, ``grasp_ids``, ``raw_labels``).
+
+    Args:
+        root: the TaskGrasp folder.
+        split: ``instance`` / ``task`` / ``class`` (or ``i`` / ``t`` / ``o``); None reads all of
+            ``task2_results.txt``.
+        fold: the ``splits_final/<mode>/<fold>`` folder; part: ``train`` / ``val`` / ``test``.
+        grasps_per_sample: grasps per sample (32).
+        max_cloud_points: clouds are subsampled (seeded) to at most this many points on load
+            (16384: far above the 1024 drawn per sample, and 191 objects stay under 40 MB).
+        seed: seeds that subsampling.
+    """
+
+    def __init__(self, root, split: str | None = None, fold: int = 0, part: str | None = "train",
+                 grasps_per_sample: int = 32, max_cloud_points: int = 16384, seed: int = 0):
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise ConfigError("data.root", f"not a directory: {root}")
+        self.split, self.fold, self.part = split, int(fold), part
+        self.grasps_per_sample = int(grasps_per_sample)
+        self.max_cloud_points = int(max_cloud_points)
+        self.seed = int(seed)
+        self.skipped: dict[str, int] = {}
+        self.file = _annotation_file(self.root, split, fold, part)
+        self.clouds: dict[str, np.ndarray] = {}
+        self.grasps: dict[tuple[str, int], np.ndarray] = {}
+        self.items: list[dict] = []
+        self._scan()
+
+    def _skip(self, key: str, n: int = 1) -> None:
+        self.skipped[key] = self.skipped.get(key, 0) + n
+
+    def _load_cloud(self, obj: str) -> np.ndarray | None:
+        path = self.root / "scans" / obj / "fused_pc_clean.npy"
+        if not path.is_file():
+            return None
+        try:
+            pc = np.load(path)
+        except (ValueError, OSError) as exc:
+            raise DataError(f"{path}: unreadable point cloud ({exc})") from None
+        if pc.ndim != 2 or pc.shape[1] < 3:
+            raise DataError(f"{path}: expected an (N, 6) xyz+rgb array, got shape {pc.shape}")
+        xyz = np.asarray(pc[:, :3], np.float64)
+        finite = np.isfinite(xyz).all(1)
+        if not finite.any():
+            raise DataError(f"{path}: no finite point (all {len(xyz)} rows have NaN/inf coordinates)")
+        if not finite.all():
+            self._skip(f"{path}: non-finite points", int((~finite).sum()))
+        xyz = xyz[finite]
+        centre = xyz.mean(0)
+        xyz = xyz - centre
+        if len(xyz) > self.max_cloud_points:
+            rng = np.random.default_rng([self.seed, sum(obj.encode())])
+            xyz = xyz[np.sort(rng.choice(len(xyz), self.max_cloud_points, replace=False))]
+        self._centres[obj] = centre
+        return xyz.astype(np.float32)
+
+    def _load_grasp(self, obj: str, gid: int) -> np.ndarray | None:
+        path = self.root / "scans" / obj / "grasps" / str(gid) / "grasp.npy"
+        if not path.is_file():
+            self._skip(f"{path}: missing grasp file")
+            return None
+        try:
+            g = np.asarray(np.load(path), np.float64)
+        except (ValueError, OSError) as exc:
+            raise DataError(f"{path}: unreadable grasp ({exc})") from None
+        if g.shape != (4, 4):
+            raise DataError(f"{path}: expected a 4x4 pose, got shape {g.shape}")
+        if not np.isfinite(g).all():
+            self._skip(f"{path}: non-finite grasp")
+            return None
+        g = g.copy()
+        g[:3, 3] -= self._centres[obj]
+        return g @ TASKGRASP_TO_GRIPPER
+
+    def _scan(self) -> None:
+        self._centres: dict[str, np.ndarray] = {}
+        seen: dict[tuple[str, int, str], tuple[int, int]] = {}
+        pairs: dict[tuple[str, str], list[tuple[int, int]]] = {}
+        missing_cloud: set[str] = set()
+        for n, line in _read_lines(self.file):
+            where = f"{self.file}:{n}"
+            obj, gid, task, label = parse_annotation(line, where)
+            key = (obj, gid, task)
+            if key in seen:
+                if seen[key][0] != label:
+                    raise DataError(f"{where}: {obj}-{gid}-{task} labelled {label} here and {seen[key][0]} on line "
+                                    f"{seen[key][1]}")
+                self._skip(f"{self.file}: duplicate lines")
+                continue
+            seen[key] = (label, n)
+            if obj in missing_cloud:
+                self._skip(f"{self.root / 'scans' / obj / 'fused_pc_clean.npy'}: missing point cloud")
+                continue
+            if obj not in self.clouds:
+                pc = self._load_cloud(obj)
+                if pc is None:
+                    missing_cloud.add(obj)
+                    self._skip(f"{self.root / 'scans' / obj / 'fused_pc_clean.npy'}: missing point cloud")
+                    continue
+                self.clouds[obj] = pc
+            if (obj, gid) not in self.grasps:
+                g = self._load_grasp(obj, gid)
+                if g is None:
+                    continue
+                self.grasps[(obj, gid)] = g
+            pairs.setdefault((obj, task), []).append((gid, label))
+        for (obj, task) in sorted(pairs):
+            annotated = sorted(pairs[(obj, task)])
+            for start in range(0, len(annotated), self.grasps_per_sample):
+                chunk = annotated[start:start + self.grasps_per_sample]
+                self.items.append({"instance_id": obj, "class_name": object_class(obj), "task": task,
+                                   "grasp_ids": [g for g, _ in chunk], "raw_labels": [lb for _, lb in chunk]})
+        if self.skipped:
+            listed = ", ".join(f"{k} ({v})" for k, v in sorted(self.skipped.items())[:5])
+            more = f" and {len(self.skipped) - 5} more" if len(self.skipped) > 5 else ""
+            warnings.warn(f"TaskGraspDataset({self.file}): skipped {listed}{more} (see dataset.skipped)", stacklevel=3)
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    @property
+    def tasks(self) -> list[str]:
+        return sorted({it["task"] for it in self.items})
+
+    @property
+    def classes(self) -> list[str]:
+        return sorted({it["class_name"] for it in self.items})
+
+    def record(self, i: int) -> dict:
+        it = self.items[i]
+        obj = it["instance_id"]
+        pts = self.clouds[obj]
+        return {"points": pts, "part_labels": np.full(len(pts), -1, np.int64),
+                "grasps": np.stack([self.grasps[(obj, g)] for g in it["grasp_ids"]]).astype(np.float32),
+                "labels": (np.asarray(it["raw_labels"]) == 1).astype(np.float32),
+                "task": it["task"], "class_name": it["class_name"], "instance_id": obj, "view": -1, "camera_pose": None}
+
+    def __getitem__(self, i: int) -> dict:
+        return self.record(i)
+
+
+def write_taskgrasp_fixture(root, classes: Sequence[str] = ("mug", "knife", "spatula", "bottle"), per_class: int = 2,
+                            grasps_per_object: int = 8, n_points: int = 512, folds: int = 2, seed: int = 0,
+                            offset=(0.3, -0.2, 0.7), weak_fraction: float = 0.3) -> dict:
+    """Write a small dataset in the TaskGrasp layout under ``root`` (objects from the synthetic generator).
+
+    Objects are synthetic instances (``<k>_<class>``), their clouds shifted by ``offset`` (so a
+    reader must centre them) with an rgb column block; grasps are stored in the TaskGrasp gripper
+    frame (the inverse of :data:`TASKGRASP_TO_GRIPPER`) and shifted with the cloud. Annotations:
+    for every object and every task in its task list, one line per grasp; positives are ``1``,
+    negatives ``-2`` or (a ``weak_fraction`` of them) ``-1`` / ``0`` (weak labels, which the reader
+    must treat as negatives). Split files for ``i``, ``o`` and ``t`` with ``folds`` folds are
+    written with :func:`~datamodules.synthetic_tog.tog_split`, each line an annotation line.
+
+    Returns a summary: ``objects`` (id -> class), ``lines`` (all annotation lines),
+    ``grasps`` ((obj, id) -> pose in the GraspZoo frame, centred), ``centres``.
+    """
+    from datamodules.synthetic_tog import SyntheticTOGGenerator, tog_split
+
+    root = Path(root)
+    rng = np.random.default_rng(seed)
+    gen = SyntheticTOGGenerator(seed=seed, n_instances_per_class=per_class, classes=list(classes), n_points=n_points,
+                                grasps_per_instance=grasps_per_object, n_views=0)
+    inv = invert_pose(TASKGRASP_TO_GRIPPER)
+    lines: list[str] = []
+    objects, grasps, centres = {}, {}, {}
+    for cls in classes:
+        for k in range(per_class):
+            inst = gen.instance(cls, k)
+            obj = inst.instance_id
+            objects[obj] = cls
+            scan = root / "scans" / obj
+            scan.mkdir(parents=True, exist_ok=True)
+            shift = np.asarray(offset, np.float64) + rng.normal(0, 0.01, 3)
+            rgb = rng.integers(0, 256, (len(inst.points), 3)).astype(np.float64)
+            np.save(scan / "fused_pc_clean.npy", np.concatenate([inst.points + shift, rgb], 1))
+            centres[obj] = np.asarray(inst.points, np.float64).mean(0) + shift
+            for gid, pose in enumerate(inst.grasps.astype(np.float64)):
+                stored = pose @ inv
+                stored[:3, 3] += shift
+                (scan / "grasps" / str(gid)).mkdir(parents=True, exist_ok=True)
+                np.save(scan / "grasps" / str(gid) / "grasp.npy", stored)
+                g = pose.copy()
+                g[:3, 3] += shift - centres[obj]
+                grasps[(obj, gid)] = g
+            for task in gen.tasks_of(cls, k):
+                for gid, y in enumerate(inst.labels(task)):
+                    if y == 1:
+                        label = 1
+                    else:
+                        label = int(rng.choice([-1, 0])) if rng.random() < weak_fraction else -2
+                    lines.append(f"{obj}-{gid}-{task}:{label}")
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "task2_results.txt").write_text("\n".join(lines) + "\n")
+    parsed = [parse_annotation(ln) for ln in lines]
+    keys = {"i": [p[0] for p in parsed], "o": [object_class(p[0]) for p in parsed], "t": [p[2] for p in parsed]}
+    for mode, key in keys.items():
+        for f in range(folds):
+            parts = tog_split(key, folds=folds, fold=f, val_fraction=0.2, seed=seed)
+            folder = root / "splits_final" / mode / str(f)
+            folder.mkdir(parents=True, exist_ok=True)
+            for part, idx in parts.items():
+                (folder / f"{part}_split.txt").write_text("".join(lines[i] + "\n" for i in idx))
+    return {"objects": objects, "lines": lines, "grasps": grasps, "centres": centres}

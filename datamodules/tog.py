@@ -1,0 +1,269 @@
+"""The task-oriented grasping (TOG) DataModule and its batch contract.
+
+A *raw source* — :class:`~datamodules.synthetic_tog.SyntheticTOGDataset` or
+:class:`~datamodules.taskgrasp.TaskGraspDataset` — has ``items`` (one dict per sample with at
+least ``instance_id``, ``class_name``, ``task``) and ``record(i)``, a dict with
+
+- ``points (P, 3)`` float32, object-centred metres; ``part_labels (P,)`` int64 (-1 = unknown);
+- ``grasps (Gi, 4, 4)`` poses in the gripper frame of :mod:`zoo.geometry.poses`, same frame;
+- ``labels (Gi,)`` float32 in {0, 1}; ``task``, ``class_name``, ``instance_id``, ``view`` (-1 =
+  complete cloud) and ``camera_pose`` (4x4 or None).
+
+:class:`TOGSamples` turns records into contract samples (``num_points`` points drawn without
+replacement, or with replacement from a smaller cloud; ``grasps_per_sample`` grasps padded with
+identity poses labelled -1; train-only augmentation) and :func:`collate_tog` stacks them into
+
+- ``points`` float32 ``(B, N, 3)``; ``part_labels`` int64 ``(B, N)``;
+- ``task``, ``object_class`` int64 ``(B,)`` (ids into ``dm.tasks`` / ``dm.classes``);
+- ``grasps`` float32 ``(B, G, 4, 4)``; ``control_points`` float32 ``(B, G, 6, 3)``;
+- ``labels`` float32 ``(B, G)`` in {1, 0, -1}; ``meta``: list of ``B`` dicts (``instance_id``,
+  ``class_name``, ``task_name``, ``view``, ``camera_pose`` as a nested list or None).
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from zoo.errors import ConfigError, check
+from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, rotation_z
+
+__all__ = ["AUGMENT_DEFAULTS", "SOURCES", "SPLITS", "VIEWS", "TOGSamples", "collate_tog", "TOGDataModule"]
+
+SOURCES = ("synthetic", "taskgrasp")
+SPLITS = ("instance", "task", "class")
+VIEWS = ("complete", "partial")
+#: train-only augmentation: uniform rotation about +z within +-rotate_z degrees (points and grasps
+#: together: the up axis is meaningful, the heading is not) and Gaussian point jitter (metres,
+#: clipped at jitter_clip), as the PointNet++ family augments object clouds
+AUGMENT_DEFAULTS: dict[str, float] = {"rotate_z": 180.0, "jitter": 0.002, "jitter_clip": 0.005}
+
+
+class TOGSamples(Dataset):
+    """Contract samples of records ``indices`` of a raw source.
+
+    Evaluation samples (``train=False``) are a pure function of ``(seed, index)``; training
+    samples draw their point subset and augmentation from the global torch RNG (seeded by
+    Lightning per run and per worker), so they differ between epochs yet repeat per seed.
+    """
+
+    def __init__(self, source, indices, tasks: list[str], classes: list[str], num_points: int = 1024,
+                 grasps_per_sample: int = 32, train: bool = False, augment: dict | None = None, seed: int = 0,
+                 width: float = GRIPPER_WIDTH, depth: float = GRIPPER_DEPTH):
+        self.source = source
+        self.indices = list(indices)
+        self.tasks, self.classes = list(tasks), list(classes)
+        self.num_points, self.grasps_per_sample = int(num_points), int(grasps_per_sample)
+        self.train = bool(train)
+        self.augment = {**AUGMENT_DEFAULTS, **(augment or {})}
+        self.seed = int(seed)
+        self.width, self.depth = float(width), float(depth)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def item(self, i: int) -> dict:
+        return self.source.items[self.indices[i]]
+
+    def __getitem__(self, i: int) -> dict:
+        index = self.indices[i]
+        rec = self.source.record(index)
+        if self.train:
+            rng = np.random.default_rng(int(torch.randint(0, 2**31 - 1, (1,)).item()))
+        else:
+            rng = np.random.default_rng([self.seed, index])
+        pts = np.asarray(rec["points"], np.float32)
+        parts = np.asarray(rec["part_labels"], np.int64)
+        n = len(pts)
+        if n == 0:
+            raise ValueError(f"sample {rec['instance_id']} view {rec['view']}: empty cloud")
+        pick = rng.choice(n, size=self.num_points, replace=n < self.num_points)
+        pts, parts = pts[pick], parts[pick]
+        g = np.asarray(rec["grasps"], np.float64).reshape(-1, 4, 4)[: self.grasps_per_sample]
+        lab = np.asarray(rec["labels"], np.float32).reshape(-1)[: self.grasps_per_sample]
+        grasps = np.tile(np.eye(4), (self.grasps_per_sample, 1, 1))
+        labels = np.full(self.grasps_per_sample, -1.0, np.float32)
+        grasps[: len(g)], labels[: len(lab)] = g, lab
+        if self.train:
+            a = self.augment
+            if a["rotate_z"]:
+                rz = rotation_z(math.radians(float(rng.uniform(-a["rotate_z"], a["rotate_z"]))))
+                pts = pts @ rz[:3, :3].T.astype(np.float32)
+                grasps[: len(g)] = rz @ grasps[: len(g)]
+            if a["jitter"]:
+                noise = np.clip(rng.normal(0.0, a["jitter"], pts.shape), -a["jitter_clip"], a["jitter_clip"])
+                pts = pts + noise.astype(np.float32)
+        cam = rec.get("camera_pose")
+        meta = {"instance_id": str(rec["instance_id"]), "class_name": rec["class_name"], "task_name": rec["task"],
+                "view": int(rec["view"]), "camera_pose": None if cam is None else np.asarray(cam, float).tolist()}
+        grasps_t = torch.from_numpy(grasps.astype(np.float32))
+        return {
+            "points": torch.from_numpy(np.ascontiguousarray(pts, np.float32)),
+            "part_labels": torch.from_numpy(parts),
+            "task": torch.tensor(self.tasks.index(rec["task"]), dtype=torch.int64),
+            "object_class": torch.tensor(self.classes.index(rec["class_name"]), dtype=torch.int64),
+            "grasps": grasps_t,
+            "control_points": control_points(grasps_t, self.width, self.depth),
+            "labels": torch.from_numpy(labels),
+            "meta": meta,
+        }
+
+
+def collate_tog(items: list[dict]) -> dict:
+    """Stack TOG samples into the contract's batch (``meta`` stays a list of dicts)."""
+    out: dict[str, Any] = {k: torch.stack([it[k] for it in items]) for k in
+                           ("points", "part_labels", "task", "object_class", "grasps", "control_points", "labels")}
+    out["meta"] = [it["meta"] for it in items]
+    return out
+
+
+class TOGDataModule(L.LightningDataModule):
+    """Task-oriented grasping data: synthetic part-labelled objects or a TaskGrasp copy.
+
+    Args:
+        source: ``synthetic`` (:mod:`datamodules.synthetic_tog`) or ``taskgrasp``
+            (:mod:`datamodules.taskgrasp`, needs ``root``).
+        root: the TaskGrasp folder (``scans/``, ``task2_results.txt``, ``splits_final/``).
+        split: held-out ``instance``, ``task`` or ``class`` (TaskGrasp's i / t / o protocols).
+        fold, folds: cross-validation fold tested on, of ``folds`` (4, as TaskGrasp). For
+            TaskGrasp the folds are the release's ``splits_final/<i|t|o>/<fold>/`` folders.
+        views: ``complete`` clouds or ``partial`` rendered views (synthetic only; TaskGrasp's
+            fused clouds are complete).
+        num_points: points per sample (1024); grasps_per_sample: ``G`` (32).
+        batch_size, num_workers (0: generation runs once in the main process and is cached),
+        seed: seeds the generator, the synthetic split and evaluation-sample resampling.
+        n_instances_per_class: synthetic instances per class (8: an epoch of a few hundred
+            samples takes a few tens of seconds on 2 CPU cores with a small PointNet++).
+        n_views: partial views per synthetic instance (2); n_surface_points: points of a complete
+            synthetic cloud (2048); n_incompatible_tasks: all-negative tasks per instance (1).
+        val_fraction: share of the non-test groups used for validation (synthetic; 0.1).
+        augment: ``rotate_z`` (degrees, uniform +-), ``jitter`` / ``jitter_clip`` (metres);
+            training samples only.
+        generator: further keyword arguments of
+            :class:`~datamodules.synthetic_tog.SyntheticTOGGenerator` (``render``, ``cameras``,
+            ``grasping``, ``classes``).
+        max_cloud_points: TaskGrasp clouds are subsampled to this many points on load (16384).
+    """
+
+    def __init__(self, source: str = "synthetic", root: str | None = None, split: str = "instance", fold: int = 0,
+                 folds: int = 4, views: str = "complete", num_points: int = 1024, grasps_per_sample: int = 32,
+                 batch_size: int = 8, num_workers: int = 0, seed: int = 0, n_instances_per_class: int = 8,
+                 n_views: int = 2, n_surface_points: int = 2048, n_incompatible_tasks: int = 1,
+                 val_fraction: float = 0.1, augment: dict | None = None, generator: dict | None = None,
+                 max_cloud_points: int = 16384, pin_memory: bool = False):
+        super().__init__()
+        check(source in SOURCES, "data.source", f"unknown source {source!r}; expected one of: {', '.join(SOURCES)}")
+        check(split in SPLITS, "data.split", f"must be one of {list(SPLITS)}, got {split!r}")
+        check(views in VIEWS, "data.views", f"must be one of {list(VIEWS)}, got {views!r}")
+        check(int(folds) >= 1, "data.folds", f"must be >= 1, got {folds}")
+        check(0 <= int(fold) < int(folds), "data.fold", f"must be in [0, folds={folds}), got {fold}")
+        check(int(num_points) >= 1, "data.num_points", f"must be >= 1, got {num_points}")
+        check(int(grasps_per_sample) >= 1, "data.grasps_per_sample", f"must be >= 1, got {grasps_per_sample}")
+        check(int(batch_size) >= 1, "data.batch_size", f"must be >= 1, got {batch_size}")
+        check(int(num_workers) >= 0, "data.num_workers", f"must be >= 0, got {num_workers}")
+        check(0 < float(val_fraction) < 1, "data.val_fraction", f"must be in (0, 1), got {val_fraction}")
+        aug = {**AUGMENT_DEFAULTS, **(augment or {})}
+        unknown = set(aug) - set(AUGMENT_DEFAULTS)
+        check(not unknown, "data.augment", f"unknown keys {sorted(unknown)}; expected {sorted(AUGMENT_DEFAULTS)}")
+        for k, v in aug.items():
+            check(float(v) >= 0, f"data.augment.{k}", f"must be >= 0, got {v}")
+        if source == "taskgrasp":
+            from pathlib import Path
+
+            check(root is not None and str(root) != "", "data.root",
+                  "is required for source=taskgrasp: the TaskGrasp folder (data.root=/path)")
+            check(Path(root).is_dir(), "data.root", f"not a directory: {root}")
+            check(views == "complete", "data.views", "TaskGrasp gives fused complete clouds: use views=complete")
+        self.source, self.root, self.split = source, root, split
+        self.fold, self.folds, self.views = int(fold), int(folds), views
+        self.num_points, self.grasps_per_sample = int(num_points), int(grasps_per_sample)
+        self.batch_size, self.num_workers, self.seed = int(batch_size), int(num_workers), int(seed)
+        self.n_instances_per_class, self.n_views = int(n_instances_per_class), int(n_views)
+        self.n_surface_points, self.n_incompatible_tasks = int(n_surface_points), int(n_incompatible_tasks)
+        self.val_fraction = float(val_fraction)
+        self.augment = aug
+        self.generator_kwargs = dict(generator or {})
+        self.max_cloud_points = int(max_cloud_points)
+        self.pin_memory = pin_memory
+        self.tasks: list[str] = []
+        self.classes: list[str] = []
+        self.datasets: dict[str, TOGSamples] = {}
+        self.skipped: dict[str, int] = {}
+
+    # -- sources ------------------------------------------------------------------------------------
+    def _synthetic(self) -> dict[str, tuple[Any, list[int]]]:
+        from datamodules.synthetic_tog import CLASSES, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator, tog_split
+
+        kwargs = {"n_instances_per_class": self.n_instances_per_class, "n_points": self.n_surface_points,
+                  "grasps_per_instance": self.grasps_per_sample,
+                  "n_views": self.n_views if self.views == "partial" else 0,   # complete clouds need no rendering
+                  "n_incompatible_tasks": self.n_incompatible_tasks, **self.generator_kwargs, "seed": self.seed}
+        try:
+            gen = SyntheticTOGGenerator(**kwargs)
+        except TypeError as exc:
+            raise ConfigError("data.generator", str(exc)) from None
+        raw = SyntheticTOGDataset(gen, self.views)
+        for cls in gen.classes:              # generate (and cache) every instance once, in this process
+            for k in range(gen.n_instances_per_class):
+                gen.instance(cls, k)
+        key = {"instance": "instance_id", "task": "task", "class": "class_name"}[self.split]
+        parts = tog_split([it[key] for it in raw.items], folds=self.folds, fold=self.fold,
+                          val_fraction=self.val_fraction, seed=self.seed, what=self.split)
+        self.tasks, self.classes = list(TASKS), list(CLASSES)
+        return {k: (raw, v) for k, v in parts.items()}
+
+    def _taskgrasp(self) -> dict[str, tuple[Any, list[int]]]:
+        from datamodules.taskgrasp import TaskGraspDataset, taskgrasp_vocab
+
+        out = {}
+        for part in ("train", "val", "test"):
+            ds = TaskGraspDataset(self.root, split=self.split, fold=self.fold, part=part,
+                                  grasps_per_sample=self.grasps_per_sample, max_cloud_points=self.max_cloud_points,
+                                  seed=self.seed)
+            for k, v in ds.skipped.items():
+                self.skipped[k] = self.skipped.get(k, 0) + v
+            out[part] = (ds, list(range(len(ds))))
+        self.tasks, self.classes = taskgrasp_vocab(self.root, split=self.split, fold=self.fold)
+        return out
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.datasets:
+            return
+        parts = self._synthetic() if self.source == "synthetic" else self._taskgrasp()
+        for k, (raw, idx) in parts.items():
+            if not idx:
+                raise ConfigError("data.split", f"split={self.split} fold={self.fold}: the {k} part is empty")
+            self.datasets[k] = TOGSamples(raw, idx, self.tasks, self.classes, num_points=self.num_points,
+                                          grasps_per_sample=self.grasps_per_sample, train=k == "train",
+                                          augment=self.augment, seed=self.seed)
+
+    def summary(self) -> dict[str, dict[str, int]]:
+        """Per part: samples, labelled grasps and positives (reads every record once)."""
+        self.setup()
+        out = {}
+        for k, ds in self.datasets.items():
+            pos = lab = 0
+            for i in ds.indices:
+                y = np.asarray(ds.source.record(i)["labels"])[: self.grasps_per_sample]
+                pos += int((y == 1).sum())
+                lab += int(len(y))
+            out[k] = {"samples": len(ds), "grasps": lab, "positives": pos}
+        return out
+
+    def _loader(self, part: str, shuffle: bool) -> DataLoader:
+        self.setup()
+        return DataLoader(self.datasets[part], batch_size=self.batch_size, shuffle=shuffle, num_workers=self.num_workers,
+                          persistent_workers=self.num_workers > 0, collate_fn=collate_tog, pin_memory=self.pin_memory)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("test", False)
