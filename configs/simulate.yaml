@@ -1,0 +1,69 @@
+# `zoo simulate ckpt=PATH`: execute a planar model's grasps in PyBullet and count the objects lifted
+# (zoo/sim). Each object alone; `attempts` seeded poses per object; on each pose the model's
+# `grasps_per_object` best grasps are each executed from a fresh reset (a rank that succeeded
+# is not tried again while stop_on_success). Needs the sim extra: pip install -e ".[sim]".
+ckpt: ???
+objects:                # aliases (zoo.sim.world.ALIASES), random_urdfs/NNN, synthetic/SHAPE[/INDEX], or a .urdf path
+  - cube
+  - jenga
+  - lego
+  - mug
+  - duck
+  - teddy
+  - random_urdfs/000
+  - random_urdfs/009
+  - synthetic/box/0
+  - synthetic/cylinder/1
+  - synthetic/stick/0
+  - synthetic/ring_handle/0
+attempts: 3             # object poses per object (seeded)
+grasps_per_object: 3    # ranked grasps tried on each pose
+seed: 0
+images: true            # PNG of each camera view with the ranked grasps drawn
+views: top              # top (the depth camera) | ortho (needs zoo.ortho's grasps on orthographic views)
+device: cpu
+name: null              # run name; default simulate-<model>
+runs_root: checkpoints  # results go to <runs_root>/<name>/<timestamp>/
+run_dir: null           # set to pin the run directory
+
+camera:
+  # match_ckpt: read the training run's config.yaml next to the checkpoint (../config.yaml) and,
+  # for synthetic training data, set the focal length so that pixels per metre at the table equal
+  # the training camera's (f = image_size * camera_height / fov_metres); otherwise use the values below.
+  match_ckpt: true
+  size: [300, 300]      # image (H, W)
+  height: 0.65          # camera above the table, metres (the synthetic generator's default)
+  fov_metres: 0.45      # table width seen across the image (the synthetic generator's default)
+  near: 0.05
+  far: 2.0
+
+gripper:
+  max_opening: 0.12     # metres between the fingers
+  finger_force: 40.0    # N per finger
+  finger_speed: 0.15    # m/s
+  contact_force: 5.0    # N on each finger ends the closing
+  move_force: 500.0     # N, the base constraint's limit
+  approach_speed: 0.25  # m/s
+  lift_speed: 0.25      # m/s
+  friction: 1.0
+
+execution:
+  grasp_depth: 0.025    # fingertips this far below the surface seen at the grasp centre
+  table_clearance: 0.004
+  approach_height: 0.12
+  lift_height: 0.2
+  hold_time: 0.5        # s after the lift
+  success_height: 0.08  # the object's lowest point must be this high after the hold
+  close_time: 1.0
+  depth_window: 5       # pixels, median window of the grasp depth
+  pose_jitter: 0.05     # object centre within this of the camera axis, metres
+  depth_noise: 0.0      # Gaussian depth noise, metres
+  stop_on_success: true
+
+physics:
+  time_step: 0.004166666666666667   # 1/240 s
+  solver_iterations: 100
+  gravity: 9.81
+  settle_steps: 120
+  drop_clearance: 0.002
+  friction: 1.0
