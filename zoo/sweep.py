@@ -13,6 +13,8 @@ A spec (YAML, see ``sweeps/``)::
     pruner: {type: median, n_warmup_steps: 1}   # | {type: threshold, lower, upper} | {type: none}
     trials: 20                     # target number of COMPLETE + PRUNED trials
     sizes: {smoke: [...], full: [...]}          # picked with size=smoke|full (default smoke)
+    verb: fit                      # | classify: trials are `zoo classify` evaluations (zoo/ortho/cli.py),
+                                   #   the metric one of its metrics (instance_accuracy, class_accuracy)
 
 Storage: ``sqlite:///<spec dir>/<study>.db`` by default; ``--workers N`` (N > 1) starts N worker
 processes on a ``JournalFileBackend(<spec dir>/<study>.journal)``; ``--storage URL`` takes any
@@ -34,7 +36,8 @@ from pathlib import Path
 
 from zoo.errors import ConfigError
 
-FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes")
+FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb")
+SPEC_VERBS = ("fit", "classify")
 PARAM_TYPES = ("float", "int", "categorical")
 PARAM_FIELDS = {"type", "low", "high", "log", "step", "choices"}
 SAMPLERS = ("tpe", "grid", "repeat", "random")
@@ -61,6 +64,7 @@ class Spec:
     sizes: dict
     size: str = "smoke"
     extra: list[str] = field(default_factory=list)
+    verb: str = "fit"
 
     @property
     def root(self) -> Path:
@@ -209,9 +213,23 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
     sizes = {str(k): _overrides(v, f"sizes.{k}") for k, v in sizes.items()}
     if sizes and size not in sizes:
         raise _err("sizes", f"no size {size!r}; available: {', '.join(sizes)}")
+    verb = raw.get("verb", "fit")
+    if verb not in SPEC_VERBS:
+        raise _err("verb", f"expected one of {', '.join(SPEC_VERBS)}, got {verb!r}")
     return Spec(path=path, study=name, base=_overrides(raw.get("base"), "base"), space=space, metric=metric,
                 direction=direction, sampler=dict(sampler), pruner=pruner, trials=trials, sizes=sizes, size=size,
-                extra=list(extra or []))
+                extra=list(extra or []), verb=verb)
+
+
+def compose_for(spec: Spec, overrides: list[str]):
+    """Compose the config of the spec's verb (``fit`` or ``classify``) with ``overrides``."""
+    if spec.verb == "classify":
+        from zoo.ortho.cli import compose_classify
+
+        return compose_classify(overrides)
+    from zoo.cli import compose
+
+    return compose("fit", overrides)
 
 
 # -- optuna objects -----------------------------------------------------------------------------------
@@ -384,8 +402,30 @@ def trial_overrides(spec: Spec, trial) -> tuple[list[str], dict]:
     return [f"{k}={_override_value(v)}" for k, v in params.items()], params
 
 
+def run_classify_trial(spec: Spec, trial) -> float:
+    """One ``classify`` evaluation in this process (no intermediate values, so never pruned)."""
+    from zoo.ortho.cli import classify_run
+
+    overrides, params = trial_overrides(spec, trial)
+    run_dir = (spec.root / "runs" / spec.study / f"trial-{trial.number:04d}").resolve()
+    all_overrides = spec.overrides() + overrides + [f"run_dir={run_dir}", "progress=false"]
+    trial.set_user_attr("run_dir", str(run_dir))
+    trial.set_user_attr("overrides", all_overrides)
+    trial.set_user_attr("config", {k: v for k, v in params.items()})
+    cfg, choices = compose_for(spec, all_overrides)
+    summary = classify_run(cfg, choices)
+    if spec.metric not in summary["metrics"]:
+        raise ConfigError("spec.metric", f"{spec.metric!r} is not a classify metric; expected one of {', '.join(sorted(summary['metrics']))}")
+    value = float(summary["metrics"][spec.metric])
+    trial.set_user_attr("metric", value)
+    trial.set_user_attr("val", summary["metrics"])
+    return value
+
+
 def run_trial(spec: Spec, trial) -> float:
-    """One ``fit`` run in this process; raises ``optuna.TrialPruned`` when pruned."""
+    """One ``fit`` run in this process (``classify`` for such specs); raises ``optuna.TrialPruned`` when pruned."""
+    if spec.verb == "classify":
+        return run_classify_trial(spec, trial)
     from optuna_integration import PyTorchLightningPruningCallback
 
     from zoo.cli import compose, fit_run
@@ -551,12 +591,15 @@ def cmd_sweep(argv: list[str]) -> int:
     if opts["trials"] is not None:
         spec.trials = opts["trials"]
     storage_url = opts["storage"] or default_storage(spec.root, spec.study, opts["workers"])
-    from zoo.cli import _quiet_libraries, compose
+    from zoo.cli import _quiet_libraries
 
     _quiet_libraries()
-    compose("fit", spec.overrides())        # a bad base/size override is refused before any trial
+    compose_for(spec, spec.overrides())     # a bad base/size override is refused before any trial
     for key in spec.space:                  # and so is a space key that is not in the config
-        compose("fit", spec.overrides() + [f"{key}={_override_value(_first_value(spec, key))}"])
+        compose_for(spec, spec.overrides() + [f"{key}={_override_value(_first_value(spec, key))}"])
+    if spec.sampler["type"] == "repeat":    # and so is a repeat configuration's key
+        for cfg in spec.sampler["configs"]:
+            compose_for(spec, spec.overrides() + [f"{k}={_override_value(v)}" for k, v in cfg.items()])
     if opts["worker"] is not None:
         res = run_worker(spec, storage_url, opts["worker"])
         print(json.dumps(res))
@@ -649,5 +692,9 @@ def cmd_report(argv: list[str]) -> int:
     from zoo.sweep_report import write_report
 
     out = write_report(study, root / "reports" / study_name, spec)
+    if spec is not None and spec.verb == "classify":
+        from zoo.ortho.cli import classify_report_extras
+
+        classify_report_extras(study, out.parent, spec)
     print(f"report: {out}")
     return 0
