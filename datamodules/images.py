@@ -40,8 +40,8 @@ def read_depth_image(path: str | Path) -> np.ndarray:
             d = np.load(path, allow_pickle=False)
         except Exception as exc:
             raise DataError(f"{path}: not a readable .npy array ({exc})") from None
-        if not np.issubdtype(d.dtype, np.number):
-            raise DataError(f"{path}: expected a numeric array, got dtype {d.dtype}")
+        if not (np.issubdtype(d.dtype, np.floating) or np.issubdtype(d.dtype, np.integer)):
+            raise DataError(f"{path}: expected a real-valued (float or integer) array, got dtype {d.dtype}")
         d = d.astype(np.float32)
     elif suffix in (".tif", ".tiff", ".png", ".exr"):
         d = cv2.imread(str(path), cv2.IMREAD_ANYDEPTH | cv2.IMREAD_UNCHANGED)

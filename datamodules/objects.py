@@ -170,9 +170,11 @@ def read_pcd(path: str | Path) -> np.ndarray:
         width = int(need("WIDTH")[1][0])
         height = int(header.get("HEIGHT", (0, ["1"]))[1][0])
         points = int(header.get("POINTS", (0, [str(width * height)]))[1][0])
+    except DataError:       # a missing line, named by need()
+        raise
     except (ValueError, IndexError):
-        bad = next(k for k in ("SIZE", "COUNT", "WIDTH", "HEIGHT", "POINTS") if k in header and
-                   not all(re.fullmatch(r"\d+", v) for v in header[k][1] or ["?"]))
+        bad = next((k for k in ("SIZE", "COUNT", "WIDTH", "HEIGHT", "POINTS") if k in header and
+                    not all(re.fullmatch(r"\d+", v) for v in header[k][1] or ["?"])), "WIDTH")
         raise DataError(f"{path}:{header[bad][0]}: {bad} must hold non-negative integers, got {' '.join(header[bad][1])!r}") from None
     types = need("TYPE")[1]
     for f in ("x", "y", "z"):
