@@ -214,3 +214,23 @@ def test_decoding_poisoned_maps_gives_finite_or_no_grasps(poison, n):
     assert torch.isfinite(rows[found]).all()              # a returned grasp is finite; missing ones are NaN rows
     if poison == "zeros":
         assert not found.any()
+
+
+@pytest.mark.parametrize("verb, args, key", [
+    ("fit", ["model=gaussian_gcnn", "model.sigma_q=-0.1"], "model.sigma_q"),
+    ("fit", ["model=gaussian_gcnn", "model.sigma_a=nan"], "model.sigma_a"),
+    ("fit", ["model=gaussian_gcnn", "model.angle_bins=0"], "model.angle_bins"),
+    ("fit", ["model=ggcnn", "model.nms_window=0"], "model.nms_window"),
+    ("fit", ["model=nosuch"], "model"),
+    ("fit", ["data.batch_size=0"], "data.batch_size"),
+    ("fit", ["model=tog_v2", "data=synthetic_tog", "model.affordance_weight=-1"], "model.affordance_weight"),
+    ("classify", ["objects.n_per_class=2", "model.k=99"], "model.k"),
+    ("classify", ["model.bins=0"], "model.bins"),
+])
+def test_out_of_range_config_values_are_refused_at_start_naming_the_key(tmp_path, capsys, verb, args, key):
+    from zoo.cli import main
+
+    assert main([verb, *args, f"runs_root={tmp_path}"] if verb == "fit" else [verb, *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and key in err[0], err
+    assert not any(tmp_path.iterdir())                   # refused before any run directory was made
