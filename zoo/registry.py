@@ -14,6 +14,8 @@ MODELS: dict[str, str] = {
     "ggcnn2": "zoo.planar.ggcnn2:GGCNN2",
     "grconvnet": "zoo.planar.grconvnet:GRConvNet",
     "gaussian_gcnn": "zoo.planar.gaussian_gcnn:GaussianGCNN",
+    "tog_v1": "zoo.tog.v1:TOGv1",
+    "tog_v2": "zoo.tog.v2:TOGv2",
 }
 
 

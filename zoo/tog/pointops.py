@@ -61,23 +61,28 @@ def farthest_point_sample(xyz: torch.Tensor, n: int, first: int = 1) -> torch.Te
     return idx
 
 
-def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, k: int) -> torch.Tensor:
+def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, k: int,
+               d2: torch.Tensor | None = None) -> torch.Tensor:
     """Indices ``(B, M, k)`` of up to ``k`` points of ``xyz (B, N, 3)`` within ``radius`` of each centre.
 
     The in-radius points (``‖p − c‖ ≤ radius``) are taken in increasing index order, the first
     ``k`` of them; when fewer than ``k`` lie within the radius the row is padded by repeating the
     first in-radius index (PointNet++'s convention, so that max-pooling is unaffected). A centre
-    with no point within the radius gets its nearest point in every slot. Centres ``(B, M, 3)``.
+    with no point within the radius gets its nearest point in every slot. Centres ``(B, M, 3)``;
+    ``d2`` may pass their :func:`square_distance` to ``xyz`` when already computed (multi-scale
+    grouping shares it across radii).
     """
-    num = xyz.shape[1]
-    d2 = square_distance(centres, xyz)  # (B, M, N)
+    b, num = xyz.shape[:2]
+    m = centres.shape[1]
+    d2 = square_distance(centres, xyz) if d2 is None else d2  # (B, M, N)
     inside = d2 <= radius * radius
-    order = torch.arange(num, device=xyz.device).expand_as(d2)
-    key = torch.where(inside, order, torch.full_like(order, num))
-    kk = min(k, num)
-    idx = key.topk(kk, dim=-1, largest=False, sorted=True).values  # first kk in-radius indices
-    if kk < k:
-        idx = torch.cat([idx, idx.new_full((*idx.shape[:2], k - kk), num)], -1)
+    # slot of each in-radius point = its rank among the in-radius points (cumsum); the others and
+    # those beyond the k-th go to a spare slot k that is dropped
+    slot = torch.cumsum(inside, -1, dtype=torch.int32) - 1
+    slot = torch.where(inside & (slot < k), slot, torch.full_like(slot, k)).long()
+    idx = torch.full((b, m, k + 1), num, dtype=torch.long, device=xyz.device)
+    idx.scatter_(-1, slot, torch.arange(num, device=xyz.device).expand(b, m, num))
+    idx = idx[..., :k]
     first = idx[..., :1]
     first = torch.where(first == num, d2.argmin(-1, keepdim=True), first)
     return torch.where(idx == num, first.expand_as(idx), idx)
@@ -208,8 +213,9 @@ class SetAbstractionMSG(nn.Module):
     def forward(self, xyz: torch.Tensor, features: torch.Tensor | None = None):
         new_xyz = index_points(xyz, farthest_point_sample(xyz, self.npoint, self.first))
         out = []
+        d2 = square_distance(new_xyz, xyz)
         for radius, k, layer in zip(self.radii, self.nsamples, self.mlps):
-            idx = ball_query(xyz, new_xyz, radius, k)
+            idx = ball_query(xyz, new_xyz, radius, k, d2=d2)
             out.append(layer(group(xyz, features, new_xyz, idx)).amax(2))
         return new_xyz, torch.cat(out, -1)
 

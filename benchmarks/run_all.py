@@ -1,0 +1,180 @@
+"""Run every GraspZoo benchmark and write ``benchmarks/RESULTS.md`` (``make bench``).
+
+    .venv/bin/python benchmarks/run_all.py            # 2-CPU-core sizes (under 20 minutes)
+    .venv/bin/python benchmarks/run_all.py --full     # the scripts' own (larger) sizes, for a GPU machine
+    .venv/bin/python benchmarks/run_all.py --only planar_latency tog_scaling
+
+Each script runs in its own process, one after the other (never two at once, so they do not
+disturb each other), writes its JSON (and PNG) into ``benchmarks/out/``; this driver then renders
+every JSON record into Markdown tables under a description of the machine, with the exact command
+that produced it and its wall time, and copies the PNGs next to ``RESULTS.md`` in
+``benchmarks/results/`` so the report can be committed. Nothing is asserted: benchmarks measure.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "benchmarks" / "out"
+RESULTS = ROOT / "benchmarks" / "RESULTS.md"
+PICTURES = ROOT / "benchmarks" / "results"
+
+# name -> (what it measures, arguments at the 2-core size, arguments at --full)
+BENCHMARKS: dict[str, tuple[str, list[str], list[str]]] = {
+    "synthetic_planar_speed": ("synthetic planar scene generation, samples/s", ["--n", "100"], []),
+    "spine": ("DataLoader throughput per worker count, GG-CNN/GG-CNN2 forward and training step", ["--samples", "100", "--repeats", "3"], []),
+    "planar_readers": ("Cornell / Jacquard reading + augmentation, samples/s", ["--n", "12", "--reps", "2"], []),
+    "planar_latency": ("planar models: forward and full-pipeline latency, fast vs training path, GFLOP/s", ["--quick"], []),
+    "tog_scaling": ("TOG-v1 vs TOG-v2: time and memory of scoring N grasps", ["--quick"], []),
+    "viewplan_speed": ("Affordance-VP planning time per number of candidates", [], []),
+    "good_descriptor": ("GOOD descriptor time per cloud", ["--reps", "5"], []),
+    "sim_speed": ("PyBullet grasp execution, attempts per minute", ["--attempts", "2"], []),
+}
+
+
+def _machine() -> dict:
+    info = {"platform": platform.platform(), "python": platform.python_version(), "cpus": os.cpu_count()}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                info["cpu"] = line.split(":", 1)[1].strip()
+                break
+        mem = next(ln for ln in Path("/proc/meminfo").read_text().splitlines() if ln.startswith("MemTotal"))
+        info["memory_gib"] = round(int(mem.split()[1]) / 2**20, 1)
+    except (OSError, StopIteration):
+        pass
+    try:
+        import torch
+
+        info["torch"] = torch.__version__
+        info["cuda"] = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "none"
+    except ImportError:
+        pass
+    return info
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)) and len(v) <= 8 and all(not isinstance(x, (dict, list)) for x in v):
+        return ", ".join(_fmt(x) for x in v)
+    if isinstance(v, (dict, list)):
+        return json.dumps(v)[:120]
+    return str(v).replace("|", "/")
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def render(record, title: str = "") -> list[str]:
+    """A JSON record -> Markdown: lists of dicts become tables (columns = the union of their keys,
+    nested keys joined with dots), other values a key/value table."""
+    lines: list[str] = []
+    if isinstance(record, list):
+        record = {"rows": record}
+    scalars, tables = {}, {}
+    for k, v in record.items():
+        if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            tables[k] = v
+        elif isinstance(v, dict) and v and all(isinstance(x, dict) for x in v.values()) and len(v) > 1 \
+                and all(not isinstance(y, dict) for x in v.values() for y in x.values()):
+            tables[k] = [{"": name, **row} for name, row in v.items()]
+        else:
+            scalars.update(_flatten({k: v}))
+    if scalars:
+        lines += ["| key | value |", "|---|---|"] + [f"| {k} | {_fmt(v)} |" for k, v in scalars.items()] + [""]
+    for name, rows in tables.items():
+        flat = [_flatten(r) for r in rows]
+        cols = list(dict.fromkeys(c for r in flat for c in r))
+        lines += [f"**{name}**", "", "| " + " | ".join(c or "name" for c in cols) + " |", "|" + "---|" * len(cols)]
+        lines += ["| " + " | ".join(_fmt(r.get(c, "")) for c in cols) + " |" for r in flat] + [""]
+    return lines
+
+
+def run(names: list[str], full: bool) -> list[dict]:
+    runs = []
+    for name in names:
+        script = ROOT / "benchmarks" / f"{name}.py"
+        what, quick_args, full_args = BENCHMARKS[name]
+        if not script.is_file():
+            runs.append({"name": name, "what": what, "skipped": f"{script.name} is not in this checkout"})
+            continue
+        args = full_args if full else quick_args
+        cmd = [sys.executable, str(script.relative_to(ROOT)), *args]
+        shown = " ".join([".venv/bin/python", *cmd[1:]])
+        print(f"[bench] {shown}", flush=True)
+        start = time.time()
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        wall = time.time() - start
+        made = sorted(p for p in OUT.glob(f"{name}*") if p.stat().st_mtime >= start - 1) if OUT.is_dir() else []
+        runs.append({"name": name, "what": what, "command": shown, "wall_s": wall, "rc": proc.returncode,
+                     "files": made, "log": (proc.stdout + proc.stderr)[-1500:]})
+        print(f"[bench] {name}: exit {proc.returncode} in {wall:.0f} s", flush=True)
+    return runs
+
+
+def write_results(runs: list[dict], full: bool) -> Path:
+    PICTURES.mkdir(parents=True, exist_ok=True)
+    m = _machine()
+    lines = ["# GraspZoo benchmark results", "",
+             f"Produced by `make bench` (`benchmarks/run_all.py{' --full' if full else ''}`) on "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. Each script ran alone, one after another; "
+             "figures are what the scripts measured (see each script's docstring for the method). "
+             "Nothing is asserted.", "", "## Machine", "", "| | |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in m.items()] + [""]
+    lines += ["## Summary", "", "| benchmark | measures | exit | wall (s) |", "|---|---|---:|---:|"]
+    for r in runs:
+        lines.append(f"| [{r['name']}](#{r['name'].replace('_', '-')}) | {r['what']} | "
+                     f"{r.get('rc', 'skipped')} | {r.get('wall_s', 0):.0f} |")
+    lines.append("")
+    for r in runs:
+        lines += [f"## {r['name']}", "", r["what"] + ".", ""]
+        if "skipped" in r:
+            lines += [f"Skipped: {r['skipped']}.", ""]
+            continue
+        lines += [f"Command: `{r['command']}` (exit {r['rc']}, {r['wall_s']:.0f} s)", ""]
+        if r["rc"] != 0:
+            lines += ["It failed; the end of its output:", "", "```", r["log"].strip(), "```", ""]
+        for f in r["files"]:
+            if f.suffix == ".json":
+                try:
+                    lines += render(json.loads(f.read_text()))
+                except (json.JSONDecodeError, AttributeError) as exc:
+                    lines += [f"`{f.name}` is not a JSON record ({exc}).", ""]
+            elif f.suffix == ".png":
+                shutil.copy2(f, PICTURES / f.name)
+                lines += [f"![{f.stem}](results/{f.name})", ""]
+    RESULTS.write_text("\n".join(lines) + "\n")
+    return RESULTS
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--full", action="store_true", help="the scripts' default (larger) sizes, e.g. on a GPU machine")
+    ap.add_argument("--only", nargs="+", choices=sorted(BENCHMARKS), help="run only these benchmarks")
+    args = ap.parse_args(argv)
+    runs = run(args.only or list(BENCHMARKS), args.full)
+    print(f"[bench] wrote {write_results(runs, args.full)}")
+    return 0 if all(r.get("rc", 0) == 0 for r in runs) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,280 @@
+"""TOG scaling in the number of grasps: TOG-v1 (coupled) and TOG-v2 (decoupled), side by side.
+
+    .venv/bin/python benchmarks/tog_scaling.py [--ns 1,10,100,1000,10000] [--repeats 3]
+        [--devices cpu,cuda] [--threads 1] [--v1-budget 60]
+
+For each device and N, the wall time and the peak memory of ``model.score(points, task, grasps)``
+on one 1,024-point cloud with N random grasps, for both models with their default constructors
+and random weights (eval mode; the time covers everything ``score`` does: control points, the
+encoder, every grasp). Times are the minimum over ``--repeats`` calls after a first call (whose
+memory is the figure reported); medians too.
+
+Memory: on the CPU the growth of the resident set size over the first ``score`` call — the peak
+of ``/proc/self/statm`` sampled every 0.5 ms by a thread during the call, minus the RSS before it
+(freed memory is handed back with ``malloc_trim`` first), i.e. what scoring adds on top of the
+loaded model; ``--isolate`` runs each (model, N) in a fresh process and reads the peak RSS growth
+from ``getrusage`` instead (exact, but a process start per figure). On CUDA
+``torch.cuda.max_memory_allocated`` above the allocation before the call.
+
+TOG-v1 encodes the cloud once per grasp, so its time is linear in N: when the next N would take
+longer than ``--v1-budget`` seconds (predicted from the last measurement), it is not run but
+extrapolated linearly from the largest measured N (time per grasp × N; memory stays that of the
+largest measured N, since v1 encodes ``grasp_chunk`` grasps at a time) and flagged
+``"extrapolated": true``. Target: v2's time at N = 10,000 within 2× its time at N = 1.
+
+Writes ``benchmarks/out/tog_scaling.json`` and a log-log chart ``benchmarks/out/tog_scaling.png``
+(OpenCV; matplotlib is not a dependency).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+MODELS = ("tog_v1", "tog_v2")
+
+
+def scene(n_grasps: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """A 1,024-point object-sized cloud and ``n_grasps`` random poses around it."""
+    g = torch.Generator().manual_seed(seed)
+    pts = torch.randn(1024, 3, generator=g)
+    pts = pts / pts.norm(dim=1, keepdim=True) * torch.tensor([0.08, 0.05, 0.04])
+    q = torch.randn(n_grasps, 4, generator=g)
+    q = q / q.norm(dim=1, keepdim=True)
+    w, x, y, z = q.unbind(1)
+    rot = torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                       2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                       2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], 1).view(-1, 3, 3)
+    poses = torch.eye(4).repeat(n_grasps, 1, 1)
+    poses[:, :3, :3] = rot
+    poses[:, :3, 3] = torch.randn(n_grasps, 3, generator=g) * 0.05
+    return pts, poses
+
+
+def build(name: str, device: str):
+    from zoo.registry import get
+
+    torch.manual_seed(0)
+    return get(name)().eval().to(device)
+
+
+def _rss_kb() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") // 1024
+
+
+class _PeakRSS:
+    """Peak RSS (kB) seen by a sampling thread while the ``with`` block runs."""
+
+    def __enter__(self):
+        import threading
+
+        self.peak, self._stop = _rss_kb(), threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self):
+        while not self._stop.is_set():
+            self.peak = max(self.peak, _rss_kb())
+            time.sleep(0.0005)
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, _rss_kb())
+
+
+def _trim() -> None:
+    import ctypes
+    import gc
+
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except OSError:
+        pass
+
+
+def measure(name: str, n: int, device: str, repeats: int, isolated: bool = False) -> dict:
+    """Time (ms) and peak memory (MB) of scoring ``n`` grasps, in this process."""
+    model = build(name, device)
+    pts, poses = scene(n)
+    pts, poses = pts.to(device), poses.to(device)
+    sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
+    if device == "cuda":
+        model.score(pts, 0, poses[:1])  # CUDA context and kernels, outside the figures
+        sync()
+        torch.cuda.reset_peak_memory_stats()
+        before = torch.cuda.memory_allocated()
+    else:
+        _trim()
+        before = _rss_kb()
+    with _PeakRSS() as rss:
+        t = time.perf_counter()
+        model.score(pts, 0, poses)
+        sync()
+        first = (time.perf_counter() - t) * 1000
+    if device == "cuda":
+        mem = (torch.cuda.max_memory_allocated() - before) / 2 ** 20
+    elif isolated:
+        mem = max(0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    else:
+        mem = max(0, rss.peak - before) / 1024
+    times = []
+    reps = repeats if first < 10_000 else 1
+    for _ in range(reps):
+        t = time.perf_counter()
+        model.score(pts, 0, poses)
+        sync()
+        times.append((time.perf_counter() - t) * 1000)
+    return {"n": n, "time_ms": min(times), "time_ms_median": statistics.median(times), "first_call_ms": first,
+            "peak_mem_mb": mem, "repeats": reps, "extrapolated": False}
+
+
+def run_worker(name: str, n: int, device: str, repeats: int, threads: int) -> dict:
+    """:func:`measure` in a fresh process (CPU: so that the peak RSS is this measurement's own)."""
+    cmd = [sys.executable, __file__, "--worker", name, str(n), device, str(repeats), "--threads", str(threads)]
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "PYTHONPATH": str(ROOT)}
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=3600)
+    if out.returncode != 0:
+        raise RuntimeError(f"worker {name} N={n} on {device} failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def bench_device(device: str, ns: list[int], repeats: int, threads: int, v1_budget_s: float, isolate: bool) -> dict:
+    res: dict[str, list[dict]] = {}
+    for name in MODELS:
+        rows: list[dict] = []
+        for n in ns:
+            if name == "tog_v1" and rows:
+                last = rows[-1]
+                predicted_s = last["time_ms"] / last["n"] * n / 1000
+                if predicted_s > v1_budget_s:
+                    rows.append({"n": n, "time_ms": last["time_ms"] / last["n"] * n, "time_ms_median": None,
+                                 "first_call_ms": None, "peak_mem_mb": last["peak_mem_mb"], "repeats": 0,
+                                 "extrapolated": True, "from_n": last["n"] if not last["extrapolated"] else last["from_n"]})
+                    print(f"{device:4s} {name}  N={n:6d}  ~{rows[-1]['time_ms']:10.1f} ms (extrapolated: predicted "
+                          f"{predicted_s:.0f} s > --v1-budget {v1_budget_s:.0f} s)", flush=True)
+                    continue
+            if device == "cpu" and isolate:
+                row = run_worker(name, n, device, repeats, threads)
+            else:
+                with torch.no_grad():
+                    row = measure(name, n, device, repeats)
+            rows.append(row)
+            print(f"{device:4s} {name}  N={n:6d}  {row['time_ms']:10.1f} ms  (median {row['time_ms_median']:.1f})  "
+                  f"peak +{row['peak_mem_mb']:.1f} MB", flush=True)
+        res[name] = rows
+    v2 = {r["n"]: r["time_ms"] for r in res["tog_v2"]}
+    if 1 in v2 and max(v2) >= 10_000:
+        ratio = v2[max(v2)] / v2[1]
+        res["v2_ratio_max_n_to_1"] = {"n": max(v2), "ratio": ratio, "target": 2.0, "met": ratio <= 2.0}
+        print(f"{device:4s} tog_v2 time(N={max(v2)}) / time(N=1) = {ratio:.2f} (target <= 2)", flush=True)
+    return res
+
+
+def draw_chart(results: dict, path: Path) -> None:
+    """Per device: time vs N (log-log) of both models; dashed where extrapolated."""
+    colours = {"tog_v1": (40, 39, 214), "tog_v2": (180, 119, 31)}
+    panel_w, h, left, top, bottom = 560, 420, 80, 50, 60
+    img = np.full((h, panel_w * len(results), 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for p, (device, res) in enumerate(results.items()):
+        x0 = p * panel_w
+        rows = [r for m in MODELS for r in res[m]]
+        ns = sorted({r["n"] for r in rows})
+        tmin, tmax = min(r["time_ms"] for r in rows), max(r["time_ms"] for r in rows)
+        lx0, lx1 = np.log10(ns[0]), np.log10(ns[-1]) if ns[-1] > ns[0] else np.log10(ns[0]) + 1
+        ly0, ly1 = np.floor(np.log10(tmin)), np.ceil(np.log10(tmax)) + (1 if tmin == tmax else 0)
+        pw, ph = panel_w - left - 30, h - top - bottom
+
+        def xy(n, t):
+            return (int(x0 + left + (np.log10(n) - lx0) / (lx1 - lx0) * pw), int(top + ph - (np.log10(t) - ly0) / (ly1 - ly0) * ph))
+
+        cv2.putText(img, f"{device}: score() wall time vs grasps (log-log)", (x0 + left - 40, 25), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.rectangle(img, (x0 + left, top), (x0 + left + pw, top + ph), (0, 0, 0), 1)
+        for e in range(int(ly0), int(ly1) + 1):
+            y = xy(ns[0], 10.0 ** e)[1]
+            cv2.line(img, (x0 + left, y), (x0 + left + pw, y), (225, 225, 225), 1)
+            cv2.putText(img, f"{10.0 ** e:g} ms", (x0 + 5, y + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        for n in ns:
+            x = xy(n, 10.0 ** ly0)[0]
+            cv2.putText(img, f"{n:,}", (x - 12, top + ph + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        for k, m in enumerate(MODELS):
+            pts = [(xy(r["n"], r["time_ms"]), r["extrapolated"]) for r in res[m]]
+            for (a, _), (b, ext) in zip(pts[:-1], pts[1:]):
+                if ext:  # dashed
+                    for s in np.linspace(0, 1, 12)[::2]:
+                        pa = (int(a[0] + (b[0] - a[0]) * s), int(a[1] + (b[1] - a[1]) * s))
+                        pb = (int(a[0] + (b[0] - a[0]) * (s + 1 / 11)), int(a[1] + (b[1] - a[1]) * (s + 1 / 11)))
+                        cv2.line(img, pa, pb, colours[m], 2, cv2.LINE_AA)
+                else:
+                    cv2.line(img, a, b, colours[m], 2, cv2.LINE_AA)
+            for c, ext in pts:
+                cv2.circle(img, c, 4, colours[m], 1 if ext else -1, cv2.LINE_AA)
+            cv2.putText(img, {"tog_v1": "TOG-v1 (coupled)", "tog_v2": "TOG-v2 (decoupled)"}[m],
+                        (x0 + left + 10 + 190 * k, h - 15), font, 0.45, colours[m], 1, cv2.LINE_AA)
+        cv2.putText(img, "open marker, dashed line = extrapolated", (x0 + left + 5, top + 15), font, 0.4, (90, 90, 90), 1, cv2.LINE_AA)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), img):
+        raise OSError(f"could not write {path}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ns", default="1,10,100,1000,10000", help="comma-separated numbers of grasps")
+    ap.add_argument("--repeats", type=int, default=3, help="timed calls per measurement (1 when a call takes > 10 s)")
+    ap.add_argument("--devices", default="cpu,cuda", help="comma-separated; cuda is skipped when absent")
+    ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads on the CPU (1: steadiest on a shared machine)")
+    ap.add_argument("--v1-budget", type=float, default=60.0, help="seconds; TOG-v1 beyond this is extrapolated")
+    ap.add_argument("--isolate", action="store_true", help="CPU: one fresh process per figure (getrusage peak RSS)")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "out" / "tog_scaling.json")
+    ap.add_argument("--worker", nargs=4, metavar=("MODEL", "N", "DEVICE", "REPEATS"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    if args.worker:
+        name, n, device, repeats = args.worker
+        with torch.no_grad():
+            print(json.dumps(measure(name, int(n), device, int(repeats), isolated=True)))
+        return
+    ns = [int(v) for v in args.ns.split(",")]
+    devices = [d for d in args.devices.split(",") if d == "cpu" or (d == "cuda" and torch.cuda.is_available())]
+    from zoo.registry import get
+
+    record = {
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "torch": torch.__version__,
+                    "threads": args.threads, "load_average": os.getloadavg(),
+                    "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None},
+        "command": " ".join(["python benchmarks/tog_scaling.py", *sys.argv[1:]]),
+        "setup": "one 1,024-point cloud, N random grasps, default constructors, random weights, eval mode",
+        "parameters": {m: sum(p.numel() for p in get(m)().parameters()) for m in MODELS},
+        "memory": ("CPU: peak-RSS growth over the first score() call (" + ("fresh process per figure, getrusage" if args.isolate
+                   else "sampled every 0.5 ms, after malloc_trim") + "); CUDA: max_memory_allocated above the start"),
+        "v1_budget_s": args.v1_budget,
+        "results": {},
+    }
+    for device in devices:
+        record["results"][device] = bench_device(device, ns, args.repeats, args.threads, args.v1_budget, args.isolate)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(record, indent=2) + "\n")
+    draw_chart(record["results"], args.out.with_suffix(".png"))
+    print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
+
+
+if __name__ == "__main__":
+    main()

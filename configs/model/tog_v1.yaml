@@ -1,0 +1,28 @@
+# TOG-v1: coupled task-oriented grasp scoring (GraspZoo's GCNGrasp, Murali et al., 2020);
+# zoo/tog/v1.py. Each grasp's control points are appended to the cloud and the pair is encoded
+# by PointNet++: cost linear in the number of grasps. Sizes train on 2 CPU cores.
+_target_: zoo.tog.TOGv1
+_convert_: all
+coupling: v1              # v1 = coupled (this) | v2 = decoupled (model=tog_v2)
+width: 16                 # encoder base width w
+object_points: 128        # object points kept per view (FPS) before the gripper is appended
+npoints: [32, 8]          # SA1 (>= 6: the control points are always centres), SA2 centres
+radii: [[0.03, 0.06], [0.06, 0.12]]   # metres
+nsamples: [[8, 16], [8, 16]]
+head_width: 64
+grasp_chunk: 512          # grasps encoded per pass (memory only)
+embed_dim: 32
+num_tasks: 64
+num_classes: 64           # TaskGrasp needs >= 75
+graph: true               # graph convolution over the task-class graph, as in GCNGrasp
+graph_layers: 2
+task_blind: false         # true = zero the task embedding (task-blind baseline)
+class_dropout: 0.1
+pos_weight: 1.0
+coord_scale: 0.05
+num_points: ${data.num_points}
+lr: 1.0e-3
+weight_decay: 1.0e-4
+scheduler: cosine
+min_lr_ratio: 0.01
+score_chunk: 2048

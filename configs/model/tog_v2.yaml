@@ -1,0 +1,31 @@
+# TOG-v2: decoupled task-oriented grasp scoring + affordance head (GraspZoo's GCNGrasp-VP,
+# Tong et al., 2026); zoo/tog/v2.py. The view is encoded once; grasps are scored by kNN contact
+# queries around their six control points. Sizes train on 2 CPU cores (raise width for a GPU).
+_target_: zoo.tog.TOGv2
+_convert_: all            # lists arrive as plain Python lists (checkpoints hold plain values)
+coupling: v2              # v1 = coupled (per-grasp PointNet++ pass, model=tog_v1) | v2 = decoupled (this)
+width: 16                 # encoder base width w (SA1 [w,w,2w], SA2 [2w,2w,4w], SA3 [4w,8w])
+npoints: [128, 32]        # SA1, SA2 centres
+radii: [[0.02, 0.05], [0.05, 0.10]]   # metres, one per scale (multi-scale grouping)
+nsamples: [[16, 32], [16, 32]]
+knn: 16                   # neighbours gathered around each control point
+contact_width: 32         # control-point MLP width
+head_width: 64
+embed_dim: 32             # task / class embedding width
+num_tasks: 64             # embedding capacity (checked against data vocab)
+num_classes: 64           # TaskGrasp needs >= 75
+graph: false              # graph convolution over the task-class graph (learnt edges)
+graph_layers: 2
+task_blind: false         # true = zero the task embedding (task-blind baseline)
+class_dropout: 0.1        # train-time share of classes replaced by "unknown" (score() without a class)
+affordance_weight: 0.5    # lambda of the affordance loss; 0 disables it
+affordance_sigma: 0.03    # metres, Gaussian target around the representative point
+rep_alpha: 0.5            # representative point: argmax -|p - c+| + alpha |p - c-|, alpha in [0, 1)
+pos_weight: 1.0
+coord_scale: 0.05         # metres seen by the networks as 1
+num_points: ${data.num_points}
+lr: 1.0e-3                # AdamW
+weight_decay: 1.0e-4
+scheduler: cosine         # cosine | constant (cosine over all optimiser steps)
+min_lr_ratio: 0.01
+score_chunk: 2048         # grasps per pass in score() (memory only)

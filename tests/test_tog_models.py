@@ -1,0 +1,312 @@
+"""TOG-v1 / TOG-v2 (zoo/tog): contract batches, scoring, affordance supervision, training, checkpoints."""
+import subprocess
+import sys
+
+import lightning as L
+import numpy as np
+import pytest
+import torch
+from torch.utils.data import DataLoader
+
+import zoo
+from zoo.errors import ConfigError
+from zoo.geometry.poses import control_points
+from zoo.tog import TOGv1, TOGv2, representative_point
+from zoo.tog.module import grasp_centres
+
+TINY = dict(width=4, npoints=(16, 4), nsamples=((4, 8), (4, 8)), head_width=16, embed_dim=8, num_points=64,
+            class_dropout=0.0, num_tasks=8, num_classes=8)
+TINY_V2 = dict(TINY, knn=4, contact_width=8)
+TINY_V1 = dict(TINY, object_points=32, npoints=(8, 4))
+TASKS = ["pour", "cut", "handover", "stab"]
+CLASSES = ["mug", "knife", "spatula"]
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """One intra-op thread: on a shared 2-core machine, two-thread parallel regions stall tiny ops."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def random_rotations(n, gen):
+    q = torch.randn(n, 4, generator=gen)
+    q = q / q.norm(dim=1, keepdim=True)
+    w, x, y, z = q.unbind(1)
+    return torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], 1).view(n, 3, 3)
+
+
+def random_poses(n, gen):
+    poses = torch.eye(4).repeat(n, 1, 1)
+    poses[:, :3, :3] = random_rotations(n, gen)
+    poses[:, :3, 3] = torch.randn(n, 3, generator=gen) * 0.04
+    return poses
+
+
+def make_batch(b=2, n=64, g=8, seed=0):
+    """A batch in the TOG contract's format (random geometry)."""
+    gen = torch.Generator().manual_seed(seed)
+    pts = torch.randn(b, n, 3, generator=gen)
+    pts = pts / pts.norm(dim=-1, keepdim=True) * 0.05 * (1 + 0.3 * torch.rand(b, n, 1, generator=gen))
+    poses = random_poses(b * g, gen).view(b, g, 4, 4)
+    labels = torch.randint(0, 2, (b, g), generator=gen).float()
+    labels[:, 0], labels[:, 1], labels[-1, -1] = 1.0, 0.0, -1.0
+    poses[-1, -1] = torch.eye(4)
+    return {"points": pts, "part_labels": torch.full((b, n), -1), "task": torch.arange(b) % len(TASKS),
+            "object_class": torch.arange(b) % len(CLASSES), "grasps": poses,
+            "control_points": control_points(poses), "labels": labels,
+            "meta": [{"instance_id": f"obj{i}", "class_name": CLASSES[i % 3], "task_name": TASKS[i % 4], "view": -1,
+                      "camera_pose": None} for i in range(b)]}
+
+
+class RandomTOG(L.LightningDataModule):
+    """Contract batches of random geometry with a vocabulary (for the Trainer tests)."""
+
+    def __init__(self, n_batches=2, num_points=64):
+        super().__init__()
+        self.tasks, self.classes, self.num_points = list(TASKS), list(CLASSES), num_points
+        self.batches = [make_batch(n=num_points, seed=i) for i in range(n_batches)]
+
+    def setup(self, stage=None):
+        pass
+
+    def _loader(self):
+        return DataLoader(self.batches, batch_size=None)
+
+    train_dataloader = val_dataloader = test_dataloader = _loader
+
+
+# -- representative point ---------------------------------------------------------------------------
+def test_representative_point_matches_its_definition():
+    # c+ = (0, 0, 0) inside a ring of visible points (as on a real surface), c- = (-2, 0, 0)
+    pts = torch.tensor([[1.0, 0, 0], [-1.0, 0, 0], [0.0, 1, 0], [0.0, -1, 0], [-0.9, 0, 0], [3.0, 0, 0]])
+    centres = torch.tensor([[0.0, 0.1, 0], [0.0, -0.1, 0], [-2.0, 0.5, 0], [-2.0, -0.5, 0], [9.0, 9, 9]])
+    labels = torch.tensor([1.0, 1.0, 0.0, 0.0, -1.0])  # last ignored
+    idx, valid = representative_point(pts, centres, labels, alpha=0.5)
+    cpos, cneg = torch.tensor([0.0, 0, 0]), torch.tensor([-2.0, 0, 0])
+    objective = -(pts - cpos).norm(dim=1) + 0.5 * (pts - cneg).norm(dim=1)
+    assert bool(valid) and int(idx) == int(objective.argmax())
+    # of the points around c+, the one on the far side from the negatives wins, even over a nearer one
+    assert int(idx) == 0
+    # without negatives, or with alpha = 0: the point nearest c+
+    assert int(representative_point(pts, centres, torch.tensor([1.0, 1, -1, -1, -1]))[0]) == 4
+    assert int(representative_point(pts, centres, labels, alpha=0.0)[0]) == 4
+    # no positive: invalid; the batched form agrees with the unbatched one
+    assert not bool(representative_point(pts, centres, torch.zeros(5))[1])
+    bi, bv = representative_point(pts[None].repeat(2, 1, 1), centres[None].repeat(2, 1, 1),
+                                  torch.stack([labels, torch.zeros(5)]))
+    assert bi.tolist() == [0, 0] and bv.tolist() == [True, False]
+
+
+def test_grasp_centre_is_between_the_fingers():
+    pose = random_poses(1, torch.Generator().manual_seed(3))
+    expect = pose[0, :3, :3] @ torch.tensor([0.0, 0.0, 0.75 * 0.06]) + pose[0, :3, 3]
+    torch.testing.assert_close(grasp_centres(control_points(pose))[0], expect)
+
+
+# -- scoring ------------------------------------------------------------------------------------------
+def test_v2_score_of_a_grasp_does_not_depend_on_the_others():
+    torch.manual_seed(0)
+    model = TOGv2(**TINY_V2).eval()
+    b = make_batch(b=1, g=8)
+    pts, grasps = b["points"][0], b["grasps"][0]
+    alone = model.score(pts, 1, grasps[:3])
+    more = model.score(pts, 1, torch.cat([grasps[:3], random_poses(40, torch.Generator().manual_seed(9))]))
+    torch.testing.assert_close(more[:3], alone, rtol=0, atol=1e-5)
+    model.hparams.score_chunk = 5  # chunking is memory only
+    torch.testing.assert_close(model.score(pts, 1, grasps[:3]), alone, rtol=0, atol=1e-5)
+    assert ((alone >= 0) & (alone <= 1)).all() and alone.shape == (3,)
+    # the batch path and score() agree (score without a class uses the unknown-class vector)
+    logits = model({**b, "task": torch.tensor([1]), "labels": torch.ones(1, 8)})["logits"][0]
+    c = int(b["object_class"][0])
+    torch.testing.assert_close(model.score(pts, 1, grasps, object_class=c), torch.sigmoid(logits), rtol=0, atol=1e-5)
+    assert not torch.allclose(model.score(pts, 1, grasps), torch.sigmoid(logits))
+
+
+def test_v1_score_matches_batch_path_and_is_per_grasp():
+    torch.manual_seed(0)
+    model = TOGv1(**TINY_V1).eval()
+    b = make_batch(b=1, g=6)
+    pts, grasps = b["points"][0], b["grasps"][0]
+    scores = model.score(pts.numpy(), 0, grasps.numpy(), object_class=0)
+    assert isinstance(scores, np.ndarray) and scores.shape == (6,)
+    logits = model({**b, "task": torch.tensor([0]), "labels": torch.ones(1, 6)})["logits"][0]
+    np.testing.assert_allclose(scores, torch.sigmoid(logits).detach().numpy(), atol=1e-5)
+    np.testing.assert_allclose(model.score(pts.numpy(), 0, grasps[2:4].numpy(), object_class=0), scores[2:4], atol=1e-5)
+    with pytest.raises(NotImplementedError, match="no affordance head"):
+        model.affordance(pts, 0)
+
+
+def test_affordance_covers_every_input_point():
+    torch.manual_seed(0)
+    model = TOGv2(**TINY_V2)
+    pts = make_batch(b=1, n=150)["points"][0]  # more points than num_points: resampled, then upsampled back
+    aff = model.affordance(pts.numpy(), 2)
+    assert isinstance(aff, np.ndarray) and aff.shape == (150,) and (aff >= 0).all() and (aff <= 1).all()
+    assert model.training  # mode restored
+    few = model.affordance(pts[:20], 2)
+    assert few.shape == (20,)
+
+
+def test_names_ids_and_errors():
+    model = TOGv2(**TINY_V2).eval()
+    model.tasks, model.classes = list(TASKS), list(CLASSES)
+    b = make_batch(b=1)
+    pts, grasps = b["points"][0], b["grasps"][0]
+    torch.testing.assert_close(model.score(pts, "cut", grasps), model.score(pts, 1, grasps))
+    with pytest.raises(ValueError, match="unknown task 'juggle'"):
+        model.score(pts, "juggle", grasps)
+    with pytest.raises(ValueError, match="out of range"):
+        model.score(pts, 4, grasps)
+    with pytest.raises(ValueError, match=r"\(G, 4, 4\)"):
+        model.score(pts, 0, grasps[:, :3])
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        model.score(pts[:, :2], 0, grasps)
+    assert model.score(pts, 0, grasps[:0]).shape == (0,)
+    with pytest.raises(ConfigError, match="model.coupling"):
+        TOGv2(coupling="v1")
+    with pytest.raises(ConfigError, match="model.affordance_weight"):
+        TOGv2(affordance_weight=-1)
+    with pytest.raises(ConfigError, match="model.bogus"):
+        TOGv1(bogus=1)
+
+
+def test_task_blind_ignores_the_task_and_the_graph_uses_edges():
+    torch.manual_seed(0)
+    b = make_batch(b=1)
+    blind = TOGv2(**TINY_V2, task_blind=True).eval()
+    torch.testing.assert_close(blind.score(b["points"][0], 0, b["grasps"][0]), blind.score(b["points"][0], 3, b["grasps"][0]))
+    model = TOGv1(**TINY_V1, graph=True)
+    before = model.embed.node_features()[0].detach().clone()
+    model.embed.observe(torch.tensor([1]), torch.tensor([2]), torch.tensor([True]))
+    after = model.embed.node_features()[0].detach()
+    assert model.embed.edges[1, 2] == 1 and model.embed.edges.sum() == 1
+    assert not torch.allclose(before[1], after[1]) and torch.allclose(before[0], after[0])  # task 0 has no edge
+
+
+# -- losses and training ----------------------------------------------------------------------------------
+def _fit_batch(model, batch, steps, lr=1e-2):
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    losses = []
+    for _ in range(steps):
+        loss = model.compute_loss(model(batch), batch)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    return losses
+
+
+@pytest.mark.parametrize("cls,kwargs", [(TOGv1, TINY_V1), (TOGv2, TINY_V2)])
+def test_overfits_a_tiny_batch(cls, kwargs):
+    torch.manual_seed(0)
+    model = cls(**kwargs)
+    batch = make_batch(b=2, g=8, seed=1)
+    losses = _fit_batch(model, batch, 40)
+    assert losses[-1] < 0.4 * losses[0], losses[::5]
+    logits = model(batch)["logits"]
+    valid = batch["labels"] >= 0
+    assert ((logits[valid] > 0).float() == batch["labels"][valid]).float().mean() > 0.9
+
+
+def test_lambda_zero_cuts_the_affordance_gradient():
+    torch.manual_seed(0)
+    batch = make_batch(seed=2)
+    model = TOGv2(**TINY_V2, affordance_weight=0.0)
+    parts = model.compute_loss(model(batch), batch)
+    assert "affordance" not in parts
+    parts["loss"].backward()
+    assert all(p.grad is None or not p.grad.any() for p in model.affordance_head.parameters())
+    grads0 = {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
+    model.zero_grad()
+    out = model(batch)
+    model.grasp_loss(out["logits"], batch["labels"]).backward()  # the grasp BCE alone gives the same gradients
+    for n, p in model.named_parameters():
+        if n in grads0:
+            torch.testing.assert_close(p.grad, grads0[n])
+    # lambda > 0: the affordance head learns, and the loss adds lambda * affordance loss
+    model2 = TOGv2(**TINY_V2, affordance_weight=2.0)
+    model2.load_state_dict(model.state_dict())
+    p2 = model2.compute_loss(model2(batch), batch)
+    torch.testing.assert_close(p2["loss"], p2["grasp"] + 2.0 * p2["affordance"])
+    p2["loss"].backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model2.affordance_head.parameters())
+
+
+def test_affordance_training_peaks_at_the_representative_point():
+    torch.manual_seed(0)
+    batch = make_batch(b=1, g=8, seed=4)
+    model = TOGv2(**TINY_V2, affordance_weight=5.0, affordance_sigma=0.04)
+    _fit_batch(model, batch, 40)
+    idx, _ = representative_point(batch["points"], grasp_centres(batch["control_points"]), batch["labels"])
+    rep = batch["points"][0, idx[0]]
+    aff = torch.as_tensor(model.affordance(batch["points"][0], int(batch["task"][0]), int(batch["object_class"][0])))
+    d = (batch["points"][0] - rep).norm(dim=1)
+    assert aff[d < 0.02].mean() > aff[d > 0.06].mean() + 0.3
+
+
+# -- Lightning: vocabulary, metrics, checkpoints ------------------------------------------------------------
+def test_fit_logs_maps_and_checkpoint_round_trip(tmp_path):
+    torch.manual_seed(0)
+    dm = RandomTOG()
+    model = TOGv2(**TINY_V2, lr=1e-3)
+    trainer = L.Trainer(max_steps=2, limit_val_batches=2, logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
+                        default_root_dir=tmp_path)
+    trainer.fit(model, datamodule=dm)
+    for k in ("val/loss", "val/instance_map", "val/class_map", "val/task_map", "train/loss"):
+        assert k in trainer.callback_metrics, k
+    assert model.tasks == TASKS and model.num_points == 64
+    path = tmp_path / "v2.ckpt"
+    trainer.save_checkpoint(path)
+    b = make_batch(b=1, seed=7)
+    pts, grasps = b["points"][0], b["grasps"][0]
+    expect = model.eval().score(pts, "stab", grasps, object_class="mug")
+    np.save(tmp_path / "pts.npy", pts.numpy())
+    np.save(tmp_path / "grasps.npy", grasps.numpy())
+    code = (f"import numpy as np, zoo; m = zoo.load({str(path)!r}); "
+            f"s = m.score(np.load({str(tmp_path / 'pts.npy')!r}), 'stab', np.load({str(tmp_path / 'grasps.npy')!r}), object_class='mug'); "
+            "print(type(m).__name__, m.tasks[3], ' '.join(f'{v:.7f}' for v in s))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    name, task, *vals = out.stdout.split()
+    assert name == "TOGv2" and task == "stab"
+    np.testing.assert_allclose(np.array(vals, dtype=float), expect.numpy(), atol=1e-6)
+    test = trainer.test(model, datamodule=dm, verbose=False)[0]
+    assert {"test/instance_map", "test/class_map", "test/task_map", "test/loss"} <= set(test)
+
+
+def test_v1_checkpoint_in_process_and_vocab_checks(tmp_path):
+    torch.manual_seed(0)
+    model = TOGv1(**TINY_V1)
+    trainer = L.Trainer(max_steps=1, limit_val_batches=1, logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
+                        default_root_dir=tmp_path)
+    trainer.fit(model, datamodule=RandomTOG(n_batches=1))
+    path = tmp_path / "v1.ckpt"
+    trainer.save_checkpoint(path)
+    loaded = zoo.load(path)
+    b = make_batch(b=1, seed=8)
+    np.testing.assert_allclose(loaded.score(b["points"][0].numpy(), "cut", b["grasps"][0].numpy()),
+                               model.eval().score(b["points"][0].numpy(), "cut", b["grasps"][0].numpy()), atol=1e-6)
+    assert loaded.classes == CLASSES and not loaded.training and loaded.embed.edges.sum() > 0
+    small = TOGv2(**{**TINY_V2, "num_tasks": 3})
+    with pytest.raises(ConfigError, match="model.num_tasks"):
+        L.Trainer(max_steps=1, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+                  enable_model_summary=False, default_root_dir=tmp_path).fit(small, datamodule=RandomTOG(n_batches=1))
+    other = RandomTOG(n_batches=1)
+    other.tasks = ["a", "b", "c", "d"]
+    with pytest.raises(ConfigError, match="vocabulary"):
+        loaded._set_vocab(other.tasks, other.classes, source="the DataModule")
+
+
+def test_registry_and_describe():
+    from zoo.registry import describe, get
+
+    assert get("tog_v1") is TOGv1 and get("tog_v2") is TOGv2
+    rows = {r["name"]: r for r in describe()}
+    assert rows["tog_v2"]["thread"] == "tog" and rows["tog_v2"]["parameters"] == sum(p.numel() for p in TOGv2().parameters())

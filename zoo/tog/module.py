@@ -1,0 +1,403 @@
+"""The task-oriented grasping (TOG) LightningModule that TOG-v1 and TOG-v2 share.
+
+A subclass supplies the network: ``forward(batch) -> {"logits": (B, G), ...}``, ``compute_loss``
+(the base gives the grasp BCE, labels −1 ignored) and ``score_tensor`` (one cloud, many grasps).
+The base owns everything around it: the task and object-class vocabularies (read from
+``trainer.datamodule.tasks / .classes`` in ``setup`` and stored in the checkpoint), the
+task/class embeddings with the optional task–class graph convolution, the grouped-mAP metrics
+(instance, class and task mAP as in Murali et al., 2020), AdamW with a cosine schedule, and the
+public ``score(points, task, grasps)`` / ``affordance(points, task)``.
+
+Batches follow the TOG contract of ``datamodules/tog.py`` (``points`` ``B×N×3``, ``task``,
+``object_class``, ``grasps`` ``B×G×4×4``, ``control_points`` ``B×G×6×3``, ``labels`` ``B×G`` in
+{1, 0, −1}, ``meta``).
+"""
+from __future__ import annotations
+
+import zlib
+from typing import Any, ClassVar
+
+import lightning as L
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from zoo.errors import ConfigError, check
+from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points
+from zoo.metrics.grouped_map import GroupedMAP
+from zoo.tog.pointops import farthest_point_sample
+
+__all__ = ["TOGModule", "TaskClassEmbedding", "control_points_from_poses", "grasp_centres", "instance_group_id",
+           "GRIPPER_WIDTH", "GRIPPER_DEPTH"]
+
+MAP_GROUPS = ("instance", "class", "task")
+
+
+def control_points_from_poses(poses: torch.Tensor, width: float = GRIPPER_WIDTH, depth: float = GRIPPER_DEPTH) -> torch.Tensor:
+    """The six gripper control points ``(..., 6, 3)`` of poses ``(..., 4, 4)``
+    (:func:`zoo.geometry.poses.control_points`, as a tensor like ``poses``)."""
+    return torch.as_tensor(control_points(poses, width, depth), dtype=poses.dtype, device=poses.device)
+
+
+def grasp_centres(control_points: torch.Tensor) -> torch.Tensor:
+    """Where a grasp holds the object: the mean of the four finger control points ``(..., 6, 3) -> (..., 3)``.
+
+    That is the gripper-frame point ``(0, 0, 0.75·depth)`` between the fingers
+    (:data:`zoo.geometry.poses.GRASP_DEPTH_RATIO`).
+    """
+    return control_points[..., 2:, :].mean(-2)
+
+
+def instance_group_id(instance_id: str) -> int:
+    """A stable integer for an instance name (CRC-32), the same on every process, so that the
+    instance-grouped mAP agrees under DDP without a shared table."""
+    return zlib.crc32(str(instance_id).encode("utf-8"))
+
+
+class TaskClassEmbedding(nn.Module):
+    """Task and object-class embeddings, optionally refined by a graph convolution over a
+    task–class graph (the knowledge-graph idea of GCNGrasp, Murali et al., 2020, without the
+    external ConceptNet/WordNet graph: the edges are learnt from the data).
+
+    Nodes are the ``num_tasks`` task rows and the ``num_classes`` class rows of the tables; a
+    task and a class are joined when a training sample of that pair has a positive grasp (the
+    ``edges`` buffer, filled by :meth:`observe`, saved in the state dict). With ``graph`` on,
+    ``graph_layers`` residual GCN layers ``H ← H + ReLU(Â H W)`` (Kipf & Welling, 2017;
+    ``Â = D^{-1/2} (A + I) D^{-1/2}``) run over all nodes before the lookup.
+
+    ``task_blind`` replaces the task embedding by zeros (the task-blind baseline: the model then
+    scores grasps from geometry and class alone). Class id −1 stands for an unknown class and
+    gets a learnt vector of its own (used by ``score`` without a class, and by class dropout).
+    """
+
+    def __init__(self, num_tasks: int, num_classes: int, dim: int, graph: bool = False, graph_layers: int = 2,
+                 task_blind: bool = False):
+        super().__init__()
+        self.num_tasks, self.num_classes, self.graph, self.task_blind = num_tasks, num_classes, graph, task_blind
+        self.tasks = nn.Embedding(num_tasks, dim)
+        self.classes = nn.Embedding(num_classes, dim)
+        self.unknown_class = nn.Parameter(torch.zeros(dim))
+        nn.init.normal_(self.tasks.weight, std=0.5)
+        nn.init.normal_(self.classes.weight, std=0.5)
+        self.layers = nn.ModuleList(nn.Linear(dim, dim) for _ in range(graph_layers if graph else 0))
+        self.register_buffer("edges", torch.zeros(num_tasks, num_classes))
+
+    @torch.no_grad()
+    def observe(self, task: torch.Tensor, object_class: torch.Tensor, positive: torch.Tensor) -> None:
+        """Add the edges (task, class) of the samples with ``positive`` true (all ``(B,)``)."""
+        t, c = task[positive], object_class[positive]
+        keep = (c >= 0) & (c < self.num_classes) & (t >= 0) & (t < self.num_tasks)
+        self.edges[t[keep], c[keep]] = 1.0
+
+    def node_features(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The (graph-refined) task and class tables ``(num_tasks, dim)``, ``(num_classes, dim)``."""
+        h = torch.cat([self.tasks.weight, self.classes.weight], 0)
+        if self.layers:
+            nt = self.num_tasks
+            a = torch.zeros(h.shape[0], h.shape[0], device=h.device, dtype=h.dtype)
+            a[:nt, nt:] = self.edges
+            a[nt:, :nt] = self.edges.T
+            a = a + torch.eye(h.shape[0], device=h.device, dtype=h.dtype)
+            dinv = a.sum(1).rsqrt()
+            a = dinv[:, None] * a * dinv[None, :]
+            for layer in self.layers:
+                h = h + F.relu(a @ layer(h))
+        return h[: self.num_tasks], h[self.num_tasks:]
+
+    def forward(self, task: torch.Tensor, object_class: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Ids ``(B,)`` -> ``(task embedding, class embedding)``, each ``(B, dim)``."""
+        tt, ct = self.node_features()
+        te = torch.zeros_like(tt[task.clamp_min(0)]) if self.task_blind else tt[task]
+        known = object_class >= 0
+        ce = torch.where(known[:, None], ct[object_class.clamp_min(0)], self.unknown_class.expand(len(object_class), -1))
+        return te, ce
+
+
+class TOGModule(L.LightningModule):
+    """Base class of the TOG zoo entries.
+
+    Args:
+        coupling: which architecture this is — ``v1`` (coupled: the cloud is encoded once per
+            grasp, :class:`~zoo.tog.TOGv1`) or ``v2`` (decoupled: encoded once per view,
+            :class:`~zoo.tog.TOGv2`); fixed by the class (switch with ``model=tog_v1|tog_v2``),
+            stored so that sweep reports and checkpoints name it.
+        num_tasks, num_classes: capacity of the embedding tables (default 64, the TOG contract's;
+            TaskGrasp's 56 tasks fit, its 75 classes need ``num_classes`` >= 75; the synthetic
+            vocabulary is far smaller). Checked against the DataModule's vocabulary in ``setup``.
+        embed_dim: width of the task and class embeddings.
+        graph, graph_layers: graph convolution over the task–class graph
+            (:class:`TaskClassEmbedding`).
+        task_blind: zero the task embedding (the task-blind baseline).
+        class_dropout: probability, in training, of replacing a sample's class by "unknown" so that
+            ``score`` works without a class (default 0.1).
+        pos_weight: weight of the positive grasps in the BCE (1.0: none).
+        lr, weight_decay: AdamW settings.
+        scheduler: ``cosine`` (cosine decay over the run's optimiser steps to ``lr·min_lr_ratio``)
+            or ``constant``.
+        min_lr_ratio: final learning rate of the cosine schedule, as a fraction of ``lr``.
+        num_points: cloud size the model is fed by ``score``/``affordance`` (clouds are resampled
+            to it: farthest point sampling down, repetition up); replaced by the DataModule's
+            ``num_points`` in ``setup``.
+        coord_scale: length (metres) that the networks see as 1: points, control points and radii
+            are divided by it first (default 0.05 m, so that hand-held objects span a few units;
+            with raw metres the first layers see inputs of ~0.01 and training stalls for tens of
+            steps). Radii and σ in the configs stay in metres.
+        gripper_width, gripper_depth: gripper used to turn poses into control points in ``score``.
+        score_chunk: grasps scored per pass in ``score`` (memory only; results do not depend on it).
+    """
+
+    zoo_name: ClassVar[str] = ""
+    thread: ClassVar[str] = "tog"
+    input_size: ClassVar[tuple[int, int]] = (1024, 3)
+    coupling_kind: ClassVar[str] = ""
+
+    def __init__(
+        self,
+        coupling: str = "",
+        num_tasks: int = 64,
+        num_classes: int = 64,
+        embed_dim: int = 32,
+        graph: bool = False,
+        graph_layers: int = 2,
+        task_blind: bool = False,
+        class_dropout: float = 0.1,
+        pos_weight: float = 1.0,
+        lr: float = 1e-3,
+        weight_decay: float = 1e-4,
+        scheduler: str = "cosine",
+        min_lr_ratio: float = 0.01,
+        num_points: int = 1024,
+        coord_scale: float = 0.05,
+        gripper_width: float = GRIPPER_WIDTH,
+        gripper_depth: float = GRIPPER_DEPTH,
+        score_chunk: int = 2048,
+        **kwargs: Any,
+    ):
+        super().__init__()
+        coupling = coupling or self.coupling_kind
+        check(coupling == self.coupling_kind, "model.coupling",
+              f"{type(self).__name__} is the {self.coupling_kind!r} model; got {coupling!r} (use model=tog_{coupling} instead)")
+        for key, val in (("num_tasks", num_tasks), ("num_classes", num_classes), ("embed_dim", embed_dim),
+                         ("num_points", num_points), ("score_chunk", score_chunk)):
+            check(isinstance(val, int) and not isinstance(val, bool) and val >= 1, f"model.{key}", f"must be an int >= 1, got {val!r}")
+        check(isinstance(graph_layers, int) and graph_layers >= 0, "model.graph_layers", f"must be an int >= 0, got {graph_layers!r}")
+        for key, val in (("graph", graph), ("task_blind", task_blind)):
+            check(isinstance(val, bool), f"model.{key}", f"must be true or false, got {val!r}")
+        check(0 <= class_dropout < 1, "model.class_dropout", f"must be in [0, 1), got {class_dropout}")
+        check(pos_weight > 0, "model.pos_weight", f"must be > 0, got {pos_weight}")
+        check(lr > 0, "model.lr", f"must be > 0, got {lr}")
+        check(weight_decay >= 0, "model.weight_decay", f"must be >= 0, got {weight_decay}")
+        check(scheduler in ("cosine", "constant"), "model.scheduler", f"must be 'cosine' or 'constant', got {scheduler!r}")
+        check(0 <= min_lr_ratio <= 1, "model.min_lr_ratio", f"must be in [0, 1], got {min_lr_ratio}")
+        check(coord_scale > 0, "model.coord_scale", f"must be > 0 metres, got {coord_scale}")
+        check(gripper_width > 0 and gripper_depth > 0, "model.gripper_width", f"gripper width and depth must be > 0, got {gripper_width}, {gripper_depth}")
+        if kwargs:
+            raise ConfigError(f"model.{sorted(kwargs)[0]}", f"unknown option of {type(self).__name__}")
+        self.save_hyperparameters()
+        self.tasks: list[str] = []
+        self.classes: list[str] = []
+        self.num_points = int(num_points)
+        self.embed = TaskClassEmbedding(num_tasks, num_classes, embed_dim, graph=graph, graph_layers=graph_layers,
+                                        task_blind=task_blind)
+        self.maps = nn.ModuleDict({f"{stage}_{g}": GroupedMAP() for stage in ("val", "test") for g in MAP_GROUPS})
+
+    # -- to be provided by subclasses --------------------------------------------------------
+    def forward(self, batch: dict) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+    def score_tensor(self, points: torch.Tensor, task: torch.Tensor, object_class: torch.Tensor,
+                     control_points: torch.Tensor) -> torch.Tensor:
+        """One cloud ``(1, N, 3)``, ids ``(1,)``, control points ``(1, G, 6, 3)`` -> logits ``(G,)``."""
+        raise NotImplementedError
+
+    # -- embeddings -----------------------------------------------------------------------------
+    def task_class_embedding(self, task: torch.Tensor, object_class: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Embeddings of ids ``(B,)``; in training a ``class_dropout`` share of classes become unknown."""
+        p = self.hparams.class_dropout
+        if self.training and p > 0:
+            object_class = torch.where(torch.rand(object_class.shape, device=object_class.device) < p,
+                                       torch.full_like(object_class, -1), object_class)
+        return self.embed(task, object_class)
+
+    # -- loss -----------------------------------------------------------------------------------
+    def grasp_loss(self, logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """Mean BCE over the labelled grasps (labels −1 ignored); 0 (with a graph) when none is labelled."""
+        valid = labels >= 0
+        if not valid.any():
+            return logits.sum() * 0.0
+        pw = logits.new_tensor(self.hparams.pos_weight)
+        return F.binary_cross_entropy_with_logits(logits[valid], labels[valid].float(), pos_weight=pw)
+
+    def compute_loss(self, outputs: dict, batch: dict) -> dict[str, torch.Tensor]:
+        loss = self.grasp_loss(outputs["logits"], batch["labels"])
+        return {"loss": loss, "grasp": loss}
+
+    # -- Lightning hooks --------------------------------------------------------------------------
+    def setup(self, stage: str | None = None) -> None:
+        dm = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        if dm is None:
+            return
+        tasks, classes = list(getattr(dm, "tasks", None) or []), list(getattr(dm, "classes", None) or [])
+        self._set_vocab(tasks, classes, source="the DataModule")
+        if isinstance(getattr(dm, "num_points", None), int):
+            self.num_points = dm.num_points
+
+    def _set_vocab(self, tasks: list[str], classes: list[str], source: str) -> None:
+        hp = self.hparams
+        if len(tasks) > hp.num_tasks:
+            raise ConfigError("model.num_tasks", f"{source} has {len(tasks)} tasks but the task table holds {hp.num_tasks}; raise model.num_tasks")
+        if len(classes) > hp.num_classes:
+            raise ConfigError("model.num_classes", f"{source} has {len(classes)} classes but the class table holds {hp.num_classes}; raise model.num_classes")
+        for name, old, new in (("tasks", self.tasks, tasks), ("classes", self.classes, classes)):
+            if old and new and old != new:
+                raise ConfigError("data", f"{source}'s {name} vocabulary {new[:5]}... differs from the model's {old[:5]}...; "
+                                          "ids would mean different things")
+        self.tasks = [str(t) for t in tasks] or self.tasks
+        self.classes = [str(c) for c in classes] or self.classes
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["zoo_model"] = self.zoo_name
+        checkpoint["tog_vocab"] = {"tasks": list(self.tasks), "classes": list(self.classes), "num_points": int(self.num_points)}
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        vocab = checkpoint.get("tog_vocab") or {}
+        self._set_vocab(list(vocab.get("tasks", [])), list(vocab.get("classes", [])), source="the checkpoint")
+        self.num_points = int(vocab.get("num_points", self.num_points))
+
+    def _shared_step(self, batch: dict, stage: str) -> tuple[dict, dict]:
+        outputs = self(batch)
+        losses = self.compute_loss(outputs, batch)
+        bs = batch["points"].shape[0]
+        sync = stage != "train"
+        self.log(f"{stage}/loss", losses["loss"], prog_bar=True, batch_size=bs, sync_dist=sync)
+        for k, v in losses.items():
+            if k != "loss":
+                self.log(f"{stage}/loss_{k}" if v.is_floating_point() else f"{stage}/{k}", v.float(), batch_size=bs, sync_dist=sync)
+        return outputs, losses
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        if self.hparams.graph:
+            self.embed.observe(batch["task"], batch["object_class"], (batch["labels"] == 1).any(1))
+        _, losses = self._shared_step(batch, "train")
+        return losses["loss"]
+
+    def _group_ids(self, batch: dict) -> dict[str, torch.Tensor]:
+        dev = batch["labels"].device
+        inst = torch.tensor([instance_group_id(m.get("instance_id", "")) for m in batch.get("meta") or [{}] * len(batch["task"])],
+                            dtype=torch.long, device=dev)
+        return {"instance": inst, "class": batch["object_class"].long(), "task": batch["task"].long()}
+
+    def _eval_step(self, batch: dict, stage: str) -> dict:
+        outputs, _ = self._shared_step(batch, stage)
+        scores = torch.sigmoid(outputs["logits"].detach())
+        labels = batch["labels"]
+        g = labels.shape[1]
+        for name, ids in self._group_ids(batch).items():
+            self.maps[f"{stage}_{name}"].update(scores.reshape(-1), labels.reshape(-1), ids[:, None].expand(-1, g).reshape(-1))
+        return {"scores": scores}
+
+    def validation_step(self, batch: dict, batch_idx: int) -> dict:
+        """Logs ``val/loss``; accumulates the grouped mAPs (logged at the epoch's end). Returns ``{"scores": (B, G)}``."""
+        return self._eval_step(batch, "val")
+
+    def test_step(self, batch: dict, batch_idx: int) -> dict:
+        return self._eval_step(batch, "test")
+
+    def _log_maps(self, stage: str) -> None:
+        for name in MAP_GROUPS:
+            metric = self.maps[f"{stage}_{name}"]
+            if not metric.update_called:
+                continue
+            value = metric.compute()
+            self.log(f"{stage}/{name}_map", value, prog_bar=name == "instance")
+            self.log(f"{stage}/{name}_groups_skipped", float(metric.skipped))
+            metric.reset()
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_maps("val")
+
+    def on_test_epoch_end(self) -> None:
+        self._log_maps("test")
+
+    def configure_optimizers(self):
+        hp = self.hparams
+        opt = torch.optim.AdamW(self.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
+        if hp.scheduler == "constant":
+            return opt
+        steps = max(1, int(self.trainer.estimated_stepping_batches)) if self._trainer is not None else 1000
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps, eta_min=hp.lr * hp.min_lr_ratio)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    # -- inference ------------------------------------------------------------------------------
+    def _id(self, value, vocab: list[str], capacity: int, what: str) -> int:
+        if isinstance(value, str):
+            if value not in vocab:
+                known = ", ".join(vocab[:20]) + (" ..." if len(vocab) > 20 else "") if vocab else "none: the model has no vocabulary (pass an id)"
+                raise ValueError(f"unknown {what} {value!r}; known: {known}")
+            return vocab.index(value)
+        if isinstance(value, torch.Tensor):
+            value = value.item()
+        if isinstance(value, (bool, float)) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f"{what} must be an id or a name, got {value!r}")
+        value = int(value)
+        limit = len(vocab) if vocab else capacity
+        if not 0 <= value < limit:
+            raise ValueError(f"{what} id {value} is out of range [0, {limit})")
+        return value
+
+    def _cloud(self, points) -> torch.Tensor:
+        """An input cloud ``(N, 3)`` -> float tensor ``(N, 3)`` on the model's device (checked)."""
+        pts = torch.as_tensor(np.asarray(points) if not isinstance(points, torch.Tensor) else points)
+        pts = pts.detach().to(self.device, torch.float32)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] == 0:
+            raise ValueError(f"points must be a non-empty (N, 3) array, got shape {tuple(pts.shape)}")
+        if not torch.isfinite(pts).all():
+            raise ValueError(f"points hold {int((~torch.isfinite(pts)).any(1).sum())} non-finite rows")
+        return pts
+
+    def resample(self, pts: torch.Tensor) -> torch.Tensor:
+        """``(N, 3)`` -> ``(num_points, 3)``: farthest point sampling when larger, all points plus
+        seeded random repeats when smaller (deterministic: the same cloud gives the same input)."""
+        n, m = pts.shape[0], self.num_points
+        if n == m:
+            return pts
+        if n > m:
+            return pts[farthest_point_sample(pts[None], m)[0]]
+        gen = torch.Generator().manual_seed(0)
+        extra = torch.randint(0, n, (m - n,), generator=gen).to(pts.device)
+        return pts[torch.cat([torch.arange(n, device=pts.device), extra])]
+
+    def _inputs(self, points, task, object_class):
+        pts = self._cloud(points)
+        t = torch.tensor([self._id(task, self.tasks, self.hparams.num_tasks, "task")], device=self.device)
+        c = -1 if object_class is None else self._id(object_class, self.classes, self.hparams.num_classes, "object class")
+        return pts, t, torch.tensor([c], device=self.device)
+
+    @torch.no_grad()
+    def score(self, points, task, grasps, object_class=None):
+        """Task-compatibility scores ``(G,)`` in [0, 1] of grasps ``(G, 4, 4)`` on a cloud ``(N, 3)``.
+
+        ``task`` (and the optional ``object_class``; unknown when omitted) is an id or a name of
+        the vocabulary stored with the model. ``points`` and ``grasps`` share one frame, object-
+        centred as in training. Returns a numpy array for numpy input, else a tensor on the
+        points' device. Runs in eval mode (the mode is restored after).
+        """
+        was_training = self.training
+        self.eval()
+        pts, t, c = self._inputs(points, task, object_class)
+        poses = torch.as_tensor(np.asarray(grasps) if not isinstance(grasps, torch.Tensor) else grasps).to(self.device, torch.float32)
+        if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+            raise ValueError(f"grasps must be (G, 4, 4) poses, got shape {tuple(poses.shape)}")
+        if poses.shape[0] == 0:
+            out = pts.new_zeros(0)
+        else:
+            cps = control_points_from_poses(poses, self.hparams.gripper_width, self.hparams.gripper_depth)
+            out = torch.sigmoid(self.score_tensor(self.resample(pts)[None], t, c, cps[None]))
+        if was_training:
+            self.train()
+        return out.cpu().numpy() if not isinstance(points, torch.Tensor) else out.to(points.device)
+
+    def affordance(self, points, task, object_class=None):
+        """Per-point affordance ``(N,)`` in [0, 1] of a cloud for a task (models with an affordance head)."""
+        raise NotImplementedError(f"{type(self).__name__} has no affordance head; TOG-v2 (model=tog_v2) has one")
