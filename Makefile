@@ -25,10 +25,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	$(PY) benchmarks/synthetic_planar_speed.py
-	$(PY) benchmarks/spine.py
-	$(PY) benchmarks/planar_latency.py
-	$(PY) benchmarks/planar_readers.py
+	$(PY) benchmarks/run_all.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis benchmarks/out

@@ -88,3 +88,21 @@ def test_checkpoint_killed_during_save_is_never_corrupt(tmp_path):
             ckpt = torch.load(path, map_location="cpu", weights_only=True)
             assert ckpt["w"].numel() == 2_000_000
     assert path.exists()
+
+
+TOG_TINY = ["model=tog_v2", "data=synthetic_tog", "data.n_instances_per_class=2", "data.num_points=256", "data.grasps_per_sample=8",
+            "data.n_surface_points=512", "data.batch_size=4", "model.npoints=[32,8]", "model.width=8", "trainer.max_epochs=1",
+            "+trainer.limit_train_batches=3", "trainer.deterministic=true", "callbacks=minimal", "logger=none"]
+
+
+@pytest.mark.timeout(400)
+def test_tog_same_seed_same_metrics(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
+    vals = []
+    for k in ("a", "b"):
+        res = subprocess.run([sys.executable, "-m", "zoo", "fit", *TOG_TINY, f"run_dir={tmp_path / k}"], cwd=ROOT, env=env,
+                             capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+        vals.append(json.loads((tmp_path / k / "fit_summary.json").read_text())["val"])
+    assert "val/instance_map" in vals[0] and "val/loss" in vals[0]
+    assert vals[0] == vals[1]
