@@ -1,27 +1,39 @@
-"""Planar-model latency, measured side by side: GG-CNN, GR-ConvNet and every Gaussian-GCNN variant.
+"""Planar-model latency and FLOP efficiency, fast inference path vs training path, side by side.
 
-    .venv/bin/python benchmarks/planar_latency.py [--size 224] [--repeats 5] [--devices cpu,cuda]
+    .venv/bin/python benchmarks/planar_latency.py [--quick] [--repeats 5] [--devices cpu,cuda] [--threads N]
 
-For each model, on the CPU and (when present) on CUDA, at batch 1 and 16 (nothing is asserted):
+Models: GG-CNN and GG-CNN2 at 300×300, GR-ConvNet and every Gaussian-GCNN ablation row at
+224×224 (their papers' input sizes; ``--size`` forces one side for all). For each model, device,
+batch 1 and 16 and both paths (nothing is asserted):
 
-- ``forward``: the network alone on a ready ``(B, 1, S, S)`` depth tensor (normalisation included);
-  Gaussian-GCNN runs its full-resolution heads only, as at inference;
-- ``pipeline``: what ``predict_grasps`` does, batched — preprocessing (depth inpainting of each
-  image, padding to the model's size multiple), the forward pass and decoding (smoothing,
-  max-pool NMS, angle and width read-out, top 5 rectangles) until the rectangles are on the CPU.
+- ``forward``: the network alone on a ready ``(B, 1, S, S)`` depth tensor (normalisation
+  included). ``fast``: :meth:`~zoo.planar.module.PlanarGraspModule.to_inference` (phase
+  convolutions, folded BN and heads, channels-last); ``train``: the training network in eval
+  mode (Gaussian-GCNN with its full-resolution heads only, as at inference);
+- ``pipeline``: depth images (numpy, with missing-depth holes) to the top-5 rectangles on the
+  CPU - preprocessing (inpainting, padding), forward and decoding. ``fast``:
+  ``predict_grasps`` on the list of images (fast network, peak-only smoothing of angle/width,
+  doubling max-pool NMS); ``train``: the same preprocessing, the training network and the
+  previous decoder (every map smoothed whole, ``max_pool2d`` NMS), i.e. GraspZoo's pipeline
+  before the fast path.
 
-Inputs are synthetic scenes (with missing-depth holes, so inpainting does real work). Times are
-the minimum (``*_ms``, the figure least disturbed by other load on a shared machine; medians as
-``*_ms_median``) over ``--repeats`` runs (a third of them, at least 2, at batch 16 on the CPU)
-after one warm-up, in ms per batch and per image; each repeat runs every model in turn, so that
-load from elsewhere falls on all of them alike. Writes ``benchmarks/out/planar_latency.json`` and a bar chart
-``benchmarks/out/planar_latency.png`` (drawn with OpenCV), and records each model's ratio to
-GR-ConvNet on the same device. Li et al. (2022) report 9-10 ms per image on an RTX 2080Ti.
+FLOPs per image are counted with ``torch.utils.flop_counter.FlopCounterMode`` (2 per
+multiply-add; torchvision's deformable convolution is not counted by it, so the ``dcn`` rows
+under-count by the two 1/16-resolution 3×3 layers). ``gflops_per_s`` = counted FLOPs / forward
+time; the ceiling is a 2048² float32 matmul measured in the same run (before and after the
+models; the better figure is used). ``floor_ms`` = FLOPs / ceiling, the time the FLOPs would take
+at matmul speed.
+
+Times are the minimum (``*_ms``; medians as ``*_ms_median``) over the repeats after one warm-up;
+each repeat goes round all models in turn so that load from elsewhere on a shared machine falls on
+all alike, and the load average is recorded. Writes ``benchmarks/out/planar_latency.json`` and
+``benchmarks/out/planar_latency.png`` (OpenCV), and prints the issue's targets as met / not met.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -36,30 +48,55 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
+from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from datamodules.synthetic_planar import SyntheticPlanarGenerator  # noqa: E402
-from zoo.planar import GGCNN, GaussianGCNN, GRConvNet  # noqa: E402
+from zoo.planar import GGCNN, GGCNN2, GaussianGCNN, GRConvNet  # noqa: E402
+from zoo.planar.decode import gaussian_blur  # noqa: E402
 from zoo.planar.gaussian_gcnn import ABLATIONS  # noqa: E402
 
 BATCHES = (1, 16)
+PATHS = ("fast", "train")
 
 
 def build_models() -> dict:
-    models = {"ggcnn": GGCNN(), "grconvnet": GRConvNet()}
+    models = {"ggcnn": GGCNN(), "ggcnn2": GGCNN2(), "grconvnet": GRConvNet()}
     for name, flags in ABLATIONS.items():
         models[f"gaussian_gcnn:{name}"] = GaussianGCNN(**flags)
     return {k: m.eval() for k, m in models.items()}
 
 
-def network(model, x):
+def train_network(model, x):
     return model(x, all_scales=False) if isinstance(model, GaussianGCNN) else model(x)
 
 
-def pipeline(model, depths: list[np.ndarray], device) -> np.ndarray:
-    """Depth images -> top-5 rectangles per image, as ``predict_grasps`` does, for a batch."""
-    h, w = depths[0].shape
-    out = {k: v[..., :h, :w] for k, v in network(model, prepared_input(model, depths, device)).items()}
-    return model.decode(out, n=5).cpu().numpy()
+# -- the pre-fast-path pipeline (reference) ---------------------------------------------------------
+def _legacy_box_max(x: torch.Tensor, window: int) -> torch.Tensor:
+    pad = window // 2
+    y = F.max_pool2d(x[:, None], (window, 1), stride=1, padding=(pad, 0))
+    return F.max_pool2d(y, (1, window), stride=1, padding=(0, pad))[:, 0]
+
+
+def legacy_decode(model, outputs: dict, n: int) -> torch.Tensor:
+    """GraspZoo's decoder before the fast path: every map smoothed whole, ``max_pool2d`` NMS."""
+    hp = model.hparams
+    if isinstance(model, GaussianGCNN) and hp.ggt:
+        q, angle, width = model.grasp_maps(outputs)
+    else:
+        q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
+        cs = gaussian_blur(torch.cat([outputs["cos"], outputs["sin"]], 1), hp.angle_sigma)
+        angle = 0.5 * torch.atan2(cs[:, 1], cs[:, 0])
+        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * hp.max_width
+    b, h, w = q.shape
+    window = max(1, int(hp.nms_window) | 1)
+    is_peak = (q >= _legacy_box_max(q, window)) & (q > hp.quality_threshold)
+    flat = torch.arange(h * w, dtype=q.dtype).view(1, h, w).expand(b, h, w)
+    first = -_legacy_box_max(-torch.where(is_peak, flat, torch.full_like(flat, h * w)), window)
+    is_peak &= flat == first
+    top, idx = torch.where(is_peak, q, torch.full_like(q, -math.inf)).reshape(b, -1).topk(n, dim=1)
+    rows = torch.stack([(idx % w).to(q.dtype), torch.div(idx, w, rounding_mode="floor").to(q.dtype),
+                        torch.gather(angle.reshape(b, -1), 1, idx), torch.gather(width.reshape(b, -1), 1, idx), top], -1)
+    return torch.where(torch.isfinite(top)[..., None], rows, torch.full_like(rows, math.nan))
 
 
 def prepared_input(model, depths: list[np.ndarray], device) -> torch.Tensor:
@@ -68,26 +105,64 @@ def prepared_input(model, depths: list[np.ndarray], device) -> torch.Tensor:
     return F.pad(x, (0, (-x.shape[-1]) % m, 0, (-x.shape[-2]) % m), mode="replicate")
 
 
-@torch.no_grad()
-def bench_device(models: dict, depths: list[np.ndarray], device: str, repeats: int) -> dict:
-    """Minimum (and median) ms of every model; the repeats go round the models in turn, so a
-    burst of load from elsewhere on a shared machine hits them all alike."""
+def train_pipeline(model, depths: list[np.ndarray], device) -> np.ndarray:
+    h, w = depths[0].shape
+    out = {k: v[..., :h, :w] for k, v in train_network(model, prepared_input(model, depths, device)).items()}
+    return legacy_decode(model, out, n=5).cpu().numpy()
+
+
+def fast_pipeline(model, depths: list[np.ndarray], device) -> list:
+    return model.predict_grasps(depths, n=5)
+
+
+# -- measurements -----------------------------------------------------------------------------------
+def count_gflop(fn, x) -> float:
+    with FlopCounterMode(display=False) as counter:
+        fn(x)
+    return counter.get_total_flops() / 1e9 / x.shape[0]
+
+
+def matmul_ceiling(device: str, n: int = 2048, repeats: int = 10) -> float:
+    """Best GFLOP/s of an ``n × n`` float32 matmul."""
+    a = torch.rand(n, n, device=device)
     sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
-    for model in models.values():
+    a @ a
+    sync()
+    best = math.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        a @ a
+        sync()
+        best = min(best, time.perf_counter() - t)
+    return 2 * n ** 3 / best / 1e9
+
+
+@torch.inference_mode()
+def bench_device(models: dict, scenes: dict, device: str, repeats: int) -> dict:
+    sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
+    fasts = {}
+    for name, model in models.items():
         model.to(device)
-    res = {name: {"parameters": sum(p.numel() for p in m.parameters())} for name, m in models.items()}
+        fasts[name] = model.to_inference()
+    res = {}
+    for name, model in models.items():
+        x = prepared_input(model, scenes[name][:1], device)
+        res[name] = {"parameters": sum(p.numel() for p in model.parameters()), "input": list(x.shape[-2:]),
+                     "gflop_per_image": count_gflop(lambda t: train_network(model, t), x),
+                     "gflop_per_image_fast": count_gflop(fasts[name], x)}
     for b in BATCHES:
         reps = repeats if (b == 1 or device == "cuda") else max(2, repeats // 3)
-        batch = depths[:b]
-        inputs = {name: prepared_input(m, batch, device) for name, m in models.items()}
+        inputs = {name: prepared_input(m, scenes[name][:b], device) for name, m in models.items()}
         jobs = {
-            "forward": lambda name: network(models[name], inputs[name]),
-            "pipeline": lambda name: pipeline(models[name], batch, device),
+            ("forward", "fast"): lambda name: fasts[name](inputs[name]),
+            ("forward", "train"): lambda name: train_network(models[name], inputs[name]),
+            ("pipeline", "fast"): lambda name: fast_pipeline(models[name], scenes[name][:b], device),
+            ("pipeline", "train"): lambda name: train_pipeline(models[name], scenes[name][:b], device),
         }
-        for kind, job in jobs.items():
+        for (kind, path), job in jobs.items():
             times: dict[str, list[float]] = {name: [] for name in models}
-            for name in models:  # warm-up
-                job(name)
+            for name in models:
+                job(name)                               # warm-up
             sync()
             for _ in range(reps):
                 for name in models:
@@ -96,69 +171,95 @@ def bench_device(models: dict, depths: list[np.ndarray], device: str, repeats: i
                     sync()
                     times[name].append((time.perf_counter() - t) * 1000)
             for name, ts in times.items():
-                row = res[name].setdefault(f"batch{b}", {"repeats": reps})
+                row = res[name].setdefault(f"batch{b}", {"repeats": reps}).setdefault(path, {})
                 row[f"{kind}_ms"] = min(ts)
                 row[f"{kind}_ms_median"] = statistics.median(ts)
                 row[f"{kind}_ms_per_image"] = min(ts) / b
+                if kind == "forward":
+                    row["gflops_per_s"] = res[name]["gflop_per_image"] * b / (min(ts) / 1000)
+            print(f"  {device} batch {b:2d} {kind:8s} {path:5s} done", flush=True)
     for model in models.values():
         model.cpu()
-    ref = res["grconvnet"]
-    for name, row in res.items():
-        row["ratio_to_grconvnet"] = {
-            f"batch{b}": {k: row[f"batch{b}"][k] / ref[f"batch{b}"][k]
-                          for k in ("forward_ms", "pipeline_ms", "forward_ms_median", "pipeline_ms_median")}
-            for b in BATCHES
-        }
-        print(f"{device:5s} {name:24s} " + "  ".join(
-            f"b{b}: fwd {row[f'batch{b}']['forward_ms_per_image']:7.1f} pipe {row[f'batch{b}']['pipeline_ms_per_image']:7.1f} ms/img"
-            for b in BATCHES) + f"  fwd b1 / GR-ConvNet {row['ratio_to_grconvnet']['batch1']['forward_ms']:.2f}", flush=True)
     return res
 
 
-def draw_chart(results: dict, size: int, path: Path) -> None:
-    """Grouped bars (ms per image) per device: forward / pipeline at batch 1 and 16."""
-    series = [("batch1", "forward_ms_per_image", "fwd b1", (180, 119, 31)),
-              ("batch1", "pipeline_ms_per_image", "pipeline b1", (232, 199, 174)),
-              ("batch16", "forward_ms_per_image", "fwd b16 /img", (14, 127, 255)),
-              ("batch16", "pipeline_ms_per_image", "pipeline b16 /img", (120, 187, 255))]
-    panel_h, left, right, top, bottom = 380, 70, 20, 50, 90
-    names = list(next(iter(results.values())))
-    group_w = 120
-    width = left + right + group_w * len(names)
-    img = np.full((panel_h * len(results), width, 3), 255, np.uint8)
+def evaluate_targets(res: dict, ceiling: float) -> dict:
+    """The issue's targets, each with the figures it was judged on."""
+    out = {}
+    g = res["ggcnn"]
+    floor_ms = g["gflop_per_image"] / ceiling * 1000
+    pipe = g["batch1"]["fast"]["pipeline_ms_per_image"]
+    out["ggcnn_pipeline_b1_within_2x_floor"] = {"pipeline_ms": pipe, "floor_ms": floor_ms, "limit_ms": 2 * floor_ms,
+                                                "met": pipe <= 2 * floor_ms}
+    speedup = g["batch1"]["train"]["pipeline_ms_per_image"] / pipe
+    out["ggcnn_pipeline_b1_3x_faster_than_training_path"] = {"speedup": speedup, "met": speedup >= 3}
+    for name, row in res.items():
+        frac = row["batch16"]["fast"]["gflops_per_s"] / ceiling
+        out[f"{name}_b16_at_least_half_of_ceiling"] = {"fraction": frac, "met": frac >= 0.5}
+    return out
+
+
+def draw_chart(record: dict, path: Path) -> None:
+    """Per device: ms per image (fast vs train, forward / pipeline, batch 1 / 16) and GFLOP/s at
+    batch 16 against the matmul ceiling."""
+    series = [("batch1", "train", "forward_ms_per_image", "train fwd b1", (200, 200, 200)),
+              ("batch1", "fast", "forward_ms_per_image", "fast fwd b1", (180, 119, 31)),
+              ("batch1", "train", "pipeline_ms_per_image", "train pipe b1", (160, 160, 160)),
+              ("batch1", "fast", "pipeline_ms_per_image", "fast pipe b1", (232, 199, 174)),
+              ("batch16", "train", "forward_ms_per_image", "train fwd b16", (120, 120, 120)),
+              ("batch16", "fast", "forward_ms_per_image", "fast fwd b16", (14, 127, 255))]
     font = cv2.FONT_HERSHEY_SIMPLEX
-    for p, (device, res) in enumerate(results.items()):
-        y0 = p * panel_h
-        vmax = max(res[n][b][k] for n in names for b, k, _, _ in series) * 1.1
-        plot_h = panel_h - top - bottom
-        base = y0 + top + plot_h
-        cv2.putText(img, f"{device}: ms per image (min of repeats), {size}x{size} depth, lower is better", (left, y0 + 25), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.line(img, (left, base), (width - right, base), (0, 0, 0), 1)
-        cv2.line(img, (left, y0 + top), (left, base), (0, 0, 0), 1)
-        mag = 10 ** np.floor(np.log10(vmax / 4))
-        step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= vmax / 5)
-        for t in np.arange(0, vmax, step):
-            y = int(base - t / vmax * plot_h)
-            cv2.line(img, (left - 4, y), (left, y), (0, 0, 0), 1)
-            cv2.putText(img, f"{t:g}", (5, y + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-        bar_w = (group_w - 20) // len(series)
-        for i, name in enumerate(names):
-            gx = left + 10 + i * group_w
-            for j, (b, k, _, colour) in enumerate(series):
-                v = res[name][b][k]
-                x = gx + j * bar_w
-                cv2.rectangle(img, (x, int(base - v / vmax * plot_h)), (x + bar_w - 2, base), colour, -1)
-            label = name.replace("gaussian_gcnn:", "G-GCNN ")
-            for li, part in enumerate(label.split(" ")):
-                cv2.putText(img, part, (gx, base + 18 + 16 * li), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
-            ratio = res[name]["ratio_to_grconvnet"]["batch1"]["forward_ms"]
-            cv2.putText(img, f"x{ratio:.2f}", (gx, base + 52), font, 0.4, (90, 90, 90), 1, cv2.LINE_AA)
-        lx = left
-        for _, _, label, colour in series:
-            cv2.rectangle(img, (lx, y0 + panel_h - 22), (lx + 14, y0 + panel_h - 8), colour, -1)
-            cv2.putText(img, label, (lx + 18, y0 + panel_h - 10), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
-            lx += 40 + 9 * len(label)
-        cv2.putText(img, "xN = forward b1 time / GR-ConvNet's", (lx + 10, y0 + panel_h - 10), font, 0.42, (90, 90, 90), 1, cv2.LINE_AA)
+    panel_h, left, right, top, bottom, group_w = 360, 70, 20, 50, 80, 130
+    panels = []
+    for device, res in record["results"].items():
+        names = list(res)
+        width = left + right + group_w * len(names)
+        for panel in ("ms", "gflops"):
+            img = np.full((panel_h, width, 3), 255, np.uint8)
+            if panel == "ms":
+                vals = {(n, s[3]): res[n][s[0]][s[1]][s[2]] for n in names for s in series}
+                labels = series
+                title = f"{device}: ms per image (min of repeats), lower is better"
+            else:
+                labels = [("batch16", "train", "gflops_per_s", "train b16", (160, 160, 160)),
+                          ("batch16", "fast", "gflops_per_s", "fast b16", (14, 127, 255))]
+                vals = {(n, s[3]): res[n][s[0]][s[1]][s[2]] for n in names for s in labels}
+                title = f"{device}: achieved GFLOP/s at batch 16; line = matmul ceiling {record['ceiling_gflops'][device]:.0f}, dashed = 50%"
+            ceiling = record["ceiling_gflops"][device]
+            vmax = max(max(vals.values()), ceiling if panel == "gflops" else 0) * 1.1
+            plot_h = panel_h - top - bottom
+            base = top + plot_h
+            cv2.putText(img, title, (left, 25), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+            cv2.line(img, (left, base), (width - right, base), (0, 0, 0), 1)
+            cv2.line(img, (left, top), (left, base), (0, 0, 0), 1)
+            mag = 10 ** np.floor(np.log10(vmax / 4))
+            step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= vmax / 5)
+            for t in np.arange(0, vmax, step):
+                y = int(base - t / vmax * plot_h)
+                cv2.line(img, (left - 4, y), (left, y), (0, 0, 0), 1)
+                cv2.putText(img, f"{t:g}", (5, y + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+            if panel == "gflops":
+                for frac, thick in ((1.0, 2), (0.5, 1)):
+                    y = int(base - frac * ceiling / vmax * plot_h)
+                    for x0 in range(left, width - right, 12 if frac < 1 else 10000):
+                        cv2.line(img, (x0, y), (min(x0 + (6 if frac < 1 else 10000), width - right), y), (0, 0, 200), thick)
+            bar_w = (group_w - 20) // len(labels)
+            for i, name in enumerate(names):
+                gx = left + 10 + i * group_w
+                for j, s in enumerate(labels):
+                    v = vals[(name, s[3])]
+                    x = gx + j * bar_w
+                    cv2.rectangle(img, (x, int(base - v / vmax * plot_h)), (x + bar_w - 2, base), s[4], -1)
+                for li, part in enumerate(name.replace("gaussian_gcnn:", "G-GCNN ").split(" ")):
+                    cv2.putText(img, part, (gx, base + 18 + 16 * li), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+            lx = left
+            for s in labels:
+                cv2.rectangle(img, (lx, panel_h - 22), (lx + 14, panel_h - 8), s[4], -1)
+                cv2.putText(img, s[3], (lx + 18, panel_h - 10), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+                lx += 40 + 9 * len(s[3])
+            panels.append(img)
+    width = max(p.shape[1] for p in panels)
+    img = np.concatenate([np.pad(p, ((0, 0), (0, width - p.shape[1]), (0, 0)), constant_values=255) for p in panels])
     path.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(path), img):
         raise OSError(f"could not write {path}")
@@ -166,30 +267,57 @@ def draw_chart(results: dict, size: int, path: Path) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", type=int, default=224, help="square input side, pixels (224: the paper's)")
-    ap.add_argument("--repeats", type=int, default=5, help="timed runs per measurement (a third at CPU batch 16)")
+    ap.add_argument("--size", type=int, default=None, help="square input side for every model (default: 300 GG-CNN/GG-CNN2, 224 others)")
+    ap.add_argument("--repeats", type=int, default=5, help="timed runs per measurement (a third, at least 2, at CPU batch 16)")
+    ap.add_argument("--quick", action="store_true", help="short run: 2 repeats")
     ap.add_argument("--devices", default="cpu,cuda", help="comma-separated; cuda is skipped when absent")
+    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "out" / "planar_latency.json")
     args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    repeats = 2 if args.quick else args.repeats
     torch.manual_seed(0)
-    gen = SyntheticPlanarGenerator(size=(args.size, args.size), seed=0)
-    depths = [gen.sample(i)["depth"] for i in range(max(BATCHES))]
     models = build_models()
+    scenes = {}
+    for name, model in models.items():
+        side = args.size or (300 if name in ("ggcnn", "ggcnn2") else 224)
+        gen = SyntheticPlanarGenerator(size=(side, side), seed=0)
+        scenes[name] = [gen.sample(i)["depth"] for i in range(max(BATCHES))]
     devices = [d for d in args.devices.split(",") if d == "cpu" or (d == "cuda" and torch.cuda.is_available())]
     record = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "torch": torch.__version__,
-                    "threads": torch.get_num_threads(),
+                    "threads": torch.get_num_threads(), "load_average_before": os.getloadavg(),
                     "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None},
         "command": " ".join(["python benchmarks/planar_latency.py", *sys.argv[1:]]),
-        "input": f"{args.size}x{args.size} depth",
-        "paper": "Li et al. (2022): 9-10 ms per image on an RTX 2080Ti",
-        "results": {},
+        "paper": "Li et al. (2022): 9-10 ms per image on an RTX 2080Ti (Gaussian-GCNN)",
+        "ceiling_gflops": {}, "ceiling_gflops_runs": {}, "results": {}, "targets": {},
     }
     for device in devices:
-        record["results"][device] = bench_device(models, depths, device, args.repeats)
+        before = matmul_ceiling(device)
+        print(f"{device}: matmul ceiling {before:.0f} GFLOP/s", flush=True)
+        res = bench_device(models, scenes, device, repeats)
+        after = matmul_ceiling(device)
+        ceiling = max(before, after)
+        record["ceiling_gflops"][device] = ceiling
+        record["ceiling_gflops_runs"][device] = [before, after]
+        for name, row in res.items():
+            row["floor_ms"] = row["gflop_per_image"] / ceiling * 1000
+            row["fraction_of_ceiling_b16_fast"] = row["batch16"]["fast"]["gflops_per_s"] / ceiling
+            print(f"{device:4s} {name:24s} {row['gflop_per_image']:6.2f} GFLOP  " + "  ".join(
+                f"b{b}: fwd {row[f'batch{b}']['fast']['forward_ms_per_image']:6.1f}/{row[f'batch{b}']['train']['forward_ms_per_image']:6.1f}"
+                f" pipe {row[f'batch{b}']['fast']['pipeline_ms_per_image']:6.1f}/{row[f'batch{b}']['train']['pipeline_ms_per_image']:6.1f}"
+                for b in BATCHES) + f"  ms/img fast/train;  b16 fast {row['batch16']['fast']['gflops_per_s']:5.0f} GFLOP/s"
+                f" = {100 * row['fraction_of_ceiling_b16_fast']:.0f}% of {ceiling:.0f}", flush=True)
+        record["results"][device] = res
+        record["targets"][device] = evaluate_targets(res, ceiling)
+        for key, t in record["targets"][device].items():
+            figures = ", ".join(f"{k}={v:.3g}" for k, v in t.items() if k != "met")
+            print(f"  target {key}: {'MET' if t['met'] else 'not met'} ({figures})")
+    record["machine"]["load_average_after"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=2) + "\n")
-    draw_chart(record["results"], args.size, args.out.with_suffix(".png"))
+    draw_chart(record, args.out.with_suffix(".png"))
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
 
 

@@ -1,7 +1,12 @@
 # `zoo predict ckpt=PATH input=FILE`: grasps of one depth image (.tiff metres, .png millimetres, .npy metres)
+# `zoo predict ckpt=PATH input=DIR` or `input='dir/*.png'`: streaming, one JSON line per image in output=FILE.jsonl
 ckpt: ???
 input: ???
-rgb: null        # optional RGB image for rgb / rgbd models
+rgb: null        # optional RGB image for rgb / rgbd models (single-file mode only)
 n: 5             # grasps to return, best first
-output: null     # overlay PNG; default <input stem>_grasps.png next to the input
+output: null     # single file: overlay PNG (default <input stem>_grasps.png next to the input);
+                 # streaming: .jsonl file (default grasps.jsonl in the input directory)
 device: cpu
+batch_size: 8    # streaming: images per forward pass (equally sized images share one batch)
+fast: true       # use the fast inference network (zoo.planar.fast); false runs the training network
+progress: true   # streaming: rich progress bar on stderr

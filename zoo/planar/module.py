@@ -19,7 +19,7 @@ from torch import nn
 
 from zoo.errors import check
 from zoo.metrics import rectangle_accuracy_collection
-from zoo.planar.decode import decode_grasps, gaussian_blur, grasps_to_metric
+from zoo.planar.decode import decode_at_peaks, gaussian_blur, grasps_to_metric
 from zoo.planar.preprocess import INPUT_CHANNELS, inpaint_depth, normalise_image
 from zoo.planar.targets import ggcnn_targets
 
@@ -114,10 +114,17 @@ class PlanarGraspModule(L.LightningModule):
         return q, angle, width
 
     def decode(self, outputs: dict[str, torch.Tensor], n: int = 1) -> torch.Tensor:
-        """Outputs -> ``(B, n, 6)`` rectangles ``(cx, cy, angle, width, jaw, quality)``, NaN where none."""
-        q, angle, width = self.grasp_maps(outputs)
+        """Outputs -> ``(B, n, 6)`` rectangles ``(cx, cy, angle, width, jaw, quality)``, NaN where none.
+
+        The peaks of the smoothed quality map of :meth:`grasp_maps`, with the angle and width that
+        :meth:`grasp_maps` gives there, smoothed around the peaks only
+        (:func:`~zoo.planar.decode.decode_at_peaks`).
+        """
         hp = self.hparams
-        return decode_grasps(q, angle, width, n=n, window=hp.nms_window, threshold=hp.quality_threshold, jaw_ratio=hp.jaw_ratio)
+        return decode_at_peaks(outputs["quality"], torch.cat([outputs["cos"], outputs["sin"]], 1), outputs["width"],
+                               n=n, window=hp.nms_window, threshold=hp.quality_threshold, jaw_ratio=hp.jaw_ratio,
+                               quality_sigma=hp.quality_sigma, angle_sigma=hp.angle_sigma,
+                               width_sigma=hp.width_sigma, max_width=hp.max_width)
 
     # -- Lightning hooks ------------------------------------------------------------------------
     def _check_batch(self, image: torch.Tensor) -> None:
@@ -192,32 +199,108 @@ class PlanarGraspModule(L.LightningModule):
             chans.append(np.transpose(c, (2, 0, 1)))
         return torch.from_numpy(np.concatenate(chans, 0)[None])
 
-    @torch.no_grad()
-    def predict_grasps(self, depth: np.ndarray | None, rgb: np.ndarray | None = None, n: int = 5) -> np.ndarray:
+    def to_inference(self) -> nn.Module:
+        """The fast inference network (:func:`~zoo.planar.fast.to_inference`): raw ``(B, C, H, W)``
+        image -> full-resolution maps, equal to ``self(image)``'s to float rounding; a separate
+        module (this model, its training path and its parameters are untouched)."""
+        from zoo.planar.fast import to_inference
+
+        return to_inference(self)
+
+    # Whether predict_grasps uses to_inference() (in eval mode); False runs the training network.
+    fast_inference: bool = True
+
+    def _weights_key(self) -> tuple:
+        return tuple((t.data_ptr(), t._version, t.dtype) for t in (*self.parameters(), *self.buffers()))
+
+    def inference_maps(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Full-resolution maps of a raw, size-padded ``(B, C, H, W)`` batch for decoding.
+
+        In eval mode with ``fast_inference`` (the default) through the cached
+        :meth:`to_inference` network, rebuilt whenever a parameter or buffer changes (in-place
+        optimiser steps, ``load_state_dict``, moves between devices); otherwise ``self(x)``.
+        """
+        if self.training or not self.fast_inference:
+            return self(x)
+        key = self._weights_key()
+        cached = self.__dict__.get("_fast_cache")
+        if cached is None or cached[0] != key:
+            try:
+                fast = self.to_inference()
+            except NotImplementedError:
+                fast = None
+            self.__dict__["_fast_cache"] = cached = (key, fast)
+        return self(x) if cached[1] is None else cached[1](x)
+
+    @staticmethod
+    def _as_list(images, what: str) -> tuple[list, bool]:
+        """One image or a batch -> ``(list, batched)``. A batch is a list / tuple, or a stacked
+        array: ``(B, H, W)`` or ``(B, H, W, 1)`` depth (an ``(H, W, 1)`` array is one image),
+        ``(B, H, W, 3)`` RGB."""
+        if images is None:
+            return [None], False
+        if isinstance(images, (list, tuple)):
+            return list(images), True
+        a = np.asarray(images)
+        if what == "depth":
+            batched = a.ndim == 4 or (a.ndim == 3 and a.shape[-1] != 1)
+        else:
+            batched = a.ndim == 4
+        return (list(a), True) if batched else ([a], False)
+
+    @torch.inference_mode()
+    def predict_grasps(self, depth, rgb=None, n: int = 5):
         """Best ``n`` grasps of one image, as ``(k, 6)`` rows ``(cx, cy, angle, width, jaw, quality)``.
 
         Rectangles are in the input image's pixels; ``k <= n`` (peaks below the quality threshold
         are not returned). Missing depth (0 or NaN) is inpainted first. Any image size works: the
         image is padded to the network's size multiple and the maps cropped back.
+
+        Batched: a list (or ``(B, H, W)`` stack) of depth images (and/or of RGB images) gives a
+        list of ``(k_i, 6)`` arrays, one per image, from one forward pass and one decoding per
+        group of equally sized images (each image's result equals its single-image call's).
+        In eval mode the fast inference network is used (:meth:`inference_maps`).
         """
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
+        mode = self.hparams.input_mode
+        depths, batched_d = self._as_list(depth if mode != "rgb" else None, "depth")
+        rgbs, batched_c = self._as_list(rgb if mode != "depth" else None, "rgb")
+        batched = batched_d or batched_c
+        count = max(len(depths), len(rgbs))
+        if len(depths) == 1 and count > 1 and not batched_d:
+            depths = depths * count
+        if len(rgbs) == 1 and count > 1 and not batched_c:
+            rgbs = rgbs * count
+        if len(depths) != len(rgbs):
+            raise ValueError(f"got {len(depths)} depth and {len(rgbs)} RGB images; give one of each per scene")
+        if count == 0:
+            return []
         was_training = self.training
         self.eval()
-        x = self.image_tensor(depth, rgb).to(self.device)
-        h, w = x.shape[-2:]
-        m = self.size_multiple
-        ph, pw = (-h) % m, (-w) % m
-        if ph or pw:
-            x = F.pad(x, (0, pw, 0, ph), mode="replicate")
-        outputs = self(x)
-        outputs = {k: v[..., :h, :w] if v.shape[-2:] == x.shape[-2:] else
-                   F.interpolate(v, size=x.shape[-2:], mode="bilinear", align_corners=False)[..., :h, :w]
-                   for k, v in outputs.items()}
-        rows = self.decode(outputs, n=n)[0].cpu().numpy()
-        if was_training:
-            self.train()
-        return rows[np.isfinite(rows).all(1)]
+        try:
+            tensors = [self.image_tensor(d, c) for d, c in zip(depths, rgbs)]
+            groups: dict[tuple, list[int]] = {}
+            for i, t in enumerate(tensors):
+                groups.setdefault(tuple(t.shape[-2:]), []).append(i)
+            results: list = [None] * len(tensors)
+            for (h, w), members in groups.items():
+                x = torch.cat([tensors[i] for i in members]).to(self.device)
+                m = self.size_multiple
+                ph, pw = (-h) % m, (-w) % m
+                if ph or pw:
+                    x = F.pad(x, (0, pw, 0, ph), mode="replicate")
+                outputs = self.inference_maps(x)
+                outputs = {k: v[..., :h, :w] if v.shape[-2:] == x.shape[-2:] else
+                           F.interpolate(v, size=x.shape[-2:], mode="bilinear", align_corners=False)[..., :h, :w]
+                           for k, v in outputs.items()}
+                rows = self.decode(outputs, n=n).cpu().numpy()
+                for j, i in enumerate(members):
+                    results[i] = rows[j][np.isfinite(rows[j]).all(1)]
+        finally:
+            if was_training:
+                self.train()
+        return results if batched else results[0]
 
     def predict_grasps_metric(self, depth: np.ndarray, camera, rgb: np.ndarray | None = None, n: int = 5) -> np.ndarray:
         """:meth:`predict_grasps` in metres: ``(k, 7)`` rows ``(x, y, z, angle, width_m, jaw_m, quality)``.

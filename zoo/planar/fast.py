@@ -1,0 +1,391 @@
+"""The inference path of the planar networks: the same function as the training path, faster.
+
+:func:`to_inference` turns the network of a planar zoo entry (GG-CNN, GG-CNN2, GR-ConvNet,
+Gaussian-guided GCNN with any flags) into a :class:`FastPlanarNet`, a separate module (the
+training network and its parameters are left untouched) that maps a raw ``(B, C, H, W)`` image
+(metres, un-normalised) to the full-resolution maps, equal to the training path's
+``model(image)`` (``all_scales=False`` for Gaussian-GCNN) to float rounding. What makes it fast,
+each measured on a 2-core CPU (``benchmarks/planar_latency.py``):
+
+- **transposed convolutions as phase convolutions** (the sub-pixel view of Shi et al., 2016): a
+  stride-``s`` transposed convolution with a ``k × k`` kernel equals ``s²`` ordinary
+  ``ceil(k/s) × ceil(k/s)`` convolutions of its input, one per output phase, stacked as
+  channels, then a pixel shuffle and a crop. Same FLOPs, but it runs as one dense convolution
+  at the *input* resolution instead of a scatter at the output resolution - GG-CNN's last 9×9/3
+  layer's convolution went from 19.7 ms to 3.8 ms (channels-last, 2 threads, quiet machine). A
+  stride-1 transposed convolution is an ordinary convolution with the flipped kernel. In eager
+  mode the ReLU and the pixel shuffle are one pass over memory (the phase channels ordered
+  ``(r, c, o)``), and GG-CNN's crop is moved behind its unpadded heads (no copy of a cropped
+  view);
+- **batch norm folded** into the preceding (transposed or deformable) convolution's weights
+  and bias (eval-mode statistics);
+- **output heads folded into one convolution** (the four or three single-map heads read the
+  same features: one convolution with their output channels stacked);
+- **channels-last memory** (oneDNN's fast convolution layout on the CPU) for every feature
+  map, the output maps returned contiguous;
+- run under ``torch.inference_mode`` by the callers (:meth:`PlanarGraspModule.predict_grasps`).
+
+The module is TorchScript-scriptable and exports to ONNX (:mod:`zoo.planar.export`);
+Gaussian-GCNN's deformable convolutions stay ``torchvision.ops.deform_conv2d`` (BN folded).
+"""
+from __future__ import annotations
+
+import copy
+from typing import Dict, List, Tuple
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = ["FastPlanarNet", "to_inference", "fold_bn", "PhaseConvTranspose", "FusedConv", "FusedDeformConv",
+           "FastResidual"]
+
+CL = torch.channels_last
+
+
+def fold_bn(weight: torch.Tensor, bias: torch.Tensor | None, bn: nn.BatchNorm2d | None,
+            out_dim: int = 0) -> Tuple[torch.Tensor, torch.Tensor]:
+    """``BN(conv(x; weight, bias))`` in eval mode as one convolution: ``(weight', bias')``.
+
+    ``out_dim`` is the weight's output-channel dimension (0 for ``Conv2d``, 1 for ``ConvTranspose2d``).
+    """
+    w = weight.detach().clone()
+    c = w.shape[out_dim]
+    b = bias.detach().clone() if bias is not None else torch.zeros(c, dtype=w.dtype, device=w.device)
+    if bn is None:
+        return w, b
+    scale = bn.weight.detach() / torch.sqrt(bn.running_var.detach() + bn.eps)
+    shape = [1] * w.ndim
+    shape[out_dim] = c
+    return w * scale.view(shape), (b - bn.running_mean.detach()) * scale + bn.bias.detach()
+
+
+class FusedConv(nn.Module):
+    """``ReLU?(conv2d(x))`` with BN already folded into the weights."""
+
+    def __init__(self, weight: torch.Tensor, bias: torch.Tensor, stride: Tuple[int, int], padding: Tuple[int, int],
+                 dilation: Tuple[int, int], relu: bool):
+        super().__init__()
+        self.weight = nn.Parameter(weight.contiguous(memory_format=CL), requires_grad=False)
+        self.bias = nn.Parameter(bias.contiguous(), requires_grad=False)
+        self.stride, self.padding, self.dilation = list(stride), list(padding), list(dilation)
+        self.relu = relu
+
+    @classmethod
+    def from_conv(cls, conv: nn.Conv2d, bn: nn.BatchNorm2d | None = None, relu: bool = False) -> "FusedConv":
+        if conv.groups != 1 or conv.padding_mode != "zeros" or isinstance(conv.padding, str):
+            raise NotImplementedError(f"fast path: unsupported convolution {conv}")
+        w, b = fold_bn(conv.weight, conv.bias, bn)
+        return cls(w, b, conv.stride, conv.padding, conv.dilation, relu)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = F.conv2d(x, self.weight, self.bias, self.stride, self.padding, self.dilation)
+        return y.relu_() if self.relu else y
+
+
+class PhaseConvTranspose(nn.Module):
+    """A stride-``s`` ``ConvTranspose2d`` (+ folded BN, + ReLU) as ``s²`` phase convolutions.
+
+    Output pixel ``o' = s·q + r`` of the (uncropped) transposed convolution only receives the
+    kernel taps ``t = r + s·m``: phase ``r`` is an ordinary convolution of the input with the
+    flipped taps ``w[r + s·(K-1-m)]``, ``K = ceil(k/s)``. The ``s²`` phases (both axes) are the
+    output channels of one convolution, ordered for ``pixel_shuffle``; the transposed
+    convolution's ``padding``/``output_padding`` become a crop whose start and end offsets do
+    not depend on the input size (so the module is shape-polymorphic, also in ONNX). Phase rows
+    that the crop would drop entirely are not computed.
+    """
+
+    def __init__(self, convt: nn.ConvTranspose2d, bn: nn.BatchNorm2d | None = None, relu: bool = False):
+        super().__init__()
+        if convt.groups != 1 or tuple(convt.dilation) != (1, 1) or convt.stride[0] != convt.stride[1] \
+                or convt.kernel_size[0] != convt.kernel_size[1] or convt.padding[0] != convt.padding[1] \
+                or convt.output_padding[0] != convt.output_padding[1]:
+            raise NotImplementedError(f"fast path: unsupported transposed convolution {convt}")
+        s, k, p, op = convt.stride[0], convt.kernel_size[0], convt.padding[0], convt.output_padding[0]
+        w, b = fold_bn(convt.weight, convt.bias, bn, out_dim=1)          # (Cin, Cout, k, k)
+        cin, cout = w.shape[:2]
+        kk = -(-k // s)
+        w = F.pad(w, (0, kk * s - k, 0, kk * s - k))                       # taps k .. K*s-1 are zero
+        # phase (r, c), tap (m, n) -> w[:, :, r + s (K-1-m), c + s (K-1-n)]
+        w = w.view(cin, cout, kk, s, kk, s).flip(2).flip(4)               # (Cin, Cout, m, r, n, c)
+        w = w.permute(1, 3, 5, 0, 2, 4).reshape(cout * s * s, cin, kk, kk)  # channel o*s*s + r*s + c
+        b = b.repeat_interleave(s * s)
+        a = p // s                                                         # whole phase rows cropped at the start
+        lpad = max(kk - 1 - a, 0)
+        d = kk - 1 - lpad                                                  # phase rows skipped at the start
+        start = p - s * d
+        extent = k - 2 * p + op                                            # output length = (n-1) s + extent
+        rows_minus_n = -(-(start + extent - s) // s)                       # phase rows needed - n
+        rpad = max(rows_minus_n + kk - 1 - lpad, 0)
+        # shuffled length s (n + lpad + rpad - K + 1); the output [start, start + (n-1) s + extent)
+        gap = s * (lpad + rpad - kk + 2) - start - extent
+        self.weight = nn.Parameter(w.contiguous(memory_format=CL), requires_grad=False)
+        self.bias = nn.Parameter(b.contiguous(), requires_grad=False)
+        # the same channels ordered (r, c, o) for the one-pass ReLU + shuffle of eager mode
+        order = torch.arange(cout * s * s).view(cout, s, s).permute(1, 2, 0).reshape(-1)
+        self.register_buffer("weight_rco", w[order].contiguous(memory_format=CL), persistent=False)
+        self.register_buffer("bias_rco", b[order].contiguous(), persistent=False)
+        self.stride, self.lpad, self.rpad, self.start, self.gap = s, lpad, rpad, start, gap
+        self.relu = relu
+        # True: return the uncropped map and let the caller crop later (after an unpadded
+        # convolution, which commutes with the crop: no copy of the large cropped view)
+        self.defer_crop = False
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        fused = self.relu and self.stride > 1 and not torch.jit.is_scripting() and not torch.jit.is_tracing() \
+            and x.is_contiguous(memory_format=torch.channels_last)
+        weight, bias = (self.weight_rco, self.bias_rco) if fused else (self.weight, self.bias)
+        if self.lpad == self.rpad:
+            y = F.conv2d(x, weight, bias, padding=self.lpad)
+        else:
+            y = F.conv2d(F.pad(x, [self.lpad, self.rpad, self.lpad, self.rpad]), weight, bias)
+        if fused and y.is_contiguous(memory_format=torch.channels_last):
+            y = self._relu_pixel_shuffle_cl(y)
+        else:
+            if fused:           # (r, c, o) channels back to pixel_shuffle's (o, r, c)
+                y = y.view(y.shape[0], self.stride * self.stride, -1, y.shape[2], y.shape[3]).transpose(1, 2).flatten(1, 2)
+            if self.relu:
+                y = y.relu_()
+            if self.stride > 1:
+                y = F.pixel_shuffle(y, self.stride)
+        if self.defer_crop:
+            return y
+        if self.gap > 0:
+            return y[:, :, self.start:-self.gap, self.start:-self.gap]
+        if self.start > 0:
+            return y[:, :, self.start:, self.start:]
+        return y
+
+    @torch.jit.unused
+    def _relu_pixel_shuffle_cl(self, y):
+        # type: (Tensor) -> Tensor
+        """``pixel_shuffle(relu(y), s)`` in one pass over memory, for a channels-last ``y`` whose
+        channels are ordered ``(r, c, o)`` (phase row, phase column, output channel): the shuffle is
+        then a permuted view of the buffer with whole output-channel rows contiguous, and the ReLU
+        writes it into a fresh channels-last result (eager mode; TorchScript and ONNX tracing use
+        ``relu_`` and ``pixel_shuffle`` on the ``(o, r, c)`` weights)."""
+        s = self.stride
+        b, c, h, w = y.shape
+        o = c // (s * s)
+        view = y.permute(0, 2, 3, 1).view(b, h, w, s, s, o).permute(0, 1, 3, 2, 4, 5)   # (B, h, r, w, c, o)
+        out = torch.empty((b, h, s, w, s, o), dtype=y.dtype, device=y.device)
+        torch.clamp_min(view, 0.0, out=out)
+        return out.view(b, h * s, w * s, o).permute(0, 3, 1, 2)
+
+
+class FusedDeformConv(nn.Module):
+    """Deformable 3×3 convolution (offsets from a regular convolution) with BN folded, + ReLU."""
+
+    def __init__(self, block: nn.Module):
+        super().__init__()
+        self.offset = FusedConv.from_conv(block.offset)
+        conv = block.conv
+        w, b = fold_bn(conv.weight, conv.bias, block.bn)
+        self.weight = nn.Parameter(w.contiguous(), requires_grad=False)
+        self.bias = nn.Parameter(b, requires_grad=False)
+        self.stride, self.padding, self.dilation = list(conv.stride), list(conv.padding), list(conv.dilation)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        offset = self.offset(x)
+        mask = torch.zeros((x.shape[0], 1), device=x.device, dtype=x.dtype)
+        y = torch.ops.torchvision.deform_conv2d(x.contiguous(), self.weight, offset.contiguous(), mask, self.bias,
+                                                self.stride[0], self.stride[1], self.padding[0], self.padding[1],
+                                                self.dilation[0], self.dilation[1], 1, 1, False)
+        return F.relu(y).contiguous(memory_format=torch.channels_last)
+
+
+class FastResidual(nn.Module):
+    """GR-ConvNet's residual block with both batch norms folded."""
+
+    def __init__(self, block: nn.Module):
+        super().__init__()
+        self.conv1 = FusedConv.from_conv(block.conv1, block.bn1, relu=True)
+        self.conv2 = FusedConv.from_conv(block.conv2, block.bn2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.conv2(self.conv1(x))
+
+
+def _normalise(image: torch.Tensor, mode: str) -> torch.Tensor:
+    """:func:`zoo.planar.preprocess.normalise_image`, TorchScript-friendly (shapes checked by the caller)."""
+    centred = image - image.mean(dim=(2, 3), keepdim=True)
+    if mode == "rgb":
+        return centred
+    depth = centred[:, :1].clamp(-1.0, 1.0)
+    if mode == "rgbd":
+        return torch.cat([depth, centred[:, 1:]], 1)
+    return depth
+
+
+def _merged_heads(heads: nn.ModuleDict) -> Tuple[FusedConv, List[str], List[int]]:
+    convs = list(heads.values())
+    k = convs[0]
+    for c in convs:
+        if c.kernel_size != k.kernel_size or c.padding != k.padding or c.stride != k.stride or c.dilation != k.dilation:
+            raise NotImplementedError("fast path: heads of different geometry")
+    w = torch.cat([c.weight.detach() for c in convs], 0)
+    b = torch.cat([c.bias.detach() if c.bias is not None else torch.zeros(c.out_channels) for c in convs], 0)
+    return FusedConv(w, b, k.stride, k.padding, k.dilation, relu=False), list(heads.keys()), [c.out_channels for c in convs]
+
+
+def _sequential(seq: nn.Sequential) -> List[nn.Module]:
+    """Fast layers of a ``Sequential`` of Conv2d / ConvTranspose2d / BatchNorm2d / ReLU / pooling / upsampling."""
+    mods = list(seq)
+    out: List[nn.Module] = []
+    i = 0
+    while i < len(mods):
+        m = mods[i]
+        if isinstance(m, (nn.Conv2d, nn.ConvTranspose2d)):
+            bn = mods[i + 1] if i + 1 < len(mods) and isinstance(mods[i + 1], nn.BatchNorm2d) else None
+            j = i + 1 + (bn is not None)
+            relu = j < len(mods) and isinstance(mods[j], nn.ReLU)
+            if isinstance(m, nn.ConvTranspose2d):
+                out.append(PhaseConvTranspose(m, bn, relu))
+            else:
+                out.append(FusedConv.from_conv(m, bn, relu))
+            i = j + relu
+        elif isinstance(m, nn.Sequential):
+            out.extend(_sequential(m))
+            i += 1
+        elif isinstance(m, (nn.MaxPool2d, nn.Upsample, nn.ReLU, nn.Identity, nn.Dropout)):
+            if not isinstance(m, (nn.Identity, nn.Dropout)):
+                out.append(copy.deepcopy(m))
+            i += 1
+        elif type(m).__name__ == "DeformConvBNReLU":
+            out.append(FusedDeformConv(m))
+            i += 1
+        else:
+            raise NotImplementedError(f"fast path: unsupported layer {type(m).__name__}")
+    return out
+
+
+class _DenseMapBody(nn.Module):
+    """GG-CNN / GG-CNN2: encoder and decoder layers in a row; returns the head input."""
+
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.layers = nn.Sequential(*_sequential(net.encoder), *_sequential(net.decoder))
+
+    def deferred_crop(self, heads: nn.Module) -> Tuple[int, int]:
+        """Move the last transposed convolution's crop behind unpadded stride-1 ``heads``
+        (GG-CNN); returns the ``(start, gap)`` to crop the heads' output by."""
+        last = self.layers[-1]
+        if isinstance(last, PhaseConvTranspose) and list(heads.padding) == [0, 0] and list(heads.stride) == [1, 1]:
+            last.defer_crop = True
+            return last.start, last.gap
+        return 0, 0
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x)
+
+
+class _GRConvNetBody(nn.Module):
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        self.layers = nn.Sequential(
+            FusedConv.from_conv(net.conv1, net.bn1, True), FusedConv.from_conv(net.conv2, net.bn2, True),
+            FusedConv.from_conv(net.conv3, net.bn3, True), *[FastResidual(b) for b in net.residual],
+            PhaseConvTranspose(net.conv4, net.bn4, True), PhaseConvTranspose(net.conv5, net.bn5, True),
+            PhaseConvTranspose(net.conv6),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x)
+
+
+class _GaussianGCNNBody(nn.Module):
+    def __init__(self, net: nn.Module):
+        super().__init__()
+        seq = lambda m: nn.Sequential(*_sequential(m))  # noqa: E731
+        self.stem, self.down1, self.down2, self.down3 = seq(net.stem), seq(net.down1), seq(net.down2), seq(net.down3)
+        self.down4 = seq(net.down4)
+        self.residual = nn.Sequential(*[FastResidual(b) for b in net.residual])
+        self.up4, self.up3, self.up2, self.up1 = seq(net.up4), seq(net.up3), seq(net.up2), seq(net.up1)
+        self.glff4 = copy.deepcopy(net.glff4).eval().requires_grad_(False)
+        self.glff3 = copy.deepcopy(net.glff3).eval().requires_grad_(False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        e0 = self.stem(x)
+        e1 = self.down1(e0)
+        e2 = self.down2(e1)
+        e3 = self.down3(e2)
+        y = self.residual(self.down4(e3))
+        y = self.glff4(self.up4(y) + e3)
+        d4 = self.glff3(self.up3(y) + e2)
+        d2 = self.up2(d4) + e1
+        return self.up1(d2) + e0
+
+
+class FastPlanarNet(nn.Module):
+    """Raw ``(B, C, H, W)`` image -> dict of full-resolution maps (the training path's keys).
+
+    Build it with :func:`to_inference` (or ``model.to_inference()``). ``pad_multiple``: inputs
+    are replicate-padded on the bottom/right to this multiple inside, as the training network
+    does (GR-ConvNet 4, Gaussian-GCNN 16; 1 = none), and the maps cropped back.
+    ``size_multiple``: the model's (what ``predict_grasps`` pads to; exported graphs expect it).
+    """
+
+    def __init__(self, body: nn.Module, heads: FusedConv, names: List[str], sizes: List[int], input_mode: str,
+                 input_channels: int, pad_multiple: int = 1, size_multiple: int = 1):
+        super().__init__()
+        self.size_multiple = size_multiple
+        self.crop_start, self.crop_gap = body.deferred_crop(heads) if isinstance(body, _DenseMapBody) else (0, 0)
+        self.body = body
+        self.heads = heads
+        self.names = names
+        self.sizes = sizes
+        self.input_mode = input_mode
+        self.input_channels = input_channels
+        self.pad_multiple = pad_multiple
+
+    def forward(self, image: torch.Tensor) -> Dict[str, torch.Tensor]:
+        if image.dim() != 4 or image.shape[1] != self.input_channels:
+            raise ValueError("input must be (B, " + str(self.input_channels) + ", H, W) for input mode " + self.input_mode)
+        h, w = image.shape[-2], image.shape[-1]
+        x = _normalise(image, self.input_mode)
+        m = self.pad_multiple
+        ph, pw = (m - h % m) % m, (m - w % m) % m
+        if ph > 0 or pw > 0:
+            x = F.pad(x, [0, pw, 0, ph], mode="replicate")
+        y = self.heads(self.body(x.contiguous(memory_format=torch.channels_last)))
+        if self.crop_gap > 0:
+            y = y[:, :, self.crop_start:-self.crop_gap, self.crop_start:-self.crop_gap]
+        elif self.crop_start > 0:
+            y = y[:, :, self.crop_start:, self.crop_start:]
+        if ph > 0 or pw > 0:
+            y = y[:, :, :h, :w]
+        y = y.contiguous()
+        out: Dict[str, torch.Tensor] = {}
+        c = 0
+        for name, size in zip(self.names, self.sizes):
+            out[name] = y[:, c:c + size]
+            c += size
+        return out
+
+
+def to_inference(model: nn.Module) -> FastPlanarNet:
+    """The fast inference module of a planar zoo entry (a ``PlanarGraspModule``), in eval mode.
+
+    A copy: later changes of the model's weights are not seen (``PlanarGraspModule`` rebuilds it
+    when its parameters change). Raises ``NotImplementedError`` for a network it does not know.
+    """
+    from zoo.planar.gaussian_gcnn import GaussianGCNNNet
+    from zoo.planar.ggcnn import DenseMapNet
+    from zoo.planar.grconvnet import GRConvNetNet
+
+    net = model.net
+    mode = model.hparams.input_mode
+    with torch.no_grad():
+        if isinstance(net, GaussianGCNNNet):
+            body, pad = _GaussianGCNNBody(net), 16
+            heads = net.heads["1"]
+        elif isinstance(net, GRConvNetNet):
+            body, pad, heads = _GRConvNetBody(net), 4, net.heads
+        elif isinstance(net, DenseMapNet):
+            body, pad, heads = _DenseMapBody(net), 1, net.heads
+        else:
+            raise NotImplementedError(f"no fast inference path for {type(net).__name__}")
+        head, names, sizes = _merged_heads(heads)
+        fast = FastPlanarNet(body, head, names, sizes, mode, model.input_channels, pad, int(model.size_multiple))
+    p = next(model.parameters())
+    return fast.to(device=p.device, dtype=p.dtype).eval().requires_grad_(False)
