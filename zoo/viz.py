@@ -1,4 +1,4 @@
-"""Pictures: grasp overlays on depth or RGB images."""
+"""Pictures: grasp overlays on depth or RGB images; affordance fields and view plans."""
 from __future__ import annotations
 
 import cv2
@@ -6,7 +6,7 @@ import numpy as np
 
 from zoo.geometry import rect_to_corners
 
-__all__ = ["depth_to_bgr", "draw_grasps"]
+__all__ = ["depth_to_bgr", "draw_grasps", "draw_view_plan"]
 
 
 def depth_to_bgr(depth: np.ndarray) -> np.ndarray:
@@ -41,3 +41,78 @@ def draw_grasps(image: np.ndarray, grasps: np.ndarray, thickness: int = 2) -> np
         label = f"{rank + 1}" + (f" {row[5]:.2f}" if len(row) > 5 else "")
         cv2.putText(img, label, (centre[0] + 4, centre[1] - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
     return img
+
+
+def draw_view_plan(points: np.ndarray, affordance: np.ndarray, target=None, target_points: np.ndarray | None = None,
+                   cameras: np.ndarray | None = None, chosen=None, obstacles: np.ndarray | None = None,
+                   camera_losses: np.ndarray | None = None, size: int = 320, title: str = "") -> np.ndarray:
+    """An affordance field and a view plan as a BGR image of three orthographic panels: the top
+    view (x right, y up) of everything with the candidate cameras, then close-ups of the object
+    from the top (x, y) and the side (x, z).
+
+    Points are coloured by ``affordance`` (JET: blue 0 -> red 1), ``obstacles`` grey, the
+    ``target_points`` (the chosen cluster) ringed in white, the ``target`` a magenta cross;
+    candidate ``cameras (C, 3)`` are small dots (shaded by ``camera_losses``, darker = lower
+    loss, when given) and the ``chosen`` camera position a green disc with its line of sight
+    (in the close-ups the line leaves the panel towards the camera).
+    """
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    aff = np.clip(np.asarray(affordance, np.float64).reshape(-1), 0, 1)
+    obs = None if obstacles is None or not len(obstacles) else np.asarray(obstacles, np.float64).reshape(-1, 3)
+    cams = None if cameras is None or not len(cameras) else np.asarray(cameras, np.float64).reshape(-1, 3)
+    ch = None if chosen is None else np.asarray(chosen, np.float64).reshape(1, 3)
+    tgt = None if target is None else np.asarray(target, np.float64).reshape(1, 3)
+    colours = cv2.applyColorMap((aff * 255).astype(np.uint8).reshape(-1, 1), cv2.COLORMAP_JET).reshape(-1, 3)
+    margin = 12
+
+    def panel(axes: tuple[int, int], extent: np.ndarray, label: str, with_cameras: bool) -> np.ndarray:
+        lo, hi = extent.min(0), extent.max(0)
+        span = float((hi - lo)[list(axes)].max()) * 1.15 + 1e-6
+        mid = (lo + hi) / 2
+
+        def px(p: np.ndarray) -> np.ndarray:
+            uv = (p[:, axes] - mid[list(axes)]) / span
+            return np.stack([(uv[:, 0] + 0.5) * (size - 2 * margin) + margin, (0.5 - uv[:, 1]) * (size - 2 * margin) + margin],
+                            -1).round().clip(-10_000, 10_000).astype(np.int32)
+
+        img = np.full((size, size, 3), 255, np.uint8)
+        if obs is not None:
+            for u, v in px(obs):
+                cv2.circle(img, (int(u), int(v)), 1, (170, 170, 170), -1)
+        if with_cameras and cams is not None:
+            shade = np.full(len(cams), 0.5) if camera_losses is None else np.asarray(camera_losses, np.float64)
+            if camera_losses is not None and np.ptp(shade) > 0:
+                shade = (shade - shade.min()) / np.ptp(shade)
+            for (u, v), s_ in zip(px(cams), shade):
+                g = int(40 + 180 * s_)
+                cv2.circle(img, (int(u), int(v)), 2, (g, g, g), -1)
+        order = np.argsort(aff)
+        r = 2 if with_cameras else 3
+        for (u, v), c in zip(px(pts[order]), colours[order]):
+            cv2.circle(img, (int(u), int(v)), r, tuple(int(x) for x in c), -1)
+        if target_points is not None and len(target_points):
+            for u, v in px(np.asarray(target_points, np.float64).reshape(-1, 3)):
+                cv2.circle(img, (int(u), int(v)), r + 2, (255, 255, 255), 1)
+        if tgt is not None and ch is not None:
+            (tu, tv), (cu, cv_) = px(tgt)[0], px(ch)[0]
+            cv2.line(img, (int(cu), int(cv_)), (int(tu), int(tv)), (0, 160, 0), 2, cv2.LINE_AA)
+        if tgt is not None:
+            tu, tv = px(tgt)[0]
+            cv2.drawMarker(img, (int(tu), int(tv)), (255, 0, 255), cv2.MARKER_CROSS, 14, 2)
+        if ch is not None:
+            cu, cv_ = px(ch)[0]
+            cv2.circle(img, (int(cu), int(cv_)), 6, (0, 160, 0), -1)
+        cv2.putText(img, label, (6, size - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        return img
+
+    everything = np.concatenate([a for a in (pts, obs, cams, ch) if a is not None])
+    close = pts if len(pts) > 1 else np.concatenate([pts, pts + 0.05])
+    panels = [panel((0, 1), everything, "top (x, y): scene and cameras", True),
+              panel((0, 1), close, "top (x, y): object", False), panel((0, 2), close, "side (x, z): object", False)]
+    sep = np.zeros((size, 2, 3), np.uint8)
+    out = np.concatenate([panels[0], sep, panels[1], sep, panels[2]], 1)
+    if title:
+        bar = np.full((22, out.shape[1], 3), 255, np.uint8)
+        cv2.putText(bar, title, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        out = np.concatenate([bar, out], 0)
+    return out

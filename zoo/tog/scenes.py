@@ -1,0 +1,268 @@
+"""Occluded table-top scenes for view planning: a synthetic TOG object among box occluders.
+
+One scene = one object instance of :class:`datamodules.synthetic_tog.SyntheticTOGGenerator`
+(part-labelled points, antipodal grasps with their held parts), one task the class affords,
+a random heading, box occluders and an initial camera. Everything is a pure function of
+``(seed, class, instance, task)``.
+
+* **Frame.** The object's frame of the TOG contract (centroid of the complete object at the
+  origin, ``+z`` up), turned about ``+z`` by a random yaw (points, normals and grasps
+  together). The floor is the object's lowest point; boxes stand on it.
+* **Initial camera.** On the upper hemisphere around the origin at ``camera_distance``, a
+  random azimuth and an elevation in ``camera_elevation_deg``, looking at the origin.
+* **Blocking occluder** (with probability ``hide_prob``): a box standing on the line of sight
+  from the initial camera to the centroid of the task's part, placed where that line leaves the
+  object's horizontal footprint (clear of the object by ``clearance``), facing the camera, as wide as the part seen from the camera (plus a margin) and
+  tall enough to cover the line of sight there plus ``cover_margin`` — the task part is then
+  hidden from the first view while other parts (lower or to the side) usually stay visible.
+* **Distractors**: ``n_distractors`` further boxes at random azimuths around the object.
+* **Segmentation is given** (as in GCNGrasp-VP's setting): the scene cloud is
+  ``object points`` followed by ``occluder points``; a view (:meth:`OccludedScene.view`) renders
+  the union with :func:`~datamodules.synthetic_tog.render_partial` (so occluders hide the object
+  and the object hides occluders) and splits the visible indices back into the two sets.
+
+Occluder surfaces are sampled area-weighted at ``occluder_density`` points per m² (the
+renderer's splatting closes the gaps: at 0.5 m one 128-pixel image pixel is about 3 mm).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from datamodules.synthetic_tog import PARTS, TASK_PARTS, TASKS, SyntheticTOGGenerator, grasp_regions, render_partial
+from zoo.errors import ConfigError
+from zoo.geometry.poses import look_at, rotation_z
+
+__all__ = ["SCENE_DEFAULTS", "OccludedScene", "SceneView", "SceneGenerator", "box_surface", "grasp_collides"]
+
+#: defaults of :class:`SceneGenerator` (``configs/plan.yaml``'s ``scenes`` block)
+SCENE_DEFAULTS: dict[str, Any] = {
+    "seed": 0, "classes": None, "tasks": None, "instances": 2, "first_instance": 100, "hide_prob": 0.8,
+    "n_distractors": 2, "camera_distance": 0.55, "camera_elevation_deg": (25.0, 45.0), "clearance": 0.02,
+    "cover_margin": (0.01, 0.03), "box_width": (0.04, 0.16), "box_depth": (0.03, 0.06), "distractor_height": (0.06, 0.16),
+    "occluder_density": 25000.0, "n_points": 2048, "grasps_per_instance": 32, "render": None,
+}
+
+
+def box_surface(centre, size, yaw: float, density: float, rng: np.random.Generator) -> np.ndarray:
+    """Area-weighted surface points ``(K, 3)`` of a box (``size`` = extents along its own x, y, z),
+    turned by ``yaw`` about ``+z`` and centred at ``centre``; ``K = ceil(area * density)``."""
+    sx, sy, sz = (float(s) for s in size)
+    areas = np.array([sy * sz, sy * sz, sx * sz, sx * sz, sx * sy, sx * sy])
+    n = max(6, int(math.ceil(areas.sum() * density)))
+    face = rng.choice(6, size=n, p=areas / areas.sum())
+    p = (rng.random((n, 3)) - 0.5) * np.array([sx, sy, sz])
+    axis, sign = face // 2, np.where(face % 2 == 0, 1.0, -1.0)
+    p[np.arange(n), axis] = sign * np.array([sx, sy, sz])[axis] / 2
+    c, s = math.cos(yaw), math.sin(yaw)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return p @ rot.T + np.asarray(centre, np.float64)
+
+
+def grasp_collides(grasps: np.ndarray, widths: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``(G,)`` bool: whether any of ``points`` lies in a grasp's palm or finger boxes (the
+    generator's own collision rule, :func:`~datamodules.synthetic_tog.grasp_regions`)."""
+    if len(points) == 0 or len(grasps) == 0:
+        return np.zeros(len(grasps), bool)
+    reg = grasp_regions(np.asarray(points, np.float32), np.asarray(grasps, np.float64), np.asarray(widths, np.float64))
+    return (reg["palm"] | reg["fingers"]).any(1)
+
+
+class SceneView(NamedTuple):
+    """A rendered scene view: visible object indices (into the object's points) and their noisy
+    points, visible occluder indices (into the occluders' points) and points, the depth image and
+    the camera pose."""
+
+    object_index: np.ndarray
+    object_points: np.ndarray
+    occluder_index: np.ndarray
+    occluder_points: np.ndarray
+    depth: np.ndarray
+    camera: np.ndarray
+
+
+@dataclass
+class OccludedScene:
+    """One object among occluders (see the module docstring); every array in the scene frame."""
+
+    scene_id: str
+    class_name: str
+    task: str
+    instance_id: str
+    object_points: np.ndarray      # (N, 3)
+    part_labels: np.ndarray        # (N,) ids into PARTS
+    occluder_points: np.ndarray    # (M, 3)
+    occluder_ids: np.ndarray       # (M,) which box (0 = the blocking one when `blocking`)
+    boxes: list                    # [{"centre", "size", "yaw", "role"}]
+    grasps: np.ndarray             # (G, 4, 4)
+    widths: np.ndarray             # (G,)
+    contacts: np.ndarray           # (G, 2) indices into object_points
+    held: np.ndarray               # (G,) part ids
+    labels: np.ndarray             # (G,) task labels in {0, 1}
+    initial_camera: np.ndarray     # (4, 4)
+    blocking: bool
+    render: dict = field(default_factory=dict)
+
+    @property
+    def task_part(self) -> str:
+        return TASK_PARTS[self.class_name][self.task]
+
+    @property
+    def task_mask(self) -> np.ndarray:
+        """``(N,)`` bool: the object's points on the task's part."""
+        return self.part_labels == PARTS.index(self.task_part)
+
+    @property
+    def points(self) -> np.ndarray:
+        """The scene cloud: object points, then occluder points."""
+        return np.concatenate([self.object_points, self.occluder_points])
+
+    def reachable(self) -> np.ndarray:
+        """``(G,)`` bool: grasps whose palm and fingers are clear of every occluder point."""
+        return ~grasp_collides(self.grasps, self.widths, self.occluder_points)
+
+    def view(self, camera_pose: np.ndarray, rng: np.random.Generator | None = None) -> SceneView:
+        """Render the scene from ``camera_pose`` (camera-to-scene, OpenCV axes)."""
+        pv = render_partial(self.points, camera_pose, rng=rng, **self.render)
+        n = len(self.object_points)
+        obj = pv.index < n
+        return SceneView(pv.index[obj], pv.points[obj], pv.index[~obj] - n, pv.points[~obj], pv.depth,
+                         np.asarray(camera_pose, np.float64))
+
+    def part_visibility(self, object_index: np.ndarray) -> float:
+        """Share of the task part's points among ``object_index`` (seen points)."""
+        mask = self.task_mask
+        return float(mask[np.asarray(object_index, np.int64)].sum() / max(int(mask.sum()), 1))
+
+
+class SceneGenerator:
+    """Seeded occluded scenes; ``scene(cls, k, task)`` is a pure function of ``(seed, cls, k, task)``.
+
+    Args (defaults in :data:`SCENE_DEFAULTS`; errors name ``scenes.<key>``):
+        seed: base seed (0).
+        classes, tasks: classes and tasks to draw (all; a (class, task) pair enters only when
+            the class affords the task and the instance has a positive grasp for it).
+        instances: instances per class (2); instance ids start at ``first_instance`` (100: beyond
+            the 8 per class of the default training DataModule, so scenes hold unseen instances).
+        hide_prob: probability of a blocking occluder (0.8).
+        n_distractors: further boxes (2).
+        camera_distance, camera_elevation_deg: initial camera (0.55 m; 25-45°, a robot's head camera).
+        clearance: gap between the object's footprint and a box (0.02 m).
+        cover_margin: how far (metres) the blocking box rises above the line of sight to the part's centroid (0.01-0.03).
+        box_width, box_depth: box extents across and along the line of sight (metres); the
+            blocking box is as wide as the task part seen from the camera plus 2-4 cm, clipped
+            to ``box_width`` (0.04-0.16), so the rest of the object often stays in view.
+        distractor_height: distractor box heights (metres); their widths/depths use the ranges above.
+        occluder_density: occluder surface points per m² (25,000).
+        n_points, grasps_per_instance: object cloud size and grasps (the DataModule's 2048 and 32).
+        render: keyword arguments of :func:`~datamodules.synthetic_tog.render_partial`.
+    """
+
+    def __init__(self, **kwargs: Any):
+        unknown = sorted(set(kwargs) - set(SCENE_DEFAULTS))
+        if unknown:
+            raise ConfigError(f"scenes.{unknown[0]}", f"unknown option; expected one of {', '.join(SCENE_DEFAULTS)}")
+        cfg = {**SCENE_DEFAULTS, **kwargs}
+        self.seed = int(cfg["seed"])
+        self.classes = list(cfg["classes"]) if cfg["classes"] else list(TASK_PARTS)
+        bad = [c for c in self.classes if c not in TASK_PARTS]
+        if bad:
+            raise ConfigError("scenes.classes", f"unknown classes {bad}; expected some of {list(TASK_PARTS)}")
+        self.tasks = list(cfg["tasks"]) if cfg["tasks"] else list(TASKS)
+        bad = [t for t in self.tasks if t not in TASKS]
+        if bad:
+            raise ConfigError("scenes.tasks", f"unknown tasks {bad}; expected some of {TASKS}")
+        for key in ("instances", "n_points", "grasps_per_instance"):
+            if int(cfg[key]) < 1:
+                raise ConfigError(f"scenes.{key}", f"must be >= 1, got {cfg[key]}")
+        if int(cfg["first_instance"]) < 0 or int(cfg["n_distractors"]) < 0:
+            raise ConfigError("scenes.first_instance" if int(cfg["first_instance"]) < 0 else "scenes.n_distractors", "must be >= 0")
+        if not 0.0 <= float(cfg["hide_prob"]) <= 1.0:
+            raise ConfigError("scenes.hide_prob", f"must be in [0, 1], got {cfg['hide_prob']}")
+        if not float(cfg["camera_distance"]) > 0.2:
+            raise ConfigError("scenes.camera_distance", f"must be > 0.2 m (outside the occluders), got {cfg['camera_distance']}")
+        if float(cfg["occluder_density"]) <= 0 or float(cfg["clearance"]) < 0:
+            raise ConfigError("scenes.occluder_density" if float(cfg["occluder_density"]) <= 0 else "scenes.clearance", "out of range")
+        for key in ("camera_elevation_deg", "cover_margin", "box_width", "box_depth", "distractor_height"):
+            pair = tuple(float(v) for v in cfg[key])
+            if len(pair) != 2 or pair[0] > pair[1] or (key != "cover_margin" and pair[0] <= 0) or (key == "camera_elevation_deg" and pair[1] >= 90):
+                raise ConfigError(f"scenes.{key}", f"expected [low, high] with 0 < low <= high, got {list(cfg[key])}")
+            setattr(self, key, pair)
+        self.instances, self.first_instance = int(cfg["instances"]), int(cfg["first_instance"])
+        self.hide_prob, self.n_distractors = float(cfg["hide_prob"]), int(cfg["n_distractors"])
+        self.camera_distance, self.clearance = float(cfg["camera_distance"]), float(cfg["clearance"])
+        self.occluder_density = float(cfg["occluder_density"])
+        self.render = dict(cfg["render"] or {})
+        self.generator = SyntheticTOGGenerator(seed=self.seed, n_instances_per_class=1, classes=self.classes,
+                                               n_points=int(cfg["n_points"]), grasps_per_instance=int(cfg["grasps_per_instance"]),
+                                               n_views=0, render=self.render)
+
+    def keys(self) -> list[tuple[str, int, str]]:
+        """``(class, instance, task)`` of every scene: afforded pairs with a positive grasp."""
+        out = []
+        for cls in self.classes:
+            for k in range(self.first_instance, self.first_instance + self.instances):
+                inst = self.generator.instance(cls, k)
+                for task in self.tasks:
+                    if task in TASK_PARTS[cls] and inst.labels(task).any():
+                        out.append((cls, k, task))
+        return out
+
+    def scenes(self) -> list[OccludedScene]:
+        return [self.scene(*key) for key in self.keys()]
+
+    def scene(self, cls: str, k: int, task: str) -> OccludedScene:
+        if task not in TASK_PARTS.get(cls, {}):
+            raise ValueError(f"class {cls!r} does not afford task {task!r}")
+        inst = self.generator.instance(cls, k)
+        rng = np.random.default_rng([self.seed, 7, sorted(TASK_PARTS).index(cls), int(k), TASKS.index(task)])
+        yaw = float(rng.uniform(0, 2 * math.pi))
+        rz = rotation_z(yaw)
+        pts = np.asarray(inst.points, np.float64) @ rz[:3, :3].T
+        grasps = rz @ np.asarray(inst.grasps, np.float64)
+        floor = float(pts[:, 2].min())
+        foot = float(np.linalg.norm(pts[:, :2], axis=1).max())
+        az = float(rng.uniform(0, 2 * math.pi))
+        el = math.radians(float(rng.uniform(*self.camera_elevation_deg)))
+        eye = self.camera_distance * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        camera = look_at(eye, (0.0, 0.0, 0.0))
+        part = pts[inst.part_labels == PARTS.index(TASK_PARTS[cls][task])]
+        boxes: list[dict] = []
+        blocking = bool(rng.random() < self.hide_prob) and len(part) > 0
+        if blocking:
+            p_t = part.mean(0)
+            heading = math.atan2(eye[1] - p_t[1], eye[0] - p_t[0])
+            across = part[:, :2] @ np.array([-math.sin(heading), math.cos(heading)])
+            # as wide as the part seen from the camera (plus a margin), within the configured range
+            width = float(np.clip(np.ptp(across) + rng.uniform(0.02, 0.04), *self.box_width))
+            depth = rng.uniform(*self.box_depth)
+            half_diag = 0.5 * math.hypot(width, depth)
+            s = np.linspace(0.0, 1.0, 401)[:, None]
+            line = p_t + s * (eye - p_t)
+            ok = np.linalg.norm(line[:, :2], axis=1) >= foot + self.clearance + half_diag
+            at = line[int(np.argmax(ok))] if ok.any() else line[-1]
+            top = float(at[2]) + float(rng.uniform(*self.cover_margin))
+            height = max(top - floor, 0.02)
+            boxes.append({"centre": [float(at[0]), float(at[1]), floor + height / 2], "size": [depth, width, height],
+                          "yaw": heading, "role": "blocking"})
+        for _ in range(self.n_distractors):
+            width, depth = rng.uniform(*self.box_width), rng.uniform(*self.box_depth)
+            height = rng.uniform(*self.distractor_height)
+            a = float(rng.uniform(0, 2 * math.pi))
+            r = foot + self.clearance + 0.5 * math.hypot(width, depth) + float(rng.uniform(0.0, 0.08))
+            boxes.append({"centre": [r * math.cos(a), r * math.sin(a), floor + height / 2], "size": [depth, width, height],
+                          "yaw": a, "role": "distractor"})
+        occ, ids = [], []
+        for i, b in enumerate(boxes):
+            p = box_surface(b["centre"], b["size"], b["yaw"], self.occluder_density, rng)
+            occ.append(p)
+            ids.append(np.full(len(p), i, np.int64))
+        occ_pts = np.concatenate(occ) if occ else np.zeros((0, 3))
+        occ_ids = np.concatenate(ids) if ids else np.zeros(0, np.int64)
+        return OccludedScene(f"{cls}-{task}-{k}", cls, task, inst.instance_id, pts, np.asarray(inst.part_labels, np.int64),
+                             occ_pts, occ_ids, boxes, grasps, np.asarray(inst.widths, np.float64),
+                             np.asarray(inst.contacts, np.int64), np.asarray(inst.held, np.int64),
+                             inst.labels(task).astype(np.float32), camera, blocking, dict(self.render))
