@@ -21,7 +21,10 @@ PG_URL = os.environ.get("GRASPZOO_TEST_POSTGRES", "postgresql://postgres@127.0.0
 
 
 def _states(path, study):
-    return [t.state.name for t in _trials(path, study)]
+    try:
+        return [t.state.name for t in _trials(path, study)]
+    except KeyError:            # the worker has not created the study yet
+        return []
 
 
 @pytest.mark.timeout(300)
