@@ -97,6 +97,12 @@ def render(record, title: str = "") -> list[str]:
         elif isinstance(v, dict) and v and all(isinstance(x, dict) for x in v.values()) and len(v) > 1 \
                 and all(not isinstance(y, dict) for x in v.values() for y in x.values()):
             tables[k] = [{"": name, **row} for name, row in v.items()]
+        elif isinstance(v, dict) and any(isinstance(x, list) and x and all(isinstance(y, dict) for y in x) for x in _flatten(v).values()):
+            for kk, vv in _flatten(v, k + ".").items():
+                if isinstance(vv, list) and vv and all(isinstance(y, dict) for y in vv):
+                    tables[kk] = vv
+                else:
+                    scalars[kk] = vv
         else:
             scalars.update(_flatten({k: v}))
     if scalars:
@@ -107,6 +113,52 @@ def render(record, title: str = "") -> list[str]:
         lines += [f"**{name}**", "", "| " + " | ".join(c or "name" for c in cols) + " |", "|" + "---|" * len(cols)]
         lines += ["| " + " | ".join(_fmt(r.get(c, "")) for c in cols) + " |" for r in flat] + [""]
     return lines
+
+
+def _planar_latency(rec: dict) -> list[str]:
+    """One row per planar model and device: the figures the fast-inference targets are about."""
+    lines = []
+    for dev, models in rec.get("results", {}).items():
+        ceiling = rec.get("ceiling_gflops", {}).get(dev)
+        lines += [f"**{dev}** (matrix-product ceiling {_fmt(ceiling)} GFLOP/s; ms per image; fast / training path)", "",
+                  "| model | GFLOP | floor ms | forward b1 | pipeline b1 | pipeline speed-up b1 | forward b16 | pipeline b16 | % of ceiling b16 |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for name, m in models.items():
+            b1, b16 = m.get("batch1", {}), m.get("batch16", {})
+
+            def pair(b, key):
+                f, t = b.get("fast", {}).get(key), b.get("train", {}).get(key)
+                return f"{_fmt(f)} / {_fmt(t)}" if f is not None else ""
+            f1, t1 = b1.get("fast", {}).get("pipeline_ms_per_image"), b1.get("train", {}).get("pipeline_ms_per_image")
+            frac = m.get("fraction_of_ceiling_b16_fast")
+            lines.append(f"| {name} | {_fmt(m.get('gflop_per_image'))} | {_fmt(m.get('floor_ms'))} | "
+                         f"{pair(b1, 'forward_ms_per_image')} | {pair(b1, 'pipeline_ms_per_image')} | "
+                         f"{_fmt(t1 / f1) + '×' if f1 and t1 else ''} | {pair(b16, 'forward_ms_per_image')} | "
+                         f"{pair(b16, 'pipeline_ms_per_image')} | {'' if frac is None else f'{100 * frac:.0f}%'} |")
+        lines.append("")
+    return lines + ["Every figure (medians, GFLOP/s, FLOP counts) is in `benchmarks/out/planar_latency.json`.", ""]
+
+
+def _tog_scaling(rec: dict) -> list[str]:
+    lines = []
+    for dev, res in rec.get("results", {}).items():
+        v1 = {r["n"]: r for r in res.get("tog_v1", [])}
+        v2 = {r["n"]: r for r in res.get("tog_v2", [])}
+        lines += [f"**{dev}**", "", "| N grasps | TOG-v1 ms | TOG-v1 peak MB | TOG-v2 ms | TOG-v2 peak MB |", "|---:|---:|---:|---:|---:|"]
+        for n in sorted(set(v1) | set(v2)):
+            a, b = v1.get(n, {}), v2.get(n, {})
+            ext = " (extrapolated)" if a.get("extrapolated") else ""
+            lines.append(f"| {n:,} | {_fmt(a.get('time_ms'))}{ext} | {_fmt(a.get('peak_mem_mb'))} | {_fmt(b.get('time_ms'))} | {_fmt(b.get('peak_mem_mb'))} |")
+        r = res.get("v2_ratio_max_n_to_1")
+        if r:
+            lines += ["", f"TOG-v2 time at N = {r['n']:,} / at N = 1: {_fmt(r['ratio'])} (target {r['target']}: "
+                      f"{'met' if r['met'] else 'not met'})."]
+        lines.append("")
+    return lines
+
+
+# benchmarks whose records read better as one purpose-made table (the generic rendering otherwise)
+SUMMARIES = {"planar_latency": _planar_latency, "tog_scaling": _tog_scaling}
 
 
 def run(names: list[str], full: bool) -> list[dict]:
@@ -156,7 +208,8 @@ def write_results(runs: list[dict], full: bool) -> Path:
         for f in r["files"]:
             if f.suffix == ".json":
                 try:
-                    lines += render(json.loads(f.read_text()))
+                    rec = json.loads(f.read_text())
+                    lines += SUMMARIES[r["name"]](rec) if r["name"] in SUMMARIES else render(rec)
                 except (json.JSONDecodeError, AttributeError) as exc:
                     lines += [f"`{f.name}` is not a JSON record ({exc}).", ""]
             elif f.suffix == ".png":
