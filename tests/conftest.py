@@ -60,3 +60,15 @@ def quiet_trainer(tmp_path):
                          num_sanity_val_steps=0, default_root_dir=tmp_path)
 
     return make
+
+
+@pytest.fixture
+def one_thread():
+    """One torch intra-op thread for the test (restored after): on a shared 2-core machine,
+    two-thread parallel regions stall small point-cloud ops."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

@@ -9,13 +9,7 @@ from zoo.tog.pointops import (FeaturePropagation, SetAbstraction, SetAbstraction
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """One intra-op thread: on a shared 2-core machine, two-thread parallel regions stall tiny ops."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def cloud(b=2, n=200, seed=0, scale=0.1, dtype=torch.float64, device="cpu"):

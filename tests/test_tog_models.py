@@ -22,13 +22,7 @@ TASKS = ["pour", "cut", "handover", "stab"]
 CLASSES = ["mug", "knife", "spatula"]
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """One intra-op thread: on a shared 2-core machine, two-thread parallel regions stall tiny ops."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def random_rotations(n, gen):

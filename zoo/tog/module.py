@@ -40,6 +40,21 @@ def control_points_from_poses(poses: torch.Tensor, width: float = GRIPPER_WIDTH,
     return torch.as_tensor(control_points(poses, width, depth), dtype=poses.dtype, device=poses.device)
 
 
+def check_grouping(radii, nsamples) -> tuple[list[list[float]], list[list[int]]]:
+    """Validate the two set-abstraction levels' radii (metres) and neighbour counts (config keys
+    ``model.radii`` / ``model.nsamples``); returns them as plain lists."""
+    try:
+        radii = [[float(r) for r in level] for level in radii]
+        nsamples = [[int(k) for k in level] for level in nsamples]
+    except (TypeError, ValueError):
+        raise ConfigError("model.radii", f"radii and nsamples must be lists of lists of numbers, got {radii!r}, {nsamples!r}") from None
+    check(len(radii) == 2 and all(len(r) >= 1 and all(v > 0 for v in r) for r in radii), "model.radii",
+          f"needs 2 levels of positive radii, got {radii}")
+    check(len(nsamples) == 2 and all(len(k) == len(r) and all(v >= 1 for v in k) for k, r in zip(nsamples, radii)),
+          "model.nsamples", f"needs one positive count per radius, got {nsamples} for radii {radii}")
+    return radii, nsamples
+
+
 def grasp_centres(control_points: torch.Tensor) -> torch.Tensor:
     """Where a grasp holds the object: the mean of the four finger control points ``(..., 6, 3) -> (..., 3)``.
 

@@ -20,8 +20,8 @@ from typing import Any, Sequence
 import torch
 from torch import nn
 
-from zoo.errors import ConfigError, check
-from zoo.tog.module import TOGModule
+from zoo.errors import check
+from zoo.tog.module import TOGModule, check_grouping
 from zoo.tog.pointops import SetAbstraction, SetAbstractionMSG, farthest_point_sample, index_points, mlp
 
 __all__ = ["TOGv1"]
@@ -62,15 +62,7 @@ class TOGv1(TOGModule):
         npoints = [int(n) for n in npoints]
         check(len(npoints) == 2 and 6 <= npoints[0] and npoints[1] >= 1, "model.npoints",
               f"needs 2 ints (SA1 >= 6 for the control points, SA2 >= 1), got {npoints}")
-        try:
-            radii = [[float(r) for r in level] for level in radii]
-            nsamples = [[int(k) for k in level] for level in nsamples]
-        except (TypeError, ValueError):
-            raise ConfigError("model.radii", f"radii and nsamples must be lists of lists of numbers, got {radii!r}, {nsamples!r}") from None
-        check(len(radii) == 2 and all(len(r) >= 1 and all(v > 0 for v in r) for r in radii), "model.radii",
-              f"needs 2 levels of positive radii, got {radii}")
-        check(len(nsamples) == 2 and all(len(k) == len(r) and all(v >= 1 for v in k) for k, r in zip(nsamples, radii)),
-              "model.nsamples", f"needs one positive count per radius, got {nsamples} for radii {radii}")
+        radii, nsamples = check_grouping(radii, nsamples)
         super().__init__(graph=graph, **kwargs)
         w, e, cs = width, self.hparams.embed_dim, self.hparams.coord_scale
         radii = [[r / cs for r in level] for level in radii]  # in network units

@@ -36,8 +36,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from zoo.errors import ConfigError, check
-from zoo.tog.module import TOGModule, grasp_centres
+from zoo.errors import check
+from zoo.tog.module import TOGModule, check_grouping, grasp_centres
 from zoo.tog.pointops import FeaturePropagation, SetAbstraction, SetAbstractionMSG, index_points, knn, mlp, three_interpolate
 
 __all__ = ["TOGv2", "representative_point", "affordance_target"]
@@ -136,15 +136,7 @@ class TOGv2(TOGModule):
         check(isinstance(width, int) and width >= 1, "model.width", f"must be an int >= 1, got {width!r}")
         npoints = [int(n) for n in npoints]
         check(len(npoints) == 2 and all(n >= 1 for n in npoints), "model.npoints", f"needs 2 positive ints (SA1, SA2), got {npoints}")
-        try:
-            radii = [[float(r) for r in level] for level in radii]
-            nsamples = [[int(k) for k in level] for level in nsamples]
-        except (TypeError, ValueError):
-            raise ConfigError("model.radii", f"radii and nsamples must be lists of lists of numbers, got {radii!r}, {nsamples!r}") from None
-        check(len(radii) == 2 and all(len(r) >= 1 and all(v > 0 for v in r) for r in radii), "model.radii",
-              f"needs 2 levels of positive radii, got {radii}")
-        check(len(nsamples) == 2 and all(len(k) == len(r) and all(v >= 1 for v in k) for k, r in zip(nsamples, radii)),
-              "model.nsamples", f"needs one positive count per radius, got {nsamples} for radii {radii}")
+        radii, nsamples = check_grouping(radii, nsamples)
         for key, val in (("knn", knn), ("contact_width", contact_width), ("head_width", head_width)):
             check(isinstance(val, int) and val >= 1, f"model.{key}", f"must be an int >= 1, got {val!r}")
         check(affordance_weight >= 0, "model.affordance_weight", f"must be >= 0, got {affordance_weight}")
