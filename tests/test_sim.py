@@ -314,13 +314,27 @@ def test_simulate_cli_end_to_end(pb, tmp_path, run_zoo, root):
     import json
 
     ckpt = root / "checkpoints" / "demo" / "checkpoints" / "last.ckpt"
-    if not ckpt.is_file():
-        pytest.skip(f"needs the demo checkpoint ({ckpt}; make demo)")
+    fx = CAM.fx                     # no training config beside the checkpoint: the default camera
+    if ckpt.is_file():              # the demo's camera is matched to its training crops (f = size * height / fov)
+        import yaml
+
+        size = yaml.safe_load((ckpt.parent.parent / "config.yaml").read_text())["data"]["image_size"]
+        fx = size * 0.65 / 0.45
+    else:                           # a fresh clone: an untrained GG-CNN checkpoint serves the protocol
+        import lightning as L
+        import torch
+
+        from zoo.planar import GGCNN
+
+        model = GGCNN()
+        ckpt = tmp_path / "ggcnn.ckpt"
+        torch.save({"state_dict": model.state_dict(), "hyper_parameters": dict(model.hparams), "zoo_model": "ggcnn",
+                    "pytorch-lightning_version": L.__version__}, ckpt)
     out = tmp_path / "run"
     res = run_zoo("simulate", f"ckpt={ckpt}", "objects=[synthetic/box/0]", "attempts=1", "grasps_per_object=1",
                   f"run_dir={out}", "images=true")
     assert res.returncode == 0, res.stderr
     result = json.loads((out / "sim_results.json").read_text())
-    assert result["overall"]["attempts"] == 1 and result["protocol"]["camera"]["fx"] == pytest.approx(CAM.fx, rel=1e-6)
+    assert result["overall"]["attempts"] == 1 and result["protocol"]["camera"]["fx"] == pytest.approx(fx, rel=1e-6)
     assert (out / "sim_results.md").read_text().count("| synthetic/box/0 |") == 1
     assert (out / "images" / "synthetic_box_0_t0.png").is_file() and (out / "simulate_config.yaml").is_file()
