@@ -25,10 +25,11 @@ class RNGState(L.Callback):
 
     def state_dict(self) -> dict:
         name, keys, pos, has_gauss, cached = np.random.get_state()
+        version, internal, gauss = random.getstate()
         state = {
             "torch": torch.get_rng_state(),
             "numpy": [name, keys.tolist(), int(pos), int(has_gauss), float(cached)],
-            "python": [list(random.getstate()[1]), random.getstate()[0], random.getstate()[2]],
+            "python": [list(internal), version, gauss],
         }
         if torch.cuda.is_available() and torch.cuda.is_initialized():
             state["cuda"] = torch.cuda.get_rng_state_all()
