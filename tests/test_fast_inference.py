@@ -250,3 +250,37 @@ def test_find_peaks_is_batched_on_the_device_of_the_maps():
     for i in range(3):
         s1, i1 = find_peaks(q[i:i + 1], n=3, window=7, threshold=0.2)
         assert torch.equal(s1[0], scores[i]) and torch.equal(i1[0], idx[i])
+
+
+def plateau_aware_peaks(q: np.ndarray, window: int, threshold: float) -> dict[int, float]:
+    """Reference of find_peaks' plateau rule: the brute-force peaks, of which a peak is dropped
+    when another peak with a smaller raster index lies in its window; flat index -> value."""
+    h, w = q.shape
+    r = window // 2
+    peak0 = {(y, x) for y in range(h) for x in range(w)
+             if q[y, x] > threshold and q[y, x] >= q[max(0, y - r):y + r + 1, max(0, x - r):x + r + 1].max()}
+    kept = {}
+    for y, x in peak0:
+        if not any((py, px) != (y, x) and abs(py - y) <= r and abs(px - x) <= r and py * w + px < y * w + x
+                   for py, px in peak0):
+            kept[y * w + x] = float(q[y, x])
+    return kept
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_find_peaks_on_plateaus_and_ties_equals_the_reference(seed):
+    """Quantised maps (many equal values: plateaus, and ties between distant peaks) exercise the
+    plateau pass; smooth maps with distinct values take the shortcut. Both must give the best n of
+    the reference peaks (equal values in any order)."""
+    rng = np.random.default_rng(seed)
+    b, h, w, n, window = 3, 23, 29, 6, 5
+    levels = rng.integers(0, 5, (b, h, w)) / 4.0 if seed % 2 == 0 else rng.random((b, h, w))
+    q = torch.tensor(levels, dtype=torch.float32)
+    scores, idx = find_peaks(q, n=n, window=window, threshold=0.1)
+    for i in range(b):
+        ref = plateau_aware_peaks(levels[i].astype(np.float32), window, 0.1)
+        best = sorted(ref.values(), reverse=True)[:n]
+        got = [(int(j), float(s)) for s, j in zip(scores[i], idx[i]) if s > -math.inf]
+        assert sorted((s for _, s in got), reverse=True) == pytest.approx(best)
+        assert len({j for j, _ in got}) == len(got)
+        assert all(j in ref and ref[j] == pytest.approx(s) for j, s in got)
