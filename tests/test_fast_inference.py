@@ -91,6 +91,24 @@ def test_phase_convolution_equals_transposed_convolution(k, s, p, op, relu):
         assert torch.allclose(got, ref, atol=1e-5)
 
 
+@pytest.mark.parametrize("cls", [GGCNN, lambda: GaussianGCNN(dcn=True, glff=True, ggt=True)])
+def test_batches_run_in_cache_sized_chunks_give_the_same_maps(cls):
+    torch.manual_seed(0)
+    fast = randomise(cls()).to_inference()
+    assert fast.bytes_per_pixel >= 4 * 8                   # at least an 8-channel float map per pixel
+    x = 0.5 + 0.3 * torch.rand(5, 1, 48, 48)
+    with torch.inference_mode():
+        fast.chunk_bytes = 0
+        whole = fast(x)
+        assert fast._chunk_size(x) == 5
+        fast.chunk_bytes = int(2.5 * fast.bytes_per_pixel * 48 * 48)
+        assert fast._chunk_size(x) == 2                     # chunks of 2, 2, 1
+        chunked = fast(x)
+    for k in whole:
+        assert chunked[k].shape == whole[k].shape
+        torch.testing.assert_close(chunked[k], whole[k], atol=1e-5, rtol=0)
+
+
 def test_training_path_and_weights_untouched():
     model = GRConvNet(channels=8).train()
     before = {k: v.clone() for k, v in model.state_dict().items()}

@@ -133,6 +133,7 @@ class PhaseConvTranspose(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         fused = self.relu and self.stride > 1 and not torch.jit.is_scripting() and not torch.jit.is_tracing() \
+            and not torch.compiler.is_compiling() \
             and x.is_contiguous(memory_format=torch.channels_last)
         weight, bias = (self.weight_rco, self.bias_rco) if fused else (self.weight, self.bias)
         if self.lpad == self.rpad:
@@ -323,7 +324,19 @@ class FastPlanarNet(nn.Module):
     are replicate-padded on the bottom/right to this multiple inside, as the training network
     does (GR-ConvNet 4, Gaussian-GCNN 16; 1 = none), and the maps cropped back.
     ``size_multiple``: the model's (what ``predict_grasps`` pads to; exported graphs expect it).
+
+    **Cache-sized chunks** (eager mode, CPU): a batch is run in chunks of as many images as keep
+    the largest feature map under ``chunk_bytes`` (default 8 MiB; ``0`` = whole batches), then
+    concatenated - the images are independent, so the maps are the same. The small-channel
+    layers of these networks are limited by memory traffic, not arithmetic, once a batch's
+    feature maps outgrow the caches: measured on a 2-core CPU at batch 16, GG-CNN 18.4 -> 11.7
+    ms per image (300×300, chunks of 1), GG-CNN2 26.6 -> 16.0, GR-ConvNet 92 -> 78, Gaussian-GCNN
+    16.3 -> 10.4 (224×224, chunks of 2-4). ``bytes_per_pixel`` (the largest feature map per input
+    pixel, in bytes) is measured once when the module is built. On a GPU, TorchScript or ONNX,
+    batches run whole.
     """
+
+    chunk_bytes: int = 8 << 20
 
     def __init__(self, body: nn.Module, heads: FusedConv, names: List[str], sizes: List[int], input_mode: str,
                  input_channels: int, pad_multiple: int = 1, size_multiple: int = 1):
@@ -337,10 +350,31 @@ class FastPlanarNet(nn.Module):
         self.input_mode = input_mode
         self.input_channels = input_channels
         self.pad_multiple = pad_multiple
+        self.bytes_per_pixel = self._probe_bytes_per_pixel()
 
-    def forward(self, image: torch.Tensor) -> Dict[str, torch.Tensor]:
-        if image.dim() != 4 or image.shape[1] != self.input_channels:
-            raise ValueError("input must be (B, " + str(self.input_channels) + ", H, W) for input mode " + self.input_mode)
+    @torch.jit.unused
+    def _probe_bytes_per_pixel(self) -> float:
+        """Bytes of the largest module output per input pixel, from one small forward pass."""
+        side = max(self.size_multiple, self.pad_multiple, 1)
+        side *= -(-64 // side)
+        largest = [0]
+
+        def hook(module, inputs, output):
+            if isinstance(output, torch.Tensor):
+                largest[0] = max(largest[0], output.numel() * output.element_size())
+
+        hooks = [m.register_forward_hook(hook) for m in self.modules() if m is not self]
+        try:
+            p = next(self.parameters())
+            with torch.no_grad():
+                self._maps(torch.zeros(1, self.input_channels, side, side, dtype=p.dtype, device=p.device))
+        finally:
+            for h in hooks:
+                h.remove()
+        return largest[0] / float(side * side)
+
+    def _maps(self, image: torch.Tensor) -> torch.Tensor:
+        """The maps stacked as channels, ``(B, sum(sizes), H, W)``, contiguous."""
         h, w = image.shape[-2], image.shape[-1]
         x = _normalise(image, self.input_mode)
         m = self.pad_multiple
@@ -354,7 +388,24 @@ class FastPlanarNet(nn.Module):
             y = y[:, :, self.crop_start:, self.crop_start:]
         if ph > 0 or pw > 0:
             y = y[:, :, :h, :w]
-        y = y.contiguous()
+        return y.contiguous()
+
+    @torch.jit.unused
+    def _chunk_size(self, image):
+        # type: (Tensor) -> int
+        if self.chunk_bytes <= 0 or image.device.type != "cpu" or torch.compiler.is_compiling():
+            return image.shape[0]
+        per_image = self.bytes_per_pixel * image.shape[-2] * image.shape[-1]
+        return max(1, int(self.chunk_bytes // max(per_image, 1.0)))
+
+    def forward(self, image: torch.Tensor) -> Dict[str, torch.Tensor]:
+        if image.dim() != 4 or image.shape[1] != self.input_channels:
+            raise ValueError("input must be (B, " + str(self.input_channels) + ", H, W) for input mode " + self.input_mode)
+        if not torch.jit.is_scripting() and not torch.jit.is_tracing() and self._chunk_size(image) < image.shape[0]:
+            step = self._chunk_size(image)
+            y = torch.cat([self._maps(image[i:i + step]) for i in range(0, image.shape[0], step)])
+        else:
+            y = self._maps(image)
         out: Dict[str, torch.Tensor] = {}
         c = 0
         for name, size in zip(self.names, self.sizes):

@@ -211,7 +211,9 @@ class PlanarGraspModule(L.LightningModule):
     fast_inference: bool = True
 
     def _weights_key(self) -> tuple:
-        return tuple((t.data_ptr(), t._version, t.dtype) for t in (*self.parameters(), *self.buffers()))
+        # the network's tensors only: to_inference() reads nothing else (walking the metric
+        # collections' modules as well cost 0.15 ms per call)
+        return tuple((t.data_ptr(), t._version, t.dtype) for t in (*self.net.parameters(), *self.net.buffers()))
 
     def inference_maps(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         """Full-resolution maps of a raw, size-padded ``(B, C, H, W)`` batch for decoding.
