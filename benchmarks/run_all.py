@@ -136,6 +136,12 @@ def _planar_latency(rec: dict) -> list[str]:
                          f"{_fmt(t1 / f1) + '×' if f1 and t1 else ''} | {pair(b16, 'forward_ms_per_image')} | "
                          f"{pair(b16, 'pipeline_ms_per_image')} | {'' if frac is None else f'{100 * frac:.0f}%'} |")
         lines.append("")
+        targets = rec.get("targets", {}).get(dev, {})
+        if targets:
+            lines += ["Targets:", ""] + [
+                f"- {key}: **{'met' if t.get('met') else 'not met'}** ("
+                + ", ".join(f"{k} {_fmt(v)}" for k, v in t.items() if k != "met") + ")" for key, t in targets.items()]
+            lines.append("")
     return lines + ["Every figure (medians, GFLOP/s, FLOP counts) is in `benchmarks/out/planar_latency.json`.", ""]
 
 

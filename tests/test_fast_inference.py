@@ -302,3 +302,36 @@ def test_find_peaks_on_plateaus_and_ties_equals_the_reference(seed):
         assert sorted((s for _, s in got), reverse=True) == pytest.approx(best)
         assert len({j for j, _ in got}) == len(got)
         assert all(j in ref and ref[j] == pytest.approx(s) for j, s in got)
+
+
+RETAIN_CHECK = r"""
+import ctypes, sys, torch
+class Info(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in
+                ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
+libc = ctypes.CDLL("libc.so.6")
+libc.mallinfo2.restype = Info
+def mapped_while_alive():
+    x = torch.empty(4 << 20)                 # a 16 MiB feature map
+    m = libc.mallinfo2().hblkhd
+    del x
+    return m
+before = mapped_while_alive()
+from zoo.planar.fast import retain_freed_memory
+assert retain_freed_memory() and retain_freed_memory()
+after = mapped_while_alive()
+print(before, after)
+sys.exit(0 if before >= 16 << 20 and after < 16 << 20 else 1)
+"""
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "confstr") or "glibc" not in (
+    __import__("os").confstr("CS_GNU_LIBC_VERSION") or "").lower(), reason="glibc's allocator only")
+def test_retain_freed_memory_serves_feature_maps_from_the_heap():
+    """After retain_freed_memory() a 16 MiB tensor comes from the reusable heap, not a fresh mmap
+    (a subprocess: the setting is process-wide)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", RETAIN_CHECK], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr

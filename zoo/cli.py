@@ -325,6 +325,10 @@ def cmd_predict(argv: list[str]) -> int:
         raise ConfigError("n", f"must be >= 1, got {cfg.n}")
     import glob as globlib
 
+    from zoo.planar.fast import retain_freed_memory
+
+    retain_freed_memory()          # an inference process: reuse freed feature maps (see its docstring)
+
     streaming = Path(str(inp)).is_dir() or globlib.has_magic(str(inp))
     if streaming:
         return _predict_stream(cfg)

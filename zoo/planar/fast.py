@@ -38,7 +38,7 @@ import torch.nn.functional as F
 from torch import nn
 
 __all__ = ["FastPlanarNet", "to_inference", "fold_bn", "PhaseConvTranspose", "FusedConv", "FusedDeformConv",
-           "FastResidual"]
+           "FastResidual", "retain_freed_memory"]
 
 CL = torch.channels_last
 
@@ -79,7 +79,10 @@ class FusedConv(nn.Module):
         return cls(w, b, conv.stride, conv.padding, conv.dilation, relu)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = F.conv2d(x, self.weight, self.bias, self.stride, self.padding, self.dilation)
+        # a one-channel input is NCHW- and channels-last-contiguous alike, and oneDNN then
+        # answers NCHW: the next layer would run in the slow layout (GG-CNN2's second layer 2×)
+        y = F.conv2d(x, self.weight, self.bias, self.stride, self.padding, self.dilation) \
+            .contiguous(memory_format=torch.channels_last)
         return y.relu_() if self.relu else y
 
 
@@ -152,10 +155,12 @@ class PhaseConvTranspose(nn.Module):
         if self.defer_crop:
             return y
         if self.gap > 0:
-            return y[:, :, self.start:-self.gap, self.start:-self.gap]
-        if self.start > 0:
-            return y[:, :, self.start:, self.start:]
-        return y
+            y = y[:, :, self.start:-self.gap, self.start:-self.gap]
+        elif self.start > 0:
+            y = y[:, :, self.start:, self.start:]
+        # a cropped view is no layout oneDNN takes directly (the next convolution would reorder it,
+        # or fall back to the slow kernel): one copy of the map here instead
+        return y.contiguous(memory_format=torch.channels_last)
 
     @torch.jit.unused
     def _relu_pixel_shuffle_cl(self, y):
@@ -412,6 +417,43 @@ class FastPlanarNet(nn.Module):
             out[name] = y[:, c:c + size]
             c += size
         return out
+
+
+_RETAINED: List[bool] = []
+
+
+def retain_freed_memory(mmap_threshold: int = 32 << 20, trim_threshold: int = 1 << 30) -> bool:
+    """Keep the memory of freed feature maps in the process for the next call (glibc only).
+
+    By default glibc's ``malloc`` gives every block above its (adaptive) mmap threshold back to the
+    operating system when it is freed, and trims the heap top beyond 128 KiB, so each forward pass
+    of a planar network maps its megabyte-sized feature maps afresh and pays a page fault per 4 KiB
+    page. Raising the mmap threshold to ``mmap_threshold`` (glibc's maximum, 32 MiB) and the trim
+    threshold to ``trim_threshold`` lets a closed loop reuse them: GG-CNN's full pipeline on a
+    300×300 depth image went from 19.5-22.4 to 12.0-13.0 ms (forward 12.5-18 -> 7.8-8.4 ms; 2-core
+    CPU, interleaved with decoding as in ``predict_grasps``). The price is a process that keeps
+    its peak heap (up to ``trim_threshold`` of it free) rather than returning it.
+
+    Process-wide, so it is not done behind the user's back: ``zoo predict`` and ``zoo simulate``
+    call it, and so should an inference loop of one's own (once, at start-up). Returns whether the
+    settings were applied (False off glibc, e.g. macOS or musl); calling it again is harmless.
+    """
+    if _RETAINED:
+        return _RETAINED[0]
+    ok = False
+    try:
+        import ctypes
+        import ctypes.util
+
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3          # glibc's <malloc.h> parameter numbers
+        if hasattr(libc, "gnu_get_libc_version"):
+            ok = bool(libc.mallopt(m_mmap_threshold, int(mmap_threshold))) and \
+                bool(libc.mallopt(m_trim_threshold, int(trim_threshold)))
+    except (OSError, AttributeError):
+        ok = False
+    _RETAINED.append(ok)
+    return ok
 
 
 def to_inference(model: nn.Module) -> FastPlanarNet:

@@ -164,6 +164,9 @@ def cmd_simulate(argv: list[str]) -> int:
     if show:
         print(OmegaConf.to_yaml(cfg), end="")
         return 0
+    from zoo.planar.fast import retain_freed_memory
+
+    retain_freed_memory()          # an inference loop: reuse freed feature maps (see its docstring)
     try:
         ckpt = Path(cfg.ckpt)
     except MissingMandatoryValue:
