@@ -335,3 +335,21 @@ def test_retain_freed_memory_serves_feature_maps_from_the_heap():
 
     out = subprocess.run([sys.executable, "-c", RETAIN_CHECK], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("stride,padding,dilation", [(1, 1, 1), (2, 1, 1), (1, 2, 2), (2, 0, 1)])
+def test_sampled_deformable_convolution_equals_torchvision(stride, padding, dilation):
+    """Offsets large enough to leave the image (zero corners) and fractional everywhere."""
+    import torchvision  # noqa: F401  (registers the operator)
+    from zoo.planar.fast import deform_conv2d_sampled
+
+    g = torch.Generator().manual_seed(stride * 10 + padding + dilation)
+    x = torch.rand(3, 5, 11, 9, generator=g)
+    weight, bias = torch.randn(7, 5, 3, 3, generator=g), torch.randn(7, generator=g)
+    ho = (11 + 2 * padding - dilation * 2 - 1) // stride + 1
+    wo = (9 + 2 * padding - dilation * 2 - 1) // stride + 1
+    offset = 3.0 * torch.randn(3, 18, ho, wo, generator=g)
+    ref = torch.ops.torchvision.deform_conv2d(x, weight, offset, torch.zeros(3, 1), bias, stride, stride, padding,
+                                              padding, dilation, dilation, 1, 1, False)
+    got = deform_conv2d_sampled(x, weight, offset, bias, (stride, stride), (padding, padding), (dilation, dilation))
+    torch.testing.assert_close(got, ref, atol=1e-4, rtol=1e-4)

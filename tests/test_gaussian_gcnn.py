@@ -413,3 +413,14 @@ def test_ablation_row_fits_and_tests_with_the_threshold_table(tmp_path, quiet_tr
             key = f"test/acc_iou{iou}" if ang == 30 else f"test/acc_iou{iou}_ang{ang}"
             assert 0.0 <= metrics[key] <= 1.0, key
     assert math.isfinite(metrics["test/loss"])
+
+
+def test_gaussian_blur_at_reads_strided_channel_slices():
+    """Channel slices of a channels-last map (a network's stacked heads) need no copy first."""
+    torch.manual_seed(2)
+    x = torch.rand(2, 5, 23, 31).contiguous(memory_format=torch.channels_last)
+    view = x[:, 1:4]
+    assert not view.is_contiguous()
+    idx = torch.randint(0, 23 * 31, (2, 7))
+    ref = torch.gather(gaussian_blur(view.contiguous(), 1.5).reshape(2, 3, -1), 2, idx[:, None].expand(2, 3, 7))
+    torch.testing.assert_close(gaussian_blur_at(view, idx, 1.5), ref, atol=1e-5, rtol=0)

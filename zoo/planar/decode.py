@@ -13,6 +13,7 @@ camera intrinsics and the depth image.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -24,11 +25,18 @@ __all__ = ["gaussian_blur", "gaussian_blur_at", "find_peaks", "decode_grasps", "
 
 
 def _gaussian_kernel(sigma: float, device, dtype) -> tuple[torch.Tensor, int]:
-    """Normalised 1-D Gaussian taps over ``[-radius, radius]``, ``radius = ceil(3 sigma)``."""
+    """Normalised 1-D Gaussian taps over ``[-radius, radius]``, ``radius = ceil(3 sigma)`` (cached
+    per sigma, device and dtype; the returned tensor is shared, never modify it)."""
+    return _cached_kernel(float(sigma), torch.device(device), dtype)
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_kernel(sigma: float, device: torch.device, dtype) -> tuple[torch.Tensor, int]:
     radius = max(1, int(math.ceil(3 * sigma)))
-    t = torch.arange(-radius, radius + 1, device=device, dtype=dtype)
-    k = torch.exp(-0.5 * (t / sigma) ** 2)
-    return k / k.sum(), radius
+    with torch.inference_mode(False):        # a normal tensor, usable under autograd as well
+        t = torch.arange(-radius, radius + 1, device=device, dtype=dtype)
+        k = torch.exp(-0.5 * (t / sigma) ** 2)
+        return k / k.sum(), radius
 
 
 def gaussian_blur(x: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -61,23 +69,34 @@ def gaussian_blur_at(x: torch.Tensor, index: torch.Tensor, sigma: float) -> torc
     """``gaussian_blur(x, sigma)`` read at a few pixels only: ``(B, C, H, W)`` maps and ``(B, n)``
     flat pixel indices -> ``(B, C, n)``.
 
-    Same kernel and border padding as :func:`gaussian_blur` (so the values agree to rounding),
+    Same kernel and border handling as :func:`gaussian_blur` (so the values agree to rounding),
     at the cost of ``n`` windows instead of whole maps - for many-channel maps (angle bins) read
-    at the top-``n`` peaks.
+    at the top-``n`` peaks. The windows are read straight from ``x`` (any strides, e.g. channel
+    slices of a channels-last network output) at border-reflected indices: nothing is padded or
+    copied whole.
     """
     b, c, h, w = x.shape
     n = index.shape[1]
+    y, xx = torch.div(index, w, rounding_mode="floor"), index % w
+    batch = torch.arange(b, device=x.device).view(b, 1, 1, 1)
     if sigma <= 0:
-        return torch.gather(x.reshape(b, c, -1), 2, index[:, None].expand(b, c, n))
+        return x[batch[..., 0, 0], :, y, xx].permute(0, 2, 1)                 # (B, n, C) -> (B, C, n)
     k, radius = _gaussian_kernel(sigma, x.device, x.dtype)
-    pad_mode = "reflect" if min(h, w) > radius else "replicate"
-    padded = F.pad(x, (radius, radius, radius, radius), mode=pad_mode)
-    pw = w + 2 * radius
-    y, xx = torch.div(index, w, rounding_mode="floor"), index % w        # window rows y .. y + 2r (padded)
-    span = torch.arange(2 * radius + 1, device=x.device)
-    flat = ((y[..., None, None] + span[:, None]) * pw + xx[..., None, None] + span).reshape(b, 1, -1)
-    vals = torch.gather(padded.reshape(b, c, -1), 2, flat.expand(b, c, -1)).reshape(b, c, n, -1)
-    return (vals * (k[:, None] * k).reshape(-1)).sum(-1)
+    span = torch.arange(-radius, radius + 1, device=x.device)
+    reflect = min(h, w) > radius                                               # as gaussian_blur
+    rows = _border_index(y[..., None] + span, h, reflect)                      # (B, n, S)
+    cols = _border_index(xx[..., None] + span, w, reflect)
+    vals = x[batch, :, rows[..., :, None], cols[..., None, :]]                 # (B, n, S, S, C)
+    return torch.einsum("bnijc,ij->bcn", vals, k[:, None] * k)
+
+
+def _border_index(i: torch.Tensor, n: int, reflect: bool) -> torch.Tensor:
+    """Indices beyond ``[0, n)`` mapped as :func:`gaussian_blur`'s padding does: reflected (no edge
+    repeat), or clamped (replicate, for maps not larger than the kernel radius)."""
+    if reflect:
+        i = torch.where(i < 0, -i, i)
+        return torch.where(i >= n, 2 * (n - 1) - i, i)
+    return i.clamp(0, n - 1)
 
 
 def _box_max(x: torch.Tensor, window: int) -> torch.Tensor:

@@ -62,7 +62,7 @@ from torchvision.ops import DeformConv2d
 
 from zoo.errors import ConfigError, check
 from zoo.planar.blocks import ResidualBlock, conv_bn_relu, pad_to_multiple
-from zoo.planar.decode import angle_from_bins, decode_grasps, gaussian_blur, gaussian_blur_at
+from zoo.planar.decode import angle_from_bins, find_peaks, gaussian_blur, gaussian_blur_at, peak_rows
 from zoo.planar.module import PlanarGraspModule
 from zoo.planar.preprocess import normalise_image
 from zoo.planar.targets import ggcnn_targets, ggt_targets, scale_rects
@@ -338,22 +338,19 @@ class GaussianGCNN(PlanarGraspModule):
     def decode(self, outputs: dict[str, torch.Tensor], n: int = 1) -> torch.Tensor:
         """Outputs -> ``(B, n, 6)`` rectangles ``(cx, cy, angle, width, jaw, quality)``, NaN where none.
 
-        With GGT the K angle-bin maps are smoothed and read at the ``n`` peaks only (the same
-        values as :meth:`grasp_maps` gives there, without smoothing K whole maps).
+        With GGT the K angle-bin maps and the width map are smoothed and read at the ``n`` peaks
+        only (the same values as :meth:`grasp_maps` gives there, without smoothing whole maps).
         """
         hp = self.hparams
         if not hp.ggt:
             return super().decode(outputs, n)
         q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
-        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * hp.max_width
-        rows = decode_grasps(q, torch.zeros_like(q), width, n=n, window=hp.nms_window,
-                             threshold=hp.quality_threshold, jaw_ratio=hp.jaw_ratio)   # angles filled in below
-        found = torch.isfinite(rows[..., 0])
-        idx = torch.where(found, rows[..., 1] * q.shape[-1] + rows[..., 0], torch.zeros_like(rows[..., 0])).long()
-        scores = gaussian_blur_at(outputs["angle"], idx, hp.angle_sigma)                  # (B, K, n)
+        top, idx = find_peaks(q, n, hp.nms_window, hp.quality_threshold)
+        safe = torch.where(torch.isfinite(top), idx, torch.zeros_like(idx))
+        scores = gaussian_blur_at(outputs["angle"], safe, hp.angle_sigma)                 # (B, K, k)
         angle = angle_from_bins(scores[..., None], hp.angle_readout, window=self._angle_window)[..., 0]
-        rows[..., 2] = torch.where(found, angle, rows[..., 2])
-        return rows
+        width = gaussian_blur_at(outputs["width"], safe, hp.width_sigma)[:, 0] * hp.max_width
+        return peak_rows(top, idx, angle, width, q.shape[-1], n=n, jaw_ratio=hp.jaw_ratio)
 
     def predict_grasps(self, depth, rgb=None, n: int = 5):
         """As :meth:`PlanarGraspModule.predict_grasps`; only the full-resolution heads are run."""

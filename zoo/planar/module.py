@@ -279,7 +279,8 @@ class PlanarGraspModule(L.LightningModule):
         if count == 0:
             return []
         was_training = self.training
-        self.eval()
+        if was_training:         # eval() walks every submodule, the metric collections too (0.7 ms a call)
+            self.eval()
         try:
             tensors = [self.image_tensor(d, c) for d, c in zip(depths, rgbs)]
             groups: dict[tuple, list[int]] = {}
