@@ -171,7 +171,7 @@ def bench_device(models: dict, scenes: dict, device: str, repeats: int) -> dict:
                      "gflop_per_image": count_gflop(lambda t: train_network(model, t), x),
                      "gflop_per_image_fast": count_gflop(fasts[name], x)}
     for b in BATCHES:
-        reps = repeats if (b == 1 or device == "cuda") else max(2, repeats // 3)
+        reps = repeats if (b == 1 or device == "cuda") else max(3, repeats // 3)
         inputs = {name: prepared_input(m, scenes[name][:b], device) for name, m in models.items()}
         jobs = {
             ("forward", "fast"): lambda name: fasts[name](inputs[name]),
@@ -216,15 +216,16 @@ def evaluate_targets(res: dict, ceiling: float) -> dict:
     the issue's moves the first limit but not the second.
     """
     out = {}
-    g = res["ggcnn"]
-    pipe = g["batch1"]["fast"]["pipeline_ms_per_image"]
-    for key, gflops in (("measured_ceiling", ceiling), ("issue_ceiling_180", ISSUE_CEILING_GFLOPS)):
-        floor_ms = g["gflop_per_image"] / gflops * 1000
-        out[f"ggcnn_pipeline_b1_within_2x_floor_at_{key}"] = {
-            "pipeline_ms": pipe, "ceiling_gflops": gflops, "floor_ms": floor_ms, "limit_ms": 2 * floor_ms,
-            "met": pipe <= 2 * floor_ms}
-    speedup = g["batch1"]["train"]["pipeline_ms_per_image"] / pipe
-    out["ggcnn_pipeline_b1_3x_faster_than_training_path"] = {"speedup": speedup, "met": speedup >= 3}
+    g = res.get("ggcnn")
+    if g is not None:
+        pipe = g["batch1"]["fast"]["pipeline_ms_per_image"]
+        for key, gflops in (("measured_ceiling", ceiling), ("issue_ceiling_180", ISSUE_CEILING_GFLOPS)):
+            floor_ms = g["gflop_per_image"] / gflops * 1000
+            out[f"ggcnn_pipeline_b1_within_2x_floor_at_{key}"] = {
+                "pipeline_ms": pipe, "ceiling_gflops": gflops, "floor_ms": floor_ms, "limit_ms": 2 * floor_ms,
+                "met": pipe <= 2 * floor_ms}
+        speedup = g["batch1"]["train"]["pipeline_ms_per_image"] / pipe
+        out["ggcnn_pipeline_b1_3x_faster_than_training_path"] = {"speedup": speedup, "met": speedup >= 3}
     for name, row in res.items():
         frac = row["batch16"]["fast"]["gflops_per_s"] / ceiling
         out[f"{name}_b16_at_least_half_of_ceiling"] = {"fraction": frac, "met": frac >= 0.5}
@@ -300,10 +301,11 @@ def draw_chart(record: dict, path: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=None, help="square input side for every model (default: 300 GG-CNN/GG-CNN2, 224 others)")
-    ap.add_argument("--repeats", type=int, default=10, help="timed runs per measurement (a third, at least 2, at CPU batch 16)")
-    ap.add_argument("--quick", action="store_true", help="short run: 6 repeats at batch 1, 2 at batch 16")
+    ap.add_argument("--repeats", type=int, default=10, help="timed runs per measurement (a third, at least 3, at CPU batch 16)")
+    ap.add_argument("--quick", action="store_true", help="short run: 6 repeats at batch 1, 3 at batch 16")
     ap.add_argument("--devices", default="cpu,cuda", help="comma-separated; cuda is skipped when absent")
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    ap.add_argument("--models", default=None, help="comma-separated subset, e.g. ggcnn,gaussian_gcnn:full (default: all)")
     ap.add_argument("--allocator", choices=("retain", "glibc"), default="retain",
                     help="retain: zoo.planar.fast.retain_freed_memory(), as zoo predict / simulate run; "
                          "glibc: the C library's defaults")
@@ -315,6 +317,12 @@ def main() -> None:
     repeats = 6 if args.quick else args.repeats
     torch.manual_seed(0)
     models = build_models()
+    if args.models:
+        wanted = args.models.split(",")
+        unknown = sorted(set(wanted) - set(models))
+        if unknown:
+            ap.error(f"unknown model(s) {unknown}; choose from {sorted(models)}")
+        models = {k: v for k, v in models.items() if k in wanted}
     scenes = {}
     for name, model in models.items():
         side = args.size or (300 if name in ("ggcnn", "ggcnn2") else 224)

@@ -33,6 +33,7 @@ BENCHMARKS: dict[str, tuple[str, list[str], list[str]]] = {
     "spine": ("DataLoader throughput per worker count, GG-CNN/GG-CNN2 forward and training step", ["--samples", "100", "--repeats", "3"], []),
     "planar_readers": ("Cornell / Jacquard reading + augmentation, samples/s", ["--n", "12", "--reps", "2"], []),
     "planar_latency": ("planar models: forward and full-pipeline latency, fast vs training path, GFLOP/s", ["--quick"], []),
+    "planar_loop": ("GG-CNN predict_grasps in a closed loop, glibc's allocator vs retain_freed_memory()", ["--calls", "60"], []),
     "tog_scaling": ("TOG-v1 vs TOG-v2: time and memory of scoring N grasps", ["--repeats", "2", "--v1-budget", "20"], []),
     "viewplan_speed": ("Affordance-VP planning time per number of candidates", [], []),
     "good_descriptor": ("GOOD descriptor time per cloud", ["--reps", "5"], []),

@@ -22,11 +22,20 @@ each measured on a 2-core CPU (``benchmarks/planar_latency.py``):
 - **output heads folded into one convolution** (the four or three single-map heads read the
   same features: one convolution with their output channels stacked);
 - **channels-last memory** (oneDNN's fast convolution layout on the CPU) for every feature
-  map, the output maps returned contiguous;
+  map - also after a one-channel convolution and after a cropped phase output, where oneDNN
+  would otherwise hand the next layer an NCHW or strided map - the output maps returned
+  contiguous;
+- **CPU batches in cache-sized chunks** (:class:`FastPlanarNet`), and Gaussian-GCNN's
+  **deformable convolutions by** ``grid_sample`` **+ one matrix product**
+  (:class:`FusedDeformConv`);
 - run under ``torch.inference_mode`` by the callers (:meth:`PlanarGraspModule.predict_grasps`).
 
-The module is TorchScript-scriptable and exports to ONNX (:mod:`zoo.planar.export`);
-Gaussian-GCNN's deformable convolutions stay ``torchvision.ops.deform_conv2d`` (BN folded).
+An inference process should also call :func:`retain_freed_memory` once (``zoo predict`` and
+``zoo simulate`` do): with glibc's default allocator every forward pass maps its feature maps
+afresh (see its figures).
+
+The module is TorchScript-scriptable and exports to ONNX (:mod:`zoo.planar.export`); there
+Gaussian-GCNN's deformable convolutions are ``torchvision.ops.deform_conv2d`` (BN folded).
 """
 from __future__ import annotations
 
@@ -479,10 +488,11 @@ def retain_freed_memory(mmap_threshold: int = 32 << 20, trim_threshold: int = 1 
     operating system when it is freed, and trims the heap top beyond 128 KiB, so each forward pass
     of a planar network maps its megabyte-sized feature maps afresh and pays a page fault per 4 KiB
     page. Raising the mmap threshold to ``mmap_threshold`` (glibc's maximum, 32 MiB) and the trim
-    threshold to ``trim_threshold`` lets a closed loop reuse them: GG-CNN's full pipeline on a
-    300×300 depth image went from 19.5-22.4 to 12.0-13.0 ms (forward 12.5-18 -> 7.8-8.4 ms; 2-core
-    CPU, interleaved with decoding as in ``predict_grasps``). The price is a process that keeps
-    its peak heap (up to ``trim_threshold`` of it free) rather than returning it.
+    threshold to ``trim_threshold`` lets a closed loop reuse them: GG-CNN's ``predict_grasps`` on
+    300×300 depth images, called again and again (``benchmarks/planar_loop.py``, 2-core CPU, two
+    runs), took 17.7-20.6 ms per call at best with glibc's defaults and 11.1-12.1 ms retained. The
+    price is a process that keeps its peak heap (up to ``trim_threshold`` of it free) rather than
+    returning it.
 
     Process-wide, so it is not done behind the user's back: ``zoo predict`` and ``zoo simulate``
     call it, and so should an inference loop of one's own (once, at start-up). Returns whether the
