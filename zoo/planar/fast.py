@@ -47,7 +47,7 @@ import torch.nn.functional as F
 from torch import nn
 
 __all__ = ["FastPlanarNet", "to_inference", "fold_bn", "PhaseConvTranspose", "FusedConv", "FusedDeformConv",
-           "FastResidual", "retain_freed_memory", "deform_conv2d_sampled"]
+           "FastResidual", "FastGLFF", "retain_freed_memory", "deform_conv2d_sampled"]
 
 CL = torch.channels_last
 
@@ -358,6 +358,34 @@ class _GRConvNetBody(nn.Module):
         return self.layers(x)
 
 
+class FastGLFF(nn.Module):
+    """Gaussian-GCNN's global-local feature fusion with channels-last weights, and the global
+    aggregation's two 3×3 convolutions of the same input as one (their outputs stacked)."""
+
+    def __init__(self, glff: nn.Module):
+        super().__init__()
+        gfab, lfeb = glff[0], glff[1]
+        c = gfab.local_conv.out_channels
+        both = nn.Conv2d(c, 2 * c, 3, padding=1)
+        with torch.no_grad():
+            both.weight.copy_(torch.cat([gfab.global_conv.weight, gfab.local_conv.weight]))
+            both.bias.copy_(torch.cat([gfab.global_conv.bias, gfab.local_conv.bias]))
+        self.channels = c
+        self.global_local = FusedConv.from_conv(both, relu=True)
+        self.fc = copy.deepcopy(gfab.fc).requires_grad_(False)
+        self.dense = nn.ModuleList([FusedConv.from_conv(seq[0], relu=True) for seq in lfeb.convs])
+        self.fuse = FusedConv.from_conv(lfeb.fuse)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        gl = self.global_local(x)
+        weights = torch.sigmoid(self.fc(gl[:, :self.channels].mean(dim=(2, 3))))
+        x = x + gl[:, self.channels:] * weights[:, :, None, None]
+        feats = [x]
+        for conv in self.dense:
+            feats.append(conv(torch.cat(feats, 1)))
+        return x + self.fuse(torch.cat(feats, 1))
+
+
 class _GaussianGCNNBody(nn.Module):
     def __init__(self, net: nn.Module):
         super().__init__()
@@ -366,8 +394,10 @@ class _GaussianGCNNBody(nn.Module):
         self.down4 = seq(net.down4)
         self.residual = nn.Sequential(*[FastResidual(b) for b in net.residual])
         self.up4, self.up3, self.up2, self.up1 = seq(net.up4), seq(net.up3), seq(net.up2), seq(net.up1)
-        self.glff4 = copy.deepcopy(net.glff4).eval().requires_grad_(False)
-        self.glff3 = copy.deepcopy(net.glff3).eval().requires_grad_(False)
+        from zoo.planar.gaussian_gcnn import GLFF
+
+        self.glff4 = FastGLFF(net.glff4) if isinstance(net.glff4, GLFF) else nn.Identity()
+        self.glff3 = FastGLFF(net.glff3) if isinstance(net.glff3, GLFF) else nn.Identity()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         e0 = self.stem(x)
