@@ -19,10 +19,10 @@ batch 1 and 16 and both paths (nothing is asserted):
   before the fast path.
 
 FLOPs per image are counted with ``torch.utils.flop_counter.FlopCounterMode`` (2 per
-multiply-add; torchvision's deformable convolution is not counted by it, so the ``dcn`` rows
-under-count by the two 1/16-resolution 3×3 layers). ``gflops_per_s`` = counted FLOPs / forward
-time; the ceiling is a 2048² float32 matmul measured in the same run (before and after the
-models; the better figure is used). ``floor_ms`` = FLOPs / ceiling, the time the FLOPs would take
+multiply-add); torchvision's deformable convolution, which it does not know, is counted as the
+convolution it generalises (``2·B·Cout·Ho·Wo·Cin·kh·kw``, the bilinear sampling not counted).
+``gflops_per_s`` = counted FLOPs / forward time; the ceiling is a 2048² float32 matmul measured
+in the same run (before and after the models; the better figure is used). ``floor_ms`` = FLOPs / ceiling, the time the FLOPs would take
 at matmul speed.
 
 Times are the minimum (``*_ms``; medians as ``*_ms_median``) over the repeats after one warm-up;
@@ -136,6 +136,20 @@ def fast_pipeline(model, depths: list[np.ndarray], device) -> list:
 
 
 # -- measurements -----------------------------------------------------------------------------------
+def _register_deform_conv_flops() -> None:
+    import torchvision  # noqa: F401  (registers torchvision::deform_conv2d)
+    from torch.utils.flop_counter import register_flop_formula
+
+    @register_flop_formula(torch.ops.torchvision.deform_conv2d)
+    def _deform_conv_flop(input_shape, weight_shape, *args, out_shape=None, **kwargs) -> int:
+        b, cout, ho, wo = out_shape
+        _, cin, kh, kw = weight_shape
+        return 2 * b * cout * ho * wo * cin * kh * kw
+
+
+_register_deform_conv_flops()
+
+
 def count_gflop(fn, x) -> float:
     with FlopCounterMode(display=False) as counter:
         fn(x)

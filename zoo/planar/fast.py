@@ -23,8 +23,8 @@ each measured on a 2-core CPU (``benchmarks/planar_latency.py``):
   same features: one convolution with their output channels stacked);
 - **channels-last memory** (oneDNN's fast convolution layout on the CPU) for every feature
   map - also after a one-channel convolution and after a cropped phase output, where oneDNN
-  would otherwise hand the next layer an NCHW or strided map - the output maps returned
-  contiguous;
+  would otherwise hand the next layer an NCHW or strided map - one-channel output maps
+  returned contiguous, many-channel ones (angle bins) as channels-last views;
 - **CPU batches in cache-sized chunks** (:class:`FastPlanarNet`), and Gaussian-GCNN's
   **deformable convolutions by** ``grid_sample`` **+ one matrix product**
   (:class:`FusedDeformConv`);
@@ -468,7 +468,7 @@ class FastPlanarNet(nn.Module):
         return largest[0] / float(side * side)
 
     def _maps(self, image: torch.Tensor) -> torch.Tensor:
-        """The maps stacked as channels, ``(B, sum(sizes), H, W)``, contiguous."""
+        """The maps stacked as channels, ``(B, sum(sizes), H, W)``, channels-last."""
         h, w = image.shape[-2], image.shape[-1]
         x = _normalise(image, self.input_mode)
         m = self.pad_multiple
@@ -482,7 +482,7 @@ class FastPlanarNet(nn.Module):
             y = y[:, :, self.crop_start:, self.crop_start:]
         if ph > 0 or pw > 0:
             y = y[:, :, :h, :w]
-        return y.contiguous()
+        return y
 
     @torch.jit.unused
     def _chunk_size(self, image):
@@ -500,10 +500,14 @@ class FastPlanarNet(nn.Module):
             y = torch.cat([self._maps(image[i:i + step]) for i in range(0, image.shape[0], step)])
         else:
             y = self._maps(image)
+        # One-channel maps are copied out contiguous (the decoder smooths them whole); a
+        # many-channel map (Gaussian-GCNN's angle bins, read at the peaks only) stays a view of the
+        # channels-last heads: turning 20 such channels NCHW cost 2.7 ms per 2 images at 224×224,
+        # the per-map copies 0.35 ms.
         out: Dict[str, torch.Tensor] = {}
         c = 0
         for name, size in zip(self.names, self.sizes):
-            out[name] = y[:, c:c + size]
+            out[name] = y[:, c:c + size].contiguous() if size == 1 else y[:, c:c + size]
             c += size
         return out
 
