@@ -122,8 +122,8 @@ def _planar_latency(rec: dict) -> list[str]:
     for dev, models in rec.get("results", {}).items():
         ceiling = rec.get("ceiling_gflops", {}).get(dev)
         lines += [f"**{dev}** (matrix-product ceiling {_fmt(ceiling)} GFLOP/s; ms per image; fast / training path)", "",
-                  "| model | GFLOP | floor ms | forward b1 | pipeline b1 | pipeline speed-up b1 | forward b16 | pipeline b16 | % of ceiling b16 |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "| model | GFLOP | floor ms | forward b1 | pipeline b1 | pipeline speed-up b1 | forward b16 | pipeline b16 | % of ceiling b16 (run) | % of ceiling b16 (side by side) |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for name, m in models.items():
             b1, b16 = m.get("batch1", {}), m.get("batch16", {})
 
@@ -132,10 +132,12 @@ def _planar_latency(rec: dict) -> list[str]:
                 return f"{_fmt(f)} / {_fmt(t)}" if f is not None else ""
             f1, t1 = b1.get("fast", {}).get("pipeline_ms_per_image"), b1.get("train", {}).get("pipeline_ms_per_image")
             frac = m.get("fraction_of_ceiling_b16_fast")
+            beside = b16.get("fast", {}).get("fraction_of_ceiling_beside")
             lines.append(f"| {name} | {_fmt(m.get('gflop_per_image'))} | {_fmt(m.get('floor_ms'))} | "
                          f"{pair(b1, 'forward_ms_per_image')} | {pair(b1, 'pipeline_ms_per_image')} | "
                          f"{_fmt(t1 / f1) + '×' if f1 and t1 else ''} | {pair(b16, 'forward_ms_per_image')} | "
-                         f"{pair(b16, 'pipeline_ms_per_image')} | {'' if frac is None else f'{100 * frac:.0f}%'} |")
+                         f"{pair(b16, 'pipeline_ms_per_image')} | {'' if frac is None else f'{100 * frac:.0f}%'} | "
+                         f"{'' if beside is None else f'{100 * beside:.0f}%'} |")
         lines.append("")
         targets = rec.get("targets", {}).get(dev, {})
         if targets:
