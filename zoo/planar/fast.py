@@ -423,9 +423,9 @@ class FastPlanarNet(nn.Module):
     the largest feature map under ``chunk_bytes`` (default 8 MiB; ``0`` = whole batches), then
     concatenated - the images are independent, so the maps are the same. The small-channel
     layers of these networks are limited by memory traffic, not arithmetic, once a batch's
-    feature maps outgrow the caches: measured on a 2-core CPU at batch 16, GG-CNN 18.4 -> 11.7
-    ms per image (300×300, chunks of 1), GG-CNN2 26.6 -> 16.0, GR-ConvNet 92 -> 78, Gaussian-GCNN
-    16.3 -> 10.4 (224×224, chunks of 2-4). ``bytes_per_pixel`` (the largest feature map per input
+    feature maps outgrow the caches: measured on a 2-core CPU at batch 16, in chunks of the size
+    the 8 MiB default picks, GG-CNN 18.4 -> 11.7 ms per image (300×300, chunks of 1), GG-CNN2
+    26.6 -> 16.8 (1), GR-ConvNet 92 -> 80 (1), Gaussian-GCNN 16.3 -> 10.7 (224×224, chunks of 2). ``bytes_per_pixel`` (the largest feature map per input
     pixel, in bytes) is measured once when the module is built. On a GPU, TorchScript or ONNX,
     batches run whole.
     """
