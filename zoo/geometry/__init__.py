@@ -1,4 +1,5 @@
-"""Grasp geometry: planar rectangles (corners, exact IoU, angle difference, matching)."""
+"""Grasp geometry: planar rectangles (corners, exact IoU, angle difference, matching) and 6-DoF
+grasp poses (:mod:`zoo.geometry.poses`)."""
 from zoo.geometry.rectangles import angle_difference, rect_from_corners, rect_to_corners, wrap_angle
 from zoo.geometry.iou import rect_iou, rect_match, rect_match_batch
 
@@ -11,6 +12,7 @@ __all__ = [
     "rect_match",
     "rect_match_batch",
 ]
+from zoo.geometry import poses as _poses
 from zoo.geometry.poses import (
     GRASP_DEPTH_RATIO,
     GRIPPER_DEPTH,
@@ -24,15 +26,4 @@ from zoo.geometry.poses import (
     transform_points,
 )
 
-__all__ += [
-    "GRIPPER_WIDTH",
-    "GRIPPER_DEPTH",
-    "GRASP_DEPTH_RATIO",
-    "canonical_control_points",
-    "control_points",
-    "transform_points",
-    "invert_pose",
-    "look_at",
-    "rotation_z",
-    "grasp_pose",
-]
+__all__ += _poses.__all__
