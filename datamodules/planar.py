@@ -24,8 +24,9 @@ import cv2
 import lightning as L
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
+from datamodules.loaders import SplitLoaders
 from zoo.errors import ConfigError, DataError, check
 from zoo.geometry import rect_to_corners, wrap_angle
 from zoo.planar.preprocess import INPUT_CHANNELS, inpaint_depth
@@ -283,7 +284,7 @@ def collate_planar(items: list[dict]) -> dict:
     return {"image": torch.stack([it["image"] for it in items]), "grasps": grasps, "meta": meta}
 
 
-class PlanarGraspDataModule(L.LightningDataModule):
+class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
     """Planar grasp data from a configured source.
 
     Args:
@@ -318,6 +319,8 @@ class PlanarGraspDataModule(L.LightningDataModule):
         run_dir: where to record the split (``split.json``: settings and ids per part); the CLI
             passes its run directory. None: not recorded.
     """
+
+    collate = staticmethod(collate_planar)
 
     def __init__(
         self,
@@ -450,24 +453,3 @@ class PlanarGraspDataModule(L.LightningDataModule):
                 out = Path(self.run_dir)
                 out.mkdir(parents=True, exist_ok=True)
                 (out / "split.json").write_text(json.dumps(self.split_record, indent=1) + "\n")
-
-    def _loader(self, split: str, shuffle: bool) -> DataLoader:
-        self.setup()
-        return DataLoader(
-            self.datasets[split],
-            batch_size=self.batch_size,
-            shuffle=shuffle,
-            num_workers=self.num_workers,
-            persistent_workers=self.num_workers > 0,
-            collate_fn=collate_planar,
-            pin_memory=self.pin_memory,
-        )
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", False)
-
-    def test_dataloader(self) -> DataLoader:
-        return self._loader("test", False)

@@ -27,8 +27,9 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
+from datamodules.loaders import SplitLoaders
 from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, rotation_z
 
@@ -121,7 +122,7 @@ def collate_tog(items: list[dict]) -> dict:
     return out
 
 
-class TOGDataModule(L.LightningDataModule):
+class TOGDataModule(SplitLoaders, L.LightningDataModule):
     """Task-oriented grasping data: synthetic part-labelled objects or a TaskGrasp copy.
 
     Args:
@@ -148,6 +149,8 @@ class TOGDataModule(L.LightningDataModule):
             ``grasping``, ``classes``).
         max_cloud_points: TaskGrasp clouds are subsampled to this many points on load (16384).
     """
+
+    collate = staticmethod(collate_tog)
 
     def __init__(self, source: str = "synthetic", root: str | None = None, split: str = "instance", fold: int = 0,
                  folds: int = 4, views: str = "complete", num_points: int = 1024, grasps_per_sample: int = 32,
@@ -253,17 +256,3 @@ class TOGDataModule(L.LightningDataModule):
                 lab += int(len(y))
             out[k] = {"samples": len(ds), "grasps": lab, "positives": pos}
         return out
-
-    def _loader(self, part: str, shuffle: bool) -> DataLoader:
-        self.setup()
-        return DataLoader(self.datasets[part], batch_size=self.batch_size, shuffle=shuffle, num_workers=self.num_workers,
-                          persistent_workers=self.num_workers > 0, collate_fn=collate_tog, pin_memory=self.pin_memory)
-
-    def train_dataloader(self) -> DataLoader:
-        return self._loader("train", True)
-
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", False)
-
-    def test_dataloader(self) -> DataLoader:
-        return self._loader("test", False)
