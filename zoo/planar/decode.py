@@ -20,8 +20,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-__all__ = ["gaussian_blur", "gaussian_blur_at", "find_peaks", "decode_grasps", "decode_at_peaks", "peak_rows",
-           "bin_centres", "angle_from_bins", "grasps_to_metric"]
+__all__ = ["gaussian_blur", "gaussian_blur_at", "find_peaks", "smoothed_peaks", "decode_grasps", "decode_at_peaks",
+           "peak_rows", "bin_centres", "angle_from_bins", "grasps_to_metric"]
 
 
 def _gaussian_kernel(sigma: float, device, dtype) -> tuple[torch.Tensor, int]:
@@ -160,8 +160,7 @@ def find_peaks(quality: torch.Tensor, n: int, window: int, threshold: float) -> 
     flat = torch.arange(h * w, device=quality.device, dtype=quality.dtype).view(1, h, w).expand(b, h, w)
     first = -_box_max(-torch.where(is_peak, flat, torch.full_like(flat, h * w)), window)
     is_peak &= flat == first
-    scores = torch.where(is_peak, quality, torch.full_like(quality, -math.inf)).reshape(b, -1)
-    return scores.topk(k, dim=1)
+    return torch.where(is_peak, quality, -math.inf).reshape(b, -1).topk(k, dim=1)
 
 
 def decode_grasps(
@@ -212,6 +211,15 @@ def peak_rows(top: torch.Tensor, idx: torch.Tensor, angle: torch.Tensor, width: 
     return rows
 
 
+def smoothed_peaks(quality: torch.Tensor, n: int, window: int, threshold: float,
+                   quality_sigma: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+    """Peaks of the smoothed ``(B, 1, H, W)`` quality map: ``(scores, flat_index, safe_index,
+    map_width)``, ``safe_index`` being 0 where no peak was found (for reading other maps there)."""
+    q = gaussian_blur(quality, quality_sigma)[:, 0]
+    top, idx = find_peaks(q, n, window, threshold)
+    return top, idx, torch.where(torch.isfinite(top), idx, torch.zeros_like(idx)), q.shape[-1]
+
+
 def decode_at_peaks(quality: torch.Tensor, cos_sin: torch.Tensor, width: torch.Tensor, n: int = 5,
                     window: int = 21, threshold: float = 0.2, jaw_ratio: float = 0.5, quality_sigma: float = 2.0,
                     angle_sigma: float = 2.0, width_sigma: float = 1.0, max_width: float = 150.0) -> torch.Tensor:
@@ -226,10 +234,7 @@ def decode_at_peaks(quality: torch.Tensor, cos_sin: torch.Tensor, width: torch.T
         quality, width: ``(B, 1, H, W)`` raw head outputs; cos_sin: ``(B, 2, H, W)`` (cos 2θ, sin 2θ).
         Other arguments as :func:`decode_grasps` and the model's smoothing settings.
     """
-    q = gaussian_blur(quality, quality_sigma)[:, 0]
-    w = q.shape[-1]
-    top, idx = find_peaks(q, n, window, threshold)
-    safe = torch.where(torch.isfinite(top), idx, torch.zeros_like(idx))
+    top, idx, safe, w = smoothed_peaks(quality, n, window, threshold, quality_sigma)
     cs = gaussian_blur_at(cos_sin, safe, angle_sigma)                       # (B, 2, k)
     angle = 0.5 * torch.atan2(cs[:, 1], cs[:, 0])
     wid = gaussian_blur_at(width, safe, width_sigma)[:, 0] * max_width

@@ -495,8 +495,10 @@ class FastPlanarNet(nn.Module):
     def forward(self, image: torch.Tensor) -> Dict[str, torch.Tensor]:
         if image.dim() != 4 or image.shape[1] != self.input_channels:
             raise ValueError("input must be (B, " + str(self.input_channels) + ", H, W) for input mode " + self.input_mode)
-        if not torch.jit.is_scripting() and not torch.jit.is_tracing() and self._chunk_size(image) < image.shape[0]:
+        step = image.shape[0]
+        if not torch.jit.is_scripting() and not torch.jit.is_tracing():
             step = self._chunk_size(image)
+        if step < image.shape[0]:
             y = torch.cat([self._maps(image[i:i + step]) for i in range(0, image.shape[0], step)])
         else:
             y = self._maps(image)

@@ -62,7 +62,7 @@ from torchvision.ops import DeformConv2d
 
 from zoo.errors import ConfigError, check
 from zoo.planar.blocks import ResidualBlock, conv_bn_relu, pad_to_multiple
-from zoo.planar.decode import angle_from_bins, find_peaks, gaussian_blur, gaussian_blur_at, peak_rows
+from zoo.planar.decode import angle_from_bins, gaussian_blur, gaussian_blur_at, peak_rows, smoothed_peaks
 from zoo.planar.module import PlanarGraspModule
 from zoo.planar.preprocess import normalise_image
 from zoo.planar.targets import ggcnn_targets, ggt_targets, scale_rects
@@ -344,13 +344,11 @@ class GaussianGCNN(PlanarGraspModule):
         hp = self.hparams
         if not hp.ggt:
             return super().decode(outputs, n)
-        q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
-        top, idx = find_peaks(q, n, hp.nms_window, hp.quality_threshold)
-        safe = torch.where(torch.isfinite(top), idx, torch.zeros_like(idx))
+        top, idx, safe, w = smoothed_peaks(outputs["quality"], n, hp.nms_window, hp.quality_threshold, hp.quality_sigma)
         scores = gaussian_blur_at(outputs["angle"], safe, hp.angle_sigma)                 # (B, K, k)
         angle = angle_from_bins(scores[..., None], hp.angle_readout, window=self._angle_window)[..., 0]
         width = gaussian_blur_at(outputs["width"], safe, hp.width_sigma)[:, 0] * hp.max_width
-        return peak_rows(top, idx, angle, width, q.shape[-1], n=n, jaw_ratio=hp.jaw_ratio)
+        return peak_rows(top, idx, angle, width, w, n=n, jaw_ratio=hp.jaw_ratio)
 
     def predict_grasps(self, depth, rgb=None, n: int = 5):
         """As :meth:`PlanarGraspModule.predict_grasps`; only the full-resolution heads are run."""
