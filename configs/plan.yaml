@@ -54,7 +54,7 @@ planner:                # zoo/tog/viewplan.py AffordanceVP (defaults and reasons
   occlusion_softness: 0.01
   upsample_k: 3
   up: [0.0, 0.0, 1.0]
-  cluster_backend: open3d   # open3d | sklearn
+  cluster_backend: auto     # auto (open3d when it loads, else scikit-learn) | open3d | sklearn
   chunk_pairs: 65536        # candidate-obstacle pairs per vectorised block (speed only)
 
 pipeline:               # zoo/tog/plan_pipeline.py PlanPipeline

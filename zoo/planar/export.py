@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from zoo._optional import import_optional
 from zoo.errors import ConfigError
 
 __all__ = ["export_model", "register_deform_conv_symbolic", "cmd_export", "FORMATS", "DEFORM_MIN_OPSET"]
@@ -111,8 +112,7 @@ def export_model(model, out: str | Path, fmt: str = "onnx", opset: int = 19, siz
         torch.onnx.export(fast, (x,), str(out), dynamo=False, opset_version=opset, input_names=["image"],
                           output_names=names, dynamic_axes={"image": axes, **{k: axes for k in names}},
                           do_constant_folding=True)
-    import onnx
-
+    onnx = import_optional("onnx")
     proto = onnx.load(str(out))
     for key, value in (("size_multiple", str(model.size_multiple)), ("zoo_model", model.zoo_name),
                        ("outputs", ",".join(names))):
@@ -133,8 +133,7 @@ def run_exported(path: str | Path, fmt: str, x: torch.Tensor) -> dict[str, np.nd
             module = torch.jit.load(str(path))
         with torch.inference_mode():
             return {k: v.numpy() for k, v in module(x).items()}
-    import onnxruntime as ort
-
+    ort = import_optional("onnxruntime")
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     names = [o.name for o in sess.get_outputs()]
     return dict(zip(names, sess.run(names, {"image": x.numpy()})))

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from zoo._optional import MissingDependency, import_optional
 from zoo.errors import DataError
 
 __all__ = [
@@ -68,10 +69,10 @@ ALIASES = {
 def require_pybullet():
     """Import and return ``pybullet`` (an optional extra), or raise ``ImportError`` with the fix."""
     try:
-        import pybullet
-        import pybullet_data  # noqa: F401  (shipped with pybullet)
-    except ImportError as exc:
-        raise ImportError(f"zoo.sim needs PyBullet, which is not installed ({exc}); "
+        pybullet = import_optional("pybullet")
+        import_optional("pybullet_data")  # shipped with pybullet
+    except MissingDependency as exc:
+        raise ImportError(f"zoo.sim needs PyBullet, which cannot be loaded ({exc.reason}); "
                           f"install it with: {INSTALL_HINT}") from None
     return pybullet
 

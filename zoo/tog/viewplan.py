@@ -10,7 +10,8 @@ to see the part of the object that the task's affordance field points at:
    interpolated by :func:`upsample_affordance` (k-NN inverse-distance weights, k = 3 as
    PointNet++'s feature propagation; k = 1 is nearest neighbour).
 2. **Target region.** Points with ``a_i >= percentile_q(a)`` are kept and clustered with DBSCAN
-   (Ester et al. 1996; open3d's ``PointCloud.cluster_dbscan``, imported lazily); the cluster with
+   (Ester et al. 1996; open3d's ``PointCloud.cluster_dbscan``, imported lazily, or scikit-learn's
+   ``DBSCAN``, which gives the same clusters: see :func:`dbscan_labels`); the cluster with
    the highest summed affordance is the target region and its affordance-weighted centre the
    target ``t``. DBSCAN that finds only noise (or too few kept points) falls back to the
    affordance-weighted centroid of the kept points, with a warning and ``details["fallback"]``.
@@ -45,10 +46,12 @@ from typing import Any
 
 import numpy as np
 
+from zoo._optional import MissingDependency, import_open3d, import_optional
 from zoo.errors import ConfigError
 from zoo.geometry.poses import look_at
 
 __all__ = ["AffordanceVP", "upsample_affordance", "hemisphere_positions", "candidate_losses", "dbscan_labels",
+           "resolve_cluster_backend", "CLUSTER_BACKENDS",
            "PLANNER_DEFAULTS"]
 
 #: defaults of :class:`AffordanceVP` (also ``configs/plan.yaml``'s ``planner`` block)
@@ -56,7 +59,7 @@ PLANNER_DEFAULTS: dict[str, Any] = {
     "percentile": 90.0, "eps": 0.02, "min_points": 4, "radius": 0.5, "n_candidates": 256,
     "min_elevation_deg": 15.0, "max_elevation_deg": 80.0, "w_orientation": 1.0, "w_occlusion": 1.0,
     "w_elevation": 0.1, "occlusion_angle_deg": 5.0, "occlusion_points": 20.0, "occlusion_margin": 0.03,
-    "occlusion_softness": 0.01, "upsample_k": 3, "up": (0.0, 0.0, 1.0), "cluster_backend": "open3d",
+    "occlusion_softness": 0.01, "upsample_k": 3, "up": (0.0, 0.0, 1.0), "cluster_backend": "auto",
     "chunk_pairs": 65_536,
 }
 
@@ -150,22 +153,61 @@ def candidate_losses(eyes: np.ndarray, target: np.ndarray, centroid: np.ndarray,
     return {"orientation": orient, "occlusion": occ, "elevation": elev, "elevation_deg": np.degrees(el)}
 
 
-def dbscan_labels(points: np.ndarray, eps: float, min_points: int, backend: str = "open3d") -> np.ndarray:
+CLUSTER_BACKENDS = ("auto", "open3d", "sklearn")
+_auto_backend: list[str] = []        # the backend "auto" resolved to, once per process
+
+
+def resolve_cluster_backend(backend: str) -> str:
+    """The DBSCAN implementation that ``backend`` means here: ``open3d`` or ``sklearn`` as asked,
+    and for ``auto`` open3d when it loads, else scikit-learn (said once per process, with why).
+
+    Asking for ``open3d`` when it cannot load raises a one-line :class:`ConfigError` naming
+    ``planner.cluster_backend`` and the fix.
+    """
+    if backend not in CLUSTER_BACKENDS:
+        raise ConfigError("planner.cluster_backend", f"must be one of {', '.join(CLUSTER_BACKENDS)}, got {backend!r}")
+    if backend == "open3d":
+        try:
+            import_open3d()
+        except MissingDependency as err:
+            raise ConfigError("planner.cluster_backend",
+                              f"open3d was asked for but cannot be loaded ({err.reason}); install GraspZoo's '3d' "
+                              "extra (pip install -e '.[3d]') or set planner.cluster_backend=sklearn "
+                              "(the same clusters)") from None
+        return backend
+    if backend == "sklearn":
+        return backend
+    if not _auto_backend:
+        try:
+            import_open3d()
+            _auto_backend.append("open3d")
+        except MissingDependency as err:
+            warnings.warn(f"planner.cluster_backend=auto: open3d cannot be loaded ({err.reason}); "
+                          "clustering with scikit-learn's DBSCAN, which gives the same clusters", stacklevel=3)
+            _auto_backend.append("sklearn")
+    return _auto_backend[0]
+
+
+def dbscan_labels(points: np.ndarray, eps: float, min_points: int, backend: str = "auto") -> np.ndarray:
     """DBSCAN cluster labels ``(K,)`` (−1 = noise) of ``points (K, 3)``: open3d's
-    ``cluster_dbscan`` (imported here, on first use: open3d is heavy), or scikit-learn's DBSCAN
-    (``backend="sklearn"``, the same definition: a core point has ``min_points`` neighbours
-    within ``eps`` counting itself)."""
+    ``cluster_dbscan`` (imported on first use: open3d is heavy) or scikit-learn's DBSCAN, the same
+    definition (a core point has ``min_points`` neighbours within ``eps``, counting itself).
+    ``backend`` is ``auto`` (open3d when it loads, else scikit-learn), ``open3d`` or ``sklearn``;
+    see :func:`resolve_cluster_backend`."""
+    backend = resolve_cluster_backend(backend)
     pts = np.ascontiguousarray(points, np.float64)
     if len(pts) == 0:
         return np.zeros(0, np.int64)
     if backend == "open3d":
-        import open3d as o3d
-
+        o3d = import_open3d()
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
         return np.asarray(pc.cluster_dbscan(eps=float(eps), min_points=int(min_points), print_progress=False), np.int64)
-    from sklearn.cluster import DBSCAN
-
-    return DBSCAN(eps=float(eps), min_samples=int(min_points)).fit_predict(pts).astype(np.int64)
+    try:
+        cluster = import_optional("sklearn.cluster")
+    except MissingDependency as err:
+        raise ConfigError("planner.cluster_backend", f"scikit-learn cannot be loaded ({err.reason}); "
+                                                     "install GraspZoo's '3d' extra: pip install -e '.[3d]'") from None
+    return cluster.DBSCAN(eps=float(eps), min_samples=int(min_points)).fit_predict(pts).astype(np.int64)
 
 
 # -- the planner ----------------------------------------------------------------------------------
@@ -194,7 +236,8 @@ class AffordanceVP:
         occlusion_softness: width of the logistic steps along the ray, metres (0.01).
         upsample_k: neighbours of the affordance upsampling (3; 1 = nearest neighbour).
         up: world up vector (gravity opposite), default +z.
-        cluster_backend: ``open3d`` (default) or ``sklearn``.
+        cluster_backend: ``auto`` (default: open3d when it loads, else scikit-learn, said once),
+            ``open3d`` (an error naming this key when open3d cannot load) or ``sklearn``.
         chunk_pairs: candidate-obstacle pairs per vectorised block (65,536: the block's arrays stay in
             cache, 2-5x faster than one 4 M-pair block at 10,000 candidates; results do not depend on it).
     """
@@ -238,8 +281,11 @@ class AffordanceVP:
         if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) < 1e-9:
             raise ConfigError("planner.up", f"must be a non-zero 3-vector, got {cfg['up']!r}")
         self.up = up / np.linalg.norm(up)
-        if cfg["cluster_backend"] not in ("open3d", "sklearn"):
-            raise ConfigError("planner.cluster_backend", f"must be open3d or sklearn, got {cfg['cluster_backend']!r}")
+        if cfg["cluster_backend"] not in CLUSTER_BACKENDS:
+            raise ConfigError("planner.cluster_backend",
+                              f"must be one of {', '.join(CLUSTER_BACKENDS)}, got {cfg['cluster_backend']!r}")
+        if cfg["cluster_backend"] == "open3d":
+            resolve_cluster_backend("open3d")           # fail here, before any work, when it cannot load
         self.cluster_backend = cfg["cluster_backend"]
 
     def config(self) -> dict[str, Any]:
