@@ -26,7 +26,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from datamodules.loaders import SplitLoaders
+from datamodules.loaders import SplitLoaders, sample_rng_seed
 from zoo.errors import ConfigError, DataError, check
 from zoo.geometry import rect_to_corners, wrap_angle
 from zoo.planar.preprocess import INPUT_CHANNELS, inpaint_depth
@@ -110,7 +110,9 @@ class PlanarDataset(Dataset):
         shift = (float(rng.uniform(-s, s)), float(rng.uniform(-s, s))) if s else (0.0, 0.0)
         return rot, scale, shift
 
-    def __getitem__(self, i: int) -> dict:
+    def __getitem__(self, key) -> dict:
+        # ``key``: an index, or ``(index, epoch_seed)`` from the training loader's SeededSampler
+        i, aug_seed = sample_rng_seed(key)
         raw = self.load(i)
         depth = inpaint_depth(raw["depth"]) if self.input != "rgb" else None
         rgb = raw.get("rgb")
@@ -121,8 +123,7 @@ class PlanarDataset(Dataset):
         base = self._crop_offset(grasps, h, w)
         transforms = [(0.0, 1.0, (0.0, 0.0))]
         if self.train:
-            # the global torch RNG is seeded by Lightning per run and per worker
-            rng = np.random.default_rng(int(torch.randint(0, 2**31 - 1, (1,)).item()))
+            rng = np.random.default_rng(aug_seed)
             transforms.insert(0, self._draw_transform(rng))
         for rot, scale, shift in transforms:
             m = augment_affine(h, w, self.image_size, rot, scale, (base[0] + shift[0], base[1] + shift[1]))

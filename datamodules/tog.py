@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from datamodules.loaders import SplitLoaders
+from datamodules.loaders import SplitLoaders, sample_rng_seed
 from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, rotation_z
 
@@ -48,8 +48,10 @@ class TOGSamples(Dataset):
     """Contract samples of records ``indices`` of a raw source.
 
     Evaluation samples (``train=False``) are a pure function of ``(seed, index)``; training
-    samples draw their point subset and augmentation from the global torch RNG (seeded by
-    Lightning per run and per worker), so they differ between epochs yet repeat per seed.
+    samples draw their point subset and augmentation from the epoch seed that the training
+    loader's :class:`~datamodules.loaders.SeededSampler` passes with each index (drawn from the
+    main process's torch RNG), so they differ between epochs, repeat per seed, and do not depend on
+    the number of DataLoader workers.
     """
 
     def __init__(self, source, indices, tasks: list[str], classes: list[str], num_points: int = 1024,
@@ -70,11 +72,13 @@ class TOGSamples(Dataset):
     def item(self, i: int) -> dict:
         return self.source.items[self.indices[i]]
 
-    def __getitem__(self, i: int) -> dict:
+    def __getitem__(self, key) -> dict:
+        # ``key``: an index, or ``(index, epoch_seed)`` from the training loader's SeededSampler
+        i, aug_seed = sample_rng_seed(key)
         index = self.indices[i]
         rec = self.source.record(index)
         if self.train:
-            rng = np.random.default_rng(int(torch.randint(0, 2**31 - 1, (1,)).item()))
+            rng = np.random.default_rng(aug_seed)
         else:
             rng = np.random.default_rng([self.seed, index])
         pts = np.asarray(rec["points"], np.float32)

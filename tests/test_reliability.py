@@ -26,15 +26,32 @@ def _weights(ckpt: Path) -> dict:
     return torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
 
 
-@pytest.mark.timeout(400)
-def test_run_killed_mid_epoch_resumes_to_the_uninterrupted_result(tmp_path):
-    _fit(tmp_path / "straight")
+def _csv_rows(run_dir: Path) -> list[dict]:
+    import csv
+
+    with open(run_dir / "logs" / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("workers", [0, 1])
+def test_run_killed_mid_epoch_resumes_to_the_uninterrupted_result(tmp_path, workers):
+    """Exact with and without DataLoader workers (the augmentation seed comes with each index from
+    the main process), and the resumed run's metrics.csv holds every row, once."""
+    w = f"data.num_workers={workers}", "+logger.csv.flush_logs_every_n_steps=1"
+    _fit(tmp_path / "straight", *w, "trainer.log_every_n_steps=1")
     # 4 steps per epoch: step 6 is the middle of the second epoch; last.ckpt is from the first
-    res = _fit(tmp_path / "crashed", "+callbacks.kill._target_=crash_callback.KillAtStep", "+callbacks.kill.step=6", check=False)
+    res = _fit(tmp_path / "crashed", *w, "trainer.log_every_n_steps=1", "+callbacks.kill._target_=crash_callback.KillAtStep",
+               "+callbacks.kill.step=6", check=False)
     assert res.returncode == -9
     last = tmp_path / "crashed" / "checkpoints" / "last.ckpt"
     assert torch.load(last, map_location="cpu", weights_only=True)["epoch"] == 0
-    _fit(tmp_path / "crashed", f"ckpt_path={last}")
+    before = _csv_rows(tmp_path / "crashed")
+    assert any(r["epoch"] == "1" for r in before)          # the killed epoch had logged rows
+    _fit(tmp_path / "crashed", *w, "trainer.log_every_n_steps=1", f"ckpt_path={last}")
+    straight, resumed = _csv_rows(tmp_path / "straight"), _csv_rows(tmp_path / "crashed")
+    assert [(r["epoch"], r["step"]) for r in resumed] == [(r["epoch"], r["step"]) for r in straight]
+    assert resumed == straight                                          # every logged value, exactly
     a = json.loads((tmp_path / "straight" / "fit_summary.json").read_text())
     b = json.loads((tmp_path / "crashed" / "fit_summary.json").read_text())
     assert a["epochs"] == b["epochs"] == 3
