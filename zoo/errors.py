@@ -1,7 +1,7 @@
 """Errors that name what is wrong and where."""
 from __future__ import annotations
 
-__all__ = ["ConfigError", "DataError", "check"]
+__all__ = ["ConfigError", "DataError", "CheckpointError", "CheckpointNotFound", "check"]
 
 
 class ConfigError(ValueError):
@@ -14,6 +14,14 @@ class ConfigError(ValueError):
 
 class DataError(ValueError):
     """An input file or array is malformed; the message names the file (and line) and what was expected."""
+
+
+class CheckpointError(DataError):
+    """A file given as a checkpoint cannot be used: the message names the file and the reason."""
+
+
+class CheckpointNotFound(CheckpointError, FileNotFoundError):
+    """A checkpoint path that does not exist."""
 
 
 def check(condition: bool, key: str, message: str) -> None:

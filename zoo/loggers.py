@@ -16,7 +16,7 @@ def resume_point(ckpt_path: str | Path) -> tuple[int, int]:
     """``(epoch, global_step)`` stored in a Lightning checkpoint (read without loading the weights)."""
     import torch
 
-    state = torch.load(str(ckpt_path), map_location="cpu", weights_only=True, mmap=True)
+    state = torch.load(str(ckpt_path), map_location="cpu", weights_only=True)
     return int(state.get("epoch", 0)), int(state.get("global_step", 0))
 
 

@@ -2,11 +2,14 @@
 from __future__ import annotations
 
 import importlib
+import re
 from pathlib import Path
 
 import torch
 
-__all__ = ["MODELS", "models", "get", "load", "describe"]
+from zoo.errors import CheckpointError, CheckpointNotFound
+
+__all__ = ["MODELS", "models", "get", "load", "describe", "read_checkpoint", "checkpoint_thread", "THREAD_VERBS"]
 
 # name -> "module:Class"; imported on first use so that `import zoo` stays light.
 MODELS: dict[str, str] = {
@@ -32,24 +35,82 @@ def get(name: str):
     return getattr(importlib.import_module(module), cls)
 
 
-def load(path: str | Path, map_location: str | torch.device = "cpu"):
+#: which verbs take a checkpoint of each thread
+THREAD_VERBS: dict[str, tuple[str, ...]] = {
+    "planar": ("test", "predict", "export", "simulate", "classify", "fit ckpt_path="),
+    "tog": ("test", "plan", "fit ckpt_path="),
+}
+
+
+def _unreadable_reason(path: Path, exc: BaseException) -> str:
+    """Why torch could not read ``path``, in words (never the advice to load it unsafely)."""
+    text = str(exc)
+    if path.stat().st_size == 0:
+        return "the file is empty (0 bytes)"
+    if "central directory" in text or "zip archive" in text or isinstance(exc, EOFError) or "Ran out of input" in text:
+        return "the file is truncated or not a PyTorch file (an incomplete save or a copy cut short?)"
+    glob = re.search(r"Unsupported global: GLOBAL ([\w.]+)", text)
+    if glob:
+        return (f"the file holds a pickled Python object ({glob.group(1)}) that safe loading refuses: not written by "
+                "GraspZoo (for a GR-ConvNet / GG-CNN checkpoint of the original projects use `zoo import`)")
+    if "invalid load key" in text or "Weights only load failed" in text or "UnpicklingError" in type(exc).__name__:
+        return "not a PyTorch checkpoint (unreadable contents)"
+    first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
+    return f"not a readable checkpoint ({type(exc).__name__}: {first[:200]})"
+
+
+def read_checkpoint(path: str | Path) -> dict:
+    """The raw checkpoint dict of a GraspZoo checkpoint, read safely (``weights_only``).
+
+    Raises :class:`CheckpointNotFound` or :class:`CheckpointError` naming the file and the reason
+    (empty, truncated, not a torch file, foreign pickle, no GraspZoo model recorded).
+    """
+    path = Path(path)
+    if not path.is_file():
+        if path.is_dir():
+            raise CheckpointError(f"{path}: is a directory, not a checkpoint file (did you mean {path}/checkpoints/last.ckpt?)")
+        raise CheckpointNotFound(f"checkpoint not found: {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # corrupt or foreign file
+        raise CheckpointError(f"{path}: {_unreadable_reason(path, exc)}") from None
+    name = ckpt.get("zoo_model") if isinstance(ckpt, dict) else None
+    if not name:
+        keys = ", ".join(sorted(map(str, ckpt))[:6]) if isinstance(ckpt, dict) else type(ckpt).__name__
+        raise CheckpointError(f"{path}: not a GraspZoo checkpoint (no 'zoo_model' entry; it holds: {keys or 'nothing'})")
+    if name not in MODELS:
+        raise CheckpointError(f"{path}: records model {name!r}, which this GraspZoo does not have ({', '.join(models())})")
+    return ckpt
+
+
+def checkpoint_thread(path: str | Path) -> str:
+    """The research thread (``planar`` / ``tog``) of the model a checkpoint holds."""
+    return get(read_checkpoint(path)["zoo_model"]).thread
+
+
+def load(path: str | Path, map_location: str | torch.device = "cpu", thread: str | None = None, verb: str | None = None):
     """Load any zoo checkpoint into its LightningModule class, in eval mode.
 
     Works in a fresh process with no config: the class is named in the checkpoint and the
     hyper-parameters it stores are plain Python values, so torch's default ``weights_only``
-    loading applies.
+    loading applies. With ``thread`` (``planar`` / ``tog``), a checkpoint of another thread is a
+    :class:`CheckpointError` saying what it holds and which verbs take it (``verb`` names the verb
+    that refused it). Every problem is a :class:`CheckpointError` naming the file.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
+    ckpt = read_checkpoint(path)
+    name = ckpt["zoo_model"]
+    cls = get(name)
+    if thread is not None and cls.thread != thread:
+        takes = ", ".join(f"zoo {v}" for v in THREAD_VERBS.get(cls.thread, ()))
+        raise CheckpointError(f"{path}: a {name} checkpoint (the {cls.thread} thread); "
+                              f"{'zoo ' + verb if verb else 'this'} needs a {thread} model; {name} checkpoints are for: {takes}")
+    del ckpt
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # corrupt or foreign file
-        raise ValueError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from None
-    name = ckpt.get("zoo_model") if isinstance(ckpt, dict) else None
-    if not name:
-        raise ValueError(f"{path}: not a GraspZoo checkpoint (no 'zoo_model' entry)")
-    model = get(name).load_from_checkpoint(path, map_location=map_location)
+        model = cls.load_from_checkpoint(path, map_location=map_location)
+    except (RuntimeError, KeyError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"{path}: a {name} checkpoint that does not match this GraspZoo's {name} ({first[:300]})") from None
     return model.eval()
 
 
