@@ -8,7 +8,7 @@ import numpy as np
 
 from zoo.errors import DataError
 
-__all__ = ["read_depth_image", "read_rgb_image", "read_text_lines"]
+__all__ = ["read_depth_image", "read_rgb_image", "read_text_lines", "image_header_problem"]
 
 
 def read_text_lines(path: str | Path, what: str) -> list[str]:
@@ -73,3 +73,34 @@ def read_rgb_image(path: str | Path) -> np.ndarray:
     if img is None:
         raise DataError(f"{path}: not a readable image (corrupt or unsupported encoding)")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+#: the first bytes of each image format the readers take
+_MAGIC = {
+    ".png": (b"\x89PNG\r\n\x1a\n",),
+    ".tif": (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"),
+    ".tiff": (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"),
+    ".jpg": (b"\xff\xd8\xff",),
+    ".jpeg": (b"\xff\xd8\xff",),
+    ".npy": (b"\x93NUMPY",),
+    ".exr": (b"\x76\x2f\x31\x01",),
+}
+
+
+def image_header_problem(path: str | Path) -> str | None:
+    """Why the image at ``path`` cannot be read, judged from its first bytes only (cheap enough to
+    run on every file when a dataset is indexed), or ``None`` when its header is that of its format."""
+    path = Path(path)
+    magic = _MAGIC.get(path.suffix.lower())
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if size == 0:
+        return "empty file"
+    if magic is not None and not any(head.startswith(m) for m in magic):
+        return f"not a {path.suffix.lower()[1:].upper()} file (corrupt header)"
+    return None
+

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from datamodules.images import image_header_problem
 from datamodules.loaders import SplitLoaders, sample_rng_seed
 from zoo.errors import ConfigError, DataError, check
 from zoo.geometry import rect_to_corners, wrap_angle
@@ -195,7 +196,8 @@ class FilePlanarDataset(PlanarDataset):
     ``object_id``, ``path``, ``grasps`` and ``negatives``. Bad items are never dropped in silence:
 
     - ``skipped``: rectangle file -> number of rectangles skipped in it (e.g. NaN corners);
-    - ``empty``: ids of images left out because no positive rectangle remained.
+    - ``empty``: ids of images left out because no positive rectangle remained;
+    - ``corrupt``: image file -> why it is unreadable (its header checked when indexing).
 
     :meth:`subset` gives the dataset of some of the samples (the DataModule's splits).
     """
@@ -208,6 +210,7 @@ class FilePlanarDataset(PlanarDataset):
         self.samples: list[dict] = []
         self.skipped: dict[str, int] = {}
         self.empty: list[str] = []
+        self.corrupt: dict[str, str] = {}
         self._warned: set[str] = set()
 
     def __len__(self) -> int:
@@ -229,6 +232,15 @@ class FilePlanarDataset(PlanarDataset):
         if len(grasps) == 0:
             self.empty.append(sid)
             return
+        # the images this input mode reads: a corrupt header is named and the image left out now,
+        # not found later by a DataLoader worker
+        needed = [k for k in files if (k == "rgb" and self.input != "depth") or (k in ("tiff", "depth") and self.input != "rgb")]
+        for k in needed:
+            f = files[k]
+            problem = image_header_problem(f) if f is not None and Path(f).is_file() else None
+            if problem:
+                self.corrupt[str(f)] = problem
+                return
         self.samples.append({"id": sid, "object_id": str(object_id), "path": path, "grasps": grasps,
                              "negatives": negatives, **files})
 
@@ -245,8 +257,15 @@ class FilePlanarDataset(PlanarDataset):
             listed = ", ".join(self.empty[:5]) + (f" and {len(self.empty) - 5} more" if len(self.empty) > 5 else "")
             warnings.warn(f"{name}: left out {len(self.empty)} images with no positive rectangle: {listed} "
                           f"(see dataset.empty)", stacklevel=3)
+        if self.corrupt:
+            files = sorted(self.corrupt)
+            listed = ", ".join(f"{f} ({self.corrupt[f]})" for f in files[:5])
+            more = f" and {len(files) - 5} more" if len(files) > 5 else ""
+            warnings.warn(f"{name}: left out {len(files)} images whose file is unreadable: {listed}{more} "
+                          f"(see dataset.corrupt)", stacklevel=3)
         if not self.samples:
-            raise DataError(f"{getattr(self, 'root', '')}: no image with a positive rectangle")
+            raise DataError(f"{getattr(self, 'root', '')}: no image with a positive rectangle"
+                            + (f" and a readable file ({len(self.corrupt)} unreadable)" if self.corrupt else ""))
 
     def _warn_once(self, key: str, message: str) -> None:
         if key not in self._warned:
@@ -441,6 +460,7 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
             "ids": {k: [ids[i] for i in v] for k, v in parts.items()},
             "skipped": dict(full.skipped),
             "empty": list(full.empty),
+            "corrupt": dict(full.corrupt),
         }
         return {k: full.subset(v, train=k == "train") for k, v in parts.items()}
 

@@ -137,6 +137,26 @@ def test_corrupt_tiff_and_missing_rgb_are_clear_errors(cornell, tmp_path):
         CornellDataset(tmp_path / "empty")
 
 
+def test_random_bytes_image_is_named_and_left_out_when_indexing(cornell, tmp_path):
+    """A file whose header is not its format's is found when the dataset is built (not by a
+    DataLoader worker later): named in one warning, counted in ``corrupt``, left out of the index."""
+    import os
+
+    root = copy_of(cornell, tmp_path)
+    (root / "01" / "pcd0102d.tiff").write_bytes(os.urandom(512))
+    (root / "01" / "pcd0105r.png").write_bytes(b"")
+    with pytest.warns(UserWarning, match=r"left out 1 images whose file is unreadable: .*pcd0102d\.tiff") as rec:
+        ds = CornellDataset(root, image_size=96)                  # depth only: the empty PNG is not read
+    assert "pcd0102" not in ds.ids and len(ds) == 5 and "pcd0105" in ds.ids
+    assert list(ds.corrupt) == [str(root / "01" / "pcd0102d.tiff")] and "corrupt header" in ds.corrupt[str(root / "01" / "pcd0102d.tiff")]
+    assert sum("unreadable" in str(w.message) for w in rec) == 1
+    with pytest.warns(UserWarning, match=r"left out 2 images"):
+        ds = CornellDataset(root, image_size=96, input="rgbd")
+    assert ds.corrupt[str(root / "01" / "pcd0105r.png")] == "empty file"
+    for i in range(len(ds)):                                     # everything left in loads
+        ds[i]
+
+
 # ------------------------------------------------------------------------------------------------
 # round trip of the synthetic writer, conversion, crops
 # ------------------------------------------------------------------------------------------------
