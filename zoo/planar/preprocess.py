@@ -1,41 +1,19 @@
-"""Input preparation shared by every planar model and reader.
+"""Input preparation shared by every planar model.
 
 Normalisation follows the GG-CNN / GR-ConvNet lineage: the depth channel has its per-image mean
 subtracted and is clipped to ``[-1, 1]`` (metres); RGB channels (given in ``[0, 1]``) have their
 per-image, per-channel mean subtracted. Missing depth (0, NaN or inf) is filled by OpenCV
-inpainting before any of that.
+inpainting before any of that (:func:`zoo.imaging.inpaint_depth`, re-exported here with
+``INPUT_CHANNELS``; both live in the leaf :mod:`zoo.imaging` so that the data layer can use them
+without loading the models).
 """
 from __future__ import annotations
 
-import cv2
-import numpy as np
 import torch
 
+from zoo.imaging import INPUT_CHANNELS, inpaint_depth
+
 __all__ = ["INPUT_CHANNELS", "inpaint_depth", "normalise_image"]
-
-INPUT_CHANNELS = {"depth": 1, "rgb": 3, "rgbd": 4}
-
-
-def inpaint_depth(depth: np.ndarray, missing_value: float = 0.0) -> np.ndarray:
-    """Fill missing pixels (``missing_value``, NaN, inf) of a float depth image with OpenCV inpainting.
-
-    Returns a new float32 array. An image with no valid pixel raises ``ValueError``.
-    """
-    d = np.asarray(depth, dtype=np.float32)
-    if d.ndim != 2:
-        raise ValueError(f"depth image must be 2-D (H, W), got shape {d.shape}")
-    missing = ~np.isfinite(d) | (d == missing_value)
-    if not missing.any():
-        return d.copy()
-    if missing.all():
-        raise ValueError("depth image has no valid pixel")
-    filled = np.where(missing, 0.0, d).astype(np.float32)
-    scale = float(np.abs(filled).max()) or 1.0
-    pad = 1
-    img = cv2.copyMakeBorder(filled / scale, pad, pad, pad, pad, cv2.BORDER_DEFAULT)
-    mask = cv2.copyMakeBorder(missing.astype(np.uint8), pad, pad, pad, pad, cv2.BORDER_DEFAULT)
-    out = cv2.inpaint(img, mask, 1, cv2.INPAINT_NS)[pad:-pad, pad:-pad] * scale
-    return out.astype(np.float32)
 
 
 def normalise_image(image: torch.Tensor, input_mode: str = "depth") -> torch.Tensor:
