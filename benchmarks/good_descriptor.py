@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/good_descriptor.py [--reps 20] [--clouds 5]
 
-Clouds are surface samples of the synthetic restaurant objects (datamodules/objects.py), one per
+Clouds are surface samples of the synthetic restaurant objects (datamodules/objects/), one per
 class for ``--clouds`` classes; each (points, bins) cell is timed over ``--reps`` repetitions per
 cloud after a warm-up call and reported as median and mean milliseconds per cloud. The orthographic
 depth views (``orthographic_views(kind="depth")``) are timed at the same sizes. Prints a JSON

@@ -60,7 +60,7 @@ import torch  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
-from datamodules.synthetic_planar import SyntheticPlanarGenerator  # noqa: E402
+from datamodules.planar.synthetic import SyntheticPlanarGenerator  # noqa: E402
 from zoo.planar import GGCNN, GGCNN2, GaussianGCNN, GRConvNet  # noqa: E402
 from zoo.planar.fast import retain_freed_memory  # noqa: E402
 from zoo.planar.gaussian_gcnn import ABLATIONS  # noqa: E402

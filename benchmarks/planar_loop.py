@@ -29,7 +29,7 @@ def child(model_name: str, mode: str, calls: int) -> dict:
     sys.path.insert(0, str(ROOT))
     import torch
 
-    from datamodules.synthetic_planar import SyntheticPlanarGenerator
+    from datamodules.planar.synthetic import SyntheticPlanarGenerator
     from zoo.planar import GGCNN, GGCNN2, GaussianGCNN, GRConvNet
     from zoo.planar.fast import retain_freed_memory
 

@@ -23,14 +23,16 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))   # the Jacquard writer of the test fixtures
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from datamodules.cornell import CornellDataset, convert_cornell  # noqa: E402
-from datamodules.jacquard import JACQUARD_SIZE, JacquardDataset, write_jacquard_sample  # noqa: E402
-from datamodules.synthetic_planar import CORNELL_SIZE, SyntheticPlanarGenerator, make_cornell_dataset  # noqa: E402
+from datamodules.planar.cornell import CornellDataset, convert_cornell  # noqa: E402
+from datamodules.planar.jacquard import JACQUARD_SIZE, JacquardDataset  # noqa: E402
+from datamodules.planar.synthetic import CORNELL_SIZE, SyntheticPlanarGenerator, make_cornell_dataset  # noqa: E402
+from fixtures import write_jacquard_sample  # noqa: E402
 
 
 def _time(ds, reps: int) -> dict:

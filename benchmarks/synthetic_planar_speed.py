@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT))
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from datamodules.synthetic_planar import CORNELL_SIZE, SyntheticPlanarGenerator, write_cornell_sample  # noqa: E402
+from datamodules.planar.synthetic import CORNELL_SIZE, SyntheticPlanarGenerator, write_cornell_sample  # noqa: E402
 
 
 def main() -> None:

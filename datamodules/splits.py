@@ -26,7 +26,7 @@ import numpy as np
 
 from zoo.errors import ConfigError, DataError
 
-__all__ = ["SPLITS", "make_split", "read_object_map"]
+__all__ = ["SPLITS", "check_settings", "make_split", "read_object_map"]
 
 SPLITS = ("image", "object")
 
@@ -77,7 +77,8 @@ def _natural_key(s: str):
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
 
 
-def _check_settings(mode: str, folds: int, fold: int, val_fraction: float, test_fraction: float) -> None:
+def check_settings(mode: str, folds: int, fold: int, val_fraction: float, test_fraction: float) -> None:
+    """Raise :class:`~zoo.errors.ConfigError` naming the ``data.*`` key of the first bad split setting."""
     if mode not in SPLITS:
         raise ConfigError("data.split", f"must be one of {list(SPLITS)}, got {mode!r}")
     if int(folds) < 1:
@@ -107,7 +108,7 @@ def make_split(
     ``objects[i]`` is the object of image ``ids[i]`` (needed for ``mode="object"``). Raises
     :class:`ConfigError` naming ``data.<key>`` for bad settings or too few images/objects.
     """
-    _check_settings(mode, folds, fold, val_fraction, test_fraction)
+    check_settings(mode, folds, fold, val_fraction, test_fraction)
     ids = list(ids)
     if mode == "object":
         if objects is None or len(objects) != len(ids):

@@ -54,7 +54,7 @@ CORNELL = b"".join(f"{x:.2f} {y:.2f}\n".encode() for x, y in [(10, 10), (50, 12)
 @SETTINGS
 @given(_mutations(CORNELL))
 def test_cornell_rectangles_never_crash(content):
-    from datamodules.cornell import read_cornell_rectangles
+    from datamodules.planar.cornell import read_cornell_rectangles
 
     _check(lambda p: read_cornell_rectangles(p, return_skipped=True, warn=False), content, "cpos.txt", _finite_rects)
 
@@ -62,7 +62,7 @@ def test_cornell_rectangles_never_crash(content):
 @SETTINGS
 @given(st.lists(st.tuples(NUM, NUM), min_size=1, max_size=12))
 def test_cornell_rectangles_with_odd_numbers(corners):
-    from datamodules.cornell import read_cornell_rectangles
+    from datamodules.planar.cornell import read_cornell_rectangles
 
     text = "".join(f"{x} {y}\n" for x, y in corners).encode()
     _check(lambda p: read_cornell_rectangles(p, return_skipped=True, warn=False), text, "cpos.txt", _finite_rects)
@@ -74,7 +74,7 @@ JACQUARD = b"120.5;80.2;-30.0;40.0;12.0\n100;90;15;35;10\n"
 @SETTINGS
 @given(_mutations(JACQUARD))
 def test_jacquard_grasps_never_crash(content):
-    from datamodules.jacquard import read_jacquard_grasps
+    from datamodules.planar.jacquard import read_jacquard_grasps
 
     _check(lambda p: read_jacquard_grasps(p, return_skipped=True, warn=False), content, "_grasps.txt", _finite_rects)
 
@@ -121,7 +121,7 @@ def test_depth_arrays_in_npy_files(arr):
 @SETTINGS
 @given(st.text(max_size=60))
 def test_taskgrasp_annotation_lines(line):
-    from datamodules.taskgrasp import parse_annotation
+    from datamodules.tog.taskgrasp import parse_annotation
 
     try:
         obj, gid, task, label = parse_annotation(line, where="task2_results.txt:7")

@@ -10,10 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
-from datamodules.cornell import CornellDataset, convert_cornell, cornell_id, pcd_to_depth, read_cornell_rectangles
+from datamodules.planar.cornell import CornellDataset, convert_cornell, cornell_id, pcd_to_depth, read_cornell_rectangles
 from datamodules.planar import PlanarGraspDataModule
 from datamodules.splits import make_split, read_object_map
-from datamodules.synthetic_planar import SyntheticPlanarGenerator, make_cornell_dataset
+from datamodules.planar.synthetic import SyntheticPlanarGenerator, make_cornell_dataset
 from zoo.errors import ConfigError, DataError
 from zoo.geometry import rect_to_corners
 

@@ -274,7 +274,7 @@ def test_grasps_to_metric_uses_the_intrinsics_and_the_depth():
 
 
 def test_predict_grasps_any_size_and_in_metres():
-    from datamodules.synthetic_planar import SyntheticPlanarGenerator
+    from datamodules.planar.synthetic import SyntheticPlanarGenerator
 
     gen = SyntheticPlanarGenerator(size=(90, 110), seed=1)
     depth = gen.sample(0)["depth"]

@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 import torch
 
-from datamodules.jacquard import (
+from datamodules.planar.jacquard import (
     JacquardDataset,
     JacquardPredictionWriter,
     grasps_to_source,
     read_jacquard_grasps,
     write_jacquard_grasps,
-    write_jacquard_sample,
 )
 from datamodules.planar import PlanarGraspDataModule, collate_planar
-from datamodules.synthetic_planar import SyntheticPlanarGenerator
+from datamodules.planar.synthetic import SyntheticPlanarGenerator
+from fixtures import write_jacquard_sample
 from zoo.errors import DataError
 from zoo.geometry import rect_to_corners
 

@@ -1,4 +1,4 @@
-"""Object datasets: OFF and PCD readers, ModelNet10 / restaurant / synthetic sets, splits (datamodules/objects.py)."""
+"""Object datasets: OFF and PCD readers, ModelNet10 / restaurant / synthetic sets, splits (datamodules/objects/)."""
 import numpy as np
 import pytest
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from datamodules.synthetic_tog import CLASSES, TASKS
+from datamodules.tog.synthetic import CLASSES, TASKS
 from zoo.errors import ConfigError
 from zoo.geometry.poses import control_points, look_at
 from zoo.tog.plan_pipeline import (Observation, PlanPipeline, candidate_grasps, oracle_affordance, summarise,

@@ -247,7 +247,7 @@ def test_missing_urdf_is_a_clear_error(pb, tmp_path):
 def test_synthetic_shapes_export_as_closed_convex_pieces(pb, tmp_path):
     from scipy.spatial import ConvexHull
 
-    from datamodules.synthetic_planar import EXTRA_SHAPES, SHAPES
+    from datamodules.planar.synthetic import EXTRA_SHAPES, SHAPES
     from zoo.sim.world import World, resolve_object, synthetic_pieces
 
     for shape in SHAPES + EXTRA_SHAPES:
@@ -261,10 +261,10 @@ def test_synthetic_shapes_export_as_closed_convex_pieces(pb, tmp_path):
         w.settle()
         depth, _ = w.render()
     # a mug from above: its rim is higher than its inside bottom, which is higher than the table
-    from datamodules.synthetic_planar import _SHAPE_CLASSES  # the same draw as synthetic_pieces
+    from datamodules.planar.shapes import draw_shape  # the same draw as synthetic_pieces
     import zlib
 
-    s = _SHAPE_CLASSES["ring_handle"](np.random.default_rng([0, zlib.crc32(b"ring_handle")]), 0.006)
+    s = draw_shape("ring_handle", np.random.default_rng([0, zlib.crc32(b"ring_handle")]), 0.006)
     assert CAM.z - depth.min() == pytest.approx(s.top, abs=3e-3)
     assert CAM.z - depth[149, 149] == pytest.approx(s.bottom, abs=3e-3)
 

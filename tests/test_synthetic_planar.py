@@ -9,9 +9,9 @@ import cv2
 import numpy as np
 import pytest
 
-from datamodules import synthetic_planar as sp
+from datamodules.planar import synthetic as sp
 from grasp_probes import lookup, raised_along_opening
-from datamodules.synthetic_planar import (
+from datamodules.planar.synthetic import (
     CORNELL_SIZE,
     SHAPES,
     Camera,
@@ -315,3 +315,17 @@ def test_cornell_writer_depth_kinds(tmp_path):
     assert (dist[valid] >= z[valid] - 1e-6).all() and (dist[valid] > z[valid]).any()
     with pytest.raises(ValueError, match="depth_kind"):
         write_cornell_sample(tmp_path / "bad", 100, s, g.camera, depth_kind="disparity")
+
+
+def test_draw_shape_is_the_public_shape_draw():
+    from datamodules.planar.shapes import EXTRA_SHAPES, draw_shape
+
+    for name in SHAPES + EXTRA_SHAPES:
+        a = draw_shape(name, np.random.default_rng([3, 1]), 0.006)
+        b = draw_shape(name, np.random.default_rng([3, 1]), 0.006)
+        assert a.name == name and vars(a) == vars(b)                   # a pure function of the stream
+        assert 0 < a.top < 0.2 and a.radius > 0
+    thick = draw_shape("box", np.random.default_rng(0), min_part=0.05)
+    assert thick.Wd >= 0.05                                            # min_part bounds the thinnest part
+    with pytest.raises(ValueError, match="unknown shape 'torus'.*box"):
+        draw_shape("torus", np.random.default_rng(0))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from datamodules.synthetic_planar import EXTRA_SHAPES, SHAPES, SyntheticPlanarGenerator
+from datamodules.planar.synthetic import EXTRA_SHAPES, SHAPES, SyntheticPlanarGenerator
 from grasp_probes import lookup, raised_along_opening
 
 ROOT_CFG = "configs/data/synthetic_planar_hard.yaml"

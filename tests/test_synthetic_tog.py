@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from datamodules.synthetic_tog import (CLASSES, PARTS, TASK_PARTS, TASKS, Primitive, SyntheticTOGGenerator,
+from datamodules.tog.synthetic import (CLASSES, PARTS, TASK_PARTS, TASKS, Primitive, SyntheticTOGGenerator,
                                        render_partial, sample_surface, tog_split)
 from datamodules.tog import TOGDataModule, TOGSamples, collate_tog
 from zoo.geometry import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, look_at
@@ -248,7 +248,7 @@ def test_padding_and_train_augmentation_keep_grasps_on_their_parts():
     rec = train.source.record(train.indices[0])
     assert not torch.allclose(sample["grasps"][: len(rec["grasps"])], torch.as_tensor(rec["grasps"]))   # rotated
     # the rotation moved points and grasps together: positives still hold the task part
-    from datamodules.synthetic_tog import grasp_regions, held_parts
+    from datamodules.tog.synthetic import grasp_regions, held_parts
 
     n = len(rec["grasps"])
     inst = train.source.generator.instance(rec["class_name"], int(rec["instance_id"].split("_")[0]))

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 import torch
 
-from datamodules.taskgrasp import (TASKGRASP_TO_GRIPPER, TaskGraspDataset, object_class, parse_annotation,
-                                   taskgrasp_vocab, write_taskgrasp_fixture)
 from datamodules.tog import TOGDataModule
+from datamodules.tog.taskgrasp import TASKGRASP_TO_GRIPPER, TaskGraspDataset, object_class, parse_annotation, taskgrasp_vocab
+from fixtures import write_taskgrasp_fixture
 from zoo.errors import ConfigError, DataError
 
 

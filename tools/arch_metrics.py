@@ -94,9 +94,12 @@ def import_graph(root: Path):
     """grimp's graph of ``zoo`` and ``datamodules`` as found under ``root``."""
     import grimp
 
-    sys.path.insert(0, str(root))
-    for name in [m for m in sys.modules if m.split(".")[0] in PACKAGES]:
-        del sys.modules[name]   # an installed copy must not answer for the checkout
+    for name in PACKAGES:
+        mod = sys.modules.get(name)
+        if mod is not None and root not in Path(mod.__file__).resolve().parents:
+            raise RuntimeError(f"{name} is already imported from {mod.__file__}, not from {root}: "
+                               f"build the graph of {root} in a fresh process")
+    sys.path.insert(0, str(root))   # grimp finds the packages on sys.path: this checkout's first
     try:
         return grimp.build_graph(*PACKAGES, cache_dir=None, exclude_type_checking_imports=True)
     finally:

@@ -287,7 +287,7 @@ def cmd_test(argv: list[str]) -> int:
     if cfg.get("jacquard_output"):
         if cfg.data.get("source") != "jacquard":
             raise ConfigError("jacquard_output", f"writes Jacquard grasp files, needs data=jacquard (source is {cfg.data.get('source')!r})")
-        from datamodules.jacquard import JacquardPredictionWriter
+        from datamodules.planar.jacquard import JacquardPredictionWriter
 
         extra.append(JacquardPredictionWriter(cfg.jacquard_output))
     run_dir = _resolve_run(cfg, choices, "test")
@@ -486,7 +486,7 @@ def cmd_data(argv: list[str]) -> int:
             raise UsageError("bad arguments to zoo data (see zoo data --help)") from None
         raise
     if args.action == "convert":
-        from datamodules.cornell import convert_cornell
+        from datamodules.planar.cornell import convert_cornell
 
         res = convert_cornell(args.root, force=args.force, progress=True)
         print(f"Cornell depth images in {args.root}: {res['converted']} converted, "
@@ -497,7 +497,7 @@ def cmd_data(argv: list[str]) -> int:
     m = re.fullmatch(r"(\d+)x(\d+)", args.size)
     if not m:
         raise ConfigError("--size", f"expected WIDTHxHEIGHT such as 640x480, got {args.size!r}")
-    from datamodules.synthetic_planar import SyntheticPlanarGenerator, make_cornell_dataset
+    from datamodules.planar.synthetic import SyntheticPlanarGenerator, make_cornell_dataset
 
     width, height = int(m.group(1)), int(m.group(2))
     gen = SyntheticPlanarGenerator(size=(height, width), seed=args.seed)

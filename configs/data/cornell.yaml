@@ -1,4 +1,4 @@
-# The Cornell Grasping Dataset as distributed (datamodules/cornell.py). Required: data.root=/path/to/cornell
+# The Cornell Grasping Dataset as distributed (datamodules/planar/cornell.py). Required: data.root=/path/to/cornell
 # Depth comes from pcdNNNNd.tiff, made once from the point clouds by `zoo data convert cornell ROOT`.
 _target_: datamodules.planar.PlanarGraspDataModule
 _convert_: all

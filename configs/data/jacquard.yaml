@@ -1,4 +1,4 @@
-# The Jacquard dataset as distributed (datamodules/jacquard.py). Required: data.root=/path/to/jacquard
+# The Jacquard dataset as distributed (datamodules/planar/jacquard.py). Required: data.root=/path/to/jacquard
 _target_: datamodules.planar.PlanarGraspDataModule
 _convert_: all
 source: jacquard

@@ -1,4 +1,4 @@
-# Procedural top-down depth scenes with analytic antipodal grasps (datamodules/synthetic_planar.py)
+# Procedural top-down depth scenes with analytic antipodal grasps (datamodules/planar/synthetic.py)
 _target_: datamodules.planar.PlanarGraspDataModule
 _convert_: all
 source: synthetic

@@ -1,4 +1,4 @@
-# Harder procedural scenes for the Gaussian-GCNN ablation (datamodules/synthetic_planar.py):
+# Harder procedural scenes for the Gaussian-GCNN ablation (datamodules/planar/synthetic.py):
 # clutter (up to 6 objects that may rest on and occlude each other, ungraspable debris), thin
 # and curved objects, 3x the depth noise, more missing depth and a steeper table.
 defaults:

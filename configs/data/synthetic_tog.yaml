@@ -1,5 +1,5 @@
 # @package _global_
-# Procedural part-labelled objects, tasks and antipodal 6-DoF grasps (datamodules/synthetic_tog.py)
+# Procedural part-labelled objects, tasks and antipodal 6-DoF grasps (datamodules/tog/synthetic.py)
 # for task-oriented grasping. Sized for 2 CPU cores: 9 classes x 8 instances, a few hundred samples.
 data:
   _target_: datamodules.tog.TOGDataModule

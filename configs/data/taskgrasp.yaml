@@ -1,5 +1,5 @@
 # @package _global_
-# The TaskGrasp dataset as released (datamodules/taskgrasp.py). Required: data.root=/path/to/taskgrasp
+# The TaskGrasp dataset as released (datamodules/tog/taskgrasp.py). Required: data.root=/path/to/taskgrasp
 # (scans/, task2_results.txt, splits_final/{i,o,t}/<fold>/{train,val,test}_split.txt).
 data:
   _target_: datamodules.tog.TOGDataModule

@@ -1,4 +1,4 @@
-# ModelNet10: <root>/<class>/{train,test}/<class>_NNNN.off, sampled on the surface (datamodules/objects.py)
+# ModelNet10: <root>/<class>/{train,test}/<class>_NNNN.off, sampled on the surface (datamodules/objects/)
 _target_: datamodules.objects.ModelNet10Dataset
 root: ???               # objects.root=/path/to/ModelNet10
 n_points: 2048

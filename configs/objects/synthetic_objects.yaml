@@ -1,4 +1,4 @@
-# Parametric objects of the 10 restaurant categories, random dimensions, seeded (datamodules/objects.py)
+# Parametric objects of the 10 restaurant categories, random dimensions, seeded (datamodules/objects/)
 _target_: datamodules.objects.SyntheticObjectDataset
 n_per_class: 10         # instances per class
 n_points: 1024          # points sampled per object surface

@@ -309,7 +309,7 @@ class PlanarGraspModule(L.LightningModule):
         """:meth:`predict_grasps` in metres: ``(k, 7)`` rows ``(x, y, z, angle, width_m, jaw_m, quality)``.
 
         ``camera`` holds the pinhole intrinsics ``fx, fy, cx, cy`` (pixels) as attributes (e.g. the
-        synthetic generator's :class:`~datamodules.synthetic_planar.Camera`) or keys; ``depth`` is
+        synthetic generator's :class:`~datamodules.planar.synthetic.Camera`) or keys; ``depth`` is
         the z-depth in metres. See :func:`~zoo.planar.decode.grasps_to_metric`.
         """
         get = camera.get if isinstance(camera, dict) else (lambda k: getattr(camera, k))

@@ -2,7 +2,7 @@
 
 Camera maths (no PyBullet needed): :class:`SimCamera` is a pinhole camera looking straight down
 at the table from ``z`` metres, with the conventions of the synthetic training data
-(:class:`datamodules.synthetic_planar.Camera`): pixel ``(row, col)`` has its centre at
+(:class:`datamodules.planar.synthetic.Camera`): pixel ``(row, col)`` has its centre at
 ``x = col, y = row``; image x is world +x and image y (down) is world -y, so the camera frame
 ``(X right, Y down, Z forward)`` maps to world ``(x0 + X, y0 - Y, z - Z)``.
 :func:`opengl_projection` turns the intrinsics into the OpenGL matrix PyBullet renders with and
@@ -11,7 +11,7 @@ at the table from ``z`` metres, with the conventions of the synthetic training d
 Objects (:func:`resolve_object`): the aliases of :data:`ALIASES` (``mug``, ``duck``, ``teddy``,
 ``lego``, ``jenga``, ``cube``, ...) and any ``random_urdfs/NNN`` from ``pybullet_data``; any path
 to a ``.urdf`` file; and ``synthetic/SHAPE[/INDEX]``: one of the shape families of
-:mod:`datamodules.synthetic_planar` (box, cylinder, ellipse, l_shape, t_shape, stick,
+:mod:`datamodules.planar.synthetic` (box, cylinder, ellipse, l_shape, t_shape, stick,
 ring_handle, arc, wire) with the generator's own parameter draws, exported as convex OBJ pieces
 and a URDF in a temporary folder (:func:`write_synthetic_urdf`).
 
@@ -102,7 +102,7 @@ class SimCamera:
     @classmethod
     def from_fov(cls, size: tuple[int, int], height: float, fov_metres: float, near: float = 0.05,
                  far: float = 2.0) -> "SimCamera":
-        """The camera of :meth:`datamodules.synthetic_planar.Camera.from_fov`: an image of ``size``
+        """The camera of :meth:`datamodules.planar.synthetic.Camera.from_fov`: an image of ``size``
         = (H, W) spanning ``fov_metres`` of table across its width, from ``height`` metres."""
         h, w = int(size[0]), int(size[1])
         f = w * float(height) / float(fov_metres)
@@ -188,18 +188,18 @@ def _lying_cylinder(x0: float, x1: float, r: float, n: int = 20) -> np.ndarray:
 def synthetic_pieces(shape: str, index: int = 0, min_part: float = 0.006) -> list[np.ndarray]:
     """Convex pieces (each a point set whose hull is the piece) of synthetic shape ``shape``.
 
-    The dimensions are the draws of :mod:`datamodules.synthetic_planar`'s shape classes from a
+    The dimensions are the draws of :func:`datamodules.planar.shapes.draw_shape` from a
     generator seeded with ``(index, crc32(shape))``, so ``synthetic/box/3`` is always the same box;
     the local frame is the generator's (u along the main axis = x, v = y, table at z = 0). Pieces
     of non-convex shapes (L, T, the mug's ring, the arc) are unions of convex parts, as PyBullet
     collides each mesh by its convex hull.
     """
-    from datamodules.synthetic_planar import _SHAPE_CLASSES
+    from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES, draw_shape
 
-    if shape not in _SHAPE_CLASSES:
-        raise DataError(f"synthetic object: unknown shape {shape!r}; known: {', '.join(_SHAPE_CLASSES)}")
+    if shape not in SHAPES + EXTRA_SHAPES:
+        raise DataError(f"synthetic object: unknown shape {shape!r}; known: {', '.join(SHAPES + EXTRA_SHAPES)}")
     rng = np.random.default_rng([int(index), zlib.crc32(shape.encode())])
-    s = _SHAPE_CLASSES[shape](rng, min_part)
+    s = draw_shape(shape, rng, min_part)
     if shape == "box":
         return [_box(-s.L / 2, s.L / 2, -s.Wd / 2, s.Wd / 2, 0.0, s.top)]
     if shape == "wire":

@@ -8,7 +8,7 @@ task/class embeddings with the optional task–class graph convolution, the grou
 (instance, class and task mAP as in Murali et al., 2020), AdamW with a cosine schedule, and the
 public ``score(points, task, grasps)`` / ``affordance(points, task)``.
 
-Batches follow the TOG contract of ``datamodules/tog.py`` (``points`` ``B×N×3``, ``task``,
+Batches follow the TOG contract of ``datamodules/tog/`` (``points`` ``B×N×3``, ``task``,
 ``object_class``, ``grasps`` ``B×G×4×4``, ``control_points`` ``B×G×6×3``, ``labels`` ``B×G`` in
 {1, 0, −1}, ``meta``).
 """

@@ -1,6 +1,6 @@
 """Occluded table-top scenes for view planning: a synthetic TOG object among box occluders.
 
-One scene = one object instance of :class:`datamodules.synthetic_tog.SyntheticTOGGenerator`
+One scene = one object instance of :class:`datamodules.tog.synthetic.SyntheticTOGGenerator`
 (part-labelled points, antipodal grasps with their held parts), one task the class affords,
 a random heading, box occluders and an initial camera. Everything is a pure function of
 ``(seed, class, instance, task)``.
@@ -18,7 +18,7 @@ a random heading, box occluders and an initial camera. Everything is a pure func
 * **Distractors**: ``n_distractors`` further boxes at random azimuths around the object.
 * **Segmentation is given** (as in GCNGrasp-VP's setting): the scene cloud is
   ``object points`` followed by ``occluder points``; a view (:meth:`OccludedScene.view`) renders
-  the union with :func:`~datamodules.synthetic_tog.render_partial` (so occluders hide the object
+  the union with :func:`~datamodules.tog.synthetic.render_partial` (so occluders hide the object
   and the object hides occluders) and splits the visible indices back into the two sets.
 
 Occluder surfaces are sampled area-weighted at ``occluder_density`` points per m² (the
@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from datamodules.synthetic_tog import PARTS, TASK_PARTS, TASKS, SyntheticTOGGenerator, grasp_regions, render_partial
+from datamodules.tog.synthetic import PARTS, TASK_PARTS, TASKS, SyntheticTOGGenerator, grasp_regions, render_partial
 from zoo.errors import ConfigError
 from zoo.geometry.poses import look_at, rotation_z
 
@@ -64,7 +64,7 @@ def box_surface(centre, size, yaw: float, density: float, rng: np.random.Generat
 
 def grasp_collides(grasps: np.ndarray, widths: np.ndarray, points: np.ndarray) -> np.ndarray:
     """``(G,)`` bool: whether any of ``points`` lies in a grasp's palm or finger boxes (the
-    generator's own collision rule, :func:`~datamodules.synthetic_tog.grasp_regions`)."""
+    generator's own collision rule, :func:`~datamodules.tog.synthetic.grasp_regions`)."""
     if len(points) == 0 or len(grasps) == 0:
         return np.zeros(len(grasps), bool)
     reg = grasp_regions(np.asarray(points, np.float32), np.asarray(grasps, np.float64), np.asarray(widths, np.float64))
@@ -158,7 +158,7 @@ class SceneGenerator:
         distractor_height: distractor box heights (metres); their widths/depths use the ranges above.
         occluder_density: occluder surface points per m² (25,000).
         n_points, grasps_per_instance: object cloud size and grasps (the DataModule's 2048 and 32).
-        render: keyword arguments of :func:`~datamodules.synthetic_tog.render_partial`.
+        render: keyword arguments of :func:`~datamodules.tog.synthetic.render_partial`.
     """
 
     def __init__(self, **kwargs: Any):

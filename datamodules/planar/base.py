@@ -1,43 +1,32 @@
-"""The planar grasp DataModule and its batch contract.
+"""Planar samples: the dataset bases, the augmentation and the collate function.
 
-Every planar source (the synthetic generator here; the Cornell and Jacquard readers) yields raw
-geometry: a depth image in metres, optionally an RGB image, and the positive grasp rectangles in
-that image's pixels. The dataset turns it into one training sample — missing depth inpainted,
-image and rectangles augmented together (rotation, scale, shift), cropped to ``image_size`` —
-and :func:`collate_planar` stacks samples into the batch of DESIGN.md:
-
-- ``image``: float32 ``(B, C, H, W)``; channel 0 is depth in metres (before normalisation, which
-  the model does) for ``input=depth|rgbd``; RGB channels are in ``[0, 1]``;
-- ``grasps``: float32 ``(B, G, 5)`` rows ``(cx, cy, angle, width, jaw)``, padded with NaN rows;
-- ``meta``: dict of lists — ``id``, ``object_id``, ``path``.
+:class:`PlanarDataset` turns one raw sample of a source (depth in metres, optional RGB, grasp
+rectangles in that image's pixels) into a training sample; :func:`collate_planar` stacks samples
+into the batch documented in :mod:`datamodules.planar`. :class:`FilePlanarDataset` is the base of
+the on-disk readers (:mod:`datamodules.planar.cornell`, :mod:`datamodules.planar.jacquard`);
+:class:`SyntheticPlanarDataset` serves the generator of :mod:`datamodules.planar.synthetic`.
 """
 from __future__ import annotations
 
 import copy
-import json
 import math
 import warnings
-from pathlib import Path
 from typing import Any
 
 import cv2
-import lightning as L
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from datamodules.loaders import SplitLoaders
-from zoo.errors import ConfigError, DataError, check
+from datamodules.splits import read_object_map
+from zoo.errors import DataError
 from zoo.geometry import rect_to_corners, wrap_angle
-from zoo.planar.preprocess import INPUT_CHANNELS, inpaint_depth
+from zoo.imaging import inpaint_depth
 
-__all__ = [
-    "AUGMENT_DEFAULTS", "SOURCES", "CROPS", "augment_affine", "transform_rects", "PlanarDataset", "SyntheticPlanarDataset",
-    "FilePlanarDataset", "collate_planar", "PlanarGraspDataModule",
-]
+__all__ = ["AUGMENT_DEFAULTS", "CROPS", "augment_affine", "transform_rects", "PlanarDataset", "SyntheticPlanarDataset",
+           "FilePlanarDataset", "collate_planar"]
 
 AUGMENT_DEFAULTS: dict[str, Any] = {"rotate": 180.0, "scale": (0.9, 1.1), "shift": 20.0}
-SOURCES = ("synthetic", "cornell", "jacquard")
 CROPS = ("centre", "grasps")
 
 
@@ -164,7 +153,7 @@ class PlanarDataset(Dataset):
 
 
 class SyntheticPlanarDataset(PlanarDataset):
-    """Samples ``indices`` of a :class:`~datamodules.synthetic_planar.SyntheticPlanarGenerator`.
+    """Samples ``indices`` of a :class:`~datamodules.planar.synthetic.SyntheticPlanarGenerator`.
 
     Each sample is a pure function of the generator's seed and its index, so the data are the
     same whatever the number of workers or the order of access.
@@ -254,8 +243,6 @@ class FilePlanarDataset(PlanarDataset):
 
     def set_objects(self, mapping_file, normalise=None) -> None:
         """Take object ids from an ``image_id,object_id`` file; every image must be listed."""
-        from datamodules.splits import read_object_map
-
         mapping = read_object_map(mapping_file, normalise=normalise)
         missing = [s["id"] for s in self.samples if s["id"] not in mapping]
         if missing:
@@ -282,174 +269,3 @@ def collate_planar(items: list[dict]) -> dict:
         grasps[k, : len(it["grasps"])] = it["grasps"]
     meta = {key: [it["meta"][key] for it in items] for key in items[0]["meta"]}
     return {"image": torch.stack([it["image"] for it in items]), "grasps": grasps, "meta": meta}
-
-
-class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
-    """Planar grasp data from a configured source.
-
-    Args:
-        source: ``synthetic`` (procedural scenes, see :mod:`datamodules.synthetic_planar`),
-            ``cornell`` (:mod:`datamodules.cornell`) or ``jacquard`` (:mod:`datamodules.jacquard`).
-        input: ``depth`` (1 channel) | ``rgb`` (3) | ``rgbd`` (4, depth first). Batches carry depth
-            in metres and RGB in ``[0, 1]``; the model normalises them as GG-CNN / GR-ConvNet do
-            (depth minus its per-image mean, clipped to ``[-1, 1]``; RGB minus its per-image
-            channel means — :func:`zoo.planar.preprocess.normalise_image`).
-        image_size: side of the square crop fed to the network (300 as in GG-CNN). Cornell: a
-            crop of native pixels; Jacquard: the whole image resized to this side.
-        batch_size, num_workers: loader settings (workers are persistent).
-        seed: seed of the generator (and of the splits of file-based sources).
-        n_train, n_val, n_test: split sizes for the synthetic source.
-        augment: ``rotate`` (max degrees, uniform ±), ``scale`` ([lo, hi]), ``shift`` (max pixels);
-            applied to training samples only, image and rectangles together.
-        generator: keyword arguments of the synthetic generator (its ``size`` defaults to
-            ``image_size``).
-        root: folder of the Cornell / Jacquard copy (required for those sources).
-        split: ``image`` (images shuffled into parts) or ``object`` (no object in two parts);
-            see :mod:`datamodules.splits`.
-        folds, fold: ``folds > 1`` for k-fold cross-validation, testing on fold ``fold``;
-            ``folds = 1`` uses ``test_fraction``.
-        val_fraction, test_fraction: shares of images (or objects) for validation and test.
-        objects_csv: ``image_id,object_id`` mapping file. Needed for ``split=object`` on Cornell,
-            whose file names do not say which object an image shows; Jacquard's object folders do.
-        crop: centre of the crop — ``centre`` (default: the image centre, never looks at the
-            labels) or ``grasps`` (the centre of the ground-truth rectangles, as the GG-CNN /
-            GR-ConvNet readers centre every crop, test included; it uses the labels to choose
-            where to look, so its test numbers are optimistic). Jacquard images are resized whole
-            to ``image_size``, so both give the same crop there.
-        run_dir: where to record the split (``split.json``: settings and ids per part); the CLI
-            passes its run directory. None: not recorded.
-    """
-
-    collate = staticmethod(collate_planar)
-
-    def __init__(
-        self,
-        source: str = "synthetic",
-        input: str = "depth",
-        image_size: int = 300,
-        batch_size: int = 8,
-        num_workers: int = 1,
-        seed: int = 0,
-        n_train: int = 2000,
-        n_val: int = 200,
-        n_test: int = 200,
-        augment: dict | None = None,
-        generator: dict | None = None,
-        root: str | None = None,
-        pin_memory: bool = False,
-        split: str = "image",
-        folds: int = 1,
-        fold: int = 0,
-        val_fraction: float = 0.1,
-        test_fraction: float = 0.1,
-        objects_csv: str | None = None,
-        crop: str = "centre",
-        run_dir: str | None = None,
-    ):
-        super().__init__()
-        from datamodules.splits import _check_settings
-
-        check(source in SOURCES, "data.source", f"unknown source {source!r}; expected one of: {', '.join(SOURCES)}")
-        check(input in INPUT_CHANNELS, "data.input", f"must be one of {sorted(INPUT_CHANNELS)}, got {input!r}")
-        check(int(image_size) >= 32, "data.image_size", f"must be >= 32 pixels, got {image_size}")
-        check(int(batch_size) >= 1, "data.batch_size", f"must be >= 1, got {batch_size}")
-        check(int(num_workers) >= 0, "data.num_workers", f"must be >= 0, got {num_workers}")
-        for key, n in (("n_train", n_train), ("n_val", n_val), ("n_test", n_test)):
-            check(int(n) >= 1, f"data.{key}", f"must be >= 1, got {n}")
-        check(crop in CROPS, "data.crop", f"must be one of {list(CROPS)}, got {crop!r}")
-        _check_settings(split, folds, fold, val_fraction, test_fraction)
-        if source != "synthetic":
-            check(root is not None and str(root) != "", "data.root",
-                  f"is required for source={source}: the folder of your {source.capitalize()} copy (data.root=/path)")
-            check(Path(root).is_dir(), "data.root", f"not a directory: {root}")
-            if objects_csv is not None:
-                check(Path(objects_csv).is_file(), "data.objects_csv", f"file not found: {objects_csv}")
-            if split == "object" and source == "cornell" and objects_csv is None:
-                hint = Path(root) / "objects.csv"
-                raise ConfigError("data.objects_csv", "split=object on Cornell needs an image_id,object_id mapping "
-                                  "file (Cornell's file names do not name the object)"
-                                  + (f"; found {hint}: data.objects_csv={hint}" if hint.is_file() else ""))
-        aug = {**AUGMENT_DEFAULTS, **(augment or {})}
-        unknown = set(aug) - set(AUGMENT_DEFAULTS)
-        check(not unknown, "data.augment", f"unknown keys {sorted(unknown)}; expected {sorted(AUGMENT_DEFAULTS)}")
-        check(aug["rotate"] >= 0, "data.augment.rotate", f"must be >= 0 degrees, got {aug['rotate']}")
-        check(len(aug["scale"]) == 2 and 0 < aug["scale"][0] <= aug["scale"][1], "data.augment.scale",
-              f"must be [lo, hi] with 0 < lo <= hi, got {aug['scale']}")
-        check(aug["shift"] >= 0, "data.augment.shift", f"must be >= 0 pixels, got {aug['shift']}")
-        self.source, self.input, self.image_size = source, input, int(image_size)
-        self.batch_size, self.num_workers, self.seed = int(batch_size), int(num_workers), int(seed)
-        self.sizes = {"train": int(n_train), "val": int(n_val), "test": int(n_test)}
-        self.augment = aug
-        self.generator_kwargs = dict(generator or {})
-        self.root = root
-        self.pin_memory = pin_memory
-        self.split_settings = {"split": split, "folds": int(folds), "fold": int(fold),
-                               "val_fraction": float(val_fraction), "test_fraction": float(test_fraction)}
-        self.objects_csv = objects_csv
-        self.crop = crop
-        self.run_dir = run_dir
-        self.split_record: dict | None = None
-        self.datasets: dict[str, PlanarDataset] = {}
-
-    @property
-    def channels(self) -> int:
-        return INPUT_CHANNELS[self.input]
-
-    def _synthetic(self) -> dict[str, PlanarDataset]:
-        from datamodules.synthetic_planar import SyntheticPlanarGenerator
-
-        kwargs = {"size": (self.image_size, self.image_size), **self.generator_kwargs, "seed": self.seed}
-        try:
-            gen = SyntheticPlanarGenerator(**kwargs)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError("data.generator", str(exc)) from None
-        out, start = {}, 0
-        for split in ("train", "val", "test"):
-            idx = range(start, start + self.sizes[split])
-            start += self.sizes[split]
-            out[split] = SyntheticPlanarDataset(
-                gen, idx, image_size=self.image_size, input=self.input, augment=self.augment, train=split == "train",
-                crop=self.crop,
-            )
-        return out
-
-    def _files(self) -> dict[str, PlanarDataset]:
-        from datamodules.splits import make_split
-
-        if self.source == "cornell":
-            from datamodules.cornell import CornellDataset as cls
-        else:
-            from datamodules.jacquard import JacquardDataset as cls
-        full = cls(self.root, objects_csv=self.objects_csv, image_size=self.image_size, input=self.input,
-                   augment=self.augment, train=False, crop=self.crop)
-        st = self.split_settings
-        parts = make_split(full.ids, full.object_ids, mode=st["split"], folds=st["folds"], fold=st["fold"],
-                           val_fraction=st["val_fraction"], test_fraction=st["test_fraction"], seed=self.seed)
-        ids, objs = full.ids, full.object_ids
-        self.split_record = {
-            "source": self.source,
-            "root": str(Path(self.root).resolve()),
-            **st,
-            "seed": self.seed,
-            "objects_csv": None if self.objects_csv is None else str(Path(self.objects_csv).resolve()),
-            "input": self.input,
-            "image_size": self.image_size,
-            "crop": self.crop,
-            "counts": {k: len(v) for k, v in parts.items()},
-            "objects": {k: sorted({objs[i] for i in v}) for k, v in parts.items()},
-            "ids": {k: [ids[i] for i in v] for k, v in parts.items()},
-            "skipped": dict(full.skipped),
-            "empty": list(full.empty),
-        }
-        return {k: full.subset(v, train=k == "train") for k, v in parts.items()}
-
-    def setup(self, stage: str | None = None) -> None:
-        if self.datasets:
-            return
-        self.datasets = self._synthetic() if self.source == "synthetic" else self._files()
-        if self.split_record is not None and self.run_dir:
-            trainer = getattr(self, "trainer", None)
-            if trainer is None or trainer.is_global_zero:
-                out = Path(self.run_dir)
-                out.mkdir(parents=True, exist_ok=True)
-                (out / "split.json").write_text(json.dumps(self.split_record, indent=1) + "\n")

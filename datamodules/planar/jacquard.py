@@ -39,7 +39,7 @@ import lightning as L
 import numpy as np
 
 from datamodules.images import read_depth_image, read_rgb_image, read_text_lines
-from datamodules.planar import FilePlanarDataset
+from datamodules.planar.base import FilePlanarDataset
 from zoo.errors import DataError
 from zoo.geometry import wrap_angle
 
@@ -48,7 +48,6 @@ __all__ = [
     "JacquardDataset",
     "read_jacquard_grasps",
     "write_jacquard_grasps",
-    "write_jacquard_sample",
     "JacquardPredictionWriter",
     "grasps_to_source",
 ]
@@ -104,29 +103,6 @@ def write_jacquard_grasps(path: str | Path, rects: np.ndarray) -> None:
     Path(path).write_text("".join(lines))
 
 
-def write_jacquard_sample(root, object_id: str, index: int, depth: np.ndarray, rgb: np.ndarray,
-                          grasps: np.ndarray, mask: np.ndarray | None = None) -> str:
-    """Write one image in Jacquard's layout under ``root/<object_id>/``; returns its id ``<index>_<object_id>``.
-
-    ``depth`` (H, W) float32 metres, ``rgb`` (H, W, 3) uint8, ``grasps`` (G, 5) GraspZoo rows in
-    the image's pixels; ``mask`` (H, W) bool/uint8 (default: pixels nearer than the median depth).
-    The stereo depth file is a copy of the perfect one. Used by the tests and benchmarks.
-    """
-    folder = Path(root) / str(object_id)
-    folder.mkdir(parents=True, exist_ok=True)
-    sid = f"{int(index)}_{object_id}"
-    depth = np.asarray(depth, np.float32)
-    if mask is None:
-        mask = depth < np.median(depth[depth > 0]) - 1e-3
-    for name, img in ((f"{sid}_perfect_depth.tiff", depth), (f"{sid}_stereo_depth.tiff", depth),
-                      (f"{sid}_RGB.png", np.ascontiguousarray(np.asarray(rgb, np.uint8)[..., ::-1])),
-                      (f"{sid}_mask.png", (np.asarray(mask) > 0).astype(np.uint8) * 255)):
-        if not cv2.imwrite(str(folder / name), img):
-            raise OSError(f"could not write {folder / name}")
-    write_jacquard_grasps(folder / f"{sid}_grasps.txt", grasps)
-    return sid
-
-
 # ------------------------------------------------------------------------------------------------
 # dataset
 # ------------------------------------------------------------------------------------------------
@@ -149,7 +125,7 @@ class JacquardDataset(FilePlanarDataset):
     (area average) so that the longer side is ``image_size``, and the rectangles with them
     (``frame`` in the loaded sample maps file pixels to the resized ones). ``object_id`` is the
     object folder's name unless ``objects_csv`` maps images (``<i>_<object>``) to objects.
-    Keyword arguments as :class:`~datamodules.planar.PlanarDataset`.
+    Keyword arguments as :class:`~datamodules.planar.base.PlanarDataset`.
     """
 
     source = "jacquard"

@@ -1,4 +1,4 @@
-"""Reader of the TaskGrasp dataset (Murali et al. 2020, "Same Object, Different Grasps") and a fixture writer.
+"""Reader of the TaskGrasp dataset (Murali et al. 2020, "Same Object, Different Grasps").
 
 On-disk layout (as released)::
 
@@ -38,15 +38,14 @@ from __future__ import annotations
 import re
 import warnings
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from zoo.errors import ConfigError, DataError
-from zoo.geometry.poses import GRASP_DEPTH_RATIO, GRIPPER_DEPTH, invert_pose
+from zoo.geometry.poses import GRASP_DEPTH_RATIO, GRIPPER_DEPTH
 
 __all__ = ["LABELS", "SPLIT_DIRS", "TASKGRASP_TO_GRIPPER", "parse_annotation", "object_class", "TaskGraspDataset",
-           "taskgrasp_vocab", "write_taskgrasp_fixture"]
+           "taskgrasp_vocab"]
 
 #: TaskGrasp label -> meaning; only 1 counts as positive
 LABELS = {1: "True", 0: "Weak True", -1: "Weak False", -2: "False"}
@@ -272,68 +271,3 @@ class TaskGraspDataset:
 
     def __getitem__(self, i: int) -> dict:
         return self.record(i)
-
-
-def write_taskgrasp_fixture(root, classes: Sequence[str] = ("mug", "knife", "spatula", "bottle"), per_class: int = 2,
-                            grasps_per_object: int = 8, n_points: int = 512, folds: int = 2, seed: int = 0,
-                            offset=(0.3, -0.2, 0.7), weak_fraction: float = 0.3) -> dict:
-    """Write a small dataset in the TaskGrasp layout under ``root`` (objects from the synthetic generator).
-
-    Objects are synthetic instances (``<k>_<class>``), their clouds shifted by ``offset`` (so a
-    reader must centre them) with an rgb column block; grasps are stored in the TaskGrasp gripper
-    frame (the inverse of :data:`TASKGRASP_TO_GRIPPER`) and shifted with the cloud. Annotations:
-    for every object and every task in its task list, one line per grasp; positives are ``1``,
-    negatives ``-2`` or (a ``weak_fraction`` of them) ``-1`` / ``0`` (weak labels, which the reader
-    must treat as negatives). Split files for ``i``, ``o`` and ``t`` with ``folds`` folds are
-    written with :func:`~datamodules.synthetic_tog.tog_split`, each line an annotation line.
-
-    Returns a summary: ``objects`` (id -> class), ``lines`` (all annotation lines),
-    ``grasps`` ((obj, id) -> pose in the GraspZoo frame, centred), ``centres``.
-    """
-    from datamodules.synthetic_tog import SyntheticTOGGenerator, tog_split
-
-    root = Path(root)
-    rng = np.random.default_rng(seed)
-    gen = SyntheticTOGGenerator(seed=seed, n_instances_per_class=per_class, classes=list(classes), n_points=n_points,
-                                grasps_per_instance=grasps_per_object, n_views=0)
-    inv = invert_pose(TASKGRASP_TO_GRIPPER)
-    lines: list[str] = []
-    objects, grasps, centres = {}, {}, {}
-    for cls in classes:
-        for k in range(per_class):
-            inst = gen.instance(cls, k)
-            obj = inst.instance_id
-            objects[obj] = cls
-            scan = root / "scans" / obj
-            scan.mkdir(parents=True, exist_ok=True)
-            shift = np.asarray(offset, np.float64) + rng.normal(0, 0.01, 3)
-            rgb = rng.integers(0, 256, (len(inst.points), 3)).astype(np.float64)
-            np.save(scan / "fused_pc_clean.npy", np.concatenate([inst.points + shift, rgb], 1))
-            centres[obj] = np.asarray(inst.points, np.float64).mean(0) + shift
-            for gid, pose in enumerate(inst.grasps.astype(np.float64)):
-                stored = pose @ inv
-                stored[:3, 3] += shift
-                (scan / "grasps" / str(gid)).mkdir(parents=True, exist_ok=True)
-                np.save(scan / "grasps" / str(gid) / "grasp.npy", stored)
-                g = pose.copy()
-                g[:3, 3] += shift - centres[obj]
-                grasps[(obj, gid)] = g
-            for task in gen.tasks_of(cls, k):
-                for gid, y in enumerate(inst.labels(task)):
-                    if y == 1:
-                        label = 1
-                    else:
-                        label = int(rng.choice([-1, 0])) if rng.random() < weak_fraction else -2
-                    lines.append(f"{obj}-{gid}-{task}:{label}")
-    root.mkdir(parents=True, exist_ok=True)
-    (root / "task2_results.txt").write_text("\n".join(lines) + "\n")
-    parsed = [parse_annotation(ln) for ln in lines]
-    keys = {"i": [p[0] for p in parsed], "o": [object_class(p[0]) for p in parsed], "t": [p[2] for p in parsed]}
-    for mode, key in keys.items():
-        for f in range(folds):
-            parts = tog_split(key, folds=folds, fold=f, val_fraction=0.2, seed=seed)
-            folder = root / "splits_final" / mode / str(f)
-            folder.mkdir(parents=True, exist_ok=True)
-            for part, idx in parts.items():
-                (folder / f"{part}_split.txt").write_text("".join(lines[i] + "\n" for i in idx))
-    return {"objects": objects, "lines": lines, "grasps": grasps, "centres": centres}

@@ -1,27 +1,11 @@
-"""The task-oriented grasping (TOG) DataModule and its batch contract.
+"""The task-oriented grasping (TOG) DataModule: raw records -> contract samples -> batches.
 
-A *raw source* — :class:`~datamodules.synthetic_tog.SyntheticTOGDataset` or
-:class:`~datamodules.taskgrasp.TaskGraspDataset` — has ``items`` (one dict per sample with at
-least ``instance_id``, ``class_name``, ``task``) and ``record(i)``, a dict with
-
-- ``points (P, 3)`` float32, object-centred metres; ``part_labels (P,)`` int64 (-1 = unknown);
-- ``grasps (Gi, 4, 4)`` poses in the gripper frame of :mod:`zoo.geometry.poses`, same frame;
-- ``labels (Gi,)`` float32 in {0, 1}; ``task``, ``class_name``, ``instance_id``, ``view`` (-1 =
-  complete cloud) and ``camera_pose`` (4x4 or None).
-
-:class:`TOGSamples` turns records into contract samples (``num_points`` points drawn without
-replacement, or with replacement from a smaller cloud; ``grasps_per_sample`` grasps padded with
-identity poses labelled -1; train-only augmentation) and :func:`collate_tog` stacks them into
-
-- ``points`` float32 ``(B, N, 3)``; ``part_labels`` int64 ``(B, N)``;
-- ``task``, ``object_class`` int64 ``(B,)`` (ids into ``dm.tasks`` / ``dm.classes``);
-- ``grasps`` float32 ``(B, G, 4, 4)``; ``control_points`` float32 ``(B, G, 6, 3)``;
-- ``labels`` float32 ``(B, G)`` in {1, 0, -1}; ``meta``: list of ``B`` dicts (``instance_id``,
-  ``class_name``, ``task_name``, ``view``, ``camera_pose`` as a nested list or None).
+The record and batch contracts are documented in :mod:`datamodules.tog`.
 """
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import lightning as L
@@ -30,6 +14,8 @@ import torch
 from torch.utils.data import Dataset
 
 from datamodules.loaders import SplitLoaders
+from datamodules.tog.synthetic import CLASSES, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator, tog_split
+from datamodules.tog.taskgrasp import TaskGraspDataset, taskgrasp_vocab
 from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, rotation_z
 
@@ -126,8 +112,8 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
     """Task-oriented grasping data: synthetic part-labelled objects or a TaskGrasp copy.
 
     Args:
-        source: ``synthetic`` (:mod:`datamodules.synthetic_tog`) or ``taskgrasp``
-            (:mod:`datamodules.taskgrasp`, needs ``root``).
+        source: ``synthetic`` (:mod:`datamodules.tog.synthetic`) or ``taskgrasp``
+            (:mod:`datamodules.tog.taskgrasp`, needs ``root``).
         root: the TaskGrasp folder (``scans/``, ``task2_results.txt``, ``splits_final/``).
         split: held-out ``instance``, ``task`` or ``class`` (TaskGrasp's i / t / o protocols).
         fold, folds: cross-validation fold tested on, of ``folds`` (4, as TaskGrasp). For
@@ -145,7 +131,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         augment: ``rotate_z`` (degrees, uniform +-), ``jitter`` / ``jitter_clip`` (metres);
             training samples only.
         generator: further keyword arguments of
-            :class:`~datamodules.synthetic_tog.SyntheticTOGGenerator` (``render``, ``cameras``,
+            :class:`~datamodules.tog.synthetic.SyntheticTOGGenerator` (``render``, ``cameras``,
             ``grasping``, ``classes``).
         max_cloud_points: TaskGrasp clouds are subsampled to this many points on load (16384).
     """
@@ -175,8 +161,6 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         for k, v in aug.items():
             check(float(v) >= 0, f"data.augment.{k}", f"must be >= 0, got {v}")
         if source == "taskgrasp":
-            from pathlib import Path
-
             check(root is not None and str(root) != "", "data.root",
                   "is required for source=taskgrasp: the TaskGrasp folder (data.root=/path)")
             check(Path(root).is_dir(), "data.root", f"not a directory: {root}")
@@ -199,8 +183,6 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
 
     # -- sources ------------------------------------------------------------------------------------
     def _synthetic(self) -> dict[str, tuple[Any, list[int]]]:
-        from datamodules.synthetic_tog import CLASSES, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator, tog_split
-
         kwargs = {"n_instances_per_class": self.n_instances_per_class, "n_points": self.n_surface_points,
                   "grasps_per_instance": self.grasps_per_sample,
                   "n_views": self.n_views if self.views == "partial" else 0,   # complete clouds need no rendering
@@ -220,8 +202,6 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         return {k: (raw, v) for k, v in parts.items()}
 
     def _taskgrasp(self) -> dict[str, tuple[Any, list[int]]]:
-        from datamodules.taskgrasp import TaskGraspDataset, taskgrasp_vocab
-
         out = {}
         for part in ("train", "val", "test"):
             ds = TaskGraspDataset(self.root, split=self.split, fold=self.fold, part=part,

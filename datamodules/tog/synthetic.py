@@ -50,6 +50,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from datamodules.splits import make_split
 from zoo.errors import ConfigError
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, grasp_pose, look_at
 
@@ -696,8 +697,6 @@ def tog_split(keys: Sequence[str], folds: int = 4, fold: int = 0, val_fraction: 
     parts and the test parts of all folds cover every group once (TaskGrasp's held-out
     instance / task / class cross-validation). ``folds = 1`` holds out 10 % for test.
     """
-    from datamodules.splits import make_split
-
     try:
         return make_split(list(keys), objects=list(keys), mode="object", folds=int(folds), fold=int(fold),
                           val_fraction=val_fraction, test_fraction=0.1, seed=int(seed))

@@ -31,7 +31,7 @@ normalisation (depth minus its per-image mean, clipped to ``[-1, 1]``; RGB minus
 channel means) is the model's job (:func:`zoo.planar.preprocess.normalise_image`). The crop is a
 ``image_size`` square of native pixels (300 × 300 as in GG-CNN), centred on the image centre by
 default or on the ground-truth rectangles with ``crop="grasps"`` (what the reference readers do,
-test time included; see :class:`~datamodules.planar.PlanarDataset`).
+test time included; see :class:`~datamodules.planar.base.PlanarDataset`).
 """
 from __future__ import annotations
 
@@ -43,9 +43,10 @@ import cv2
 import numpy as np
 
 from datamodules.images import read_depth_image, read_rgb_image, read_text_lines
-from datamodules.planar import FilePlanarDataset
+from datamodules.planar.base import FilePlanarDataset
 from zoo.errors import DataError
 from zoo.geometry import rect_from_corners
+from zoo.imaging import inpaint_depth
 
 __all__ = [
     "CORNELL_SHAPE",
@@ -199,8 +200,6 @@ def convert_cornell(root: str | Path, force: bool = False, progress: bool = True
     Existing tiffs are kept unless ``force``. The image size is the RGB image's (640 × 480 when
     there is none). Returns ``{"converted": n, "skipped": n, "files": [...]}``.
     """
-    from zoo.planar.preprocess import inpaint_depth
-
     root = Path(root)
     if not root.is_dir():
         raise DataError(f"{root}: not a directory (expected the root of a Cornell copy)")
@@ -250,7 +249,7 @@ class CornellDataset(FilePlanarDataset):
     remained. ``objects_csv``: an ``image_id,object_id`` mapping (see
     :func:`datamodules.splits.read_object_map`); without one every image is its own object.
 
-    Keyword arguments as :class:`~datamodules.planar.PlanarDataset` (``image_size``, ``input``,
+    Keyword arguments as :class:`~datamodules.planar.base.PlanarDataset` (``image_size``, ``input``,
     ``augment``, ``train``, ``crop``).
     """
 

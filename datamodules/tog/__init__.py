@@ -1,0 +1,46 @@
+"""Task-oriented grasping (TOG) data: the synthetic part-labelled benchmark, the TaskGrasp reader, one DataModule.
+
+Modules: :mod:`~datamodules.tog.synthetic` (procedural objects, tasks, antipodal grasps, partial
+views, splits), :mod:`~datamodules.tog.taskgrasp` (the TaskGrasp release) and
+:mod:`~datamodules.tog.datamodule` (:class:`TOGDataModule`, ``data=synthetic_tog | taskgrasp``).
+Of the rest of GraspZoo they import only :mod:`zoo.errors` and :mod:`zoo.geometry` (poses and the
+gripper frame of :mod:`zoo.geometry.poses`: approach ``+z``, closing ``+x``, metres).
+
+Record and batch
+----------------
+A *raw source* — :class:`~datamodules.tog.synthetic.SyntheticTOGDataset` or
+:class:`~datamodules.tog.taskgrasp.TaskGraspDataset` — has ``items`` (one dict per sample with at
+least ``instance_id``, ``class_name``, ``task``) and ``record(i)``, a dict with
+
+- ``points (P, 3)`` float32, object-centred metres; ``part_labels (P,)`` int64 (-1 = unknown);
+- ``grasps (Gi, 4, 4)`` poses in the gripper frame of :mod:`zoo.geometry.poses`, same frame;
+- ``labels (Gi,)`` float32 in {0, 1}; ``task``, ``class_name``, ``instance_id``, ``view`` (-1 =
+  complete cloud) and ``camera_pose`` (4x4 or None).
+
+:class:`~datamodules.tog.datamodule.TOGSamples` turns records into contract samples
+(``num_points`` points drawn without replacement, or with replacement from a smaller cloud;
+``grasps_per_sample`` grasps padded with identity poses labelled -1; train-only augmentation: a
+rotation about ``+z`` of points and grasps together, point jitter) and :func:`collate_tog` stacks
+them into
+
+- ``points`` float32 ``(B, N, 3)``; ``part_labels`` int64 ``(B, N)``;
+- ``task``, ``object_class`` int64 ``(B,)`` (ids into ``dm.tasks`` / ``dm.classes``);
+- ``grasps`` float32 ``(B, G, 4, 4)``: each the pose of the gripper frame in the object frame;
+  ``control_points`` float32 ``(B, G, 6, 3)``: the six gripper control points of
+  :func:`zoo.geometry.poses.control_points` in the object frame, metres;
+- ``labels`` float32 ``(B, G)`` in {1, 0, -1}; ``meta``: list of ``B`` dicts (``instance_id``,
+  ``class_name``, ``task_name``, ``view``, ``camera_pose`` as a nested list or None).
+
+Every source is brought to that one gripper frame before it reaches a batch (TaskGrasp's own
+frame is mapped by :data:`~datamodules.tog.taskgrasp.TASKGRASP_TO_GRIPPER`).
+"""
+from datamodules.tog.datamodule import AUGMENT_DEFAULTS, SOURCES, SPLITS, VIEWS, TOGDataModule, TOGSamples, collate_tog
+from datamodules.tog.synthetic import (CLASSES, PARTS, TASK_PARTS, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator,
+                                       render_partial, tog_split)
+from datamodules.tog.taskgrasp import TASKGRASP_TO_GRIPPER, TaskGraspDataset, parse_annotation, taskgrasp_vocab
+
+__all__ = [
+    "AUGMENT_DEFAULTS", "SOURCES", "SPLITS", "VIEWS", "TOGSamples", "collate_tog", "TOGDataModule",
+    "CLASSES", "TASKS", "PARTS", "TASK_PARTS", "SyntheticTOGGenerator", "SyntheticTOGDataset", "render_partial", "tog_split",
+    "TaskGraspDataset", "TASKGRASP_TO_GRIPPER", "parse_annotation", "taskgrasp_vocab",
+]

@@ -1,0 +1,131 @@
+"""The layering rules of ARCHITECTURE.md as tests: import-linter's contracts (pyproject.toml) and
+grimp's import graph (no cycle between files or packages).
+
+Each contract runs on this checkout; a copy of the tree with one forbidden import added shows that
+the contracts do fail when the rule is broken.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+import arch_metrics  # noqa: E402
+
+# contract id (pyproject.toml) -> met on this branch
+CONTRACTS = ("leaves", "metrics", "data", "data-acyclic")
+# broken until the zoo/cli/ package (every verb, with its Hydra composition, under zoo/cli/) and the
+# planar networks' own fast bodies (zoo/planar/fast.py importing no network) land
+PENDING = {
+    "hydra": "verbs outside zoo/cli (zoo/sim/cli.py, zoo/ortho/cli.py, zoo/tog/plan_cli.py, zoo/planar/export.py) "
+             "import Hydra/OmegaConf until they move into the zoo/cli/ package",
+    "zoo-acyclic": "zoo.cli <-> zoo.sweep <-> zoo.ortho.cli, zoo.planar.export -> zoo.cli and zoo.planar.module <-> "
+                   "zoo.planar.fast <-> the networks remain until zoo/cli/, zoo/sweep/ and the per-network fast bodies land",
+}
+
+_LINT = """
+import contextlib, io, json, sys
+from importlinter.cli import lint_imports
+out = {}
+for cid in sys.argv[2:]:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = lint_imports(config_filename="pyproject.toml", limit_to_contracts=(cid,), no_cache=True, no_logo=True)
+    out[cid] = {"kept": rc == 0, "report": buf.getvalue()}
+open(sys.argv[1], "w").write(json.dumps(out))
+"""
+
+
+def lint(root: Path, contracts, tmp: Path) -> dict[str, dict]:
+    """Run import-linter's ``contracts`` on the tree at ``root`` in a fresh process (so that the
+    tree's own packages are the ones analysed); ``{id: {"kept": bool, "report": text}}``."""
+    result = tmp / f"lint-{os.getpid()}-{len(list(tmp.iterdir()))}.json"
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    proc = subprocess.run([sys.executable, "-c", _LINT, str(result), *contracts], cwd=root, env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(result.read_text())
+
+
+@pytest.fixture(scope="module")
+def checkout_lint(tmp_path_factory):
+    return lint(ROOT, CONTRACTS + tuple(PENDING), tmp_path_factory.mktemp("lint"))
+
+
+@pytest.mark.parametrize("contract", CONTRACTS)
+def test_import_contract_is_kept(checkout_lint, contract):
+    res = checkout_lint[contract]
+    assert res["kept"], res["report"][-3000:]
+
+
+@pytest.mark.parametrize("contract", sorted(PENDING))
+def test_pending_import_contract(checkout_lint, request, contract):
+    request.applymarker(pytest.mark.xfail(strict=False, reason=PENDING[contract]))
+    res = checkout_lint[contract]
+    assert res["kept"], res["report"][-3000:]
+
+
+def _copy_tree(dst: Path) -> Path:
+    for name in ("zoo", "datamodules"):
+        shutil.copytree(ROOT / name, dst / name, ignore=shutil.ignore_patterns("__pycache__", "assets"))
+    shutil.copy(ROOT / "pyproject.toml", dst / "pyproject.toml")
+    return dst
+
+
+def _append(path: Path, line: str) -> None:
+    path.write_text(path.read_text() + f"\n{line}\n")
+
+
+def test_contracts_fail_when_a_forbidden_import_is_added(tmp_path):
+    tree = _copy_tree(tmp_path / "tree")
+    _append(tree / "datamodules" / "planar" / "base.py", "import zoo.planar  # noqa")            # data -> model
+    _append(tree / "zoo" / "geometry" / "iou.py", "from zoo.errors import DataError  # noqa")     # leaf -> project
+    _append(tree / "zoo" / "metrics" / "rectangle.py", "import datamodules.splits  # noqa")       # metrics -> data
+    _append(tree / "datamodules" / "splits.py", "import datamodules.planar.datamodule  # noqa")   # a cycle
+    res = lint(tree, CONTRACTS, tmp_path)
+    assert {cid: r["kept"] for cid, r in res.items()} == {cid: False for cid in CONTRACTS}
+    assert "datamodules.planar.base -> zoo.planar" in res["data"]["report"]
+    assert "zoo.geometry.iou -> zoo.errors" in res["leaves"]["report"]
+    # the untouched copy keeps them all: the failures above come from the added lines alone
+    clean = lint(_copy_tree(tmp_path / "clean"), CONTRACTS, tmp_path)
+    assert all(r["kept"] for r in clean.values()), {cid: r["report"][-1500:] for cid, r in clean.items()}
+
+
+@pytest.fixture(scope="module")
+def graph_cycles():
+    return arch_metrics.cycles(arch_metrics.import_graph(ROOT))
+
+
+def test_no_import_cycle_touches_the_data_layer_or_the_leaves(graph_cycles):
+    files, packages = graph_cycles
+    low = ("datamodules", "zoo.geometry", "zoo.metrics", "zoo.errors", "zoo.imaging")
+    touching = [c for c in files + packages if any(m == p or m.startswith(p + ".") for m in c for p in low)]
+    assert not touching, touching
+
+
+@pytest.mark.xfail(strict=False, reason="zoo.cli <-> zoo.ortho.cli <-> zoo.sweep and zoo.planar.module <-> zoo.planar.fast "
+                   "<-> the networks remain until zoo/cli/, zoo/sweep/ and the per-network fast bodies land")
+def test_no_import_cycle_between_files(graph_cycles):
+    files, _ = graph_cycles
+    assert not files, files
+
+
+@pytest.mark.xfail(strict=False, reason="zoo.cli <-> zoo.ortho <-> zoo.planar <-> zoo.sweep (zoo/planar/export.py and the "
+                   "ortho verbs import zoo.cli) remains until zoo/cli/ and zoo/sweep/ land")
+def test_no_import_cycle_between_packages(graph_cycles):
+    _, packages = graph_cycles
+    assert not packages, packages
+
+
+def test_cycle_finder_sees_a_cycle():
+    a_b = arch_metrics._sccs({"a", "b", "c", "d"}, {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}})
+    assert a_b == [["a", "b", "c"]]
+    assert arch_metrics._sccs({"a", "b"}, {"a": {"b"}}) == []
