@@ -8,8 +8,8 @@ ckpt: null              # TOG checkpoint (TOG-v2 for affordance=model)
 report: false           # true: all planners of pipeline.planners + report files; false: affordance_vp only
 results: null           # RUN/plan_results.json: rebuild that run's plan_report.md/json from it (runs nothing)
 device: cpu
-threads: 1              # torch intra-op threads for the model (1: a 1-2 k-point cloud is faster on one thread, 20x on a loaded
-                        # 2-core machine; 0 = torch's default)
+threads: 1              # torch intra-op threads for the model (1: a 1-2 k-point cloud runs fastest on one thread, above all
+                        # on a loaded machine, where parallel regions stall; 0 = torch's default)
 seed: 0                 # depth noise and the random planner, per scene
 images: 4               # scenes drawn as PNG (affordance field, target region, candidate cameras)
 progress: true

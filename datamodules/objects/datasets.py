@@ -330,7 +330,7 @@ class SyntheticObjectDataset(ObjectDataset):
     """Parametric objects of the restaurant categories with random dimensions (see the module docstring).
 
     Args:
-        n_per_class: instances per class (10; enough for a 10-fold study in seconds).
+        n_per_class: instances per class (10; one instance per class in each fold of a 10-fold study).
         n_points: points per item (1024; partial views keep at most this many).
         seed: generator seed; item ``i`` is drawn from ``default_rng([seed, i])``, so it depends
             only on the seed and its index.

@@ -124,7 +124,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         batch_size, num_workers (0: generation runs once in the main process and is cached),
         seed: seeds the generator, the synthetic split and evaluation-sample resampling.
         n_instances_per_class: synthetic instances per class (8: an epoch of a few hundred
-            samples takes a few tens of seconds on 2 CPU cores with a small PointNet++).
+            samples, sized for a small PointNet++ on a CPU).
         n_views: partial views per synthetic instance (2); n_surface_points: points of a complete
             synthetic cloud (2048); n_incompatible_tasks: all-negative tasks per instance (1).
         val_fraction: share of the non-test groups used for validation (synthetic; 0.1).

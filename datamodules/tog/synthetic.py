@@ -557,7 +557,7 @@ class TOGInstance:
 class SyntheticTOGGenerator:
     """Seeded part-labelled objects with grasps and views; ``instance(cls, k)`` is a pure function of ``(seed, cls, k)``.
 
-    Args (defaults sized for an epoch of a few tens of seconds on 2 CPU cores):
+    Args (defaults sized for a CPU run: a few hundred samples per epoch):
         seed: base seed.
         n_instances_per_class: instances per class (8; TaskGrasp has 1-15 per class).
         classes: the classes to draw (all of :data:`CLASSES`).
