@@ -21,6 +21,7 @@ from zoo.imaging import INPUT_CHANNELS
 __all__ = ["SOURCES", "PlanarGraspDataModule"]
 
 SOURCES = ("synthetic", "cornell", "jacquard")
+#: source -> reader of the on-disk datasets
 READERS = {"cornell": CornellDataset, "jacquard": JacquardDataset}
 
 
