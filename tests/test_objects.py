@@ -187,3 +187,17 @@ def test_kfold_and_fixed_splits_are_grouped_and_stratified():
     assert not set(g[tr]) & set(g[te]) and np.bincount(labels[te]).tolist() == [4, 4, 4, 4]
     with pytest.raises(ConfigError, match="eval.folds"):
         kfold_splits(labels, groups, folds=1)
+
+
+def test_object_mesh_is_the_public_draw_of_the_synthetic_classes():
+    from datamodules.objects import object_mesh
+
+    for name in OBJECT_CLASSES:
+        v, f = object_mesh(name, np.random.default_rng([0, 3]))
+        v2, f2 = object_mesh(name, np.random.default_rng([0, 3]))
+        assert np.array_equal(v, v2) and np.array_equal(f, f2)          # a pure function of the stream
+        assert v.ndim == 2 and v.shape[1] == 3 and f.shape[1] == 3 and 0 <= f.min() and f.max() < len(v)
+        size = v.max(0) - v.min(0)
+        assert 0.005 < size.max() < 0.5, (name, size)                   # metres: tableware sizes
+    with pytest.raises(ValueError, match="unknown object class 'chair'"):
+        object_mesh("chair", np.random.default_rng(0))

@@ -44,9 +44,10 @@ Bad files: :meth:`ObjectDataset.load` skips an item whose file is malformed and 
 readers raise :class:`~zoo.errors.DataError` naming the file and line.
 """
 from datamodules.objects.datasets import (OBJECT_CLASSES, ModelNet10Dataset, ObjectDataset, RestaurantDataset,
-                                          SyntheticObjectDataset, visible_points)
+                                          SyntheticObjectDataset, object_mesh, visible_points)
 from datamodules.objects.readers import read_off, read_pcd, sample_surface
 from datamodules.objects.splits import kfold_splits, train_test_split
 
 __all__ = ["OBJECT_CLASSES", "read_off", "read_pcd", "sample_surface", "ObjectDataset", "ModelNet10Dataset",
-           "RestaurantDataset", "SyntheticObjectDataset", "visible_points", "kfold_splits", "train_test_split"]
+           "RestaurantDataset", "SyntheticObjectDataset", "object_mesh", "visible_points", "kfold_splits",
+           "train_test_split"]

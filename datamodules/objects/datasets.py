@@ -14,7 +14,7 @@ from datamodules.objects.readers import read_off, read_pcd, sample_surface
 from zoo.errors import ConfigError, DataError
 
 __all__ = ["OBJECT_CLASSES", "ObjectDataset", "ModelNet10Dataset", "RestaurantDataset", "SyntheticObjectDataset",
-           "visible_points"]
+           "object_mesh", "visible_points"]
 
 OBJECT_CLASSES = ("bottle", "bowl", "flask", "fork", "knife", "mug", "plate", "spoon", "teapot", "vase")
 
@@ -295,6 +295,17 @@ def _shape(name: str, rng: np.random.Generator):
         r = r0 * (1 + amp * np.sin(2 * np.pi * freq * z / h + ph))
         return _revolve(np.r_[0, r], np.r_[0, z])
     raise ConfigError("objects.classes", f"unknown synthetic object class {name!r}; expected some of {', '.join(OBJECT_CLASSES)}")
+
+
+def object_mesh(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A random instance of the parametric class ``name`` (one of :data:`OBJECT_CLASSES`), drawn from
+    ``rng`` exactly as :class:`SyntheticObjectDataset` draws it: ``(vertices (V, 3) float metres, z up,
+    faces (F, 3) int)``. The simulator builds its restaurant objects from it. An unknown ``name``
+    raises ``ValueError``.
+    """
+    if name not in OBJECT_CLASSES:
+        raise ValueError(f"unknown object class {name!r}; known: {', '.join(OBJECT_CLASSES)}")
+    return _shape(name, rng)
 
 
 def _random_rotation(rng: np.random.Generator) -> np.ndarray:
