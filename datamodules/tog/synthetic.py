@@ -50,6 +50,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from datamodules.splits import make_split
 from zoo.errors import ConfigError
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, grasp_pose, look_at
 
@@ -556,7 +557,7 @@ class TOGInstance:
 class SyntheticTOGGenerator:
     """Seeded part-labelled objects with grasps and views; ``instance(cls, k)`` is a pure function of ``(seed, cls, k)``.
 
-    Args (defaults sized for an epoch of a few tens of seconds on 2 CPU cores):
+    Args (defaults sized for a CPU run: a few hundred samples per epoch):
         seed: base seed.
         n_instances_per_class: instances per class (8; TaskGrasp has 1-15 per class).
         classes: the classes to draw (all of :data:`CLASSES`).
@@ -696,8 +697,6 @@ def tog_split(keys: Sequence[str], folds: int = 4, fold: int = 0, val_fraction: 
     parts and the test parts of all folds cover every group once (TaskGrasp's held-out
     instance / task / class cross-validation). ``folds = 1`` holds out 10 % for test.
     """
-    from datamodules.splits import make_split
-
     try:
         return make_split(list(keys), objects=list(keys), mode="object", folds=int(folds), fold=int(fold),
                           val_fraction=val_fraction, test_fraction=0.1, seed=int(seed))
