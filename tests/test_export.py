@@ -1,4 +1,4 @@
-"""Export of the planar models (zoo.planar.export): ONNX (onnxruntime) and TorchScript parity."""
+"""Export of the planar models (zoo.planar.export, the verb in zoo/cli/export.py): ONNX (onnxruntime) and TorchScript parity."""
 import json
 
 import numpy as np

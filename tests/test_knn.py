@@ -1,4 +1,4 @@
-"""χ² K-NN, metrics and `zoo classify` (zoo/ortho/knn.py, zoo/ortho/cli.py)."""
+"""χ² K-NN, metrics and `zoo classify` (zoo/ortho/knn.py, zoo/ortho/evaluation.py, zoo/cli/classify.py)."""
 import json
 from pathlib import Path
 
@@ -92,7 +92,7 @@ def test_metrics_on_a_constructed_example():
 
 def test_evaluate_over_folds_matches_brute_force():
     from datamodules.objects import SyntheticObjectDataset, kfold_splits
-    from zoo.ortho.cli import evaluate_knn
+    from zoo.ortho.evaluation import evaluate_knn
     from zoo.ortho.knn import object_features
 
     ds = SyntheticObjectDataset(n_per_class=3, n_points=200, seed=1, classes=["bottle", "fork", "plate"])
@@ -130,7 +130,8 @@ def test_classify_bad_keys_exit_2_naming_the_key(run_zoo, tmp_path):
 
 
 def test_shipped_classify_specs_load_and_compose(root):
-    from zoo.sweep import compose_for, load_spec
+    from zoo.cli.sweep import compose_for
+    from zoo.sweep import load_spec
 
     for name, key, values in (("good_k", "model.k", [1, 3, 5, 7, 9, 11]), ("good_bins", "model.bins", list(range(30, 151, 10)))):
         for size in ("smoke", "full"):

@@ -1,11 +1,12 @@
 """``zoo classify [overrides]``: χ² K-NN object classification (GOOD / GG-CNN features), and its study extras.
 
 Composes ``configs/classify.yaml`` (dataset group ``configs/objects/``; ``data=``/``data.`` are
-aliases of ``objects=``/``objects.``), evaluates on a fixed split or by k-fold cross-validation,
-prints a rich table and writes ``metrics.json`` and ``confusion.png`` into a run directory under
-``checkpoints/classify/``. :func:`classify_run` is what ``zoo sweep`` calls for a spec with
-``verb: classify``; :func:`classify_report_extras` adds accuracy-per-value plots and the best run's
-confusion matrix to such a study's report.
+aliases of ``objects=``/``objects.``), evaluates on a fixed split or by k-fold cross-validation
+(:func:`zoo.ortho.evaluation.evaluate_knn`), prints a rich table and writes ``metrics.json`` and
+``confusion.png`` (:func:`zoo.ortho.evaluation.draw_confusion`) into a run directory under
+``checkpoints/classify/``. :func:`classify_run` is what ``zoo sweep`` runs for a spec with
+``verb: classify`` (``TRIAL``); :func:`classify_report_extras` adds accuracy-per-value plots and
+the best run's confusion matrix to such a study's report.
 """
 from __future__ import annotations
 
@@ -17,10 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from zoo.cli import _compose_verb, _instantiate, _metrics_table, _resolve_run, _write_run_config, compose
+from zoo.cli.common import Verb, compose, compose_verb, instantiate, load_checkpoint, metrics_table, quiet_libraries, \
+    resolve_run, write_run_config
 from zoo.errors import ConfigError, DataError
+from zoo.sweep import TrialRunner
 
-__all__ = ["cmd_classify", "compose_classify", "classify_run", "draw_confusion", "classify_report_extras"]
+__all__ = ["VERB", "TRIAL", "run", "compose_classify", "classify_run", "classify_report_extras"]
 
 PROTOCOLS = ("split", "cv")
 _CACHE: dict = {}            # in-process cache of loaded datasets and features (a study runs many trials)
@@ -74,7 +77,7 @@ def _dataset(cfg, progress: bool):
 
     key = json.dumps(OmegaConf.to_container(cfg.objects, resolve=True), sort_keys=True, default=str) + cfg.on_error
     if key not in _CACHE:
-        ds = _instantiate(cfg.objects, "objects")
+        ds = instantiate(cfg.objects, "objects")
         items, kept = ds.load(on_error=cfg.on_error, progress=progress)
         if len(items) < 2:
             raise DataError(f"{type(ds).__name__}: fewer than 2 readable items ({len(ds.skipped)} skipped)")
@@ -89,9 +92,7 @@ def _features(cfg, data_key: str, items: list[dict], progress: bool) -> np.ndarr
     if key not in _CACHE:
         model = None
         if cfg.model.feature == "ggcnn" and cfg.ckpt:
-            import zoo
-
-            model = zoo.load(cfg.ckpt)
+            model = load_checkpoint(cfg.ckpt, "planar", "classify")
         clouds = [it["points"] for it in items]
         if progress and cfg.model.feature == "good":
             from rich.progress import track
@@ -119,42 +120,10 @@ def _partitions(cfg, ds, kept: np.ndarray, labels: np.ndarray, groups: list[str]
     return [train_test_split(labels, groups, test_fraction=float(cfg.eval.test_fraction), seed=seed)]
 
 
-def evaluate_knn(features: np.ndarray, labels: np.ndarray, partitions, k: int, n_classes: int,
-                 distance: str = "chi2", dist_cache: dict | None = None) -> dict:
-    """K-NN over partitions: pooled metrics, per-partition instance accuracies, the confusion matrix."""
-    from zoo.ortho.knn import KNNClassifier, classification_metrics
-
-    y_true, y_pred, per = [], [], []
-    for p, (tr, te) in enumerate(partitions):
-        if len(te) == 0:
-            continue
-        knn = KNNClassifier(k=k, distance=distance)
-        if k > len(tr):
-            raise ConfigError("model.k", f"K={k} is larger than the training set ({len(tr)} items in partition {p})")
-        knn.fit(features[tr], labels[tr])
-        ck = (tr.tobytes(), te.tobytes())
-        if dist_cache is not None and ck in dist_cache:
-            D = dist_cache[ck]
-        else:
-            D = knn.distances(features[te])
-            if dist_cache is not None:
-                dist_cache[ck] = D
-        pred = knn.predict(distances=D)
-        y_true.append(labels[te])
-        y_pred.append(pred)
-        per.append(float((pred == labels[te]).mean()))
-    if not y_true:
-        raise DataError("no partition has test items")
-    m = classification_metrics(np.concatenate(y_true), np.concatenate(y_pred), n_classes)
-    m["partition_instance_accuracy"] = per
-    m["n_test"] = int(sum(len(t) for t in y_true))
-    return m
-
-
 def classify_run(cfg, choices: dict | None = None, progress: bool = False) -> dict:
     """Evaluate one composed ``classify`` config; writes the run directory, returns the summary."""
     _validate(cfg)
-    run_dir = _resolve_run(cfg, choices or {}, "classify")
+    run_dir = resolve_run(cfg, choices or {}, "classify")
     data_key, ds, items, kept = _dataset(cfg, progress)
     labels = np.array([it["label"] for it in items], dtype=np.int64)
     groups = [it["instance_id"] for it in items]
@@ -164,8 +133,10 @@ def classify_run(cfg, choices: dict | None = None, progress: bool = False) -> di
         raise ConfigError("model.k", f"K={cfg.model.k} is larger than the training set ({smallest} items)")
     feats = _features(cfg, data_key, items, progress)
     dist_cache = _CACHE.setdefault(("dist", data_key, cfg.model.feature, int(cfg.model.bins), str(cfg.ckpt), int(cfg.seed)), {})
+    from zoo.ortho.evaluation import draw_confusion, evaluate_knn
+
     m = evaluate_knn(feats, labels, parts, int(cfg.model.k), len(ds.classes), cfg.model.distance, dist_cache)
-    _write_run_config(cfg, "classify")
+    write_run_config(cfg, "classify")
     per = m["partition_instance_accuracy"]
     summary = {
         "run_dir": str(run_dir),
@@ -191,14 +162,12 @@ def classify_run(cfg, choices: dict | None = None, progress: bool = False) -> di
     return summary
 
 
-def cmd_classify(argv: list[str]) -> int:
-    """``zoo classify [--cfg job] [overrides]``; exit status 0, or 2 on a config/data error (zoo.cli.main)."""
-    from zoo.cli import _quiet_libraries
-
-    cfg, choices, _ = _compose_verb(_alias(list(argv)), "classify")
+def run(argv: list[str]) -> int:
+    """``zoo classify [--cfg job] [overrides]``; exit status 0, or 2 on a config/data error (zoo.cli.run_verb)."""
+    cfg, choices, _ = compose_verb(_alias(list(argv)), "classify")
     if cfg is None:
         return 0
-    _quiet_libraries()
+    quiet_libraries()
     from omegaconf import MissingMandatoryValue
 
     try:
@@ -209,53 +178,22 @@ def cmd_classify(argv: list[str]) -> int:
     m = summary["metrics"]
     title = (f"{summary['dataset']} · {summary['feature']} (length {summary['feature_length']}) · k={summary['k']} · "
              f"{summary['protocol']} ({summary['partitions']} partition(s), {summary['n_test']} test items)")
-    _metrics_table(title, m)
+    metrics_table(title, m)
     if summary["skipped"]:
         print(f"skipped {len(summary['skipped'])} bad file(s); see metrics.json")
     print(f"run directory: {summary['run_dir']}")
     return 0
 
 
-# -- pictures -------------------------------------------------------------------------------------------
-def draw_confusion(conf: np.ndarray, classes, path: str | Path, title: str = "") -> Path:
-    """Confusion matrix (rows true, columns predicted) as a PNG: row-normalised shading, counts in cells."""
-    import cv2
-
-    conf = np.asarray(conf)
-    c = len(conf)
-    cell, left, top = 44, 90, 70
-    img = np.full((top + c * cell + 20, left + c * cell + 20, 3), 255, np.uint8)
-    rows = conf.sum(1, keepdims=True)
-    frac = np.where(rows > 0, conf / np.maximum(rows, 1), 0.0)
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(img, title[:80], (5, 18), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, "predicted ->", (left, 36), font, 0.4, (60, 60, 60), 1, cv2.LINE_AA)
-    for i in range(c):
-        name = str(classes[i])[:10]
-        cv2.putText(img, name, (4, top + i * cell + cell // 2 + 4), font, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.putText(img, name[:5], (left + i * cell + 3, top - 8), font, 0.33, (0, 0, 0), 1, cv2.LINE_AA)
-        for j in range(c):
-            shade = int(255 * (1 - frac[i, j]))
-            x0, y0 = left + j * cell, top + i * cell
-            cv2.rectangle(img, (x0, y0), (x0 + cell, y0 + cell), (255, shade, shade), -1)
-            cv2.rectangle(img, (x0, y0), (x0 + cell, y0 + cell), (180, 180, 180), 1)
-            colour = (255, 255, 255) if frac[i, j] > 0.6 else (0, 0, 0)
-            cv2.putText(img, str(int(conf[i, j])), (x0 + 8, y0 + cell // 2 + 5), font, 0.42, colour, 1, cv2.LINE_AA)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), img)
-    return path
-
-
 def classify_report_extras(study, out_dir: Path, spec) -> None:
     """Add to a ``verb: classify`` study's report: accuracy per value (table + plot), best run's confusion matrix."""
     from optuna.trial import TrialState
 
-    from zoo.sweep_report import _plot
+    from zoo.sweep import plot_points
 
     out_dir = Path(out_dir)
     md_path = out_dir / "report.md"
-    md = md_path.read_text().replace("Reproduce: `zoo fit ", "Reproduce: `zoo classify ")
+    md = md_path.read_text()
     done = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
     lines = ["## Accuracy per value", ""]
     if not done:
@@ -287,9 +225,9 @@ def classify_report_extras(study, out_dir: Path, spec) -> None:
         mx.append(x)
         means.append(float(vals.mean()))
     name = f"accuracy_per_{'_'.join(keys) or 'config'}".replace(".", "_") + ".png"
-    _plot(out_dir / name, f"{study.study_name}: {spec.metric} per value (dots: repeats; line: mean)",
-          " ".join(keys) or "config", spec.metric, xs, ys, labels=None if numeric else [" ".join(str(json.loads(g)[k]) for k in keys) for g in order])
-    _mean_line(out_dir / name, xs, ys, mx, means)
+    plot_points(out_dir / name, f"{study.study_name}: {spec.metric} per value (dots: repeats; line: mean)",
+                " ".join(keys) or "config", spec.metric, xs, ys,
+                labels=None if numeric else [" ".join(str(json.loads(g)[k]) for k in keys) for g in order], means=(mx, means))
     lines += ["", f"![{name}]({name})", ""]
     best = study.best_trial
     src = Path(best.user_attrs.get("run_dir", "")) / "confusion.png"
@@ -300,23 +238,22 @@ def classify_report_extras(study, out_dir: Path, spec) -> None:
     md_path.write_text(md.rstrip("\n") + "\n\n" + "\n".join(lines))
 
 
-def _mean_line(path: Path, xs, ys, mx, means) -> None:
-    """Overlay the per-value means as a polyline on a plot written by ``zoo.sweep_report._plot``."""
-    import cv2
+def _trial(cfg, choices: dict, trial, metric: str) -> tuple[float, dict]:
+    """One sweep trial: a ``classify`` evaluation (no intermediate values, so never pruned)."""
+    summary = classify_run(cfg, choices)
+    if metric not in summary["metrics"]:
+        raise ConfigError("spec.metric", f"{metric!r} is not a classify metric; expected one of {', '.join(sorted(summary['metrics']))}")
+    return float(summary["metrics"][metric]), summary["metrics"]
 
-    from zoo.sweep_report import H, M, W
 
-    img = cv2.imread(str(path))
-    allx = [float(x) for x in xs] or [0.0, 1.0]
-    ally = [float(y) for y in ys] or [0.0, 1.0]
-    x0, x1, y0, y1 = min(allx), max(allx), min(ally), max(ally)
-    if x1 == x0:
-        x0, x1 = x0 - 0.5, x1 + 0.5
-    if y1 == y0:
-        y0, y1 = y0 - 0.5, y1 + 0.5
-    pts = [(int(M + (x - x0) / (x1 - x0) * (W - 2 * M)), int(H - M - (y - y0) / (y1 - y0) * (H - 2 * M))) for x, y in zip(mx, means)]
-    for a, b in zip(pts, pts[1:]):
-        cv2.line(img, a, b, (40, 40, 200), 2, cv2.LINE_AA)
-    for p in pts:
-        cv2.circle(img, p, 5, (40, 40, 200), 1, cv2.LINE_AA)
-    cv2.imwrite(str(path), img)
+TRIAL = TrialRunner(compose=compose_classify, run=_trial, overrides=("progress=false",), report_extras=classify_report_extras)
+
+VERB = Verb(
+    name="classify",
+    help="K-NN object classification (GOOD / GG-CNN features) on an object dataset",
+    run=run,
+    config="classify",
+    examples=("zoo classify data=synthetic_objects model.k=3 eval.protocol=cv eval.folds=5",
+              "zoo classify model.feature=ggcnn ckpt=checkpoints/ggcnn/RUN/checkpoints/last.ckpt"),
+    trial=TRIAL,
+)

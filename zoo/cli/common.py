@@ -1,48 +1,79 @@
-"""``python -m zoo VERB [options] [hydra overrides]``.
+"""What every verb of ``zoo`` shares: the :class:`Verb` record, config composition, run
+directories, trainers, checkpoint loading, ``--help`` text and the one error path.
 
-Verbs: ``fit``, ``test``, ``predict``, ``models``, ``data``, ``sweep``. Overrides use Hydra's syntax
-(``model=ggcnn2 trainer.max_epochs=3 +foo=1``); ``--cfg job`` prints the composed config and
-exits. A bad override, an unknown key or an out-of-range value is a one-line error naming the
-key, with exit status 2.
+Overrides use Hydra's syntax (``model=ggcnn2 trainer.max_epochs=3 +foo=1``); ``--cfg job`` prints
+the composed config and exits. A bad override, an unknown key or an out-of-range value is a
+one-line error naming the key, with exit status 2 (:func:`run_verb`).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import re
 import sys
 import time
 import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 from zoo.errors import ConfigError, DataError
 
-CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parent.parent / "configs"))
-VERBS = ("fit", "test", "predict", "models", "data", "sweep", "classify", "simulate", "plan", "export")
+__all__ = ["CONFIG_DIR", "Verb", "UsageError", "run_verb", "error_line", "quiet_libraries", "compose", "compose_verb",
+           "split_args", "instantiate", "print_cfg", "new_run_dir", "resolve_run", "write_run_config", "build_trainer",
+           "metrics_table", "scalar_metrics", "load_checkpoint", "verb_help", "config_keys"]
 
-USAGE = """usage: zoo VERB [--cfg job] [overrides ...]
-
-verbs:
-  fit       train a model            zoo fit model=ggcnn2 data.batch_size=16 trainer.max_epochs=5
-  test      evaluate a checkpoint    zoo test ckpt=checkpoints/ggcnn/RUN/checkpoints/last.ckpt
-  predict   grasps of a depth image  zoo predict ckpt=PATH input=depth.tiff n=5
-  models    list the zoo
-  data      make/convert datasets    zoo data make synthetic_planar --out DIR --n 100
-                                     zoo data convert cornell ROOT [--force]
-  sweep     Optuna study of fit runs zoo sweep sweeps/gaussian_sigma.yaml [--trials N] [--workers N]
-                                       [--storage URL] [--study NAME] [size=smoke|full] [overrides ...]
-                                     zoo sweep report NAME_or_SPEC [--storage URL]
-
-Overrides are Hydra syntax; `--cfg job` prints the composed config.
-"""
+CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parents[2] / "configs"))
 
 
 class UsageError(Exception):
     """A command-line mistake; printed as one line."""
 
 
-def _quiet_libraries() -> None:
+@dataclass(frozen=True)
+class Verb:
+    """One ``zoo`` verb: what ``zoo --help`` lists, what ``zoo NAME --help`` prints, what runs.
+
+    ``run`` takes the argument list after the verb and returns the exit status. ``config`` names
+    ``configs/<config>.yaml``, whose keys (with their comments) ``zoo NAME --help`` lists;
+    ``options`` documents verbs that take ``--options`` instead. ``subverbs`` maps a first
+    word (``zoo plan report``) to its one-line help. ``trial`` is the verb's objective for
+    ``zoo sweep`` specs with ``verb: NAME`` (a :class:`zoo.sweep.TrialRunner`), ``None`` if it
+    cannot be swept.
+    """
+
+    name: str
+    help: str
+    run: Callable[[list[str]], int]
+    usage: str = ""
+    config: str | None = None
+    options: str | Callable[[], str] = ""
+    subverbs: dict = field(default_factory=dict)
+    examples: tuple[str, ...] = ()
+    trial: object | None = None
+
+
+def error_line(verb: str, exc: BaseException) -> str:
+    """``zoo VERB: error: MESSAGE`` on one line (a multi-line message is joined)."""
+    text = " ".join(part.strip() for part in str(exc).splitlines() if part.strip()) or type(exc).__name__
+    return f"zoo {verb}: error: {text}"
+
+
+def run_verb(verb: Verb, argv: list[str]) -> int:
+    """Run ``verb`` on ``argv``: the one place where a user's mistake (:class:`UsageError`,
+    :class:`~zoo.errors.ConfigError`, :class:`~zoo.errors.DataError`, a missing file) becomes one
+    line on stderr and exit status 2; Ctrl-C is status 130."""
+    try:
+        return int(verb.run(list(argv)) or 0)
+    except (UsageError, ConfigError, DataError, FileNotFoundError) as exc:
+        print(error_line(verb.name, exc), file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"zoo {verb.name}: interrupted", file=sys.stderr)
+        return 130
+
+
+def quiet_libraries() -> None:
+    """Silence the Lightning warnings that do not concern a ``zoo`` user."""
     warnings.filterwarnings("ignore", message=r".*does not have many workers.*")
     warnings.filterwarnings("ignore", message=r".*number of training batches.*is smaller than the logging interval.*")
     warnings.filterwarnings("ignore", message=r".*Experiment logs directory .* exists and is not empty.*")
@@ -57,7 +88,7 @@ def _quiet_libraries() -> None:
 
 
 # -- config composition ---------------------------------------------------------------------------
-def _hydra_message(exc: BaseException) -> str:
+def hydra_message(exc: BaseException) -> str:
     """Condense a Hydra/OmegaConf error into one line that names the key."""
     text = str(exc).strip()
     cause = str(exc.__cause__ or "")
@@ -99,14 +130,15 @@ def compose(config_name: str, overrides: list[str]):
         with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
             cfg = hydra_compose(config_name=config_name, overrides=list(overrides), return_hydra_config=True)
     except Exception as exc:  # Hydra raises several types; all are user errors here
-        raise UsageError(_hydra_message(exc)) from None
+        raise UsageError(hydra_message(exc)) from None
     choices = dict(OmegaConf.to_container(cfg.hydra.runtime.choices)) if "hydra" in cfg else {}
     with open_dict(cfg):
         del cfg["hydra"]
     return cfg, choices
 
 
-def _instantiate(node, key: str, **kwargs):
+def instantiate(node, key: str, **kwargs):
+    """``hydra.utils.instantiate``; any failure becomes a ``ConfigError`` naming ``key``."""
     from hydra.utils import instantiate
 
     try:
@@ -121,13 +153,15 @@ def _instantiate(node, key: str, **kwargs):
         raise ConfigError(key, msg) from None
 
 
-def _print_cfg(cfg) -> None:
+def print_cfg(cfg) -> None:
+    """Print a composed config as YAML (``--cfg job``)."""
     from omegaconf import OmegaConf
 
     print(OmegaConf.to_yaml(cfg), end="")
 
 
-def _split_args(argv: list[str]) -> tuple[list[str], bool]:
+def split_args(argv: list[str]) -> tuple[list[str], bool]:
+    """Arguments -> ``(overrides, show)``; ``show`` is true for ``--cfg job``."""
     overrides, show = [], False
     it = iter(argv)
     for a in it:
@@ -140,9 +174,6 @@ def _split_args(argv: list[str]) -> tuple[list[str], bool]:
             if a.split("=", 1)[1] != "job":
                 raise UsageError("--cfg takes 'job'")
             show = True
-        elif a in ("-h", "--help"):
-            print(USAGE)
-            raise SystemExit(0)
         elif a.startswith("-"):
             raise UsageError(f"unknown option {a!r} (overrides are key=value)")
         else:
@@ -151,7 +182,8 @@ def _split_args(argv: list[str]) -> tuple[list[str], bool]:
 
 
 # -- run directories --------------------------------------------------------------------------------
-def _new_run_dir(root: Path, name: str, suffix: str = "") -> Path:
+def new_run_dir(root: Path, name: str, suffix: str = "") -> Path:
+    """A fresh ``<root>/<name>/<timestamp><suffix>`` (``-1``, ``-2``, ... if taken); not created."""
     stamp = time.strftime("%Y%m%d-%H%M%S") + suffix
     path = root / name / stamp
     k = 1
@@ -161,7 +193,7 @@ def _new_run_dir(root: Path, name: str, suffix: str = "") -> Path:
     return path
 
 
-def _resolve_run(cfg, choices: dict, verb: str) -> Path:
+def resolve_run(cfg, choices: dict, verb: str) -> Path:
     """Fill in ``cfg.name`` and ``cfg.run_dir`` (nothing is created yet)."""
     from omegaconf import open_dict
 
@@ -172,11 +204,11 @@ def _resolve_run(cfg, choices: dict, verb: str) -> Path:
             if resume is not None and (resume.parent.parent / "config.yaml").is_file():
                 cfg.run_dir = str(resume.parent.parent)
             else:
-                cfg.run_dir = str(_new_run_dir(Path(cfg.runs_root), cfg.name, "-test" if verb == "test" else ""))
+                cfg.run_dir = str(new_run_dir(Path(cfg.runs_root), cfg.name, "-test" if verb == "test" else ""))
     return Path(cfg.run_dir)
 
 
-def _write_run_config(cfg, verb: str) -> None:
+def write_run_config(cfg, verb: str) -> None:
     """Create the run directory and save the resolved config (after the config has been validated)."""
     from omegaconf import OmegaConf
 
@@ -185,18 +217,20 @@ def _write_run_config(cfg, verb: str) -> None:
     (run_dir / ("config.yaml" if verb == "fit" else f"{verb}_config.yaml")).write_text(OmegaConf.to_yaml(cfg, resolve=True))
 
 
-def _build_trainer(cfg, extra_callbacks: list | None = None):
-    callbacks = [_instantiate(c, f"callbacks.{k}") for k, c in cfg.callbacks.items() if c is not None]
+def build_trainer(cfg, extra_callbacks: list | None = None):
+    """The Lightning ``Trainer`` of a composed ``fit`` config (callbacks, loggers, run directory)."""
+    callbacks = [instantiate(c, f"callbacks.{k}") for k, c in cfg.callbacks.items() if c is not None]
     callbacks += list(extra_callbacks or [])
-    loggers = [_instantiate(c, f"logger.{k}") for k, c in cfg.logger.items() if c is not None]
+    loggers = [instantiate(c, f"logger.{k}") for k, c in cfg.logger.items() if c is not None]
     if cfg.get("matmul_precision"):
         import torch
 
         torch.set_float32_matmul_precision(cfg.matmul_precision)
-    return _instantiate(cfg.trainer, "trainer", callbacks=callbacks, logger=loggers or False, default_root_dir=cfg.run_dir)
+    return instantiate(cfg.trainer, "trainer", callbacks=callbacks, logger=loggers or False, default_root_dir=cfg.run_dir)
 
 
-def _metrics_table(title: str, metrics: dict) -> None:
+def metrics_table(title: str, metrics: dict) -> None:
+    """Print ``metrics`` as a rich table."""
     from rich.console import Console
     from rich.table import Table
 
@@ -208,348 +242,131 @@ def _metrics_table(title: str, metrics: dict) -> None:
     Console(stderr=False).print(table)
 
 
-def _scalar_metrics(trainer, prefix: str) -> dict:
+def scalar_metrics(trainer, prefix: str) -> dict:
+    """The trainer's scalar ``callback_metrics`` whose names start with ``prefix``, as floats."""
     return {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith(prefix) and getattr(v, "numel", lambda: 1)() == 1}
 
 
 # -- verbs ------------------------------------------------------------------------------------------
-def _compose_verb(argv: list[str], config_name: str):
+def compose_verb(argv: list[str], config_name: str):
     """Overrides -> ``(cfg, choices, overrides)``; ``None`` for cfg when ``--cfg job`` printed it."""
-    overrides, show = _split_args(argv)
+    overrides, show = split_args(argv)
     cfg, choices = compose(config_name, overrides)
     if show:
-        _print_cfg(cfg)
+        print_cfg(cfg)
         return None, choices, overrides
     return cfg, choices, overrides
 
 
-def fit_run(cfg, choices: dict, extra_callbacks: list | None = None):
-    """Train one composed ``fit`` config; returns ``(trainer, summary)`` (also used by ``zoo sweep``)."""
-    if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
-        raise ConfigError("ckpt_path", f"checkpoint not found: {cfg.ckpt_path}")
-    _quiet_libraries()
-    import lightning as L
+# -- checkpoints -------------------------------------------------------------------------------------
+def load_checkpoint(path, thread: str | None, verb: str, device: str = "cpu", key: str = "ckpt"):
+    """Load a zoo checkpoint for ``zoo VERB``; with ``thread`` (``planar``, ``tog``) the model must be of it.
 
-    run_dir = _resolve_run(cfg, choices, "fit")
-    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
-    datamodule = _instantiate(cfg.data, "data")
-    model = _instantiate(cfg.model, "model")
-    _write_run_config(cfg, "fit")
-    trainer = _build_trainer(cfg, extra_callbacks)
-    trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
-    metrics = _scalar_metrics(trainer, "val/")
-    ckpt_cb = trainer.checkpoint_callback
-    summary = {
-        "run_dir": str(run_dir),
-        "best_checkpoint": getattr(ckpt_cb, "best_model_path", "") or None,
-        "last_checkpoint": str(run_dir / "checkpoints" / "last.ckpt") if (run_dir / "checkpoints" / "last.ckpt").is_file() else None,
-        "epochs": trainer.current_epoch,
-        "val": metrics,
-    }
-    (run_dir / "fit_summary.json").write_text(json.dumps(summary, indent=2))
-    return trainer, summary
-
-
-def cmd_fit(argv: list[str]) -> int:
-    cfg, choices, _ = _compose_verb(argv, "fit")
-    if cfg is None:
-        return 0
-    trainer, summary = fit_run(cfg, choices)
-    metrics = summary["val"]
-    if trainer.is_global_zero:
-        if metrics:
-            _metrics_table(f"validation after epoch {trainer.current_epoch}", metrics)
-        print(f"run directory: {summary['run_dir']}")
-        if summary["best_checkpoint"]:
-            print(f"best checkpoint: {summary['best_checkpoint']}")
-    return 0
-
-
-def cmd_test(argv: list[str]) -> int:
-    cfg, choices, overrides = _compose_verb(argv, "fit")
-    if cfg is None:
-        return 0
-    if not cfg.get("ckpt"):
-        raise ConfigError("ckpt", "zoo test needs ckpt=PATH to a checkpoint")
-    _quiet_libraries()
-    import lightning as L
-    from omegaconf import open_dict
+    Every failure is a ``ConfigError(key, ...)`` naming the file and the reason: not found, not a
+    readable checkpoint, not a zoo checkpoint, or a model of another thread.
+    """
+    import pickle
 
     import zoo
 
-    model = zoo.load(cfg.ckpt)
-    mode = getattr(model.hparams, "input_mode", None)
-    with open_dict(cfg):
-        if mode and not any(o.startswith("data.input=") for o in overrides):
-            cfg.data.input = mode
-        cfg.name = cfg.name or model.zoo_name
-    extra = []
-    if cfg.get("jacquard_output"):
-        if cfg.data.get("source") != "jacquard":
-            raise ConfigError("jacquard_output", f"writes Jacquard grasp files, needs data=jacquard (source is {cfg.data.get('source')!r})")
-        from datamodules.jacquard import JacquardPredictionWriter
-
-        extra.append(JacquardPredictionWriter(cfg.jacquard_output))
-    run_dir = _resolve_run(cfg, choices, "test")
-    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
-    datamodule = _instantiate(cfg.data, "data")
-    _write_run_config(cfg, "test")
-    trainer = _build_trainer(cfg, extra)
-    trainer.test(model, datamodule=datamodule, verbose=False)
-    metrics = _scalar_metrics(trainer, "test/")
-    (run_dir / "test_metrics.json").write_text(json.dumps({"ckpt": str(cfg.ckpt), "test": metrics}, indent=2))
-    if trainer.is_global_zero:
-        _metrics_table(f"test: {cfg.ckpt}", metrics)
-        if extra:
-            print(f"Jacquard grasp files: {extra[0].written} in {extra[0].out_dir}")
-        print(f"run directory: {run_dir}")
-    return 0
-
-
-def cmd_predict(argv: list[str]) -> int:
-    """``zoo predict ckpt=PATH input=FILE`` (one image: overlay PNG + JSON on stdout), or streaming:
-    ``input=DIR`` or ``input='GLOB'`` -> one JSON line per image in ``output=FILE.jsonl``, images
-    read and predicted ``batch_size`` at a time under a progress bar; unreadable files are skipped,
-    counted and named at the end."""
-    cfg, _, _ = _compose_verb(argv, "predict")
-    if cfg is None:
-        return 0
-    from omegaconf import MissingMandatoryValue
-
+    p = Path(str(path))
+    if not p.is_file():
+        raise ConfigError(key, f"checkpoint not found: {p}")
     try:
-        ckpt, inp = cfg.ckpt, cfg.input
-    except MissingMandatoryValue as exc:
-        key = re.search(r"full_key: (\S+)", str(exc))
-        raise ConfigError(key.group(1) if key else "predict", "is required (zoo predict ckpt=PATH input=FILE)") from None
-    if int(cfg.n) < 1:
-        raise ConfigError("n", f"must be >= 1, got {cfg.n}")
-    import glob as globlib
-
-    from zoo.planar.fast import retain_freed_memory
-
-    retain_freed_memory()          # an inference process: reuse freed feature maps (see its docstring)
-
-    streaming = Path(str(inp)).is_dir() or globlib.has_magic(str(inp))
-    if streaming:
-        return _predict_stream(cfg)
-    import cv2
-    import numpy as np
-
-    import zoo
-    from datamodules.images import read_depth_image, read_rgb_image
-    from zoo.viz import draw_grasps
-
-    model = zoo.load(ckpt, map_location=cfg.device)
-    model.fast_inference = bool(cfg.get("fast", True))
-    depth = read_depth_image(inp) if getattr(model.hparams, "input_mode", "depth") != "rgb" else None
-    rgb = read_rgb_image(cfg.rgb) if cfg.get("rgb") else None
-    grasps = model.predict_grasps(depth, rgb=rgb, n=int(cfg.n))
-    out = Path(cfg.output) if cfg.get("output") else Path(inp).with_name(Path(inp).stem + "_grasps.png")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    background = depth if depth is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-    cv2.imwrite(str(out), draw_grasps(background, grasps))
-    keys = ("cx", "cy", "angle", "width", "jaw", "quality")
-    result = {"input": str(inp), "ckpt": str(ckpt), "overlay": str(out),
-              "grasps": [dict(zip(keys, map(float, np.round(row, 5)))) for row in grasps]}
-    print(json.dumps(result, indent=2))
-    return 0
+        model = zoo.load(p, map_location=device)
+    except (ValueError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
+        msg = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc).strip()
+        msg = msg.splitlines()[0] if msg else type(exc).__name__
+        if "weights_only" in msg or isinstance(exc, (EOFError, pickle.UnpicklingError)):
+            msg = "not a readable checkpoint (truncated, or not a file written by torch.save)"
+        if msg.startswith(str(p)):
+            msg = msg[len(str(p)):].lstrip(": ")
+        if len(msg) > 160:
+            msg = msg[:157] + "..."
+        raise ConfigError(key, f"{p}: {msg}") from None
+    got = getattr(type(model), "thread", None)
+    if thread is not None and got != thread:
+        name = getattr(model, "zoo_name", type(model).__name__)
+        raise ConfigError(key, f"{p} holds a {got or 'non-zoo'} model ({name}); zoo {verb} takes a {thread} checkpoint")
+    return model
 
 
-DEPTH_SUFFIXES = (".tiff", ".tif", ".png", ".npy", ".exr")
+# -- help ---------------------------------------------------------------------------------------------
+def config_keys(config_name: str) -> tuple[list[tuple[str, str, str]], list[tuple[str, str, list[str]]]]:
+    """The documented keys of ``configs/<config_name>.yaml``, read from the file itself (no Hydra).
+
+    Returns ``(keys, groups)``: ``keys`` are ``(dotted key, default, comment)`` of the top level
+    and one level of nesting; ``groups`` are ``(group, default choice, available choices)`` of its
+    ``defaults:`` list.
+    """
+    path = CONFIG_DIR / f"{config_name}.yaml"
+    keys: list[list[str]] = []
+    groups: list[tuple[str, str, list[str]]] = []
+    parent, in_defaults, comment_col = None, False, None
+    for raw in path.read_text().splitlines():
+        line = raw.rstrip()
+        stripped = line.lstrip()
+        indent = len(line) - len(stripped)
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            if keys and comment_col is not None and indent >= comment_col and keys[-1][2]:
+                keys[-1][2] += " " + stripped.lstrip("#").strip()       # a comment continued on the next line
+            continue
+        comment_col = None
+        if in_defaults and indent > 0 and stripped.startswith("- "):
+            entry = stripped[2:].split("#")[0].strip()
+            if ":" in entry:
+                group, choice = (x.strip() for x in entry.split(":", 1))
+                folder = CONFIG_DIR / group.split("@")[0].lstrip("/")
+                options = sorted(f.stem for f in folder.glob("*.yaml")) if folder.is_dir() else []
+                groups.append((group, choice, options))
+            continue
+        m = re.match(r"([A-Za-z_][\w]*):\s*(.*)$", stripped)
+        if m is None:
+            continue
+        name, value = m.group(1), m.group(2)
+        value, _, comment = value.partition("#")
+        if indent == 0:
+            in_defaults = name == "defaults"
+            parent = name if not value.strip() else None
+            if in_defaults:
+                continue
+            dotted = name
+        elif parent is not None and indent <= 2:
+            dotted = f"{parent}.{name}"
+        else:
+            continue
+        keys.append([dotted, value.strip(), comment.strip()])
+        if comment.strip():
+            comment_col = raw.index("#")
+    return [tuple(k) for k in keys], groups
 
 
-def _stream_inputs(inp: str) -> tuple[list[Path], Path]:
-    """``input=`` of streaming mode -> (sorted files, default output file)."""
-    import glob as globlib
-
-    path = Path(inp)
-    if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in DEPTH_SUFFIXES
-                       and not p.stem.endswith("_grasps"))
-        where = f"directory {path} (looking for {', '.join(DEPTH_SUFFIXES)})"
-        default = path / "grasps.jsonl"
-    else:
-        files = sorted(Path(p) for p in globlib.glob(inp, recursive=True) if Path(p).is_file())
-        where = f"pattern {inp!r}"
-        stem = inp[: min((inp.find(c) for c in "*?[" if c in inp), default=len(inp))]
-        default = Path(stem).parent / "grasps.jsonl" if stem else Path("grasps.jsonl")
-    if not files:
-        raise ConfigError("input", f"no depth images in {where}")
-    return files, default
-
-
-def _predict_stream(cfg) -> int:
-    from datamodules.images import read_depth_image
-
-    if cfg.get("rgb"):
-        raise ConfigError("rgb", "streaming mode (input=DIR or a glob) reads depth images only; predict RGB "
-                                 "models one file at a time")
-    batch_size = int(cfg.get("batch_size", 8))
-    if batch_size < 1:
-        raise ConfigError("batch_size", f"must be >= 1, got {batch_size}")
-    files, default_out = _stream_inputs(str(cfg.input))
-    out = Path(cfg.output) if cfg.get("output") else default_out
-    if out.suffix.lower() != ".jsonl":
-        raise ConfigError("output", f"streaming mode writes JSON lines: expected a .jsonl file, got {out}")
-    import numpy as np
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
-
-    import zoo
-
-    model = zoo.load(cfg.ckpt, map_location=cfg.device)
-    mode = getattr(model.hparams, "input_mode", "depth")
-    if mode != "depth":
-        raise ConfigError("input", f"streaming mode reads depth images only; the checkpoint's model has input_mode={mode!r}")
-    model.fast_inference = bool(cfg.get("fast", True))
-    n = int(cfg.n)
-    keys = ("cx", "cy", "angle", "width", "jaw", "quality")
-    skipped: list[tuple[str, str]] = []
-    written = 0
-    console = Console(stderr=True)
-    out.parent.mkdir(parents=True, exist_ok=True)
-
-    def predict(batch: list[tuple[Path, "np.ndarray"]]) -> list[tuple[Path, "np.ndarray"]]:
-        try:
-            rows = model.predict_grasps([d for _, d in batch], n=n)
-            return [(p, r) for (p, _), r in zip(batch, rows)]
-        except (ValueError, RuntimeError):      # find the image at fault, keep the others
-            done = []
-            for p, d in batch:
-                try:
-                    done.append((p, model.predict_grasps(d, n=n)))
-                except (ValueError, RuntimeError) as exc:
-                    skipped.append((str(p), str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
-            return done
-
-    columns = (TextColumn("[bold]predict"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[skipped]} skipped"),
-               TimeElapsedColumn(), TimeRemainingColumn())
-    with out.open("w") as fh, Progress(*columns, console=console, disable=not cfg.get("progress", True)) as bar:
-        task = bar.add_task("predict", total=len(files), skipped=0)
-        for start in range(0, len(files), batch_size):
-            batch = []
-            for p in files[start:start + batch_size]:
-                try:
-                    batch.append((p, read_depth_image(p)))
-                except (DataError, OSError, ValueError) as exc:
-                    skipped.append((str(p), str(exc)))
-            for p, rows in predict(batch) if batch else []:
-                grasps = [dict(zip(keys, map(float, np.round(row, 5)))) for row in rows]
-                fh.write(json.dumps({"input": str(p), "grasps": grasps}) + "\n")
-                written += 1
-            fh.flush()
-            bar.update(task, advance=len(files[start:start + batch_size]), skipped=len(skipped))
-    for path, reason in skipped:
-        console.print(f"skipped {path}: {reason}", markup=False, highlight=False)
-    summary = {"ckpt": str(cfg.ckpt), "output": str(out), "images": len(files), "written": written,
-               "skipped": len(skipped), "skipped_files": [{"file": p, "reason": r} for p, r in skipped]}
-    print(json.dumps(summary, indent=2))
-    return 0
-
-
-def cmd_models(argv: list[str]) -> int:
-    if argv:
-        raise UsageError(f"zoo models takes no arguments, got {' '.join(argv)}")
-    from rich.console import Console
-    from rich.table import Table
-
-    from zoo.registry import describe
-
-    table = Table(title="GraspZoo models")
-    for col, justify in (("name", "left"), ("thread", "left"), ("parameters", "right"), ("input", "left")):
-        table.add_column(col, justify=justify)
-    for row in describe():
-        table.add_row(row["name"], row["thread"], f"{row['parameters']:,}", row["input"])
-    Console().print(table)
-    return 0
-
-
-def cmd_data(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="zoo data", description="make or convert datasets")
-    sub = parser.add_subparsers(dest="action", required=True)
-    make = sub.add_parser("make", help="write a synthetic dataset to disk")
-    make.add_argument("kind", choices=["synthetic_planar"])
-    make.add_argument("--out", required=True, help="output directory")
-    make.add_argument("--n", type=int, default=100, help="number of images")
-    make.add_argument("--seed", type=int, default=0)
-    make.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (Cornell's 640x480 by default)")
-    make.add_argument("--depth", choices=["distance", "z"], default="distance",
-                      help="what the depth tiffs hold: distance per pixel (Cornell's convention, default) or z-depth (what the synthetic DataModule trains on)")
-    conv = sub.add_parser("convert", help="derive files a reader needs (Cornell: depth tiffs from the point clouds)")
-    conv.add_argument("kind", choices=["cornell"])
-    conv.add_argument("root", help="root folder of the dataset copy")
-    conv.add_argument("--force", action="store_true", help="rewrite depth images that exist")
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        if exc.code:
-            raise UsageError("bad arguments to zoo data (see zoo data --help)") from None
-        raise
-    if args.action == "convert":
-        from datamodules.cornell import convert_cornell
-
-        res = convert_cornell(args.root, force=args.force, progress=True)
-        print(f"Cornell depth images in {args.root}: {res['converted']} converted, "
-              f"{res['skipped']} skipped (already there; --force rewrites them)")
-        return 0
-    if args.n < 1:
-        raise ConfigError("--n", f"must be >= 1, got {args.n}")
-    m = re.fullmatch(r"(\d+)x(\d+)", args.size)
-    if not m:
-        raise ConfigError("--size", f"expected WIDTHxHEIGHT such as 640x480, got {args.size!r}")
-    from datamodules.synthetic_planar import SyntheticPlanarGenerator, make_cornell_dataset
-
-    width, height = int(m.group(1)), int(m.group(2))
-    gen = SyntheticPlanarGenerator(size=(height, width), seed=args.seed)
-    ids = make_cornell_dataset(args.out, args.n, gen, progress=True, depth_kind=args.depth)
-    print(f"wrote {len(ids)} images in Cornell's layout to {args.out}")
-    return 0
-
-
-def cmd_sweep(argv: list[str]) -> int:
-    from zoo.sweep import cmd_sweep as run_sweep
-
-    return run_sweep(argv)
-
-
-# Verbs that live beside their thread: "module:function", imported when the verb is used, each
-# taking the argument list and returning the exit status.
-LAZY_HANDLERS = {
-    "classify": "zoo.ortho.cli:cmd_classify",
-    "simulate": "zoo.sim.cli:cmd_simulate",
-    "plan": "zoo.tog.plan_cli:cmd_plan",
-    "export": "zoo.planar.export:cmd_export",
-}
-
-
-def _lazy(target: str):
-    def handler(argv: list[str]) -> int:
-        import importlib
-
-        module, func = target.split(":")
-        return getattr(importlib.import_module(module), func)(argv)
-
-    return handler
-
-
-HANDLERS = {"fit": cmd_fit, "test": cmd_test, "predict": cmd_predict, "models": cmd_models, "data": cmd_data,
-            "sweep": cmd_sweep, **{verb: _lazy(target) for verb, target in LAZY_HANDLERS.items()}}
-
-
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] in ("-h", "--help", "help"):
-        print(USAGE)
-        return 0
-    verb, rest = argv[0], argv[1:]
-    if verb not in HANDLERS:
-        print(f"zoo: error: unknown verb {verb!r}; expected one of: {', '.join(VERBS)}", file=sys.stderr)
-        return 2
-    try:
-        return int(HANDLERS[verb](rest) or 0)
-    except (UsageError, ConfigError, DataError, FileNotFoundError) as exc:
-        print(f"zoo {verb}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"zoo {verb}: interrupted", file=sys.stderr)
-        return 130
+def verb_help(verb: Verb) -> str:
+    """``zoo NAME --help``: usage, one-line help, sub-verbs, the verb's keys or options, examples."""
+    lines = [f"usage: {verb.usage or f'zoo {verb.name} [--cfg job] [KEY=VALUE ...]'}", "", verb.help]
+    if verb.subverbs:
+        lines += ["", "sub-verbs:"] + [f"  zoo {verb.name} {k:<10} {v}" for k, v in verb.subverbs.items()]
+    options = verb.options() if callable(verb.options) else verb.options
+    if options:
+        lines += ["", options.rstrip("\n")]
+    if verb.config:
+        keys, groups = config_keys(verb.config)
+        if groups:
+            lines += ["", f"config groups (GROUP=CHOICE; configs/<group>/):"]
+            for group, choice, options_ in groups:
+                avail = f"  [{', '.join(options_)}]" if options_ else ""
+                lines.append(f"  {group}={choice}{avail}")
+        if keys:
+            width = min(28, max(len(k) + len(v) + 1 for k, v, _ in keys))
+            lines += ["", f"keys (KEY=VALUE; defaults from configs/{verb.config}.yaml):"]
+            for key, value, comment in keys:
+                if not value and not comment:
+                    continue                    # a mapping without a comment: its keys follow
+                shown = f"{key}={value}" if value else f"{key}.*"
+                lines.append(f"  {shown:<{width}}  {comment}".rstrip())
+        lines += ["", f"Overrides are Hydra syntax; `zoo {verb.name} --cfg job` prints the whole composed config."]
+    if verb.examples:
+        lines += ["", "examples:"] + [f"  {e}" for e in verb.examples]
+    return "\n".join(lines)

@@ -1,4 +1,4 @@
-"""``zoo plan ckpt=PATH [overrides]`` and ``zoo plan report [overrides]`` (or ``report=true``).
+"""``zoo plan ckpt=PATH [overrides]`` and ``zoo plan report [overrides]`` (``report=true`` is the same).
 
 Composes ``configs/plan.yaml``, builds the occluded scenes (``scenes.*``), the Affordance-VP
 planner (``planner.*``) and the pipeline (``pipeline.*``, ``uncertainty.*``), loads the TOG
@@ -21,25 +21,17 @@ import time
 import warnings
 from pathlib import Path
 
+from zoo.cli.common import Verb, compose_verb, load_checkpoint, new_run_dir, quiet_libraries, write_run_config
 from zoo.errors import ConfigError
 
-__all__ = ["cmd_plan", "load_tog_model"]
+__all__ = ["VERB", "run", "load_tog_model"]
 
 
 def load_tog_model(path, device: str = "cpu"):
     """A zoo TOG checkpoint -> model in eval mode; ``ConfigError("ckpt", ...)`` if missing or of another thread."""
-    import zoo
-
-    p = Path(str(path))
-    if not p.is_file():
-        raise ConfigError("ckpt", f"checkpoint not found: {p}")
-    try:
-        model = zoo.load(p, map_location=device)
-    except (ValueError, KeyError, RuntimeError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ConfigError("ckpt", f"{p}: {msg[:160]}") from None
-    if getattr(type(model), "thread", None) != "tog" or not callable(getattr(model, "score", None)):
-        raise ConfigError("ckpt", f"{p} holds a {getattr(type(model), 'thread', 'non-zoo')} model; zoo plan needs a TOG model (tog_v2)")
+    model = load_checkpoint(path, "tog", "plan", device)
+    if not callable(getattr(model, "score", None)):
+        raise ConfigError("ckpt", f"{path} holds a TOG model without score ({model.zoo_name}); zoo plan needs a TOG model (tog_v2)")
     return model
 
 
@@ -65,14 +57,13 @@ def _scene_png(out: Path, extra: dict, title: str) -> None:
     cv2.imwrite(str(out), img)
 
 
-def cmd_plan(argv: list[str]) -> int:
-    from zoo.cli import _compose_verb, _new_run_dir, _quiet_libraries, _write_run_config
-
+def run(argv: list[str]) -> int:
+    """``zoo plan [report] [overrides]``: the sub-verb ``report`` and ``report=true`` are the same run."""
     argv = list(argv)
     report_verb = bool(argv) and argv[0] == "report"
     if report_verb:
         argv = argv[1:]
-    cfg, _, _ = _compose_verb(argv, "plan")
+    cfg, _, _ = compose_verb(argv, "plan")
     if cfg is None:
         return 0
     from omegaconf import open_dict
@@ -96,7 +87,7 @@ def cmd_plan(argv: list[str]) -> int:
     needs_model = popts.get("affordance") == "model" or popts.get("scorer") == "model"
     if needs_model and not cfg.ckpt:
         raise ConfigError("ckpt", "zoo plan needs ckpt=PATH to a TOG-v2 checkpoint (or pipeline.affordance=oracle pipeline.scorer=oracle)")
-    _quiet_libraries()
+    quiet_libraries()
     model = load_tog_model(cfg.ckpt, cfg.device) if needs_model else None
     if model is not None:
         import torch
@@ -111,9 +102,9 @@ def cmd_plan(argv: list[str]) -> int:
     with open_dict(cfg):
         cfg.name = cfg.name or ("plan-report" if report else "plan")
         if cfg.run_dir is None:
-            cfg.run_dir = str(_new_run_dir(Path(cfg.runs_root), cfg.name))
+            cfg.run_dir = str(new_run_dir(Path(cfg.runs_root), cfg.name))
     run_dir = Path(cfg.run_dir)
-    _write_run_config(cfg, "plan")
+    write_run_config(cfg, "plan")
 
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -206,3 +197,17 @@ def _print(summary: dict, results: list[dict], report: bool, console) -> None:
                       " -> ".join(str(int(s["success"])) for s in steps), f"{lat['preprocess']:.1f}", f"{lat['inference']:.1f}",
                       f"{lat['planning']:.1f}")
     out.print(table)
+
+
+VERB = Verb(
+    name="plan",
+    help="affordance-guided view planning (Affordance-VP) on occluded TOG scenes",
+    run=run,
+    usage="zoo plan [report] [ckpt=PATH] [--cfg job] [KEY=VALUE ...]",
+    config="plan",
+    subverbs={"report": "run every planner of pipeline.planners and write plan_report.md/json and PNGs "
+                        "(the same as report=true; results=RUN/plan_results.json rebuilds a run's report)"},
+    examples=("zoo plan ckpt=checkpoints/tog_v2/RUN/checkpoints/last.ckpt",
+              "zoo plan report pipeline.affordance=oracle pipeline.scorer=oracle",
+              "zoo plan report results=checkpoints/plan-report/RUN/plan_results.json"),
+)

@@ -14,31 +14,18 @@ import importlib.util
 import json
 from pathlib import Path
 
+from zoo.cli.common import UsageError, Verb, compose, load_checkpoint, new_run_dir, quiet_libraries, split_args, \
+    write_run_config
 from zoo.errors import ConfigError
 
-__all__ = ["cmd_simulate", "load_planar_model", "camera_from_config"]
+__all__ = ["VERB", "run", "load_planar_model", "camera_from_config"]
 
 
 def load_planar_model(path, device: str = "cpu"):
     """Load a zoo checkpoint and check that it is a planar grasp model; ``ConfigError("ckpt", ...)`` if not."""
-    import zoo
-
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError("ckpt", f"checkpoint not found: {p}")
-    try:
-        model = zoo.load(p, map_location=device)
-    except (ValueError, KeyError) as exc:
-        msg = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc).strip()
-        msg = msg.splitlines()[0] if msg else type(exc).__name__
-        if msg.startswith(str(p)):
-            msg = msg[len(str(p)):].lstrip(": ")
-        if len(msg) > 160:
-            msg = msg[:157] + "..."
-        raise ConfigError("ckpt", f"{p}: {msg}") from None
-    thread = getattr(type(model), "thread", None)
-    if thread != "planar" or not callable(getattr(model, "predict_grasps", None)):
-        raise ConfigError("ckpt", f"{p} holds a {thread or 'non-zoo'} model ({getattr(model, 'zoo_name', type(model).__name__)}); "
+    model = load_checkpoint(path, "planar", "simulate", device)
+    if not callable(getattr(model, "predict_grasps", None)):
+        raise ConfigError("ckpt", f"{path} holds a model without predict_grasps ({getattr(model, 'zoo_name', type(model).__name__)}); "
                                   "zoo simulate executes planar grasp models (predict_grasps on a depth image)")
     return model
 
@@ -149,13 +136,12 @@ def _take_objects(argv: list[str]) -> tuple[list[str], list[str] | None]:
     return rest, value
 
 
-def cmd_simulate(argv: list[str]) -> int:
+def run(argv: list[str]) -> int:
+    """``zoo simulate ckpt=PATH [overrides]``."""
     from omegaconf import MissingMandatoryValue, OmegaConf, open_dict
 
-    from zoo.cli import UsageError, _new_run_dir, _quiet_libraries, _split_args, _write_run_config, compose
-
-    # as zoo.cli._compose_verb, with objects=... applied after composing (see _take_objects)
-    overrides, show = _split_args(argv)
+    # as zoo.cli.common.compose_verb, with objects=... applied after composing (see _take_objects)
+    overrides, show = split_args(argv)
     overrides, objects_override = _take_objects(overrides)
     cfg, _ = compose("simulate", overrides)
     with open_dict(cfg):
@@ -199,15 +185,15 @@ def cmd_simulate(argv: list[str]) -> int:
     cache = Path(tempfile.mkdtemp(prefix="graspzoo-sim-"))
     for name in objects:  # fail on a missing URDF before loading or creating anything
         resolve_object(name, cache)
-    _quiet_libraries()
+    quiet_libraries()
     model = load_planar_model(ckpt, cfg.device)
     camera, note = camera_from_config(cfg.camera, ckpt)
     with open_dict(cfg):
         cfg.name = cfg.name or f"simulate-{model.zoo_name}"
         if cfg.run_dir is None:
-            cfg.run_dir = str(_new_run_dir(Path(cfg.runs_root), cfg.name))
+            cfg.run_dir = str(new_run_dir(Path(cfg.runs_root), cfg.name))
     run_dir = Path(cfg.run_dir)
-    _write_run_config(cfg, "simulate")
+    write_run_config(cfg, "simulate")
 
     mode = getattr(model.hparams, "input_mode", "depth")
     n = int(cfg.grasps_per_object)
@@ -236,3 +222,14 @@ def cmd_simulate(argv: list[str]) -> int:
           f"({result['seconds']:.0f} s)")
     print(f"run directory: {run_dir}")
     return 0
+
+
+VERB = Verb(
+    name="simulate",
+    help="execute a planar model's grasps in PyBullet and measure grasp success",
+    run=run,
+    usage="zoo simulate ckpt=PATH [--cfg job] [KEY=VALUE ...]",
+    config="simulate",
+    examples=("zoo simulate ckpt=checkpoints/demo/checkpoints/last.ckpt objects=[cube,mug] attempts=3",
+              "zoo simulate ckpt=PATH views=ortho images=false"),
+)

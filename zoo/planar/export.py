@@ -1,4 +1,4 @@
-"""``zoo export ckpt=PATH format=onnx|torchscript out=FILE``: a planar model for deployment.
+"""Export of a planar model for deployment (ONNX or TorchScript); the verb is ``zoo export`` (zoo/cli/export.py).
 
 What is exported is the model's fast inference network (:func:`zoo.planar.fast.to_inference`):
 raw ``(B, C, H, W)`` image in metres (normalisation included) -> the full-resolution maps, named
@@ -35,7 +35,7 @@ import torch
 
 from zoo.errors import ConfigError
 
-__all__ = ["export_model", "register_deform_conv_symbolic", "cmd_export", "FORMATS", "DEFORM_MIN_OPSET"]
+__all__ = ["export_model", "register_deform_conv_symbolic", "run_exported", "check_export", "FORMATS", "DEFORM_MIN_OPSET"]
 
 FORMATS = ("onnx", "torchscript")
 DEFORM_MIN_OPSET = 19      # ONNX DeformConv was added in opset 19
@@ -150,39 +150,3 @@ def check_export(model, path: str | Path, fmt: str, size: int | None = None, bat
     if missing:
         raise RuntimeError(f"{path}: exported model lacks outputs {sorted(missing)}")
     return max(float(np.abs(got[k] - ref[k].numpy()).max()) for k in ref)
-
-
-def cmd_export(argv: list[str]) -> int:
-    """``zoo export ckpt=PATH [format=onnx|torchscript] [out=FILE] [opset=19] [size=N] [check=true]``."""
-    from omegaconf import MissingMandatoryValue
-
-    from zoo.cli import _compose_verb
-
-    cfg, _, _ = _compose_verb(argv, "export")
-    if cfg is None:
-        return 0
-    try:
-        ckpt = cfg.ckpt
-    except MissingMandatoryValue:
-        raise ConfigError("ckpt", "is required (zoo export ckpt=PATH format=onnx|torchscript out=FILE)") from None
-    fmt = str(cfg.format)
-    if fmt not in FORMATS:
-        raise ConfigError("format", f"must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    if cfg.get("size") is not None and int(cfg.size) < 1:
-        raise ConfigError("size", f"must be >= 1 pixel, got {cfg.size}")
-    import zoo
-
-    model = zoo.load(ckpt, map_location="cpu")
-    if getattr(model, "thread", "") != "planar":
-        raise ConfigError("ckpt", f"{ckpt}: zoo export handles planar models, got {model.zoo_name!r}")
-    default = Path(ckpt).with_suffix(".onnx" if fmt == "onnx" else ".torchscript.pt")
-    out = Path(cfg.out) if cfg.get("out") else default
-    summary = export_model(model, out, fmt, opset=int(cfg.opset), size=cfg.get("size"))
-    summary["ckpt"] = str(ckpt)
-    if cfg.get("check", True):
-        diff = check_export(model, out, fmt, size=cfg.get("size"))
-        summary["max_abs_diff"] = diff
-        if not diff <= float(cfg.tolerance):
-            raise RuntimeError(f"{out}: exported maps differ from the model's by {diff:.3g} > tolerance {cfg.tolerance}")
-    print(json.dumps(summary, indent=2))
-    return 0

@@ -11,7 +11,7 @@ simulator and measures how often the object is lifted:
 - :mod:`zoo.sim.execute` - rectangle -> 3D grasp conversions (pure), one grasp execution and the
   ``zoo simulate`` protocol;
 - :mod:`zoo.sim.metric` - :func:`simulated_success` and a Lightning callback for studies;
-- :mod:`zoo.sim.cli` - ``zoo simulate ckpt=PATH ...``.
+- the verb ``zoo simulate ckpt=PATH ...`` is :mod:`zoo.cli.simulate`.
 
 PyBullet is an optional extra (``pip install -e ".[sim]"``): it is imported only when a world is
 built, so ``import zoo.sim`` and the pure conversions work without it.

@@ -1,13 +1,15 @@
 """``zoo sweep report``: a study -> ``report.md`` (trials table, best configuration, tests) and PNG plots.
 
-Plots are drawn with OpenCV (already a dependency): the optimisation history (metric per trial and
-the best so far) and, per parameter, parameter vs metric.
+Plots are drawn with OpenCV (already a dependency) by :func:`plot_points`: the optimisation
+history (metric per trial and the best so far) and, per parameter, parameter vs metric.
 """
 from __future__ import annotations
 
 import json
 import math
 from pathlib import Path
+
+__all__ = ["write_report", "plot_points", "grid_table"]
 
 W, H, M = 640, 420, 60          # canvas and margin (px)
 
@@ -18,9 +20,15 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _plot(path: Path, title: str, xlabel: str, ylabel: str, xs: list, ys: list[float],
-          line: list[float] | None = None, labels: list[str] | None = None) -> None:
-    """Scatter (and optional step line) on a white canvas; ``labels`` name integer x positions."""
+def plot_points(path: Path, title: str, xlabel: str, ylabel: str, xs: list, ys: list[float],
+                line: list[float] | None = None, labels: list[str] | None = None,
+                means: tuple[list, list[float]] | None = None) -> Path:
+    """Scatter of ``(xs, ys)`` on a white canvas, written as a PNG to ``path``.
+
+    ``line`` (one value per point) is drawn as a step line (e.g. the best value so far);
+    ``means`` ``(mx, my)`` as a polyline with rings (e.g. the mean per value); ``labels`` name
+    the integer x positions of a categorical axis. Returns ``path``.
+    """
     import cv2
     import numpy as np
 
@@ -60,8 +68,16 @@ def _plot(path: Path, title: str, xlabel: str, ylabel: str, xs: list, ys: list[f
             cv2.line(img, px(xb, ya), px(xb, yb), (40, 40, 200), 1, cv2.LINE_AA)
     for x, y in pts:
         cv2.circle(img, px(x, y), 4, (200, 90, 30), -1, cv2.LINE_AA)
+    if means is not None:
+        ring = [px(float(x), float(y)) for x, y in zip(*means)]
+        for a, b in zip(ring, ring[1:]):
+            cv2.line(img, a, b, (40, 40, 200), 2, cv2.LINE_AA)
+        for q in ring:
+            cv2.circle(img, q, 5, (40, 40, 200), 1, cv2.LINE_AA)
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), img)
+    return path
 
 
 def _safe(name: str) -> str:
@@ -109,7 +125,7 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
                   "```json", json.dumps(best.user_attrs.get("config", best.params), indent=2, default=str), "```", "",
                   f"Run directory: `{best.user_attrs.get('run_dir', '')}`", ""]
         if best.user_attrs.get("overrides"):
-            lines += ["Reproduce: `zoo fit " + " ".join(o for o in best.user_attrs["overrides"] if not o.startswith("run_dir=")) + "`", ""]
+            lines += [f"Reproduce: `zoo {spec.verb if spec is not None else 'fit'} " + " ".join(o for o in best.user_attrs["overrides"] if not o.startswith("run_dir=")) + "`", ""]
     else:
         lines += ["## Best configuration", "", "No trial completed.", ""]
 
@@ -122,7 +138,7 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
             cur = y if cur is None else (max(cur, y) if maximize else min(cur, y))
         best_so_far.append(cur)
     pngs = ["history.png"]
-    _plot(out_dir / "history.png", f"{study.study_name}: optimisation history", "trial", metric,
+    plot_points(out_dir / "history.png", f"{study.study_name}: optimisation history", "trial", metric,
           [t.number for t in done], ys, line=best_so_far)
     for p in params:
         vals = [t.params.get(p) for t in done]
@@ -133,7 +149,7 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
             cats = sorted({str(v) for v in vals})
             xs, labels = [cats.index(str(v)) for v in vals], cats
         name = f"param_{_safe(p)}.png"
-        _plot(out_dir / name, f"{p} vs {metric}", p, metric, xs, ys, labels=labels)
+        plot_points(out_dir / name, f"{p} vs {metric}", p, metric, xs, ys, labels=labels)
         pngs.append(name)
     lines += ["## Plots", ""] + [f"![{n}]({n})" for n in pngs] + [""]
 

@@ -1,0 +1,161 @@
+"""``zoo predict ckpt=PATH input=FILE|DIR|GLOB``: grasps of depth images (one overlay, or JSON lines)."""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from zoo.cli.common import Verb, compose_verb, load_checkpoint
+from zoo.errors import ConfigError, DataError
+
+__all__ = ["VERB", "run", "DEPTH_SUFFIXES"]
+
+
+def run(argv: list[str]) -> int:
+    """``zoo predict ckpt=PATH input=FILE`` (one image: overlay PNG + JSON on stdout), or streaming:
+    ``input=DIR`` or ``input='GLOB'`` -> one JSON line per image in ``output=FILE.jsonl``, images
+    read and predicted ``batch_size`` at a time under a progress bar; unreadable files are skipped,
+    counted and named at the end."""
+    cfg, _, _ = compose_verb(argv, "predict")
+    if cfg is None:
+        return 0
+    from omegaconf import MissingMandatoryValue
+
+    try:
+        ckpt, inp = cfg.ckpt, cfg.input
+    except MissingMandatoryValue as exc:
+        key = re.search(r"full_key: (\S+)", str(exc))
+        raise ConfigError(key.group(1) if key else "predict", "is required (zoo predict ckpt=PATH input=FILE)") from None
+    if int(cfg.n) < 1:
+        raise ConfigError("n", f"must be >= 1, got {cfg.n}")
+    import glob as globlib
+
+    from zoo.planar.fast import retain_freed_memory
+
+    retain_freed_memory()          # an inference process: reuse freed feature maps (see its docstring)
+
+    streaming = Path(str(inp)).is_dir() or globlib.has_magic(str(inp))
+    if streaming:
+        return _predict_stream(cfg)
+    import cv2
+    import numpy as np
+
+    from datamodules.images import read_depth_image, read_rgb_image
+    from zoo.viz import draw_grasps
+
+    model = load_checkpoint(ckpt, "planar", "predict", cfg.device)
+    model.fast_inference = bool(cfg.get("fast", True))
+    depth = read_depth_image(inp) if getattr(model.hparams, "input_mode", "depth") != "rgb" else None
+    rgb = read_rgb_image(cfg.rgb) if cfg.get("rgb") else None
+    grasps = model.predict_grasps(depth, rgb=rgb, n=int(cfg.n))
+    out = Path(cfg.output) if cfg.get("output") else Path(inp).with_name(Path(inp).stem + "_grasps.png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    background = depth if depth is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    cv2.imwrite(str(out), draw_grasps(background, grasps))
+    keys = ("cx", "cy", "angle", "width", "jaw", "quality")
+    result = {"input": str(inp), "ckpt": str(ckpt), "overlay": str(out),
+              "grasps": [dict(zip(keys, map(float, np.round(row, 5)))) for row in grasps]}
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+DEPTH_SUFFIXES = (".tiff", ".tif", ".png", ".npy", ".exr")
+
+
+def _stream_inputs(inp: str) -> tuple[list[Path], Path]:
+    """``input=`` of streaming mode -> (sorted files, default output file)."""
+    import glob as globlib
+
+    path = Path(inp)
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in DEPTH_SUFFIXES
+                       and not p.stem.endswith("_grasps"))
+        where = f"directory {path} (looking for {', '.join(DEPTH_SUFFIXES)})"
+        default = path / "grasps.jsonl"
+    else:
+        files = sorted(Path(p) for p in globlib.glob(inp, recursive=True) if Path(p).is_file())
+        where = f"pattern {inp!r}"
+        stem = inp[: min((inp.find(c) for c in "*?[" if c in inp), default=len(inp))]
+        default = Path(stem).parent / "grasps.jsonl" if stem else Path("grasps.jsonl")
+    if not files:
+        raise ConfigError("input", f"no depth images in {where}")
+    return files, default
+
+
+def _predict_stream(cfg) -> int:
+    from datamodules.images import read_depth_image
+
+    if cfg.get("rgb"):
+        raise ConfigError("rgb", "streaming mode (input=DIR or a glob) reads depth images only; predict RGB "
+                                 "models one file at a time")
+    batch_size = int(cfg.get("batch_size", 8))
+    if batch_size < 1:
+        raise ConfigError("batch_size", f"must be >= 1, got {batch_size}")
+    files, default_out = _stream_inputs(str(cfg.input))
+    out = Path(cfg.output) if cfg.get("output") else default_out
+    if out.suffix.lower() != ".jsonl":
+        raise ConfigError("output", f"streaming mode writes JSON lines: expected a .jsonl file, got {out}")
+    import numpy as np
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    model = load_checkpoint(cfg.ckpt, "planar", "predict", cfg.device)
+    mode = getattr(model.hparams, "input_mode", "depth")
+    if mode != "depth":
+        raise ConfigError("input", f"streaming mode reads depth images only; the checkpoint's model has input_mode={mode!r}")
+    model.fast_inference = bool(cfg.get("fast", True))
+    n = int(cfg.n)
+    keys = ("cx", "cy", "angle", "width", "jaw", "quality")
+    skipped: list[tuple[str, str]] = []
+    written = 0
+    console = Console(stderr=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+
+    def predict(batch: list[tuple[Path, "np.ndarray"]]) -> list[tuple[Path, "np.ndarray"]]:
+        try:
+            rows = model.predict_grasps([d for _, d in batch], n=n)
+            return [(p, r) for (p, _), r in zip(batch, rows)]
+        except (ValueError, RuntimeError):      # find the image at fault, keep the others
+            done = []
+            for p, d in batch:
+                try:
+                    done.append((p, model.predict_grasps(d, n=n)))
+                except (ValueError, RuntimeError) as exc:
+                    skipped.append((str(p), str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
+            return done
+
+    columns = (TextColumn("[bold]predict"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.fields[skipped]} skipped"),
+               TimeElapsedColumn(), TimeRemainingColumn())
+    with out.open("w") as fh, Progress(*columns, console=console, disable=not cfg.get("progress", True)) as bar:
+        task = bar.add_task("predict", total=len(files), skipped=0)
+        for start in range(0, len(files), batch_size):
+            batch = []
+            for p in files[start:start + batch_size]:
+                try:
+                    batch.append((p, read_depth_image(p)))
+                except (DataError, OSError, ValueError) as exc:
+                    skipped.append((str(p), str(exc)))
+            for p, rows in predict(batch) if batch else []:
+                grasps = [dict(zip(keys, map(float, np.round(row, 5)))) for row in rows]
+                fh.write(json.dumps({"input": str(p), "grasps": grasps}) + "\n")
+                written += 1
+            fh.flush()
+            bar.update(task, advance=len(files[start:start + batch_size]), skipped=len(skipped))
+    for path, reason in skipped:
+        console.print(f"skipped {path}: {reason}", markup=False, highlight=False)
+    summary = {"ckpt": str(cfg.ckpt), "output": str(out), "images": len(files), "written": written,
+               "skipped": len(skipped), "skipped_files": [{"file": p, "reason": r} for p, r in skipped]}
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+
+VERB = Verb(
+    name="predict",
+    help="grasps of a depth image (or a folder / glob of them, as JSON lines)",
+    run=run,
+    usage="zoo predict ckpt=PATH input=FILE|DIR|'GLOB' [--cfg job] [KEY=VALUE ...]",
+    config="predict",
+    examples=("zoo predict ckpt=PATH input=depth.tiff n=5",
+              "zoo predict ckpt=PATH input=scenes/ output=grasps.jsonl batch_size=16"),
+)

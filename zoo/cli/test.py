@@ -1,0 +1,62 @@
+"""``zoo test ckpt=PATH [overrides]``: evaluate a checkpoint on a DataModule's test split."""
+from __future__ import annotations
+
+import json
+
+from zoo.cli.common import Verb, build_trainer, compose_verb, instantiate, load_checkpoint, metrics_table, \
+    quiet_libraries, resolve_run, scalar_metrics, write_run_config
+from zoo.errors import ConfigError
+
+__all__ = ["VERB", "run"]
+
+
+def run(argv: list[str]) -> int:
+    """``zoo test ckpt=PATH [overrides]``."""
+    cfg, choices, overrides = compose_verb(argv, "fit")
+    if cfg is None:
+        return 0
+    if not cfg.get("ckpt"):
+        raise ConfigError("ckpt", "zoo test needs ckpt=PATH to a checkpoint")
+    quiet_libraries()
+    import lightning as L
+    from omegaconf import open_dict
+
+    model = load_checkpoint(cfg.ckpt, None, "test")
+    mode = getattr(model.hparams, "input_mode", None)
+    with open_dict(cfg):
+        if mode and not any(o.startswith("data.input=") for o in overrides):
+            cfg.data.input = mode
+        cfg.name = cfg.name or model.zoo_name
+    extra = []
+    if cfg.get("jacquard_output"):
+        if cfg.data.get("source") != "jacquard":
+            raise ConfigError("jacquard_output", f"writes Jacquard grasp files, needs data=jacquard (source is {cfg.data.get('source')!r})")
+        from datamodules.jacquard import JacquardPredictionWriter
+
+        extra.append(JacquardPredictionWriter(cfg.jacquard_output))
+    run_dir = resolve_run(cfg, choices, "test")
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    datamodule = instantiate(cfg.data, "data")
+    write_run_config(cfg, "test")
+    trainer = build_trainer(cfg, extra)
+    trainer.test(model, datamodule=datamodule, verbose=False)
+    metrics = scalar_metrics(trainer, "test/")
+    (run_dir / "test_metrics.json").write_text(json.dumps({"ckpt": str(cfg.ckpt), "test": metrics}, indent=2))
+    if trainer.is_global_zero:
+        metrics_table(f"test: {cfg.ckpt}", metrics)
+        if extra:
+            print(f"Jacquard grasp files: {extra[0].written} in {extra[0].out_dir}")
+        print(f"run directory: {run_dir}")
+    return 0
+
+
+
+VERB = Verb(
+    name="test",
+    help="evaluate a checkpoint on the test split",
+    run=run,
+    usage="zoo test ckpt=PATH [--cfg job] [KEY=VALUE ...]",
+    config="fit",
+    examples=("zoo test ckpt=checkpoints/ggcnn/RUN/checkpoints/last.ckpt",
+              "zoo test ckpt=PATH data=jacquard data.root=DIR jacquard_output=OUT"),
+)

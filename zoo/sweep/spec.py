@@ -1,0 +1,248 @@
+"""Sweep specs: parsing and validation (:func:`load_spec`), and the trial parameters they define."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from zoo.errors import ConfigError
+
+__all__ = ["Spec", "load_spec", "find_spec", "trial_overrides", "override_value", "first_value",
+           "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
+
+FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb")
+PARAM_TYPES = ("float", "int", "categorical")
+PARAM_FIELDS = {"type", "low", "high", "log", "step", "choices"}
+SAMPLERS = ("tpe", "grid", "repeat", "random")
+PRUNERS = ("median", "threshold", "none")
+
+
+def _err(field_: str, msg: str) -> ConfigError:
+    return ConfigError(f"spec.{field_}", msg)
+
+
+@dataclass
+class Spec:
+    path: Path
+    study: str
+    base: list[str]
+    space: dict
+    metric: str
+    direction: str
+    sampler: dict
+    pruner: dict
+    trials: int
+    sizes: dict
+    size: str = "smoke"
+    extra: list[str] = field(default_factory=list)
+    verb: str = "fit"
+
+    @property
+    def root(self) -> Path:
+        return self.path.parent
+
+    def overrides(self) -> list[str]:
+        return list(self.base) + list(self.sizes.get(self.size, [])) + list(self.extra)
+
+    def grid(self) -> dict | None:
+        """The search space of a grid/repeat sampler (param -> list of values); ``None`` for TPE."""
+        kind = self.sampler["type"]
+        if kind == "repeat":
+            return {"config": list(range(len(self.sampler["configs"]))), "seed": list(self.sampler["seeds"])}
+        if kind != "grid":
+            return None
+        out = {}
+        for key, p in self.space.items():
+            if p["type"] == "categorical":
+                out[key] = list(p["choices"])
+            else:
+                step = p["step"]
+                n = int(math.floor((p["high"] - p["low"]) / step + 1e-9)) + 1
+                vals = [p["low"] + i * step for i in range(n)]
+                out[key] = [int(v) for v in vals] if p["type"] == "int" else [float(v) for v in vals]
+        return out
+
+    def n_target(self) -> int:
+        grid = self.grid()
+        if grid is None:
+            return self.trials
+        size = 1
+        for v in grid.values():
+            size *= len(v)
+        return min(self.trials, size)
+
+
+def _check_param(key: str, p) -> dict:
+    where = f"space.{key}"
+    if not isinstance(p, dict):
+        raise _err(where, f"expected a mapping such as {{type: float, low: 0.1, high: 1.0}}, got {p!r}")
+    unknown = set(p) - PARAM_FIELDS
+    if unknown:
+        raise _err(f"{where}.{sorted(unknown)[0]}", f"unknown field; expected one of {', '.join(sorted(PARAM_FIELDS))}")
+    kind = p.get("type")
+    if kind not in PARAM_TYPES:
+        raise _err(f"{where}.type", f"expected one of {', '.join(PARAM_TYPES)}, got {kind!r}")
+    p = dict(p)
+    if kind == "categorical":
+        choices = p.get("choices")
+        if not isinstance(choices, list) or not choices:
+            raise _err(f"{where}.choices", "expected a non-empty list")
+        for c in choices:
+            if not (c is None or isinstance(c, (bool, int, float, str))):
+                raise _err(f"{where}.choices", f"choices must be numbers, strings or booleans, got {c!r}")
+        return p
+    for b in ("low", "high"):
+        if not isinstance(p.get(b), (int, float)) or isinstance(p.get(b), bool):
+            raise _err(f"{where}.{b}", f"expected a number, got {p.get(b)!r}")
+    if p["low"] > p["high"]:
+        raise _err(f"{where}.low", f"low ({p['low']}) > high ({p['high']})")
+    p["log"] = bool(p.get("log", False))
+    if p["log"] and p["low"] <= 0:
+        raise _err(f"{where}.low", f"log scale needs low > 0, got {p['low']}")
+    if p.get("step") is not None:
+        if not isinstance(p["step"], (int, float)) or p["step"] <= 0:
+            raise _err(f"{where}.step", f"expected a positive number, got {p['step']!r}")
+        if p["log"]:
+            raise _err(f"{where}.step", "step and log cannot be combined")
+    if kind == "int":
+        for b in ("low", "high"):
+            if int(p[b]) != p[b]:
+                raise _err(f"{where}.{b}", f"int parameter needs an integer, got {p[b]}")
+            p[b] = int(p[b])
+        p["step"] = int(p.get("step") or 1)
+    return p
+
+
+def _overrides(value, where: str) -> list[str]:
+    if value is None:
+        return []
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise _err(where, f"expected a list of Hydra overrides such as [model=ggcnn], got {value!r}")
+    return list(value)
+
+
+def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = None, study: str | None = None,
+              verbs: tuple[str, ...] | None = None) -> Spec:
+    """Read and validate a spec; every problem is a ``ConfigError('spec.<field>', ...)``.
+
+    ``verbs`` are the verbs whose runs can be trials (``zoo sweep`` passes those of the CLI
+    registry that have a trial runner); ``None`` accepts any verb name.
+    """
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"sweep spec not found: {path}")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"spec ({path})", f"not valid YAML: {str(exc).splitlines()[0]}") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"spec ({path})", "expected a mapping of fields")
+    unknown = [k for k in raw if k not in FIELDS]
+    if unknown:
+        raise _err(str(unknown[0]), f"unknown field; expected one of {', '.join(FIELDS)}")
+    name = study or raw.get("study") or path.stem
+    if not isinstance(name, str) or not name.replace("-", "_").replace(".", "_").isidentifier():
+        raise _err("study", f"expected a name of letters, digits, '_', '-' or '.', got {name!r}")
+    sampler = raw.get("sampler") or {"type": "tpe", "seed": 0}
+    if not isinstance(sampler, dict) or sampler.get("type") not in SAMPLERS:
+        got = sampler.get("type") if isinstance(sampler, dict) else sampler
+        raise _err("sampler.type", f"expected one of {', '.join(SAMPLERS)}, got {got!r}")
+    space_raw = raw.get("space") or {}
+    if not isinstance(space_raw, dict):
+        raise _err("space", f"expected a mapping of config key -> distribution, got {space_raw!r}")
+    if sampler["type"] != "repeat" and not space_raw:
+        raise _err("space", "is empty; name at least one config key to search")
+    space = {str(k): _check_param(str(k), v) for k, v in space_raw.items()}
+    if sampler["type"] == "grid":
+        for k, p in space.items():
+            if p["type"] == "float" and p.get("step") is None:
+                raise _err(f"space.{k}", "a grid needs categorical choices or a step for float parameters")
+    if sampler["type"] == "repeat":
+        configs, seeds = sampler.get("configs"), sampler.get("seeds")
+        if not isinstance(configs, list) or not configs or not all(isinstance(c, dict) for c in configs):
+            raise _err("sampler.configs", "expected a non-empty list of {config key: value} mappings")
+        if not isinstance(seeds, list) or not seeds or not all(isinstance(s, int) for s in seeds):
+            raise _err("sampler.seeds", "expected a non-empty list of integer seeds")
+        if len(set(seeds)) != len(seeds):
+            raise _err("sampler.seeds", f"has repeated seeds: {seeds}")
+    metric = raw.get("metric", "val/acc")
+    if not isinstance(metric, str) or not metric:
+        raise _err("metric", f"expected a logged metric name such as val/acc, got {metric!r}")
+    direction = raw.get("direction", "maximize")
+    if direction not in ("maximize", "minimize"):
+        raise _err("direction", f"expected maximize or minimize, got {direction!r}")
+    pruner = raw.get("pruner") or {"type": "median"}
+    if not isinstance(pruner, dict) or pruner.get("type", "median") not in PRUNERS:
+        got = pruner.get("type") if isinstance(pruner, dict) else pruner
+        raise _err("pruner.type", f"expected one of {', '.join(PRUNERS)}, got {got!r}")
+    pruner = {"type": "median", **pruner}
+    if pruner["type"] == "threshold" and pruner.get("lower") is None and pruner.get("upper") is None:
+        raise _err("pruner", "a threshold pruner needs lower and/or upper")
+    trials = raw.get("trials", 10)
+    if not isinstance(trials, int) or isinstance(trials, bool) or trials < 1:
+        raise _err("trials", f"expected an integer >= 1, got {trials!r}")
+    sizes = raw.get("sizes") or {}
+    if not isinstance(sizes, dict):
+        raise _err("sizes", "expected a mapping such as {smoke: [...], full: [...]}")
+    sizes = {str(k): _overrides(v, f"sizes.{k}") for k, v in sizes.items()}
+    if sizes and size not in sizes:
+        raise _err("sizes", f"no size {size!r}; available: {', '.join(sizes)}")
+    verb = raw.get("verb", "fit")
+    if not isinstance(verb, str) or (verbs is not None and verb not in verbs):
+        raise _err("verb", f"expected one of {', '.join(verbs or ('a verb name',))}, got {verb!r}")
+    return Spec(path=path, study=name, base=_overrides(raw.get("base"), "base"), space=space, metric=metric,
+                direction=direction, sampler=dict(sampler), pruner=pruner, trials=trials, sizes=sizes, size=size,
+                extra=list(extra or []), verb=verb)
+
+
+def override_value(v) -> str:
+    """A value as a Hydra override writes it."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if v is None:
+        return "null"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def trial_overrides(spec: Spec, trial) -> tuple[list[str], dict]:
+    """Suggest the trial's parameters; returns ``(overrides, params as config key -> value)``."""
+    kind = spec.sampler["type"]
+    grid = spec.grid()
+    if kind == "repeat":
+        i = trial.suggest_categorical("config", grid["config"])
+        seed = trial.suggest_categorical("seed", grid["seed"])
+        params = dict(spec.sampler["configs"][i])
+        return [f"{k}={override_value(v)}" for k, v in params.items()] + [f"seed={seed}"], {**params, "seed": seed}
+    params = {}
+    for key, p in spec.space.items():
+        if grid is not None:
+            params[key] = trial.suggest_categorical(key, grid[key])
+        elif p["type"] == "categorical":
+            params[key] = trial.suggest_categorical(key, p["choices"])
+        elif p["type"] == "int":
+            params[key] = trial.suggest_int(key, p["low"], p["high"], step=p["step"], log=p["log"])
+        else:
+            params[key] = trial.suggest_float(key, float(p["low"]), float(p["high"]), step=p.get("step"), log=p["log"])
+    return [f"{k}={override_value(v)}" for k, v in params.items()], params
+
+
+def first_value(spec: Spec, key: str):
+    """A value of the space's parameter ``key`` (to check that the key composes)."""
+    p = spec.space[key]
+    return p["choices"][0] if p["type"] == "categorical" else p["low"]
+
+
+
+def find_spec(name: str) -> Path:
+    """A spec path, or the name of a spec in ``./sweeps/`` or the repository's ``sweeps/``."""
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml"):
+        return p
+    for root in (Path("sweeps"), Path(__file__).resolve().parents[2] / "sweeps"):
+        if (root / f"{name}.yaml").is_file():
+            return root / f"{name}.yaml"
+    raise FileNotFoundError(f"no sweep spec {name!r} (looked for sweeps/{name}.yaml)")

@@ -1,0 +1,220 @@
+"""Optuna storages, samplers, pruners and locks of a sweep.
+
+Every use of an Optuna private API is in this file: the trial heartbeat (:func:`heartbeat`) and
+the failing of trials whose local worker died (:func:`reap`).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+from pathlib import Path
+
+from zoo.errors import ConfigError
+from zoo.sweep.spec import Spec
+
+__all__ = ["HEARTBEAT_S", "make_sampler", "make_pruner", "default_storage", "open_storage", "open_study", "load_study",
+           "file_lock", "pg_lock", "study_lock", "counts", "reap", "heartbeat"]
+
+HEARTBEAT_S = 60
+
+
+def make_sampler(spec: Spec, worker: int = 0):
+    """The Optuna sampler of a spec (seeded per worker)."""
+    import optuna
+
+    kind = spec.sampler["type"]
+    seed = spec.sampler.get("seed")
+    seed = None if seed is None else int(seed) + worker
+    if kind in ("grid", "repeat"):
+        return _GridSampler(spec.grid(), seed=seed)
+    if kind == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    return optuna.samplers.TPESampler(seed=seed)
+
+
+def _grid_sampler_class():
+    import optuna
+
+    class GridSampler(optuna.samplers.GridSampler):
+        """Optuna's grid; the worker loop (not ``study.stop``) ends a study when its grid is used up."""
+
+        def after_trial(self, study, trial, state, values) -> None:
+            return None
+
+    return GridSampler
+
+
+def _GridSampler(grid, seed=None):
+    return _grid_sampler_class()(grid, seed=seed)
+
+
+def make_pruner(spec: Spec):
+    """The Optuna pruner of a spec."""
+    import optuna
+
+    p = spec.pruner
+    warm = int(p.get("n_warmup_steps", 0))
+    if p["type"] == "none":
+        return optuna.pruners.NopPruner()
+    if p["type"] == "threshold":
+        return optuna.pruners.ThresholdPruner(lower=p.get("lower"), upper=p.get("upper"), n_warmup_steps=warm)
+    return optuna.pruners.MedianPruner(n_startup_trials=int(p.get("n_startup_trials", 2)), n_warmup_steps=warm)
+
+
+def default_storage(spec_root: Path, study: str, workers: int = 1) -> str:
+    """SQLite next to the spec for one process; the journal file for several (or when one exists)."""
+    journal = spec_root / f"{study}.journal"
+    db = spec_root / f"{study}.db"
+    if workers > 1 or (journal.exists() and not db.exists()):
+        return str(journal.resolve())
+    return f"sqlite:///{db.resolve()}"
+
+
+def open_storage(url: str):
+    """A storage URL or path -> an optuna storage (journal files for ``*.journal`` paths)."""
+    import optuna
+    from optuna.storages import JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
+    from optuna.storages.journal import JournalFileBackend
+
+    if url.startswith("journal:") or url.endswith(".journal"):
+        path = url.split(":", 1)[1] if url.startswith("journal:") else url
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        return JournalStorage(JournalFileBackend(path))
+    if "://" not in url:
+        raise ConfigError("--storage", f"expected a SQLAlchemy URL (sqlite:///F.db, postgresql://...) or a .journal file, got {url!r}")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    import warnings
+
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    try:
+        return RDBStorage(url, heartbeat_interval=HEARTBEAT_S, grace_period=2 * HEARTBEAT_S,
+                          heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
+    except Exception as exc:
+        raise ConfigError("--storage", f"cannot open {url}: {str(exc).strip().splitlines()[0]}") from None
+
+
+def open_study(spec: Spec, storage, worker: int = 0):
+    """Create or load the spec's study; a stored direction that differs from the spec's is refused."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(study_name=spec.study, storage=storage, load_if_exists=True,
+                                direction=spec.direction, sampler=make_sampler(spec, worker), pruner=make_pruner(spec))
+    if study.direction.name.lower() != spec.direction:
+        raise ConfigError("spec.direction", f"the stored study {spec.study!r} is {study.direction.name.lower()}; the spec says {spec.direction}")
+    return study
+
+
+@contextlib.contextmanager
+def file_lock(path: Path | None):
+    """An exclusive file lock (local storages): counting trials and asking for one is atomic."""
+    if path is None:
+        yield
+        return
+    import fcntl
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def pg_lock(storage, study: str):
+    """A PostgreSQL session advisory lock keyed by the study name: the same atomic count-and-ask
+    for workers on many machines (the server is the one thing they share)."""
+    import zlib
+
+    from sqlalchemy import text
+
+    key = zlib.crc32(f"graspzoo-sweep:{study}".encode())
+    with storage.engine.connect() as conn:
+        conn.execute(text("SELECT pg_advisory_lock(:k)"), {"k": key})
+        try:
+            yield
+        finally:
+            conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": key})
+            conn.commit()
+
+
+def study_lock(spec: Spec, storage, storage_url: str):
+    """The lock that serialises ``ask`` across workers for this storage."""
+    if "://" not in storage_url or storage_url.startswith("sqlite:"):
+        return file_lock(spec.root / f".{spec.study}.lock")
+    if storage_url.startswith("postgresql"):
+        return pg_lock(storage, spec.study)
+    return file_lock(None)
+
+
+def counts(study) -> dict:
+    """Trial state name -> number of trials in the study."""
+    from optuna.trial import TrialState
+
+    out = {s.name: 0 for s in TrialState}
+    for t in study.get_trials(deepcopy=False):
+        out[t.state.name] += 1
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def reap(study) -> None:
+    """Fail RUNNING trials whose worker is gone and queue them again.
+
+    RDB storages do this by heartbeat (``fail_stale_trials``); for local storages a trial whose
+    worker process (on this host) no longer exists is failed at once and its parameters re-enqueued.
+    """
+    import warnings
+
+    import optuna
+    from optuna.trial import TrialState
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        optuna.storages.fail_stale_trials(study)
+    warnings.filterwarnings("ignore", message=r".*Heartbeat of storage is supposed to be used.*")
+    host = socket.gethostname()
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        w = t.user_attrs.get("worker") or {}
+        if w.get("host") == host and isinstance(w.get("pid"), int) and w["pid"] != os.getpid() and not _alive(w["pid"]):
+            try:
+                study._storage.set_trial_user_attr(t._trial_id, "error", f"worker {w['pid']} died")
+                study._storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
+            except Exception:        # another worker got there first
+                continue
+            if t.params:
+                study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
+
+
+
+
+@contextlib.contextmanager
+def heartbeat(trial, storage):
+    """Beat the trial's heartbeat while the block runs (RDB storages with ``heartbeat_interval``)."""
+    from optuna.storages._heartbeat import get_heartbeat_thread
+
+    with get_heartbeat_thread(trial._trial_id, storage):
+        yield
+
+
+def load_study(study_name: str, url: str):
+    """The stored study ``study_name`` of the storage at ``url``; ``ConfigError('study', ...)`` if absent."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        return optuna.load_study(study_name=study_name, storage=open_storage(url))
+    except KeyError:
+        raise ConfigError("study", f"no study {study_name!r} in {url}") from None
