@@ -9,8 +9,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from zoo.cli import VERB_NAMES, load_verb
 from zoo.cli.common import UsageError, Verb, quiet_libraries
 from zoo.errors import ConfigError
+from zoo.sweep import default_storage, find_spec, load_spec, load_study, open_storage, open_study, override_value, \
+    run_worker, run_workers, write_report
+from zoo.sweep.spec import first_value
+from zoo.sweep.storage import counts
 
 __all__ = ["VERB", "run", "parse", "compose_for", "trial_runner", "sweepable_verbs"]
 
@@ -21,15 +26,11 @@ REPORT_OPTIONS = ("--storage", "--study")
 
 def sweepable_verbs() -> tuple[str, ...]:
     """The registered verbs whose runs can be sweep trials (those with a trial runner)."""
-    from zoo.cli import VERB_NAMES, load_verb
-
     return tuple(name for name in VERB_NAMES if load_verb(name).trial is not None)
 
 
 def trial_runner(verb: str):
     """The :class:`zoo.sweep.TrialRunner` registered by ``zoo/cli/<verb>.py``."""
-    from zoo.cli import VERB_NAMES, load_verb
-
     runner = load_verb(verb).trial if verb in VERB_NAMES else None
     if runner is None:
         raise ConfigError("spec.verb", f"zoo {verb} cannot be swept; expected one of {', '.join(sweepable_verbs())}")
@@ -83,11 +84,6 @@ def run(argv: list[str]) -> int:
     """``zoo sweep SPEC [options] [overrides]``, or ``zoo sweep report ...``."""
     if argv and argv[0] == "report":
         return report(argv[1:])
-    from zoo.sweep import default_storage, find_spec, load_spec, open_storage, open_study, override_value, run_worker, \
-        run_workers
-    from zoo.sweep.spec import first_value
-    from zoo.sweep.storage import counts
-
     opts = parse(argv)
     spec = load_spec(find_spec(opts["spec"]), size=opts["size"], extra=opts["extra"], study=opts["study"],
                      verbs=sweepable_verbs())
@@ -126,8 +122,6 @@ def run(argv: list[str]) -> int:
 
 def report(argv: list[str]) -> int:
     """``zoo sweep report NAME_or_SPEC [--storage URL] [--study NAME] [size=...]``."""
-    from zoo.sweep import default_storage, find_spec, load_spec, load_study, write_report
-
     opts = parse(argv, report=True)
     name, storage = opts["spec"], opts["storage"]
     try:
