@@ -133,3 +133,14 @@ def test_sweep_package_knows_no_verb_and_optuna_private_apis_live_in_storage():
         assert "spec.verb ==" not in text, path
         private = any(m.startswith("optuna") and "._" in m for m in imported) or "._storage" in text or "._trial_id" in text
         assert private == (path.name == "storage.py"), path
+
+
+def test_sweep_report_of_a_missing_study_creates_no_storage(tmp_path, capsys):
+    import yaml
+
+    spec = tmp_path / "ghost.yaml"
+    spec.write_text(yaml.safe_dump({"base": ["model=ggcnn"], "space": {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2}}}))
+    assert main(["sweep", "report", str(spec)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "ghost" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ghost.yaml"]

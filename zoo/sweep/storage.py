@@ -210,8 +210,14 @@ def heartbeat(trial, storage):
 
 
 def load_study(study_name: str, url: str):
-    """The stored study ``study_name`` of the storage at ``url``; ``ConfigError('study', ...)`` if absent."""
+    """The stored study ``study_name`` of the storage at ``url``; ``ConfigError('study', ...)`` if absent
+    (a SQLite or journal file that does not exist is not created)."""
     import optuna
+
+    local = url[len("sqlite:///"):] if url.startswith("sqlite:///") else url.split(":", 1)[1] if url.startswith("journal:") \
+        else url if url.endswith(".journal") else None
+    if local is not None and not Path(local).is_file():
+        raise ConfigError("study", f"no study {study_name!r}: {local} does not exist")
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
