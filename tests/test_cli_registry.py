@@ -144,3 +144,17 @@ def test_sweep_report_of_a_missing_study_creates_no_storage(tmp_path, capsys):
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and "ghost" in err[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ghost.yaml"]
+
+
+def test_only_verbs_with_a_trial_runner_can_be_swept(tmp_path, capsys):
+    import yaml
+
+    from zoo.cli.sweep import sweepable_verbs
+
+    assert sweepable_verbs() == tuple(v.name for v in verbs() if v.trial is not None) == ("fit", "classify")
+    spec = tmp_path / "bad_verb.yaml"
+    spec.write_text(yaml.safe_dump({"verb": "export", "space": {"opset": {"type": "int", "low": 17, "high": 19}}}))
+    assert main(["sweep", str(spec)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "spec.verb" in err[0] and "fit, classify" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad_verb.yaml"]

@@ -111,7 +111,8 @@ def run(argv: list[str]) -> int:
         run_workers(argv, storage_url, opts["workers"])
     c = counts(study)
     print(f"study {spec.study}: {c['COMPLETE']} complete, {c['PRUNED']} pruned, {c['FAIL']} failed "
-          f"(target {spec.n_target()}); report: zoo sweep report {spec.path}" + (f" --storage {opts['storage']}" if opts["storage"] else ""))
+          f"(target {spec.n_target()}); report: zoo sweep report {spec.path}" + (f" --storage {opts['storage']}" if opts["storage"] else "")
+          + (f" --study {opts['study']}" if opts["study"] else ""))
     try:
         best = study.best_trial
         print(f"best: trial {best.number} {spec.metric} = {best.value:.4f} {json.dumps(best.user_attrs.get('config', best.params))}")
