@@ -19,7 +19,7 @@ from pathlib import Path
 from zoo.errors import ConfigError, DataError
 
 CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parent.parent / "configs"))
-VERBS = ("fit", "test", "predict", "models", "data", "sweep", "classify", "simulate", "plan", "export")
+VERBS = ("fit", "test", "predict", "models", "data", "sweep", "classify", "simulate", "plan", "export", "import")
 
 USAGE = """usage: zoo VERB [--cfg job] [overrides ...]
 
@@ -33,6 +33,7 @@ verbs:
   sweep     Optuna study of fit runs zoo sweep sweeps/gaussian_sigma.yaml [--trials N] [--workers N]
                                        [--storage URL] [--study NAME] [size=smoke|full] [overrides ...]
                                      zoo sweep report NAME_or_SPEC [--storage URL]
+  import    foreign checkpoint       zoo import FILE [out=FILE.ckpt] [model=grconvnet|ggcnn|ggcnn2] [pixel_size=M]
 
 Overrides are Hydra syntax; `--cfg job` prints the composed config.
 """
@@ -519,6 +520,7 @@ LAZY_HANDLERS = {
     "simulate": "zoo.sim.cli:cmd_simulate",
     "plan": "zoo.tog.plan_cli:cmd_plan",
     "export": "zoo.planar.export:cmd_export",
+    "import": "zoo.interop.cli_import:run_import",
 }
 
 
