@@ -10,3 +10,6 @@ device: cpu
 batch_size: 8    # streaming: images per forward pass (equally sized images share one batch)
 fast: true       # use the fast inference network (zoo.planar.fast); false runs the training network
 progress: true   # streaming: rich progress bar on stderr
+camera: null     # camera file (YAML/JSON: fx, fy, cx, cy, depth_scale, optional pose): metric 6-DoF grasps
+pixel_size: null # camera mode: metres per pixel the network was trained at (default: the checkpoint's)
+distance: null   # camera mode: working distance in metres (default: median valid depth)

@@ -395,6 +395,18 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
     def channels(self) -> int:
         return INPUT_CHANNELS[self.input]
 
+    @property
+    def pixel_size(self) -> float | None:
+        """Metres per pixel of the images at the working distance (synthetic: at the table, as the
+        crops keep the generator's pixels); ``None`` where the source does not say."""
+        gen = getattr(self.datasets.get("train"), "generator", None)
+        if gen is None and self.source == "synthetic":
+            from datamodules.synthetic_planar import SyntheticPlanarGenerator
+
+            kwargs = {"size": (self.image_size, self.image_size), **self.generator_kwargs, "seed": self.seed}
+            gen = SyntheticPlanarGenerator(**kwargs)
+        return None if gen is None else float(gen.camera.height / gen.camera.fx)
+
     def _synthetic(self) -> dict[str, PlanarDataset]:
         from datamodules.synthetic_planar import SyntheticPlanarGenerator
 

@@ -324,6 +324,10 @@ def cmd_predict(argv: list[str]) -> int:
         raise ConfigError(key.group(1) if key else "predict", "is required (zoo predict ckpt=PATH input=FILE)") from None
     if int(cfg.n) < 1:
         raise ConfigError("n", f"must be >= 1, got {cfg.n}")
+    if cfg.get("camera"):          # a camera frame: metric grasps (zoo.interop.camera)
+        from zoo.interop.camera import predict_camera_verb
+
+        return predict_camera_verb(cfg)
     import glob as globlib
 
     from zoo.planar.fast import retain_freed_memory

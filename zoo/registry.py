@@ -50,6 +50,8 @@ def load(path: str | Path, map_location: str | torch.device = "cpu"):
     if not name:
         raise ValueError(f"{path}: not a GraspZoo checkpoint (no 'zoo_model' entry)")
     model = get(name).load_from_checkpoint(path, map_location=map_location)
+    # metres per pixel of the training images at their working distance, where recorded
+    model.pixel_size = ckpt.get("zoo_pixel_size")
     return model.eval()
 
 

@@ -173,6 +173,11 @@ class PlanarGraspModule(L.LightningModule):
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["zoo_model"] = self.zoo_name
+        # the training images' metres per pixel at the working distance, where the data knows it
+        trainer = getattr(self, "_trainer", None)
+        pixel_size = getattr(getattr(trainer, "datamodule", None), "pixel_size", None)
+        if pixel_size:
+            checkpoint["zoo_pixel_size"] = float(pixel_size)
 
     # -- inference ------------------------------------------------------------------------------
     def image_tensor(self, depth: np.ndarray | None, rgb: np.ndarray | None = None) -> torch.Tensor:
