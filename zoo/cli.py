@@ -19,7 +19,7 @@ from pathlib import Path
 from zoo.errors import ConfigError, DataError
 
 CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parent.parent / "configs"))
-VERBS = ("fit", "test", "predict", "models", "data", "sweep", "classify", "simulate", "plan", "export", "import")
+VERBS = ("fit", "test", "predict", "models", "data", "sweep", "classify", "simulate", "plan", "export", "import", "tog")
 
 USAGE = """usage: zoo VERB [--cfg job] [overrides ...]
 
@@ -34,6 +34,7 @@ verbs:
                                        [--storage URL] [--study NAME] [size=smoke|full] [overrides ...]
                                      zoo sweep report NAME_or_SPEC [--storage URL]
   import    foreign checkpoint       zoo import FILE [out=FILE.ckpt] [model=grconvnet|ggcnn|ggcnn2] [pixel_size=M]
+  tog       TOG on any point cloud   zoo tog predict ckpt=PATH cloud=FILE.ply|.pcd|.npy task=pour [object_class=mug]
 
 Overrides are Hydra syntax; `--cfg job` prints the composed config.
 """
@@ -525,6 +526,7 @@ LAZY_HANDLERS = {
     "plan": "zoo.tog.plan_cli:cmd_plan",
     "export": "zoo.planar.export:cmd_export",
     "import": "zoo.interop.cli_import:run_import",
+    "tog": "zoo.interop.cli_tog:run_tog",
 }
 
 

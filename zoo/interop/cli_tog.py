@@ -1,0 +1,102 @@
+"""``zoo tog predict ckpt=CKPT cloud=FILE task=TASK [object_class=CLASS] [n=10] [output=FILE.json]
+[picture=FILE.png] [anchors=400] [approaches=8] [seed=0]``.
+
+Reads a ``.ply`` / ``.pcd`` / ``.npy`` cloud (metres), samples antipodal, collision-free 6-DoF
+candidates, scores them with the TOG checkpoint for the task, writes the ranked grasps as JSON
+and a picture of the cloud coloured by affordance with the best grasps drawn, and prints a summary.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from zoo.errors import ConfigError
+
+__all__ = ["run_tog", "run_tog_predict"]
+
+USAGE = ("usage: zoo tog predict ckpt=CKPT cloud=FILE task=TASK [object_class=CLASS] [n=10] "
+         "[output=FILE.json] [picture=FILE.png] [anchors=400] [approaches=8] [seed=0]")
+KEYS = {"ckpt", "cloud", "task", "object_class", "n", "output", "picture", "anchors", "approaches", "seed", "device"}
+
+
+def _int(opts: dict, key: str, default: int, low: int) -> int:
+    try:
+        value = int(opts.get(key, default))
+    except (TypeError, ValueError):
+        raise ConfigError(key, f"must be an int, got {opts.get(key)!r}") from None
+    if value < low:
+        raise ConfigError(key, f"must be >= {low}, got {value}")
+    return value
+
+
+def _parse(argv) -> dict:
+    if isinstance(argv, dict):
+        return dict(argv)
+    opts = {}
+    for tok in argv:
+        if tok in ("-h", "--help"):
+            print(USAGE)
+            raise SystemExit(0)
+        key, eq, value = tok.partition("=")
+        if not eq:
+            raise ConfigError(tok, f"expected KEY=VALUE ({USAGE})")
+        if key not in KEYS:
+            raise ConfigError(key, f"unknown key; expected one of {', '.join(sorted(KEYS))}")
+        opts[key] = value
+    return opts
+
+
+def _name_or_id(value):
+    return int(value) if isinstance(value, str) and value.isdigit() else value
+
+
+def run_tog_predict(argv_or_cfg) -> int:
+    opts = _parse(argv_or_cfg)
+    for key in ("ckpt", "cloud", "task"):
+        if not opts.get(key):
+            raise ConfigError(key, f"is required ({USAGE})")
+    n = _int(opts, "n", 10, 1)
+    sampler = {"n_anchors": _int(opts, "anchors", 400, 1), "approaches": _int(opts, "approaches", 8, 1),
+               "seed": _int(opts, "seed", 0, 0)}
+    import zoo
+    from zoo.interop.cloud_grasps import draw_cloud_grasps, predict_cloud
+    from zoo.interop.clouds import read_cloud
+
+    points, normals = read_cloud(opts["cloud"])
+    model = zoo.load(opts["ckpt"], map_location=opts.get("device", "cpu"))
+    if getattr(model, "thread", "") != "tog":
+        raise ConfigError("ckpt", f"{opts['ckpt']} holds a {model.zoo_name} model; zoo tog predict needs a TOG "
+                                  "checkpoint (tog_v1 or tog_v2)")
+    try:
+        res = predict_cloud(model, points, _name_or_id(opts["task"]), object_class=_name_or_id(opts.get("object_class")),
+                            normals=normals, n=n, sampler=sampler)
+    except ValueError as exc:            # unknown task / class names
+        key = "object_class" if "class" in str(exc) else "task"
+        raise ConfigError(key, str(exc)) from None
+    cloud = Path(opts["cloud"])
+    out = Path(opts.get("output") or cloud.with_name(cloud.stem + "_tog_grasps.json"))
+    picture = Path(opts.get("picture") or out.with_suffix(".png"))
+    import numpy as np
+
+    top = np.array([g["pose"] for g in res["grasps"]]).reshape(-1, 4, 4)
+    draw_cloud_grasps(picture, points, top, res["affordance"], scores=res["scores"])
+    record = {"cloud": str(cloud), "ckpt": str(opts["ckpt"]), "task": opts["task"], "object_class": opts.get("object_class"),
+              "points": int(len(points)), "normals": "from the file" if normals is not None else "estimated",
+              "candidates": res["candidates"], "picture": str(picture), "grasps": res["grasps"]}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(record, indent=2))
+    best = res["grasps"][0]["score"] if res["grasps"] else None
+    print(json.dumps({k: record[k] for k in ("cloud", "task", "points", "normals", "candidates", "picture")}
+                     | {"output": str(out), "best_score": best}, indent=2))
+    return 0
+
+
+def run_tog(argv) -> int:
+    """``zoo tog SUBCOMMAND ...``; the one subcommand is ``predict``."""
+    argv = list(argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE)
+        return 0
+    if argv[0] != "predict":
+        raise ConfigError("tog", f"unknown subcommand {argv[0]!r}; expected predict ({USAGE})")
+    return run_tog_predict(argv[1:])
