@@ -67,3 +67,4 @@ physics:
   settle_steps: 120
   drop_clearance: 0.002
   friction: 1.0
+  table_rgba: [0.9, 0.9, 0.9, 1.0]  # plain table in the RGB image; null: PyBullet's checkered sample plane

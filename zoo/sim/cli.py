@@ -65,6 +65,17 @@ def _training_camera(ckpt: Path) -> dict | None:
     return {"config": str(cfg_path), "image_width": w, "height": height, "fov_metres": fov, "f": w * height / fov}
 
 
+def _recorded_pixel_size(ckpt: Path) -> float | None:
+    """The training pixel size a checkpoint records (``zoo_pixel_size``), if any."""
+    import torch
+
+    try:
+        value = torch.load(ckpt, map_location="cpu", weights_only=True).get("zoo_pixel_size")
+    except Exception:
+        return None
+    return float(value) if value else None
+
+
 def camera_from_config(cam_cfg, ckpt: Path | None = None):
     """``camera`` config (+ the checkpoint, with ``match_ckpt``) -> ``(SimCamera, note)``."""
     from zoo.sim.world import SimCamera
@@ -81,6 +92,11 @@ def camera_from_config(cam_cfg, ckpt: Path | None = None):
     height, fov = float(cam_cfg.height), float(cam_cfg.fov_metres)
     note = f"camera: {w}x{h} px, {height} m above the table, {fov} m of table across (configured)"
     train = _training_camera(Path(ckpt)) if (ckpt is not None and cam_cfg.get("match_ckpt", True)) else None
+    pixel_size = _recorded_pixel_size(Path(ckpt)) if (train is None and ckpt is not None and cam_cfg.get("match_ckpt", True)) else None
+    if pixel_size is not None:   # e.g. an imported checkpoint: metres per pixel at the working distance
+        fov = w * pixel_size
+        note = (f"camera: {w}x{h} px, {height} m above the table, {pixel_size * 1000:.3g} mm per pixel at the table, "
+                "the checkpoint's training pixel size")
     if train is not None:
         height = train["height"]
         fov = w * height / train["f"]
@@ -116,6 +132,13 @@ def _params(cfg):
         raise ConfigError("physics.solver_iterations", f"must be >= 1, got {phys.solver_iterations}")
     if int(phys.settle_steps) < 0:
         raise ConfigError("physics.settle_steps", f"must be >= 0, got {phys.settle_steps}")
+    if phys.table_rgba is not None:
+        rgba = list(phys.table_rgba)
+        if len(rgba) != 4 or not all(isinstance(c, (int, float)) and 0 <= c <= 1 for c in rgba):
+            raise ConfigError("physics.table_rgba", f"must be [r, g, b, a] in [0, 1] or null, got {rgba}")
+        from dataclasses import replace
+
+        phys = replace(phys, table_rgba=tuple(float(c) for c in rgba))
     return grip, exe, phys
 
 

@@ -361,7 +361,9 @@ class PhysicsParams:
 
     ``settle_steps`` lets a dropped object come to rest (0.5 s); ``drop_clearance`` is the gap
     between the table and the object's lowest point when it is placed; ``friction`` the lateral
-    friction of the table.
+    friction of the table; ``table_rgba`` its plain colour in the camera's RGB image (``None``:
+    the checkered texture of PyBullet's sample plane, whose tile edges a network trained on real
+    tables reads as object edges).
     """
 
     time_step: float = 1.0 / 240.0
@@ -370,6 +372,7 @@ class PhysicsParams:
     settle_steps: int = 120
     drop_clearance: float = 0.002
     friction: float = 1.0
+    table_rgba: tuple | None = (0.9, 0.9, 0.9, 1.0)
 
 
 class World:
@@ -403,6 +406,8 @@ class World:
         p.setGravity(0, 0, -ph.gravity)
         self.plane_id = p.loadURDF(str(self.data_dir / "plane.urdf"), useFixedBase=True)
         p.changeDynamics(self.plane_id, -1, lateralFriction=ph.friction)
+        if ph.table_rgba is not None:
+            p.changeVisualShape(self.plane_id, -1, textureUniqueId=-1, rgbaColor=[float(c) for c in ph.table_rgba])
         self.object_id = None
 
     def add_object(self, spec: ObjectSpec, x: float, y: float, yaw: float) -> int:
