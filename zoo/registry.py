@@ -105,12 +105,15 @@ def load(path: str | Path, map_location: str | torch.device = "cpu", thread: str
         takes = ", ".join(f"zoo {v}" for v in THREAD_VERBS.get(cls.thread, ()))
         raise CheckpointError(f"{path}: a {name} checkpoint (the {cls.thread} thread); "
                               f"{'zoo ' + verb if verb else 'this'} needs a {thread} model; {name} checkpoints are for: {takes}")
+    pixel_size = ckpt.get("zoo_pixel_size")
     del ckpt
     try:
         model = cls.load_from_checkpoint(path, map_location=map_location)
     except (RuntimeError, KeyError, TypeError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CheckpointError(f"{path}: a {name} checkpoint that does not match this GraspZoo's {name} ({first[:300]})") from None
+    # metres per pixel of the training images at their working distance, where recorded
+    model.pixel_size = pixel_size
     return model.eval()
 
 

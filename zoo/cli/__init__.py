@@ -15,7 +15,8 @@ from zoo.cli.common import CONFIG_DIR, UsageError, Verb, compose, run_verb, verb
 
 __all__ = ["VERB_NAMES", "load_verb", "verbs", "usage", "main", "compose", "CONFIG_DIR", "UsageError", "Verb"]
 
-VERB_NAMES: tuple[str, ...] = ("fit", "test", "predict", "export", "models", "data", "sweep", "classify", "plan", "simulate")
+VERB_NAMES: tuple[str, ...] = ("fit", "test", "predict", "export", "import", "models", "data", "sweep", "classify", "plan",
+                               "simulate", "tog")
 
 
 def load_verb(name: str) -> Verb:

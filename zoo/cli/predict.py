@@ -28,6 +28,8 @@ def run(argv: list[str]) -> int:
         raise ConfigError(key.group(1) if key else "predict", "is required (zoo predict ckpt=PATH input=FILE)") from None
     if int(cfg.n) < 1:
         raise ConfigError("n", f"must be >= 1, got {cfg.n}")
+    if cfg.get("camera"):          # a camera frame: metric grasps (zoo.interop.camera)
+        return predict_camera(cfg)
     import glob as globlib
 
     from zoo.planar.fast import retain_freed_memory
@@ -148,6 +150,41 @@ def _predict_stream(cfg) -> int:
     print(json.dumps(summary, indent=2))
     return 0
 
+
+def predict_camera(cfg) -> int:
+    """``zoo predict camera=FILE input=DEPTH [rgb=COLOUR] [pixel_size=M] [distance=M]``: metric grasps as JSON."""
+    import cv2
+    import numpy as np
+
+    import zoo
+    from zoo.interop.camera import load_camera, predict_frame, read_frame
+    from zoo.errors import ConfigError
+    from zoo.viz import draw_grasps
+
+    camera = load_camera(cfg.camera)
+    model = zoo.load(cfg.ckpt, map_location=cfg.device)
+    model.fast_inference = bool(cfg.get("fast", True))
+    mode = getattr(model.hparams, "input_mode", "depth")
+    if mode != "depth" and not cfg.get("rgb"):
+        raise ConfigError("rgb", f"the checkpoint's model reads input_mode={mode!r}: give rgb=COLOUR_IMAGE")
+    depth, rgb = read_frame(cfg.input, camera, cfg.get("rgb"))
+    pixel_size = cfg.get("pixel_size")
+    if pixel_size is not None and not float(pixel_size) > 0:
+        raise ConfigError("pixel_size", f"must be > 0 metres per pixel, got {pixel_size}")
+    result = predict_frame(model, depth, camera, rgb=rgb, n=int(cfg.n),
+                           pixel_size=None if pixel_size is None else float(pixel_size),
+                           distance=None if cfg.get("distance") is None else float(cfg.distance))
+    out = Path(cfg.output) if cfg.get("output") else Path(cfg.input).with_name(Path(cfg.input).stem + "_grasps.png")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows = np.array([[g["pixel"][k] for k in ("cx", "cy", "angle", "width", "jaw", "quality")] for g in result["grasps"]]).reshape(-1, 6)
+    background = np.clip(depth, 0, None) if mode != "rgb" else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    cv2.imwrite(str(out), draw_grasps(background, rows))
+    if result["view"]["pixel_size"] is None:
+        result["view"]["note"] = ("the checkpoint records no training pixel size (zoo import pixel_size=M, or "
+                                  "pixel_size=M here): the frame was used at its own scale")
+    print(json.dumps({"input": str(cfg.input), "rgb": cfg.get("rgb"), "camera": str(cfg.camera), "ckpt": str(cfg.ckpt),
+                      "overlay": str(out), **result}, indent=2))
+    return 0
 
 
 VERB = Verb(
