@@ -6,7 +6,7 @@ One depth image per call (a cycle of 8 synthetic scenes with missing-depth holes
 paper input size), the full pipeline: inpainting, the fast network, decoding the top 5 grasps.
 Each allocator setting runs in a fresh process of its own, the two alternating ``--rounds``
 times: ``glibc`` (the C library's defaults) and ``retain``
-(:func:`zoo.planar.fast.retain_freed_memory`, as ``zoo predict`` and ``zoo simulate`` set it).
+(:func:`zoo.runtime.retain_freed_memory`, as ``zoo predict`` and ``zoo simulate`` set it).
 Reports the minimum and median ms per call of each process. Nothing is asserted. Writes
 ``benchmarks/out/planar_loop.json``.
 """

@@ -353,3 +353,55 @@ def test_sampled_deformable_convolution_equals_torchvision(stride, padding, dila
                                               padding, dilation, dilation, 1, 1, False)
     got = deform_conv2d_sampled(x, weight, offset, bias, (stride, stride), (padding, padding), (dilation, dilation))
     torch.testing.assert_close(got, ref, atol=1e-4, rtol=1e-4)
+
+
+def test_every_planar_zoo_model_has_its_own_fast_body():
+    """Each planar entry of the zoo (and each of its variants) builds its fast path from its
+    network's ``fast_body()``, and that path gives the training path's maps: a new planar model
+    without a fast body fails here instead of silently running the slow path."""
+    import zoo
+    from zoo.planar.fast import FastBody
+    from zoo.registry import get
+
+    planar = [name for name in zoo.models() if get(name).thread == "planar"]
+    assert {"ggcnn", "ggcnn2", "grconvnet", "gaussian_gcnn"} <= set(planar)
+    x = torch.rand(1, 1, 48, 48, generator=torch.Generator().manual_seed(5)) * 0.2 + 0.6
+    for name in planar:
+        cls = get(name)
+        small = {"channels": 4} if "channels" in __import__("inspect").signature(cls.__init__).parameters else {}
+        for flags in [{}, *getattr(cls, "variants", {}).values()]:
+            torch.manual_seed(0)
+            model = randomise(cls(**small, **flags))
+            assert type(model).fast_inference, name
+            assert callable(getattr(model.net, "fast_body", None)), f"{name}: network has no fast_body()"
+            spec = model.net.fast_body()
+            assert isinstance(spec, FastBody) and spec.pad_multiple >= 1, name
+            assert_same_maps(model, x)
+
+
+def test_a_network_without_a_fast_body_is_an_explicit_error():
+    class Plain(GGCNN):
+        def build_network(self):
+            return _NoFastBody(super().build_network())
+
+    class _NoFastBody(torch.nn.Module):
+        def __init__(self, net):
+            super().__init__()
+            self.inner = net
+
+        def forward(self, x):
+            return self.inner(x)
+
+    model = Plain().eval()
+    depth = np.full((48, 48), 0.7, np.float32)
+    with pytest.raises(NotImplementedError, match="_NoFastBody.*fast_body.*fast_inference = False"):
+        model.predict_grasps(depth)
+    model.fast_inference = False                 # the documented way to run the training network
+    assert isinstance(model.predict_grasps(depth), np.ndarray)
+
+
+def test_allocator_tuning_lives_in_zoo_runtime_and_the_old_path_still_works():
+    import zoo.planar.fast
+    import zoo.runtime
+
+    assert zoo.planar.fast.retain_freed_memory is zoo.runtime.retain_freed_memory

@@ -4,8 +4,12 @@
 Gaussian-guided GCNN with any flags) into a :class:`FastPlanarNet`, a separate module (the
 training network and its parameters are left untouched) that maps a raw ``(B, C, H, W)`` image
 (metres, un-normalised) to the full-resolution maps, equal to the training path's
-``model(image)`` (``all_scales=False`` for Gaussian-GCNN) to float rounding. What makes it fast,
-each measured on a 2-core CPU (``benchmarks/planar_latency.py``):
+``model(image)`` (``all_scales=False`` for Gaussian-GCNN) to float rounding.
+
+This module holds the generic fused operations below and the :class:`FastPlanarNet` driver; each
+network builds its own fast body from them, in its ``fast_body()`` method beside its training
+``forward`` (:class:`FastBody`; ``zoo/planar/ggcnn.py``, ``grconvnet.py``, ``gaussian_gcnn.py``),
+so that the two forward passes are read together. What makes it fast, each measured on a 2-core CPU (``benchmarks/planar_latency.py``):
 
 - **transposed convolutions as phase convolutions** (the sub-pixel view of Shi et al., 2016): a
   stride-``s`` transposed convolution with a ``k × k`` kernel equals ``s²`` ordinary
@@ -30,7 +34,7 @@ each measured on a 2-core CPU (``benchmarks/planar_latency.py``):
   (:class:`FusedDeformConv`);
 - run under ``torch.inference_mode`` by the callers (:meth:`PlanarGraspModule.predict_grasps`).
 
-An inference process should also call :func:`retain_freed_memory` once (``zoo predict`` and
+An inference process should also call :func:`zoo.runtime.retain_freed_memory` once (``zoo predict`` and
 ``zoo simulate`` do): with glibc's default allocator every forward pass maps its feature maps
 afresh (see its figures).
 
@@ -40,14 +44,17 @@ Gaussian-GCNN's deformable convolutions are ``torchvision.ops.deform_conv2d`` (B
 from __future__ import annotations
 
 import copy
-from typing import Dict, List, Tuple
+from typing import Dict, List, NamedTuple, Tuple
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["FastPlanarNet", "to_inference", "fold_bn", "PhaseConvTranspose", "FusedConv", "FusedDeformConv",
-           "FastResidual", "FastGLFF", "retain_freed_memory", "deform_conv2d_sampled"]
+from zoo.runtime import retain_freed_memory
+
+# retain_freed_memory lives in zoo.runtime; it is re-exported here for code that imported it from this module.
+__all__ = ["FastPlanarNet", "FastBody", "to_inference", "fold_bn", "PhaseConvTranspose", "FusedConv", "FusedDeformConv",
+           "FastResidual", "fast_layers", "merged_heads", "retain_freed_memory", "deform_conv2d_sampled"]
 
 CL = torch.channels_last
 
@@ -271,6 +278,21 @@ class FastResidual(nn.Module):
         return x + self.conv2(self.conv1(x))
 
 
+class FastBody(NamedTuple):
+    """What a planar network's ``fast_body()`` returns to :func:`to_inference`.
+
+    ``body``: a module mapping the normalised, padded, channels-last image to the heads' input
+    (built from the trained network's layers with the fused operations of this module; it may
+    define ``deferred_crop(heads) -> (start, gap)`` to move its last crop behind unpadded heads);
+    ``heads``: the network's single-map heads (merged into one convolution here);
+    ``pad_multiple``: the multiple the training network pads its input to inside (1 = none).
+    """
+
+    body: nn.Module
+    heads: nn.ModuleDict
+    pad_multiple: int = 1
+
+
 def _normalise(image: torch.Tensor, mode: str) -> torch.Tensor:
     """:func:`zoo.planar.preprocess.normalise_image`, TorchScript-friendly (shapes checked by the caller)."""
     centred = image - image.mean(dim=(2, 3), keepdim=True)
@@ -282,7 +304,8 @@ def _normalise(image: torch.Tensor, mode: str) -> torch.Tensor:
     return depth
 
 
-def _merged_heads(heads: nn.ModuleDict) -> Tuple[FusedConv, List[str], List[int]]:
+def merged_heads(heads: nn.ModuleDict) -> Tuple[FusedConv, List[str], List[int]]:
+    """The single-map heads reading the same features as one convolution: ``(conv, names, sizes)``."""
     convs = list(heads.values())
     k = convs[0]
     for c in convs:
@@ -293,8 +316,10 @@ def _merged_heads(heads: nn.ModuleDict) -> Tuple[FusedConv, List[str], List[int]
     return FusedConv(w, b, k.stride, k.padding, k.dilation, relu=False), list(heads.keys()), [c.out_channels for c in convs]
 
 
-def _sequential(seq: nn.Sequential) -> List[nn.Module]:
-    """Fast layers of a ``Sequential`` of Conv2d / ConvTranspose2d / BatchNorm2d / ReLU / pooling / upsampling."""
+def fast_layers(seq: nn.Sequential) -> List[nn.Module]:
+    """Fast layers of a ``Sequential`` of Conv2d / ConvTranspose2d / BatchNorm2d / ReLU / pooling /
+    upsampling, and of blocks that convert themselves (a ``to_fast()`` method, e.g. Gaussian-GCNN's
+    deformable convolution)."""
     mods = list(seq)
     out: List[nn.Module] = []
     i = 0
@@ -309,106 +334,19 @@ def _sequential(seq: nn.Sequential) -> List[nn.Module]:
             else:
                 out.append(FusedConv.from_conv(m, bn, relu))
             i = j + relu
+        elif callable(getattr(m, "to_fast", None)):
+            out.append(m.to_fast())
+            i += 1
         elif isinstance(m, nn.Sequential):
-            out.extend(_sequential(m))
+            out.extend(fast_layers(m))
             i += 1
         elif isinstance(m, (nn.MaxPool2d, nn.Upsample, nn.ReLU, nn.Identity, nn.Dropout)):
             if not isinstance(m, (nn.Identity, nn.Dropout)):
                 out.append(copy.deepcopy(m))
             i += 1
-        elif type(m).__name__ == "DeformConvBNReLU":
-            out.append(FusedDeformConv(m))
-            i += 1
         else:
             raise NotImplementedError(f"fast path: unsupported layer {type(m).__name__}")
     return out
-
-
-class _DenseMapBody(nn.Module):
-    """GG-CNN / GG-CNN2: encoder and decoder layers in a row; returns the head input."""
-
-    def __init__(self, net: nn.Module):
-        super().__init__()
-        self.layers = nn.Sequential(*_sequential(net.encoder), *_sequential(net.decoder))
-
-    def deferred_crop(self, heads: nn.Module) -> Tuple[int, int]:
-        """Move the last transposed convolution's crop behind unpadded stride-1 ``heads``
-        (GG-CNN); returns the ``(start, gap)`` to crop the heads' output by."""
-        last = self.layers[-1]
-        if isinstance(last, PhaseConvTranspose) and list(heads.padding) == [0, 0] and list(heads.stride) == [1, 1]:
-            last.defer_crop = True
-            return last.start, last.gap
-        return 0, 0
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.layers(x)
-
-
-class _GRConvNetBody(nn.Module):
-    def __init__(self, net: nn.Module):
-        super().__init__()
-        self.layers = nn.Sequential(
-            FusedConv.from_conv(net.conv1, net.bn1, True), FusedConv.from_conv(net.conv2, net.bn2, True),
-            FusedConv.from_conv(net.conv3, net.bn3, True), *[FastResidual(b) for b in net.residual],
-            PhaseConvTranspose(net.conv4, net.bn4, True), PhaseConvTranspose(net.conv5, net.bn5, True),
-            PhaseConvTranspose(net.conv6),
-        )
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.layers(x)
-
-
-class FastGLFF(nn.Module):
-    """Gaussian-GCNN's global-local feature fusion with channels-last weights, and the global
-    aggregation's two 3×3 convolutions of the same input as one (their outputs stacked)."""
-
-    def __init__(self, glff: nn.Module):
-        super().__init__()
-        gfab, lfeb = glff[0], glff[1]
-        c = gfab.local_conv.out_channels
-        both = nn.Conv2d(c, 2 * c, 3, padding=1)
-        with torch.no_grad():
-            both.weight.copy_(torch.cat([gfab.global_conv.weight, gfab.local_conv.weight]))
-            both.bias.copy_(torch.cat([gfab.global_conv.bias, gfab.local_conv.bias]))
-        self.channels = c
-        self.global_local = FusedConv.from_conv(both, relu=True)
-        self.fc = copy.deepcopy(gfab.fc).requires_grad_(False)
-        self.dense = nn.ModuleList([FusedConv.from_conv(seq[0], relu=True) for seq in lfeb.convs])
-        self.fuse = FusedConv.from_conv(lfeb.fuse)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        gl = self.global_local(x)
-        weights = torch.sigmoid(self.fc(gl[:, :self.channels].mean(dim=(2, 3))))
-        x = x + gl[:, self.channels:] * weights[:, :, None, None]
-        feats = [x]
-        for conv in self.dense:
-            feats.append(conv(torch.cat(feats, 1)))
-        return x + self.fuse(torch.cat(feats, 1))
-
-
-class _GaussianGCNNBody(nn.Module):
-    def __init__(self, net: nn.Module):
-        super().__init__()
-        seq = lambda m: nn.Sequential(*_sequential(m))  # noqa: E731
-        self.stem, self.down1, self.down2, self.down3 = seq(net.stem), seq(net.down1), seq(net.down2), seq(net.down3)
-        self.down4 = seq(net.down4)
-        self.residual = nn.Sequential(*[FastResidual(b) for b in net.residual])
-        self.up4, self.up3, self.up2, self.up1 = seq(net.up4), seq(net.up3), seq(net.up2), seq(net.up1)
-        from zoo.planar.gaussian_gcnn import GLFF
-
-        self.glff4 = FastGLFF(net.glff4) if isinstance(net.glff4, GLFF) else nn.Identity()
-        self.glff3 = FastGLFF(net.glff3) if isinstance(net.glff3, GLFF) else nn.Identity()
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        e0 = self.stem(x)
-        e1 = self.down1(e0)
-        e2 = self.down2(e1)
-        e3 = self.down3(e2)
-        y = self.residual(self.down4(e3))
-        y = self.glff4(self.up4(y) + e3)
-        d4 = self.glff3(self.up3(y) + e2)
-        d2 = self.up2(d4) + e1
-        return self.up1(d2) + e0
 
 
 class FastPlanarNet(nn.Module):
@@ -436,7 +374,8 @@ class FastPlanarNet(nn.Module):
                  input_channels: int, pad_multiple: int = 1, size_multiple: int = 1):
         super().__init__()
         self.size_multiple = size_multiple
-        self.crop_start, self.crop_gap = body.deferred_crop(heads) if isinstance(body, _DenseMapBody) else (0, 0)
+        deferred_crop = getattr(body, "deferred_crop", None)      # a body that can move its last crop behind the heads
+        self.crop_start, self.crop_gap = deferred_crop(heads) if deferred_crop is not None else (0, 0)
         self.body = body
         self.heads = heads
         self.names = names
@@ -514,67 +453,25 @@ class FastPlanarNet(nn.Module):
         return out
 
 
-_RETAINED: List[bool] = []
-
-
-def retain_freed_memory(mmap_threshold: int = 32 << 20, trim_threshold: int = 1 << 30) -> bool:
-    """Keep the memory of freed feature maps in the process for the next call (glibc only).
-
-    By default glibc's ``malloc`` gives every block above its (adaptive) mmap threshold back to the
-    operating system when it is freed, and trims the heap top beyond 128 KiB, so each forward pass
-    of a planar network maps its megabyte-sized feature maps afresh and pays a page fault per 4 KiB
-    page. Raising the mmap threshold to ``mmap_threshold`` (glibc's maximum, 32 MiB) and the trim
-    threshold to ``trim_threshold`` lets a closed loop reuse them: GG-CNN's ``predict_grasps`` on
-    300×300 depth images, called again and again (``benchmarks/planar_loop.py``, 2-core CPU, two
-    runs), took 17.7-20.6 ms per call at best with glibc's defaults and 11.1-12.1 ms retained. The
-    price is a process that keeps its peak heap (up to ``trim_threshold`` of it free) rather than
-    returning it.
-
-    Process-wide, so it is not done behind the user's back: ``zoo predict`` and ``zoo simulate``
-    call it, and so should an inference loop of one's own (once, at start-up). Returns whether the
-    settings were applied (False off glibc, e.g. macOS or musl); calling it again is harmless.
-    """
-    if _RETAINED:
-        return _RETAINED[0]
-    ok = False
-    try:
-        import ctypes
-        import ctypes.util
-
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        m_trim_threshold, m_mmap_threshold = -1, -3          # glibc's <malloc.h> parameter numbers
-        if hasattr(libc, "gnu_get_libc_version"):
-            ok = bool(libc.mallopt(m_mmap_threshold, int(mmap_threshold))) and \
-                bool(libc.mallopt(m_trim_threshold, int(trim_threshold)))
-    except (OSError, AttributeError):
-        ok = False
-    _RETAINED.append(ok)
-    return ok
-
-
 def to_inference(model: nn.Module) -> FastPlanarNet:
     """The fast inference module of a planar zoo entry (a ``PlanarGraspModule``), in eval mode.
 
-    A copy: later changes of the model's weights are not seen (``PlanarGraspModule`` rebuilds it
-    when its parameters change). Raises ``NotImplementedError`` for a network it does not know.
+    The network (``model.net``) supplies its own fast body: its ``fast_body()`` method returns a
+    :class:`FastBody` (each planar network defines it beside its training ``forward``); this
+    function merges the heads and wraps the body in the :class:`FastPlanarNet` driver. A copy:
+    later changes of the model's weights are not seen (``PlanarGraspModule`` rebuilds it when its
+    parameters change). Raises ``NotImplementedError`` for a network without ``fast_body()``.
     """
-    from zoo.planar.gaussian_gcnn import GaussianGCNNNet
-    from zoo.planar.ggcnn import DenseMapNet
-    from zoo.planar.grconvnet import GRConvNetNet
-
     net = model.net
-    mode = model.hparams.input_mode
+    make_body = getattr(net, "fast_body", None)
+    if make_body is None:
+        raise NotImplementedError(f"no fast inference path for {type(net).__name__}: give the network a fast_body() "
+                                  "method returning a zoo.planar.fast.FastBody, or set fast_inference = False "
+                                  "on the model class to run the training network")
     with torch.no_grad():
-        if isinstance(net, GaussianGCNNNet):
-            body, pad = _GaussianGCNNBody(net), 16
-            heads = net.heads["1"]
-        elif isinstance(net, GRConvNetNet):
-            body, pad, heads = _GRConvNetBody(net), 4, net.heads
-        elif isinstance(net, DenseMapNet):
-            body, pad, heads = _DenseMapBody(net), 1, net.heads
-        else:
-            raise NotImplementedError(f"no fast inference path for {type(net).__name__}")
-        head, names, sizes = _merged_heads(heads)
-        fast = FastPlanarNet(body, head, names, sizes, mode, model.input_channels, pad, int(model.size_multiple))
+        spec = make_body()
+        head, names, sizes = merged_heads(spec.heads)
+        fast = FastPlanarNet(spec.body, head, names, sizes, model.hparams.input_mode, model.input_channels,
+                             spec.pad_multiple, int(model.size_multiple))
     p = next(model.parameters())
     return fast.to(device=p.device, dtype=p.dtype).eval().requires_grad_(False)

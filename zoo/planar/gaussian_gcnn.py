@@ -52,6 +52,7 @@ full model; GR-ConvNet has 1,893,124 for depth.)
 """
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any, ClassVar
 
@@ -63,12 +64,13 @@ from torchvision.ops import DeformConv2d
 from zoo.errors import ConfigError, check
 from zoo.planar.blocks import ResidualBlock, conv_bn_relu, pad_to_multiple
 from zoo.planar.decode import angle_from_bins, gaussian_blur, gaussian_blur_at, peak_rows, smoothed_peaks
+from zoo.planar.fast import FastBody, FastResidual, FusedConv, FusedDeformConv, fast_layers
 from zoo.planar.module import PlanarGraspModule
 from zoo.planar.preprocess import normalise_image
 from zoo.planar.targets import ggcnn_targets, ggt_targets, scale_rects
 
 __all__ = ["ABLATIONS", "DeformConvBNReLU", "GlobalFeatureAggregation", "LocalFeatureEnhancement", "GLFF",
-           "GaussianGCNNNet", "GaussianGCNN"]
+           "FastGLFF", "GaussianGCNNNet", "FastGaussianGCNNBody", "GaussianGCNN"]
 
 # The rows of the ablation table: flags of each (configs/experiment/ablation_*.yaml mirror these).
 ABLATIONS: dict[str, dict[str, bool]] = {
@@ -95,6 +97,10 @@ class DeformConvBNReLU(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return F.relu(self.bn(self.conv(x, self.offset(x))))
+
+    def to_fast(self) -> FusedDeformConv:
+        """This block on the inference path (BN folded; :func:`zoo.planar.fast.fast_layers`)."""
+        return FusedDeformConv(self)
 
 
 class GlobalFeatureAggregation(nn.Module):
@@ -137,6 +143,37 @@ class GLFF(nn.Sequential):
 
     def __init__(self, channels: int):
         super().__init__(GlobalFeatureAggregation(channels), LocalFeatureEnhancement(channels))
+
+    def to_fast(self) -> "FastGLFF":
+        return FastGLFF(self)
+
+
+class FastGLFF(nn.Module):
+    """Gaussian-GCNN's global-local feature fusion with channels-last weights, and the global
+    aggregation's two 3×3 convolutions of the same input as one (their outputs stacked)."""
+
+    def __init__(self, glff: nn.Module):
+        super().__init__()
+        gfab, lfeb = glff[0], glff[1]
+        c = gfab.local_conv.out_channels
+        both = nn.Conv2d(c, 2 * c, 3, padding=1)
+        with torch.no_grad():
+            both.weight.copy_(torch.cat([gfab.global_conv.weight, gfab.local_conv.weight]))
+            both.bias.copy_(torch.cat([gfab.global_conv.bias, gfab.local_conv.bias]))
+        self.channels = c
+        self.global_local = FusedConv.from_conv(both, relu=True)
+        self.fc = copy.deepcopy(gfab.fc).requires_grad_(False)
+        self.dense = nn.ModuleList([FusedConv.from_conv(seq[0], relu=True) for seq in lfeb.convs])
+        self.fuse = FusedConv.from_conv(lfeb.fuse)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        gl = self.global_local(x)
+        weights = torch.sigmoid(self.fc(gl[:, :self.channels].mean(dim=(2, 3))))
+        x = x + gl[:, self.channels:] * weights[:, :, None, None]
+        feats = [x]
+        for conv in self.dense:
+            feats.append(conv(torch.cat(feats, 1)))
+        return x + self.fuse(torch.cat(feats, 1))
 
 
 def _up(cin: int, cout: int) -> nn.Sequential:
@@ -202,6 +239,38 @@ class GaussianGCNNNet(nn.Module):
             for k, head in self.heads[str(s)].items():
                 out[prefix + k] = head(f)[..., :hs, :ws]
         return out
+
+    def fast_body(self) -> FastBody:
+        """The inference path of :meth:`forward` with ``all_scales=False`` (the full-resolution
+        heads, all that decoding reads; :func:`zoo.planar.fast.to_inference`)."""
+        return FastBody(FastGaussianGCNNBody(self), self.heads["1"], pad_multiple=16)
+
+
+class FastGaussianGCNNBody(nn.Module):
+    """Gaussian-GCNN inference body: :meth:`GaussianGCNNNet.forward` up to the full-resolution
+    features, BN folded into every convolution (deformable ones too), GLFF fused
+    (:class:`FastGLFF`), channels-last."""
+
+    def __init__(self, net: GaussianGCNNNet):
+        super().__init__()
+        seq = lambda m: nn.Sequential(*fast_layers(m))  # noqa: E731
+        self.stem, self.down1, self.down2, self.down3 = seq(net.stem), seq(net.down1), seq(net.down2), seq(net.down3)
+        self.down4 = seq(net.down4)
+        self.residual = nn.Sequential(*[FastResidual(b) for b in net.residual])
+        self.up4, self.up3, self.up2, self.up1 = seq(net.up4), seq(net.up3), seq(net.up2), seq(net.up1)
+        self.glff4 = net.glff4.to_fast() if isinstance(net.glff4, GLFF) else nn.Identity()
+        self.glff3 = net.glff3.to_fast() if isinstance(net.glff3, GLFF) else nn.Identity()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        e0 = self.stem(x)
+        e1 = self.down1(e0)
+        e2 = self.down2(e1)
+        e3 = self.down3(e2)
+        y = self.residual(self.down4(e3))
+        y = self.glff4(self.up4(y) + e3)
+        d4 = self.glff3(self.up3(y) + e2)
+        d2 = self.up2(d4) + e1
+        return self.up1(d2) + e0
 
 
 class GaussianGCNN(PlanarGraspModule):

@@ -8,12 +8,15 @@ depth input (1 channel); 300×300 in, 300×300 out (any multiple of 12 works).
 """
 from __future__ import annotations
 
+from typing import Tuple
+
 import torch
 from torch import nn
 
+from zoo.planar.fast import FastBody, PhaseConvTranspose, fast_layers
 from zoo.planar.module import PlanarGraspModule
 
-__all__ = ["MAP_NAMES", "DenseMapNet", "GGCNNNet", "GGCNN"]
+__all__ = ["MAP_NAMES", "DenseMapNet", "FastDenseMapBody", "GGCNNNet", "GGCNN"]
 
 MAP_NAMES = ("quality", "cos", "sin", "width")
 
@@ -40,6 +43,32 @@ class DenseMapNet(nn.Module):
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         y = self.decoder(self.encoder(x))
         return {name: head(y) for name, head in self.heads.items()}
+
+    def fast_body(self) -> FastBody:
+        """The inference path of :meth:`forward` (:func:`zoo.planar.fast.to_inference`): the
+        encoder and decoder layers fused in a row; the heads are merged by the driver."""
+        return FastBody(FastDenseMapBody(self), self.heads, pad_multiple=1)
+
+
+class FastDenseMapBody(nn.Module):
+    """GG-CNN / GG-CNN2 inference body: encoder and decoder layers in a row (BN folded, transposed
+    convolutions as phase convolutions, channels-last); returns the heads' input."""
+
+    def __init__(self, net: DenseMapNet):
+        super().__init__()
+        self.layers = nn.Sequential(*fast_layers(net.encoder), *fast_layers(net.decoder))
+
+    def deferred_crop(self, heads: nn.Module) -> Tuple[int, int]:
+        """Move the last transposed convolution's crop behind unpadded stride-1 ``heads``
+        (GG-CNN); returns the ``(start, gap)`` to crop the heads' output by."""
+        last = self.layers[-1]
+        if isinstance(last, PhaseConvTranspose) and list(heads.padding) == [0, 0] and list(heads.stride) == [1, 1]:
+            last.defer_crop = True
+            return last.start, last.gap
+        return 0, 0
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x)
 
 
 class GGCNNNet(DenseMapNet):

@@ -22,9 +22,10 @@ from torch import nn
 
 from zoo.errors import check
 from zoo.planar.blocks import ResidualBlock, pad_to_multiple
+from zoo.planar.fast import FastBody, FastResidual, FusedConv, PhaseConvTranspose
 from zoo.planar.module import PlanarGraspModule
 
-__all__ = ["GRConvNetNet", "GRConvNet"]
+__all__ = ["GRConvNetNet", "FastGRConvNetBody", "GRConvNet"]
 
 HEADS = ("quality", "cos", "sin", "width")
 
@@ -64,6 +65,29 @@ class GRConvNetNet(nn.Module):
         y = F.relu(self.bn5(self.conv5(y)))
         y = self.dropout(self.conv6(y))
         return {name: head(y)[..., :h, :w] for name, head in self.heads.items()}
+
+    def fast_body(self) -> FastBody:
+        """The inference path of :meth:`forward` (:func:`zoo.planar.fast.to_inference`); the
+        padding to a multiple of 4 and the crop are the driver's."""
+        return FastBody(FastGRConvNetBody(self), self.heads, pad_multiple=4)
+
+
+class FastGRConvNetBody(nn.Module):
+    """GR-ConvNet inference body: :meth:`GRConvNetNet.forward` up to the heads with every batch
+    norm folded, the transposed convolutions as phase convolutions, channels-last (dropout is the
+    identity in eval mode)."""
+
+    def __init__(self, net: GRConvNetNet):
+        super().__init__()
+        self.layers = nn.Sequential(
+            FusedConv.from_conv(net.conv1, net.bn1, True), FusedConv.from_conv(net.conv2, net.bn2, True),
+            FusedConv.from_conv(net.conv3, net.bn3, True), *[FastResidual(b) for b in net.residual],
+            PhaseConvTranspose(net.conv4, net.bn4, True), PhaseConvTranspose(net.conv5, net.bn5, True),
+            PhaseConvTranspose(net.conv6),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x)
 
 
 class GRConvNet(PlanarGraspModule):

@@ -20,6 +20,7 @@ from torch import nn
 from zoo.errors import check
 from zoo.metrics import rectangle_accuracy_collection
 from zoo.planar.decode import decode_at_peaks, gaussian_blur, grasps_to_metric
+from zoo.planar.fast import to_inference
 from zoo.planar.preprocess import INPUT_CHANNELS, inpaint_depth, normalise_image
 from zoo.planar.targets import ggcnn_targets
 
@@ -202,12 +203,12 @@ class PlanarGraspModule(L.LightningModule):
     def to_inference(self) -> nn.Module:
         """The fast inference network (:func:`~zoo.planar.fast.to_inference`): raw ``(B, C, H, W)``
         image -> full-resolution maps, equal to ``self(image)``'s to float rounding; a separate
-        module (this model, its training path and its parameters are untouched)."""
-        from zoo.planar.fast import to_inference
-
+        module (this model, its training path and its parameters are untouched). The network
+        supplies its fast body (its ``fast_body()`` method); ``NotImplementedError`` if it has none."""
         return to_inference(self)
 
     # Whether predict_grasps uses to_inference() (in eval mode); False runs the training network.
+    # A network without a fast body needs False: with True, inference_maps raises (no silent fallback).
     fast_inference: bool = True
 
     def _weights_key(self) -> tuple:
@@ -220,19 +221,17 @@ class PlanarGraspModule(L.LightningModule):
 
         In eval mode with ``fast_inference`` (the default) through the cached
         :meth:`to_inference` network, rebuilt whenever a parameter or buffer changes (in-place
-        optimiser steps, ``load_state_dict``, moves between devices); otherwise ``self(x)``.
+        optimiser steps, ``load_state_dict``, moves between devices); otherwise ``self(x)``. A
+        network without a fast body raises ``NotImplementedError`` here unless the class sets
+        ``fast_inference = False``.
         """
         if self.training or not self.fast_inference:
             return self(x)
         key = self._weights_key()
         cached = self.__dict__.get("_fast_cache")
         if cached is None or cached[0] != key:
-            try:
-                fast = self.to_inference()
-            except NotImplementedError:
-                fast = None
-            self.__dict__["_fast_cache"] = cached = (key, fast)
-        return self(x) if cached[1] is None else cached[1](x)
+            self.__dict__["_fast_cache"] = cached = (key, self.to_inference())
+        return cached[1](x)
 
     @staticmethod
     def _as_list(images, what: str) -> tuple[list, bool]:
