@@ -103,14 +103,14 @@ def gaussian_blur(x: torch.Tensor, sigma: float) -> torch.Tensor:
 
 def legacy_decode(model, outputs: dict, n: int) -> torch.Tensor:
     """GraspZoo's decoder before the fast path: every map smoothed whole, ``max_pool2d`` NMS."""
-    hp = model.hparams
-    if isinstance(model, GaussianGCNN) and hp.ggt:
+    hp = model.hp.decoding
+    if isinstance(model, GaussianGCNN) and model.hp.ggt:
         q, angle, width = model.grasp_maps(outputs)
     else:
         q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
         cs = gaussian_blur(torch.cat([outputs["cos"], outputs["sin"]], 1), hp.angle_sigma)
         angle = 0.5 * torch.atan2(cs[:, 1], cs[:, 0])
-        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * hp.max_width
+        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * model.hp.targets.max_width
     b, h, w = q.shape
     window = max(1, int(hp.nms_window) | 1)
     is_peak = (q >= _legacy_box_max(q, window)) & (q > hp.quality_threshold)

@@ -2,8 +2,8 @@
 study: gaussian_sigma
 base: [model=gaussian_gcnn, callbacks=minimal, logger=csv]
 space:
-  model.sigma_q: {type: float, low: 0.03, high: 0.3, log: true}
-  model.sigma_a: {type: float, low: 0.25, high: 3.0, log: true}
+  model.targets.sigma_q: {type: float, low: 0.03, high: 0.3, log: true}
+  model.targets.sigma_a: {type: float, low: 0.25, high: 3.0, log: true}
 metric: val/acc
 direction: maximize
 sampler: {type: tpe, seed: 0}

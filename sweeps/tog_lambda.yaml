@@ -7,11 +7,11 @@ direction: maximize
 sampler:
   type: repeat
   configs:
-    - {model.affordance_weight: 0.0}
-    - {model.affordance_weight: 0.1}
-    - {model.affordance_weight: 0.5}
-    - {model.affordance_weight: 1.0}
-    - {model.affordance_weight: 2.0}
+    - {model.affordance.weight: 0.0}
+    - {model.affordance.weight: 0.1}
+    - {model.affordance.weight: 0.5}
+    - {model.affordance.weight: 1.0}
+    - {model.affordance.weight: 2.0}
   seeds: [0, 1, 2]
 pruner: {type: none}
 trials: 15

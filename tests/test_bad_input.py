@@ -217,13 +217,15 @@ def test_decoding_poisoned_maps_gives_finite_or_no_grasps(poison, n):
 
 
 @pytest.mark.parametrize("verb, args, key", [
-    ("fit", ["model=gaussian_gcnn", "model.sigma_q=-0.1"], "model.sigma_q"),
-    ("fit", ["model=gaussian_gcnn", "model.sigma_a=nan"], "model.sigma_a"),
+    ("fit", ["model=gaussian_gcnn", "model.targets.sigma_q=-0.1"], "model.targets.sigma_q"),
+    ("fit", ["model=gaussian_gcnn", "model.sigma_q=-0.1"], "model.targets.sigma_q"),      # flat key of earlier versions
+    ("fit", ["model=gaussian_gcnn", "model.targets.sigma_a=nan"], "model.targets.sigma_a"),
     ("fit", ["model=gaussian_gcnn", "model.angle_bins=0"], "model.angle_bins"),
-    ("fit", ["model=ggcnn", "model.nms_window=0"], "model.nms_window"),
+    ("fit", ["model=ggcnn", "model.decoding.nms_window=0"], "model.decoding.nms_window"),
     ("fit", ["model=nosuch"], "model"),
     ("fit", ["data.batch_size=0"], "data.batch_size"),
-    ("fit", ["model=tog_v2", "data=synthetic_tog", "model.affordance_weight=-1"], "model.affordance_weight"),
+    ("fit", ["model=tog_v2", "data=synthetic_tog", "model.affordance.weight=-1"], "model.affordance.weight"),
+    ("fit", ["model=tog_v2", "data=synthetic_tog", "model.affordance_weight=-1"], "model.affordance.weight"),
     ("classify", ["objects.n_per_class=2", "model.k=99"], "model.k"),
     ("classify", ["model.bins=0"], "model.bins"),
 ])

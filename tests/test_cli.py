@@ -13,7 +13,8 @@ TINY = ["trainer=debug", "callbacks=minimal", "data.n_train=4", "data.n_val=2", 
 @pytest.mark.parametrize("override,key", [
     ("trainer.foo=1", "trainer.foo"),
     ("model=nope", "model"),
-    ("model.lr=-1", "model.lr"),
+    ("model.optim.lr=-1", "model.optim.lr"),
+    ("model.lr=-1", "model.optim.lr"),             # the flat key of earlier versions, put in its group
     ("data.batch_size=0", "data.batch_size"),
     ("data.input=ir", "data.input"),
 ])

@@ -297,7 +297,7 @@ def test_bad_values_name_the_key(cornell, kw, key):
 # the CLI, in this process (a fresh process per run would cost most of the time budget)
 # ------------------------------------------------------------------------------------------------
 TINY = ["trainer=debug", "callbacks=minimal", "logger=none", "data.num_workers=0", "data.image_size=64",
-        "data.batch_size=2", "model.nms_window=5"]
+        "data.batch_size=2", "model.decoding.nms_window=5"]
 
 
 def test_fit_on_cornell_image_and_object_splits(cornell, tmp_path, capsys):

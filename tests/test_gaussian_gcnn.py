@@ -296,17 +296,21 @@ def test_predict_grasps_any_size_and_in_metres():
 @pytest.mark.parametrize("kwargs,key", [
     (dict(scales=2), "model.scales"),
     (dict(angle_bins=1), "model.angle_bins"),
-    (dict(sigma_q=0), "model.sigma_q"),
-    (dict(sigma_a=-1.0), "model.sigma_a"),
-    (dict(sigma_jaw=float("nan")), "model.sigma_jaw"),
+    (dict(sigma_q=0), "model.targets.sigma_q"),
+    (dict(targets={"sigma_q": 0}), "model.targets.sigma_q"),
+    (dict(targets={"sigma_q": 0.1}, sigma_q=0.2), "model.sigma_q"),      # given twice
+    (dict(targets={"sigmaq": 0.1}), "model.targets.sigmaq"),             # unknown option of a group
+    (dict(loss=3), "model.loss"),
+    (dict(sigma_a=-1.0), "model.targets.sigma_a"),
+    (dict(sigma_jaw=float("nan")), "model.targets.sigma_jaw"),
     (dict(dcn="yes"), "model.dcn"),
     (dict(channels=0), "model.channels"),
-    (dict(scale_weights=[1.0]), "model.scale_weights"),
-    (dict(scale_weights="abc"), "model.scale_weights"),
-    (dict(head_weights=[1.0, -1.0, 1.0]), "model.head_weights"),
-    (dict(angle_readout="mean"), "model.angle_readout"),
+    (dict(scale_weights=[1.0]), "model.loss.scale_weights"),
+    (dict(scale_weights="abc"), "model.loss.scale_weights"),
+    (dict(head_weights=[1.0, -1.0, 1.0]), "model.loss.head_weights"),
+    (dict(angle_readout="mean"), "model.decoding.angle_readout"),
     (dict(dropout=1.0), "model.dropout"),
-    (dict(band=0), "model.band"),
+    (dict(band=0), "model.targets.band"),
 ])
 def test_bad_values_name_the_key(kwargs, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
@@ -364,8 +368,8 @@ for i, (dcn, glff, ggt, scales) in enumerate(combos):
     path = r"{tmp_path}/m%d.ckpt" % i
     for m in (zoo.load(path), GaussianGCNN.load_from_checkpoint(path).eval()):
         assert type(m) is GaussianGCNN and not m.training
-        hp = m.hparams
-        assert (hp.dcn, hp.glff, hp.ggt, hp.scales, hp.angle_bins, hp.nms_window) == (dcn, glff, ggt, scales, 12, 15)
+        hp = m.hp
+        assert (hp.dcn, hp.glff, hp.ggt, hp.scales, hp.angle_bins, hp.decoding.nms_window) == (dcn, glff, ggt, scales, 12, 15)
         with torch.no_grad():
             assert np.allclose(m(x)["quality"].numpy(), ref, atol=1e-5), i
 print("ok", len(combos))
@@ -394,7 +398,7 @@ def test_ablation_experiments_set_the_flags_of_their_row(row):
     assert cfg.data.generator.overlap > 0 and "arc" in cfg.data.generator.shapes   # the hard preset
     model = instantiate(cfg.model)
     assert n_params(model) == PARAMS[row]
-    assert isinstance(model.hparams.scale_weights, list)
+    assert isinstance(model.hparams.loss["scale_weights"], list)
 
 
 def test_ablation_row_fits_and_tests_with_the_threshold_table(tmp_path, quiet_trainer):

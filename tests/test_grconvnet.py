@@ -46,7 +46,7 @@ def test_maps_have_input_size(shape):
 
 
 @pytest.mark.parametrize("kwargs,key", [(dict(channels=0), "model.channels"), (dict(channels=2.5), "model.channels"),
-                                        (dict(dropout=1.0), "model.dropout"), (dict(max_width=-1), "model.max_width")])
+                                        (dict(dropout=1.0), "model.dropout"), (dict(max_width=-1), "model.targets.max_width")])
 def test_bad_values_name_the_key(kwargs, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         GRConvNet(**kwargs)
@@ -99,7 +99,7 @@ from zoo.planar import GRConvNet
 x = torch.from_numpy(np.load(r"{tmp_path / 'x.npy'}"))
 ref = np.load(r"{tmp_path / 'ref.npy'}")
 for m in (zoo.load(r"{path}"), GRConvNet.load_from_checkpoint(r"{path}").eval()):
-    assert type(m) is GRConvNet and m.hparams.channels == 8 and m.hparams.dropout == 0.1
+    assert type(m) is GRConvNet and m.hp.channels == 8 and m.hp.dropout == 0.1
     with torch.no_grad():
         assert np.allclose(m(x)["quality"].numpy(), ref, atol=1e-5)
     rows = m.predict_grasps(np.full((70, 90), 0.7, np.float32), n=2)

@@ -182,7 +182,7 @@ def test_fit_and_test_on_jacquard_with_object_split_and_jacquard_output(jacquard
 
     tiny = ["data=jacquard", f"data.root={jacquard}", "data.split=object", "data.val_fraction=0.25",
             "data.test_fraction=0.25", "trainer=debug", "callbacks=minimal", "logger=none", "data.num_workers=0",
-            "data.image_size=64", "data.batch_size=2", "model.nms_window=5", "model.quality_threshold=0.0"]
+            "data.image_size=64", "data.batch_size=2", "model.decoding.nms_window=5", "model.decoding.quality_threshold=0.0"]
     run = tmp_path / "run"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

@@ -32,11 +32,11 @@ def test_maps_have_input_size(cls, mode, channels):
 
 
 def test_bad_hyperparameters_name_the_key():
-    with pytest.raises(ConfigError, match="model.max_width"):
+    with pytest.raises(ConfigError, match="model.targets.max_width"):
         GGCNN(max_width=0)
     with pytest.raises(ConfigError, match="model.input_mode"):
         GGCNN(input_mode="lidar")
-    with pytest.raises(ConfigError, match="model.quality_sigma"):
+    with pytest.raises(ConfigError, match="model.decoding.quality_sigma"):
         GGCNN(quality_sigma=-1)
 
 
@@ -79,7 +79,7 @@ def test_targets_ignore_nan_padding_and_later_rectangles_win():
 def test_decoding_recovers_the_rectangle_of_a_target_map(cls, a):
     m = cls()
     g = rect(140, 160, a, 72, 36)
-    t = ggcnn_targets(g, (300, 300), max_width=m.hparams.max_width)
+    t = ggcnn_targets(g, (300, 300), max_width=m.hp.targets.max_width)
     rows = m.decode(t, n=3)
     best = rows[0, 0]
     # GG-CNN's binary label is flat over the middle third: the centre is recovered to within
@@ -162,7 +162,7 @@ ref = np.load(r"{tmp_path / 'ref.npy'}")
 for m in (zoo.load(r"{path}"), {cls.__name__}.load_from_checkpoint(r"{path}")):
     assert not m.training or m is not None
     m.eval()
-    assert m.hparams.nms_window == 15 and m.hparams.lr == 2e-3
+    assert m.hp.decoding.nms_window == 15 and m.hp.optim.lr == 2e-3
     assert np.allclose(m(x)["quality"].detach().numpy(), ref, atol=1e-6)
 print("ok")
 """

@@ -31,7 +31,7 @@ def _trials(path: Path, study: str):
 
 @pytest.mark.timeout(240)
 def test_grid_with_two_workers_runs_each_point_once(tmp_path):
-    space = {"model.lr": {"type": "categorical", "choices": [0.001, 0.002]}, "seed": {"type": "int", "low": 0, "high": 1}}
+    space = {"model.optim.lr": {"type": "categorical", "choices": [0.001, 0.002]}, "seed": {"type": "int", "low": 0, "high": 1}}
     path = _spec(tmp_path, "grid2", space=space, sampler={"type": "grid"}, trials=10)
     assert main(["sweep", str(path), "--workers", "2"]) == 0
     assert (tmp_path / "grid2.journal").is_file()
@@ -46,16 +46,16 @@ def test_grid_with_two_workers_runs_each_point_once(tmp_path):
     assert main(["sweep", "report", str(path)]) == 0
     md = (tmp_path / "reports" / "grid2" / "report.md").read_text()
     table = md.split("## Grid table", 1)[1].split("\n\n")[2].splitlines()
-    assert table[0].startswith("| model.lr | n | val/loss |") and "val/acc_iou25" in table[0]
+    assert table[0].startswith("| model.optim.lr | n | val/loss |") and "val/acc_iou25" in table[0]
     rows = {r.split("|")[1].strip(): r.split("|") for r in table[2:]}
     assert set(rows) == {"0.001", "0.002"} and all(r[2].strip() == "2" for r in rows.values())
     for lr, r in rows.items():                                      # the mean and spread of the two seeds
-        vals = sorted(t.value for t in done if t.params["model.lr"] == float(lr))
+        vals = sorted(t.value for t in done if t.params["model.optim.lr"] == float(lr))
         assert r[3].strip() == f"{np.mean(vals):.4f} ± {np.std(vals, ddof=1):.4f}"
 
 
 def test_resume_runs_only_the_missing_trials_and_report(tmp_path):
-    space = {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True}}
+    space = {"model.optim.lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True}}
     path = _spec(tmp_path, "tpe", space=space, sampler={"type": "tpe", "seed": 0}, trials=3)
     assert main(["sweep", str(path), "--trials", "2"]) == 0
     first = {t.number: t.datetime_complete for t in _trials(path, "tpe")}
@@ -68,19 +68,19 @@ def test_resume_runs_only_the_missing_trials_and_report(tmp_path):
     assert len(_trials(path, "tpe")) == 3
     t = trials[0]
     assert set(t.user_attrs) >= {"metric", "run_dir", "overrides", "config"}
-    assert f"model.lr={t.params['model.lr']!r}" in t.user_attrs["overrides"]
+    assert f"model.optim.lr={t.params['model.optim.lr']!r}" in t.user_attrs["overrides"]
 
     assert main(["sweep", "report", str(path)]) == 0
     out = tmp_path / "reports" / "tpe"
     md = (out / "report.md").read_text()
-    assert "| number | model.lr | val/loss | state |" in md and md.count("| COMPLETE |") == 3
+    assert "| number | model.optim.lr | val/loss | state |" in md and md.count("| COMPLETE |") == 3
     assert "## Best configuration" in md
     for png in ("history.png", "param_model_lr.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_pruner_prunes(tmp_path):
-    space = {"model.lr": {"type": "categorical", "choices": [0.001, 0.002]}}
+    space = {"model.optim.lr": {"type": "categorical", "choices": [0.001, 0.002]}}
     path = _spec(tmp_path, "prune", space=space, sampler={"type": "grid"}, trials=2,
                  pruner={"type": "threshold", "upper": -1.0})          # every reported val/loss is above it
     assert main(["sweep", str(path)]) == 0
@@ -88,7 +88,7 @@ def test_pruner_prunes(tmp_path):
 
 
 def test_failed_trial_is_recorded_and_study_goes_on(tmp_path):
-    space = {"model.lr": {"type": "categorical", "choices": [0.001]}}
+    space = {"model.optim.lr": {"type": "categorical", "choices": [0.001]}}
     path = _spec(tmp_path, "fail", space=space, sampler={"type": "grid"}, trials=1, metric="val/nope")
     assert main(["sweep", str(path)]) == 0
     trials = _trials(path, "fail")
@@ -101,13 +101,13 @@ def test_failed_trial_is_recorded_and_study_goes_on(tmp_path):
     ({"space": {}}, "spec.space"),
     ({"direction": "up"}, "spec.direction"),
     ({"sampler": {"type": "annealing"}}, "spec.sampler.type"),
-    ({"space": {"model.lr": {"type": "float", "low": 1.0, "high": 0.1}}}, "spec.space.model.lr.low"),
-    ({"space": {"model.lr": {"type": "beta"}}}, "spec.space.model.lr.type"),
+    ({"space": {"model.optim.lr": {"type": "float", "low": 1.0, "high": 0.1}}}, "spec.space.model.optim.lr.low"),
+    ({"space": {"model.optim.lr": {"type": "beta"}}}, "spec.space.model.optim.lr.type"),
     ({"trials": 0}, "spec.trials"),
     ({"sampler": {"type": "repeat", "configs": [], "seeds": [0]}}, "spec.sampler.configs"),
 ])
 def test_bad_spec_is_one_line_error_naming_the_field(tmp_path, capsys, fields, key):
-    base = {"space": {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2}}, "sampler": {"type": "tpe"}}
+    base = {"space": {"model.optim.lr": {"type": "float", "low": 1e-4, "high": 1e-2}}, "sampler": {"type": "tpe"}}
     path = _spec(tmp_path, "bad", **{**base, **fields})
     assert main(["sweep", str(path)]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
@@ -125,7 +125,7 @@ def test_bad_override_in_spec_is_refused_before_any_trial(tmp_path, capsys):
 def test_repeat_spec_grid_of_configs_and_seeds(tmp_path):
     from zoo.sweep import load_spec
 
-    path = _spec(tmp_path, "rep", sampler={"type": "repeat", "configs": [{"model.lr": 0.001}, {"model.lr": 0.01}],
+    path = _spec(tmp_path, "rep", sampler={"type": "repeat", "configs": [{"model.optim.lr": 0.001}, {"model.optim.lr": 0.01}],
                                           "seeds": [0, 1, 2]}, trials=100)
     spec = load_spec(path)
     assert spec.grid() == {"config": [0, 1], "seed": [0, 1, 2]} and spec.n_target() == 6

@@ -29,7 +29,7 @@ def _states(path, study):
 
 @pytest.mark.timeout(300)
 def test_killed_worker_mid_study_then_rerun_completes_with_nothing_lost_or_repeated(tmp_path):
-    space = {"model.lr": {"type": "categorical", "choices": [0.001, 0.002, 0.003]}}
+    space = {"model.optim.lr": {"type": "categorical", "choices": [0.001, 0.002, 0.003]}}
     path = _spec(tmp_path, "crash", space=space, sampler={"type": "grid"}, trials=3)
     storage = str(tmp_path / "crash.journal")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -51,14 +51,14 @@ def test_killed_worker_mid_study_then_rerun_completes_with_nothing_lost_or_repea
     finally:
         if worker.poll() is None:
             worker.kill()
-    before = {t.number: (t.params["model.lr"], t.datetime_complete) for t in _trials(path, "crash") if t.state.name == "COMPLETE"}
+    before = {t.number: (t.params["model.optim.lr"], t.datetime_complete) for t in _trials(path, "crash") if t.state.name == "COMPLETE"}
     assert "RUNNING" in _states(path, "crash")                   # the killed trial is left running ...
 
     assert main(["sweep", str(path), "--storage", storage]) == 0
     trials = _trials(path, "crash")
     done = [t for t in trials if t.state.name == "COMPLETE"]
-    assert sorted(t.params["model.lr"] for t in done) == [0.001, 0.002, 0.003]      # every point once
-    assert all((t.params["model.lr"], t.datetime_complete) == before[t.number] for t in done if t.number in before)
+    assert sorted(t.params["model.optim.lr"] for t in done) == [0.001, 0.002, 0.003]      # every point once
+    assert all((t.params["model.optim.lr"], t.datetime_complete) == before[t.number] for t in done if t.number in before)
     failed = [t for t in trials if t.state.name == "FAIL"]
     assert failed and all("died" in t.user_attrs.get("error", "") for t in failed)  # ... then failed and retried
     assert not [t for t in trials if t.state.name == "RUNNING"]
@@ -84,7 +84,7 @@ def test_two_workers_share_a_postgresql_study(tmp_path):
     import optuna
 
     study = f"pg-grid-{uuid.uuid4().hex[:8]}"
-    space = {"model.lr": {"type": "categorical", "choices": [0.001, 0.002]}, "seed": {"type": "int", "low": 0, "high": 1}}
+    space = {"model.optim.lr": {"type": "categorical", "choices": [0.001, 0.002]}, "seed": {"type": "int", "low": 0, "high": 1}}
     path = _spec(tmp_path, "pg", space=space, sampler={"type": "grid"}, trials=4)
     assert main(["sweep", str(path), "--workers", "2", "--storage", PG_URL, "--study", study]) == 0
     trials = optuna.load_study(study_name=study, storage=PG_URL).get_trials()

@@ -1,4 +1,5 @@
 """TOG-v1 / TOG-v2 (zoo/tog): contract batches, scoring, affordance supervision, training, checkpoints."""
+import dataclasses
 import subprocess
 import sys
 
@@ -111,7 +112,7 @@ def test_v2_score_of_a_grasp_does_not_depend_on_the_others():
     alone = model.score(pts, 1, grasps[:3])
     more = model.score(pts, 1, torch.cat([grasps[:3], random_poses(40, torch.Generator().manual_seed(9))]))
     torch.testing.assert_close(more[:3], alone, rtol=0, atol=1e-5)
-    model.hparams.score_chunk = 5  # chunking is memory only
+    model.hp = dataclasses.replace(model.hp, score_chunk=5)  # chunking is memory only
     torch.testing.assert_close(model.score(pts, 1, grasps[:3]), alone, rtol=0, atol=1e-5)
     assert ((alone >= 0) & (alone <= 1)).all() and alone.shape == (3,)
     # the batch path and score() agree (score without a class uses the unknown-class vector)
@@ -163,7 +164,7 @@ def test_names_ids_and_errors():
     assert model.score(pts, 0, grasps[:0]).shape == (0,)
     with pytest.raises(ConfigError, match="model.coupling"):
         TOGv2(coupling="v1")
-    with pytest.raises(ConfigError, match="model.affordance_weight"):
+    with pytest.raises(ConfigError, match="model.affordance.weight"):
         TOGv2(affordance_weight=-1)
     with pytest.raises(ConfigError, match="model.bogus"):
         TOGv1(bogus=1)

@@ -17,6 +17,7 @@ import warnings
 from pathlib import Path
 
 from zoo.errors import ConfigError, DataError
+from zoo.hparams import translate_overrides
 
 CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parent.parent / "configs"))
 VERBS = ("fit", "test", "predict", "models", "data", "sweep", "classify", "simulate", "plan", "export")
@@ -94,6 +95,8 @@ def compose(config_name: str, overrides: list[str]):
 
     if not CONFIG_DIR.is_dir():
         raise UsageError(f"config directory not found: {CONFIG_DIR} (set GRASPZOO_CONFIGS)")
+    if config_name != "classify":      # the zoo models' flat keys of earlier versions -> their groups
+        overrides = translate_overrides(list(overrides))
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):

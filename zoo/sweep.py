@@ -5,7 +5,7 @@ A spec (YAML, see ``sweeps/``)::
     study: gaussian_sigma          # default: the file stem
     base: [model=gaussian_gcnn]    # Hydra overrides of every trial
     space:                         # config key -> distribution
-      model.sigma_q: {type: float, low: 0.04, high: 0.2, log: true}
+      model.targets.sigma_q: {type: float, low: 0.04, high: 0.2, log: true}
       model.angle_bins: {type: categorical, choices: [6, 12, 18]}
     metric: val/acc
     direction: maximize            # | minimize

@@ -1,15 +1,21 @@
 # GR-ConvNet (Kumra et al., 2020); zoo/planar/grconvnet.py.
+# Every default lives in zoo/planar/hparams.py (GRConvNetHParams); this file documents them with
+# the same nesting (a test checks the two agree).
 _target_: zoo.planar.GRConvNet
+_convert_: all            # groups arrive as plain dicts (checkpoints hold plain values)
 input_mode: ${data.input}
 channels: 32              # channel width C of the first layer (widens to 2C, 4C); 32 in the paper
 dropout: 0.1              # before the heads
-max_width: 150.0          # opening (px) that width 1.0 stands for
-lr: 1.0e-3
-weight_decay: 0.0
-quality_sigma: 2.0        # smoothing before peak finding
-angle_sigma: 2.0
-width_sigma: 1.0
-nms_window: 21            # peak suppression (max-pool) window (px)
-quality_threshold: 0.2
-jaw_ratio: 0.5            # decoded jaw = jaw_ratio * opening
-band: 0.333333            # graspable fraction of each rectangle's opening
+targets:                  # target encoding
+  max_width: 150.0        # opening (px) that width 1.0 stands for
+  band: 0.3333333333333333  # graspable fraction of each rectangle's opening (1/3)
+decoding:                 # maps -> rectangles
+  quality_sigma: 2.0      # smoothing before peak finding
+  angle_sigma: 2.0
+  width_sigma: 1.0
+  nms_window: 21          # peak suppression (max-pool) window (px)
+  quality_threshold: 0.2
+  jaw_ratio: 0.5          # decoded jaw = jaw_ratio * opening
+optim:                    # Adam
+  lr: 1.0e-3
+  weight_decay: 0.0

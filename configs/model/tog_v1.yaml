@@ -1,6 +1,8 @@
 # TOG-v1: coupled task-oriented grasp scoring (GraspZoo's GCNGrasp, Murali et al., 2020);
 # zoo/tog/v1.py. Each grasp's control points are appended to the cloud and the pair is encoded
 # by PointNet++: cost linear in the number of grasps. Sizes train on 2 CPU cores.
+# Every default lives in zoo/tog/hparams.py (TOGv1HParams); this file documents them with the
+# same nesting (a test checks the two agree).
 _target_: zoo.tog.TOGv1
 _convert_: all
 coupling: v1              # v1 = coupled (this) | v2 = decoupled (model=tog_v2)
@@ -17,12 +19,16 @@ num_classes: 64           # TaskGrasp needs >= 75
 graph: true               # graph convolution over the task-class graph, as in GCNGrasp
 graph_layers: 2
 task_blind: false         # true = zero the task embedding (task-blind baseline)
-class_dropout: 0.1
-pos_weight: 1.0
 coord_scale: 0.05
+gripper_width: 0.08       # gripper (metres) that turns poses into control points in score()
+gripper_depth: 0.06
 num_points: ${data.num_points}
-lr: 1.0e-3
-weight_decay: 1.0e-4
-scheduler: cosine
-min_lr_ratio: 0.01
 score_chunk: 2048
+loss:
+  pos_weight: 1.0
+  class_dropout: 0.1
+optim:                    # AdamW
+  lr: 1.0e-3
+  weight_decay: 1.0e-4
+  scheduler: cosine
+  min_lr_ratio: 0.01

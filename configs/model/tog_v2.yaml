@@ -1,6 +1,8 @@
 # TOG-v2: decoupled task-oriented grasp scoring + affordance head (GraspZoo's GCNGrasp-VP,
 # Tong et al., 2026); zoo/tog/v2.py. The view is encoded once; grasps are scored by kNN contact
 # queries around their six control points. Sizes train on 2 CPU cores (raise width for a GPU).
+# Every default lives in zoo/tog/hparams.py (TOGv2HParams); this file documents them with the
+# same nesting (a test checks the two agree).
 _target_: zoo.tog.TOGv2
 _convert_: all            # lists arrive as plain Python lists (checkpoints hold plain values)
 coupling: v2              # v1 = coupled (per-grasp PointNet++ pass, model=tog_v1) | v2 = decoupled (this)
@@ -17,15 +19,20 @@ num_classes: 64           # TaskGrasp needs >= 75
 graph: false              # graph convolution over the task-class graph (learnt edges)
 graph_layers: 2
 task_blind: false         # true = zero the task embedding (task-blind baseline)
-class_dropout: 0.1        # train-time share of classes replaced by "unknown" (score() without a class)
-affordance_weight: 0.5    # lambda of the affordance loss; 0 disables it
-affordance_sigma: 0.03    # metres, Gaussian target around the representative point
-rep_alpha: 0.5            # representative point: argmax -|p - c+| + alpha |p - c-|, alpha in [0, 1)
-pos_weight: 1.0
 coord_scale: 0.05         # metres seen by the networks as 1
+gripper_width: 0.08       # gripper (metres) that turns poses into control points in score()
+gripper_depth: 0.06
 num_points: ${data.num_points}
-lr: 1.0e-3                # AdamW
-weight_decay: 1.0e-4
-scheduler: cosine         # cosine | constant (cosine over all optimiser steps)
-min_lr_ratio: 0.01
 score_chunk: 2048         # grasps per pass in score() (memory only)
+loss:
+  pos_weight: 1.0
+  class_dropout: 0.1      # train-time share of classes replaced by "unknown" (score() without a class)
+affordance:
+  weight: 0.5             # lambda of the affordance loss; 0 disables it
+  sigma: 0.03             # metres, Gaussian target around the representative point
+  rep_alpha: 0.5          # representative point: argmax -|p - c+| + alpha |p - c-|, alpha in [0, 1)
+optim:                    # AdamW
+  lr: 1.0e-3
+  weight_decay: 1.0e-4
+  scheduler: cosine       # cosine | constant (cosine over all optimiser steps)
+  min_lr_ratio: 0.01

@@ -54,17 +54,17 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 from torchvision.ops import DeformConv2d
 
-from zoo.errors import ConfigError, check
 from zoo.planar.blocks import ResidualBlock, conv_bn_relu, pad_to_multiple
 from zoo.planar.decode import angle_from_bins, gaussian_blur, gaussian_blur_at, peak_rows, smoothed_peaks
 from zoo.planar.fast import FastBody, FastResidual, FusedConv, FusedDeformConv, fast_layers
+from zoo.planar.hparams import GaussianGCNNHParams
 from zoo.planar.module import PlanarGraspModule
 from zoo.planar.preprocess import normalise_image
 from zoo.planar.targets import ggcnn_targets, ggt_targets, scale_rects
@@ -276,27 +276,25 @@ class FastGaussianGCNNBody(nn.Module):
 class GaussianGCNN(PlanarGraspModule):
     """The Gaussian-guided GCNN as a zoo entry (every part a flag; defaults: the full model).
 
-    Args:
-        dcn: deformable convolutions in the last stage of the feature extractor.
-        glff: GLFF modules (global feature aggregation + local feature enhancement) while
-            reconstructing.
-        ggt: Gaussian-guided targets (Gaussian quality about the centre line, K-bin Gaussian angle
-            labels); ``False`` trains on GG-CNN targets (binary band, ``cos 2θ`` / ``sin 2θ``).
-        scales: output scales, 1 (full resolution) or 3 (1/4, 1/2 and full, each supervised).
-        angle_bins: K, the number of angle bins over ``[-π/2, π/2)`` (``ggt`` only).
-        sigma_q: σ of the quality Gaussian across the centre line, as a fraction of each
-            rectangle's opening (``ggt`` only; see :func:`~zoo.planar.targets.ggt_targets`).
-        sigma_a: σ of the angle label, in bins (``ggt`` only).
-        sigma_jaw: σ of the shallow decay along the jaw that makes the centre the label's single
-            maximum, as a multiple of the jaw size (``ggt`` only; ``inf`` = none).
-        channels: channel width ``C`` of the stem (the network widens to ``8C``).
-        scale_weights: loss weights of the full, 1/2 and 1/4 scales (the first ``scales`` used).
-        head_weights: loss weights of the quality, angle and width heads.
-        angle_readout: ``soft`` (circular soft-argmax around the best bin) or ``argmax``
-            (``ggt`` only).
-        dropout: dropout probability before the heads.
-        **kwargs: :class:`~zoo.planar.module.PlanarGraspModule` arguments (input mode, band,
-            decoding: ``nms_window``, ``quality_threshold``, smoothing, ``jaw_ratio``).
+    Hyper-parameters (:class:`~zoo.planar.hparams.GaussianGCNNHParams`, every default there):
+
+    - top level: ``dcn`` (deformable convolutions in the last stage of the feature extractor),
+      ``glff`` (GLFF modules while reconstructing), ``ggt`` (Gaussian-guided targets: Gaussian
+      quality about the centre line, K-bin Gaussian angle labels; ``False`` trains on GG-CNN
+      targets, binary band and ``cos 2θ`` / ``sin 2θ``), ``scales`` (1: full resolution, 3: 1/4,
+      1/2 and full, each supervised), ``angle_bins`` (K bins over ``[-π/2, π/2)``, ``ggt`` only),
+      ``channels`` (stem width ``C``; the network widens to ``8C``), ``dropout`` (before the
+      heads), ``input_mode``;
+    - ``targets``: ``max_width``, ``band`` and, with ``ggt``, ``sigma_q`` (σ of the quality
+      Gaussian across the centre line, a fraction of the opening;
+      :func:`~zoo.planar.targets.ggt_targets`), ``sigma_a`` (σ of the angle label, in bins),
+      ``sigma_jaw`` (σ of the decay along the jaw, a multiple of the jaw; ``inf`` = none);
+    - ``loss``: ``scale_weights`` (full, 1/2, 1/4; the first ``scales`` used), ``head_weights``
+      (quality, angle, width);
+    - ``decoding``: smoothing, ``nms_window``, ``quality_threshold``, ``jaw_ratio`` and
+      ``angle_readout`` (``soft``: circular soft-argmax around the best bin, or ``argmax``;
+      ``ggt`` only);
+    - ``optim``: ``lr``, ``weight_decay``.
     """
 
     zoo_name = "gaussian_gcnn"
@@ -304,53 +302,11 @@ class GaussianGCNN(PlanarGraspModule):
     size_multiple = 16
     variants: ClassVar[dict[str, dict[str, bool]]] = ABLATIONS
 
-    def __init__(
-        self,
-        dcn: bool = True,
-        glff: bool = True,
-        ggt: bool = True,
-        scales: int = 3,
-        angle_bins: int = 18,
-        sigma_q: float = 1.0 / 12.0,
-        sigma_a: float = 1.0,
-        sigma_jaw: float = 1.0,
-        channels: int = 16,
-        scale_weights: tuple[float, ...] = (1.0, 0.5, 0.25),
-        head_weights: tuple[float, float, float] = (1.0, 1.0, 1.0),
-        angle_readout: str = "soft",
-        dropout: float = 0.0,
-        **kwargs: Any,
-    ):
-        for key, val in (("dcn", dcn), ("glff", glff), ("ggt", ggt)):
-            check(isinstance(val, bool), f"model.{key}", f"must be true or false, got {val!r}")
-
-        def is_int(v):
-            return isinstance(v, int) and not isinstance(v, bool)
-
-        check(is_int(scales) and scales in (1, 3), "model.scales", f"must be 1 or 3, got {scales!r}")
-        check(is_int(angle_bins) and angle_bins >= 2, "model.angle_bins", f"must be an int >= 2, got {angle_bins!r}")
-        for key, val in (("sigma_q", sigma_q), ("sigma_a", sigma_a), ("sigma_jaw", sigma_jaw)):
-            check(isinstance(val, (int, float)) and not math.isnan(val) and val > 0, f"model.{key}",
-                  f"must be > 0, got {val!r}")
-        check(is_int(channels) and channels >= 1, "model.channels", f"must be an int >= 1, got {channels!r}")
-        for key, val in (("scale_weights", scale_weights), ("head_weights", head_weights)):
-            try:
-                [float(v) for v in val]
-            except (TypeError, ValueError):
-                raise ConfigError(f"model.{key}", f"must be a list of numbers, got {val!r}") from None
-        scale_weights, head_weights = [float(v) for v in scale_weights], [float(v) for v in head_weights]
-        check(len(scale_weights) >= scales and all(v >= 0 for v in scale_weights) and sum(scale_weights[:scales]) > 0,
-              "model.scale_weights", f"needs {scales} weights >= 0 (full, 1/2, 1/4) not all 0, got {scale_weights}")
-        check(len(head_weights) == 3 and all(v >= 0 for v in head_weights) and sum(head_weights) > 0,
-              "model.head_weights", f"needs 3 weights >= 0 (quality, angle, width) not all 0, got {head_weights}")
-        check(angle_readout in ("soft", "argmax"), "model.angle_readout", f"must be 'soft' or 'argmax', got {angle_readout!r}")
-        check(0 <= dropout < 1, "model.dropout", f"must be in [0, 1), got {dropout}")
-        sigma_q, sigma_a, sigma_jaw, dropout = float(sigma_q), float(sigma_a), float(sigma_jaw), float(dropout)
-        super().__init__(**kwargs)
-        self._finest_only = False
+    hparams_class = GaussianGCNNHParams
+    _finest_only = False        # True inside predict_grasps: run the full-resolution heads only
 
     def build_network(self) -> nn.Module:
-        hp = self.hparams
+        hp = self.hp
         return GaussianGCNNNet(self.input_channels, hp.channels, dcn=hp.dcn, glff=hp.glff, ggt=hp.ggt,
                                scales=hp.scales, angle_bins=hp.angle_bins, dropout=hp.dropout)
 
@@ -359,23 +315,23 @@ class GaussianGCNN(PlanarGraspModule):
         ones (all that decoding needs) with ``all_scales=False`` and inside :meth:`predict_grasps`."""
         if all_scales is None:
             all_scales = not self._finest_only
-        return self.net(normalise_image(image, self.hparams.input_mode), all_scales=all_scales)
+        return self.net(normalise_image(image, self.hp.input_mode), all_scales=all_scales)
 
     def encode_targets(self, grasps: torch.Tensor, size: tuple[int, int], stride: int = 1) -> dict[str, torch.Tensor]:
         """Targets of the maps at ``stride`` (1, 2, 4) from rectangles in input pixels."""
-        hp = self.hparams
+        t = self.hp.targets
         rects = scale_rects(grasps, 1.0 / stride)
-        if hp.ggt:
-            return ggt_targets(rects, size, angle_bins=hp.angle_bins, sigma_q=hp.sigma_q, sigma_a=hp.sigma_a,
-                               sigma_jaw=hp.sigma_jaw, max_width=hp.max_width / stride, band=hp.band)
-        return ggcnn_targets(rects, size, max_width=hp.max_width / stride, band=hp.band)
+        if self.hp.ggt:
+            return ggt_targets(rects, size, angle_bins=self.hp.angle_bins, sigma_q=t.sigma_q, sigma_a=t.sigma_a,
+                               sigma_jaw=t.sigma_jaw, max_width=t.max_width / stride, band=t.band)
+        return ggcnn_targets(rects, size, max_width=t.max_width / stride, band=t.band)
 
     def compute_loss(self, outputs: dict[str, torch.Tensor], grasps: torch.Tensor) -> dict[str, torch.Tensor]:
         """Weighted sum over scales and heads of the Smooth-L1 losses (angle bins summed)."""
-        hp = self.hparams
-        wq, wa, ww = hp.head_weights
+        hp = self.hp
+        wq, wa, ww = hp.loss.head_weights
         parts = {"quality": 0.0, "angle": 0.0, "width": 0.0}
-        for stride, ws in zip(self.net.strides, hp.scale_weights):
+        for stride, ws in zip(self.net.strides, hp.loss.scale_weights):
             pre = "" if stride == 1 else f"s{stride}/"
             t = self.encode_targets(grasps, outputs[pre + "quality"].shape[-2:], stride)
             parts["quality"] = parts["quality"] + ws * wq * F.smooth_l1_loss(outputs[pre + "quality"], t["quality"])
@@ -390,18 +346,18 @@ class GaussianGCNN(PlanarGraspModule):
 
     @property
     def _angle_window(self) -> int:
-        return max(1, math.ceil(2 * self.hparams.sigma_a))     # soft-argmax: bins within 2 sigma_a
+        return max(1, math.ceil(2 * self.hp.targets.sigma_a))     # soft-argmax: bins within 2 sigma_a
 
     def grasp_maps(self, outputs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Full-resolution maps -> smoothed ``(quality, angle [rad], width [px])``, each ``(B, H, W)``
         (whole maps, e.g. to draw them; :meth:`decode` reads the angle bins at the peaks only)."""
-        hp = self.hparams
-        if not hp.ggt:
+        if not self.hp.ggt:
             return super().grasp_maps(outputs)
-        q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
-        bins = gaussian_blur(outputs["angle"], hp.angle_sigma)
-        angle = angle_from_bins(bins, hp.angle_readout, window=self._angle_window)
-        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * hp.max_width
+        d = self.hp.decoding
+        q = gaussian_blur(outputs["quality"], d.quality_sigma)[:, 0]
+        bins = gaussian_blur(outputs["angle"], d.angle_sigma)
+        angle = angle_from_bins(bins, d.angle_readout, window=self._angle_window)
+        width = gaussian_blur(outputs["width"], d.width_sigma)[:, 0] * self.hp.targets.max_width
         return q, angle, width
 
     def decode(self, outputs: dict[str, torch.Tensor], n: int = 1) -> torch.Tensor:
@@ -410,14 +366,14 @@ class GaussianGCNN(PlanarGraspModule):
         With GGT the K angle-bin maps and the width map are smoothed and read at the ``n`` peaks
         only (the same values as :meth:`grasp_maps` gives there, without smoothing whole maps).
         """
-        hp = self.hparams
-        if not hp.ggt:
+        if not self.hp.ggt:
             return super().decode(outputs, n)
-        top, idx, safe, w = smoothed_peaks(outputs["quality"], n, hp.nms_window, hp.quality_threshold, hp.quality_sigma)
-        scores = gaussian_blur_at(outputs["angle"], safe, hp.angle_sigma)                 # (B, K, k)
-        angle = angle_from_bins(scores[..., None], hp.angle_readout, window=self._angle_window)[..., 0]
-        width = gaussian_blur_at(outputs["width"], safe, hp.width_sigma)[:, 0] * hp.max_width
-        return peak_rows(top, idx, angle, width, w, n=n, jaw_ratio=hp.jaw_ratio)
+        d = self.hp.decoding
+        top, idx, safe, w = smoothed_peaks(outputs["quality"], n, d.nms_window, d.quality_threshold, d.quality_sigma)
+        scores = gaussian_blur_at(outputs["angle"], safe, d.angle_sigma)                 # (B, K, k)
+        angle = angle_from_bins(scores[..., None], d.angle_readout, window=self._angle_window)[..., 0]
+        width = gaussian_blur_at(outputs["width"], safe, d.width_sigma)[:, 0] * self.hp.targets.max_width
+        return peak_rows(top, idx, angle, width, w, n=n, jaw_ratio=d.jaw_ratio)
 
     def predict_grasps(self, depth, rgb=None, n: int = 5):
         """As :meth:`PlanarGraspModule.predict_grasps`; only the full-resolution heads are run."""

@@ -14,15 +14,13 @@ Parameters (counted by ``tests/test_grconvnet.py``): 1,900,900 for RGB-D input (
 """
 from __future__ import annotations
 
-from typing import Any
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from zoo.errors import check
 from zoo.planar.blocks import ResidualBlock, pad_to_multiple
 from zoo.planar.fast import FastBody, FastResidual, FusedConv, PhaseConvTranspose
+from zoo.planar.hparams import GRConvNetHParams
 from zoo.planar.module import PlanarGraspModule
 
 __all__ = ["GRConvNetNet", "FastGRConvNetBody", "GRConvNet"]
@@ -93,26 +91,19 @@ class FastGRConvNetBody(nn.Module):
 class GRConvNet(PlanarGraspModule):
     """GR-ConvNet as a zoo entry.
 
-    Args:
-        channels: channel width ``C`` of the first layer (32 in the paper); the network widens to
-            ``2C`` and ``4C``.
-        dropout: dropout probability before the heads (0.1 in the paper's training).
-        **kwargs: :class:`~zoo.planar.module.PlanarGraspModule` arguments (input mode, decoding).
+    Hyper-parameters (:class:`~zoo.planar.hparams.GRConvNetHParams`): ``channels``, the channel
+    width ``C`` of the first layer (32 in the paper; the network widens to ``2C`` and ``4C``),
+    ``dropout`` before the heads (0.1 in the paper's training), and the planar groups
+    (``targets``, ``decoding``, ``optim``).
     """
 
     zoo_name = "grconvnet"
     input_size = (224, 224)
     size_multiple = 4
-
-    def __init__(self, channels: int = 32, dropout: float = 0.1, **kwargs: Any):
-        check(isinstance(channels, int) and not isinstance(channels, bool) and channels >= 1,
-              "model.channels", f"must be an int >= 1, got {channels!r}")
-        check(0 <= dropout < 1, "model.dropout", f"must be in [0, 1), got {dropout}")
-        channels, dropout = int(channels), float(dropout)
-        super().__init__(**kwargs)
+    hparams_class = GRConvNetHParams
 
     def build_network(self) -> nn.Module:
-        return GRConvNetNet(self.input_channels, self.hparams.channels, self.hparams.dropout)
+        return GRConvNetNet(self.input_channels, self.hp.channels, self.hp.dropout)
 
     def compute_loss(self, outputs: dict[str, torch.Tensor], grasps: torch.Tensor) -> dict[str, torch.Tensor]:
         """GR-ConvNet loss: the sum of the Smooth-L1 losses of the four maps."""

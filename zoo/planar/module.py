@@ -17,10 +17,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from zoo.errors import check
 from zoo.metrics import rectangle_accuracy_collection
 from zoo.planar.decode import decode_at_peaks, gaussian_blur, grasps_to_metric
 from zoo.planar.fast import to_inference
+from zoo.planar.hparams import PlanarHParams
 from zoo.planar.preprocess import INPUT_CHANNELS, inpaint_depth, normalise_image
 from zoo.planar.targets import ggcnn_targets
 
@@ -33,52 +33,27 @@ TEST_ANGLES = (30, 20, 15)
 class PlanarGraspModule(L.LightningModule):
     """Base class of the planar zoo entries.
 
-    Args:
-        input_mode: ``depth`` (1 channel), ``rgb`` (3) or ``rgbd`` (4, depth first).
-        max_width: gripper opening in pixels that the width map's 1.0 stands for.
-        lr, weight_decay: Adam settings.
-        quality_sigma: Gaussian smoothing of the quality map before peak finding (2.0 in GG-CNN).
-        angle_sigma: smoothing of the angle vector field (cos 2θ, sin 2θ) before reading angles.
-        width_sigma: smoothing of the width map (1.0 in GG-CNN).
-        nms_window: non-maximum suppression window in pixels.
-        quality_threshold: minimum peak quality for a grasp to be returned.
-        jaw_ratio: decoded finger size as a fraction of the opening.
-        band: fraction of each rectangle's opening labelled graspable (1/3 in GG-CNN).
+    The hyper-parameters are the class's ``hparams_class`` (:mod:`zoo.planar.hparams`: the
+    top-level options and the groups ``targets``, ``decoding``, ``optim``, ...), given as keyword
+    arguments: groups as mappings (``targets={"band": 0.5}``, as Hydra passes
+    ``model.targets.band``) or as the flat names of earlier versions (``band=0.5``). The validated
+    dataclass is ``self.hp``; ``self.hparams`` (what a checkpoint stores) holds the same as plain
+    nested values.
     """
 
     zoo_name: ClassVar[str] = ""
     thread: ClassVar[str] = "planar"
     input_size: ClassVar[tuple[int, int]] = (300, 300)
     size_multiple: ClassVar[int] = 1
+    hparams_class: ClassVar[type[PlanarHParams]] = PlanarHParams
 
-    def __init__(
-        self,
-        input_mode: str = "depth",
-        max_width: float = 150.0,
-        lr: float = 1e-3,
-        weight_decay: float = 0.0,
-        quality_sigma: float = 2.0,
-        angle_sigma: float = 2.0,
-        width_sigma: float = 1.0,
-        nms_window: int = 21,
-        quality_threshold: float = 0.2,
-        jaw_ratio: float = 0.5,
-        band: float = 1.0 / 3.0,
-        **kwargs: Any,
-    ):
+    def __init__(self, **config: Any):
         super().__init__()
-        check(input_mode in INPUT_CHANNELS, "model.input_mode", f"must be one of {sorted(INPUT_CHANNELS)}, got {input_mode!r}")
-        check(max_width > 0, "model.max_width", f"must be > 0 pixels, got {max_width}")
-        check(lr > 0, "model.lr", f"must be > 0, got {lr}")
-        check(weight_decay >= 0, "model.weight_decay", f"must be >= 0, got {weight_decay}")
-        for key, val in (("quality_sigma", quality_sigma), ("angle_sigma", angle_sigma), ("width_sigma", width_sigma)):
-            check(val >= 0, f"model.{key}", f"must be >= 0, got {val}")
-        check(int(nms_window) >= 1, "model.nms_window", f"must be >= 1 pixel, got {nms_window}")
-        check(0 <= quality_threshold < 1, "model.quality_threshold", f"must be in [0, 1), got {quality_threshold}")
-        check(jaw_ratio > 0, "model.jaw_ratio", f"must be > 0, got {jaw_ratio}")
-        check(0 < band <= 1, "model.band", f"must be in (0, 1], got {band}")
-        self.save_hyperparameters()
-        self.input_channels = INPUT_CHANNELS[input_mode]
+        self.hp = self.hparams_class.from_config(config, "model")
+        # the checkpoint stores the validated values, plain and nested (floats as floats, lists):
+        # load_from_checkpoint passes them back as keyword arguments, with no config and no pickles
+        self.save_hyperparameters(self.hp.as_dict())
+        self.input_channels = INPUT_CHANNELS[self.hp.input_mode]
         self.net = self.build_network()
         self.val_metrics = rectangle_accuracy_collection(VAL_IOUS, prefix="val/")
         self.test_metrics = rectangle_accuracy_collection(
@@ -92,11 +67,12 @@ class PlanarGraspModule(L.LightningModule):
     # -- network ------------------------------------------------------------------------------
     def forward(self, image: torch.Tensor) -> dict[str, torch.Tensor]:
         """Raw (un-normalised, metres) ``(B, C, H, W)`` image -> dict of ``(B, 1, H, W)`` maps."""
-        x = normalise_image(image, self.hparams.input_mode)
+        x = normalise_image(image, self.hp.input_mode)
         return self.net(x)
 
     def encode_targets(self, grasps: torch.Tensor, size: tuple[int, int]) -> dict[str, torch.Tensor]:
-        return ggcnn_targets(grasps, size, max_width=self.hparams.max_width, band=self.hparams.band)
+        t = self.hp.targets
+        return ggcnn_targets(grasps, size, max_width=t.max_width, band=t.band)
 
     def compute_loss(self, outputs: dict[str, torch.Tensor], grasps: torch.Tensor) -> dict[str, torch.Tensor]:
         """GG-CNN loss: the sum of the mean squared errors of the four maps."""
@@ -107,11 +83,11 @@ class PlanarGraspModule(L.LightningModule):
 
     def grasp_maps(self, outputs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Network outputs -> smoothed ``(quality, angle [rad], width [px])``, each ``(B, H, W)``."""
-        hp = self.hparams
-        q = gaussian_blur(outputs["quality"], hp.quality_sigma)[:, 0]
-        cs = gaussian_blur(torch.cat([outputs["cos"], outputs["sin"]], 1), hp.angle_sigma)
+        d = self.hp.decoding
+        q = gaussian_blur(outputs["quality"], d.quality_sigma)[:, 0]
+        cs = gaussian_blur(torch.cat([outputs["cos"], outputs["sin"]], 1), d.angle_sigma)
         angle = 0.5 * torch.atan2(cs[:, 1], cs[:, 0])
-        width = gaussian_blur(outputs["width"], hp.width_sigma)[:, 0] * hp.max_width
+        width = gaussian_blur(outputs["width"], d.width_sigma)[:, 0] * self.hp.targets.max_width
         return q, angle, width
 
     def decode(self, outputs: dict[str, torch.Tensor], n: int = 1) -> torch.Tensor:
@@ -121,18 +97,18 @@ class PlanarGraspModule(L.LightningModule):
         :meth:`grasp_maps` gives there, smoothed around the peaks only
         (:func:`~zoo.planar.decode.decode_at_peaks`).
         """
-        hp = self.hparams
+        d = self.hp.decoding
         return decode_at_peaks(outputs["quality"], torch.cat([outputs["cos"], outputs["sin"]], 1), outputs["width"],
-                               n=n, window=hp.nms_window, threshold=hp.quality_threshold, jaw_ratio=hp.jaw_ratio,
-                               quality_sigma=hp.quality_sigma, angle_sigma=hp.angle_sigma,
-                               width_sigma=hp.width_sigma, max_width=hp.max_width)
+                               n=n, window=d.nms_window, threshold=d.quality_threshold, jaw_ratio=d.jaw_ratio,
+                               quality_sigma=d.quality_sigma, angle_sigma=d.angle_sigma,
+                               width_sigma=d.width_sigma, max_width=self.hp.targets.max_width)
 
     # -- Lightning hooks ------------------------------------------------------------------------
     def _check_batch(self, image: torch.Tensor) -> None:
         if image.shape[1] != self.input_channels:
             raise ValueError(
                 f"model {self.zoo_name or type(self).__name__} was built for input_mode="
-                f"{self.hparams.input_mode!r} ({self.input_channels} channels) but the data yields "
+                f"{self.hp.input_mode!r} ({self.input_channels} channels) but the data yields "
                 f"{image.shape[1]} channels; set model.input_mode to match data.input"
             )
 
@@ -170,7 +146,7 @@ class PlanarGraspModule(L.LightningModule):
         return self._eval_step(batch, "test", self.test_metrics)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)
+        return torch.optim.Adam(self.parameters(), lr=self.hp.optim.lr, weight_decay=self.hp.optim.weight_decay)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["zoo_model"] = self.zoo_name
@@ -178,7 +154,7 @@ class PlanarGraspModule(L.LightningModule):
     # -- inference ------------------------------------------------------------------------------
     def image_tensor(self, depth: np.ndarray | None, rgb: np.ndarray | None = None) -> torch.Tensor:
         """Numpy depth (H, W) metres and/or RGB (H, W, 3) -> ``(1, C, H, W)`` float tensor for this model."""
-        mode = self.hparams.input_mode
+        mode = self.hp.input_mode
         chans = []
         shape = None
         if mode in ("depth", "rgbd"):
@@ -264,7 +240,7 @@ class PlanarGraspModule(L.LightningModule):
         """
         if n < 1:
             raise ValueError(f"n must be >= 1, got {n}")
-        mode = self.hparams.input_mode
+        mode = self.hp.input_mode
         depths, batched_d = self._as_list(depth if mode != "rgb" else None, "depth")
         rgbs, batched_c = self._as_list(rgb if mode != "depth" else None, "rgb")
         batched = batched_d or batched_c

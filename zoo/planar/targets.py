@@ -9,6 +9,8 @@ axis, the full jaw across it) and 0 elsewhere; on the same pixels the angle is s
 ``cos 2θ`` and ``sin 2θ`` and the width (gripper opening) as ``width / max_width``. Where
 rectangles overlap the later one wins, as when they are drawn in order.
 
+The defaults of the encoding parameters are the models' (:mod:`zoo.planar.hparams`).
+
 Rendering is vectorised over pixels, rectangles and the batch; rectangles are processed in
 chunks to bound memory.
 
@@ -25,6 +27,8 @@ from __future__ import annotations
 import math
 
 import torch
+
+from zoo.planar.hparams import GaussianGCNNHParams, GaussianTargets, Targets
 
 __all__ = ["pixel_grid", "rect_local_coords", "ggcnn_targets", "scale_rects", "angle_bin_labels", "ggt_targets"]
 
@@ -57,8 +61,8 @@ def rect_local_coords(rects: torch.Tensor, grid: torch.Tensor) -> tuple[torch.Te
 def ggcnn_targets(
     grasps: torch.Tensor,
     size: tuple[int, int],
-    max_width: float = 150.0,
-    band: float = 1.0 / 3.0,
+    max_width: float = Targets.max_width,
+    band: float = Targets.band,
     chunk: int = 16,
 ) -> dict[str, torch.Tensor]:
     """GG-CNN target maps from NaN-padded rectangles.
@@ -133,12 +137,12 @@ def angle_bin_labels(angle: torch.Tensor, bins: int, sigma: float) -> torch.Tens
 def ggt_targets(
     grasps: torch.Tensor,
     size: tuple[int, int],
-    angle_bins: int = 18,
-    sigma_q: float = 1.0 / 12.0,
-    sigma_a: float = 1.0,
-    sigma_jaw: float = 1.0,
-    max_width: float = 150.0,
-    band: float = 1.0 / 3.0,
+    angle_bins: int = GaussianGCNNHParams.angle_bins,
+    sigma_q: float = GaussianTargets.sigma_q,
+    sigma_a: float = GaussianTargets.sigma_a,
+    sigma_jaw: float = GaussianTargets.sigma_jaw,
+    max_width: float = GaussianTargets.max_width,
+    band: float = GaussianTargets.band,
     chunk: int = 16,
 ) -> dict[str, torch.Tensor]:
     """Gaussian-guided target maps from NaN-padded rectangles.

@@ -14,6 +14,7 @@ Batches follow the TOG contract of ``datamodules/tog.py`` (``points`` ``B×N×3`
 """
 from __future__ import annotations
 
+import dataclasses
 import zlib
 from typing import Any, ClassVar
 
@@ -26,6 +27,7 @@ from torch import nn
 from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points
 from zoo.metrics.grouped_map import GroupedMAP
+from zoo.tog.hparams import TOGHParams, check_grouping  # noqa: F401  (check_grouping: its old home)
 from zoo.tog.pointops import farthest_point_sample
 
 __all__ = ["TOGModule", "TaskClassEmbedding", "control_points_from_poses", "grasp_centres", "instance_group_id",
@@ -38,21 +40,6 @@ def control_points_from_poses(poses: torch.Tensor, width: float = GRIPPER_WIDTH,
     """The six gripper control points ``(..., 6, 3)`` of poses ``(..., 4, 4)``
     (:func:`zoo.geometry.poses.control_points`, as a tensor like ``poses``)."""
     return torch.as_tensor(control_points(poses, width, depth), dtype=poses.dtype, device=poses.device)
-
-
-def check_grouping(radii, nsamples) -> tuple[list[list[float]], list[list[int]]]:
-    """Validate the two set-abstraction levels' radii (metres) and neighbour counts (config keys
-    ``model.radii`` / ``model.nsamples``); returns them as plain lists."""
-    try:
-        radii = [[float(r) for r in level] for level in radii]
-        nsamples = [[int(k) for k in level] for level in nsamples]
-    except (TypeError, ValueError):
-        raise ConfigError("model.radii", f"radii and nsamples must be lists of lists of numbers, got {radii!r}, {nsamples!r}") from None
-    check(len(radii) == 2 and all(len(r) >= 1 and all(v > 0 for v in r) for r in radii), "model.radii",
-          f"needs 2 levels of positive radii, got {radii}")
-    check(len(nsamples) == 2 and all(len(k) == len(r) and all(v >= 1 for v in k) for k, r in zip(nsamples, radii)),
-          "model.nsamples", f"needs one positive count per radius, got {nsamples} for radii {radii}")
-    return radii, nsamples
 
 
 def grasp_centres(control_points: torch.Tensor) -> torch.Tensor:
@@ -132,7 +119,12 @@ class TaskClassEmbedding(nn.Module):
 class TOGModule(L.LightningModule):
     """Base class of the TOG zoo entries.
 
-    Args:
+    Hyper-parameters: the class's ``hparams_class`` (:mod:`zoo.tog.hparams`, every default
+    there), given as keyword arguments: groups (``loss``, ``optim``, TOG-v2's ``affordance``) as
+    mappings, as Hydra passes ``model.optim.lr``, or as the flat names of earlier versions
+    (``lr=...``). The validated dataclass is ``self.hp``; ``self.hparams`` (what a checkpoint
+    stores) holds the same as plain nested values. The options both models have:
+
         coupling: which architecture this is — ``v1`` (coupled: the cloud is encoded once per
             grasp, :class:`~zoo.tog.TOGv1`) or ``v2`` (decoupled: encoded once per view,
             :class:`~zoo.tog.TOGv2`); fixed by the class (switch with ``model=tog_v1|tog_v2``),
@@ -144,13 +136,13 @@ class TOGModule(L.LightningModule):
         graph, graph_layers: graph convolution over the task–class graph
             (:class:`TaskClassEmbedding`).
         task_blind: zero the task embedding (the task-blind baseline).
-        class_dropout: probability, in training, of replacing a sample's class by "unknown" so that
-            ``score`` works without a class (default 0.1).
-        pos_weight: weight of the positive grasps in the BCE (1.0: none).
-        lr, weight_decay: AdamW settings.
-        scheduler: ``cosine`` (cosine decay over the run's optimiser steps to ``lr·min_lr_ratio``)
-            or ``constant``.
-        min_lr_ratio: final learning rate of the cosine schedule, as a fraction of ``lr``.
+        loss.class_dropout: probability, in training, of replacing a sample's class by "unknown"
+            so that ``score`` works without a class (default 0.1).
+        loss.pos_weight: weight of the positive grasps in the BCE (1.0: none).
+        optim.lr, optim.weight_decay: AdamW settings.
+        optim.scheduler: ``cosine`` (cosine decay over the run's optimiser steps to
+            ``lr·min_lr_ratio``) or ``constant``.
+        optim.min_lr_ratio: final learning rate of the cosine schedule, as a fraction of ``lr``.
         num_points: cloud size the model is fed by ``score``/``affordance`` (clouds are resampled
             to it: farthest point sampling down, repetition up); replaced by the DataModule's
             ``num_points`` in ``setup``.
@@ -167,54 +159,22 @@ class TOGModule(L.LightningModule):
     input_size: ClassVar[tuple[int, int]] = (1024, 3)
     coupling_kind: ClassVar[str] = ""
 
-    def __init__(
-        self,
-        coupling: str = "",
-        num_tasks: int = 64,
-        num_classes: int = 64,
-        embed_dim: int = 32,
-        graph: bool = False,
-        graph_layers: int = 2,
-        task_blind: bool = False,
-        class_dropout: float = 0.1,
-        pos_weight: float = 1.0,
-        lr: float = 1e-3,
-        weight_decay: float = 1e-4,
-        scheduler: str = "cosine",
-        min_lr_ratio: float = 0.01,
-        num_points: int = 1024,
-        coord_scale: float = 0.05,
-        gripper_width: float = GRIPPER_WIDTH,
-        gripper_depth: float = GRIPPER_DEPTH,
-        score_chunk: int = 2048,
-        **kwargs: Any,
-    ):
+    hparams_class: ClassVar[type[TOGHParams]] = TOGHParams
+
+    def __init__(self, **config: Any):
         super().__init__()
-        coupling = coupling or self.coupling_kind
-        check(coupling == self.coupling_kind, "model.coupling",
-              f"{type(self).__name__} is the {self.coupling_kind!r} model; got {coupling!r} (use model=tog_{coupling} instead)")
-        for key, val in (("num_tasks", num_tasks), ("num_classes", num_classes), ("embed_dim", embed_dim),
-                         ("num_points", num_points), ("score_chunk", score_chunk)):
-            check(isinstance(val, int) and not isinstance(val, bool) and val >= 1, f"model.{key}", f"must be an int >= 1, got {val!r}")
-        check(isinstance(graph_layers, int) and graph_layers >= 0, "model.graph_layers", f"must be an int >= 0, got {graph_layers!r}")
-        for key, val in (("graph", graph), ("task_blind", task_blind)):
-            check(isinstance(val, bool), f"model.{key}", f"must be true or false, got {val!r}")
-        check(0 <= class_dropout < 1, "model.class_dropout", f"must be in [0, 1), got {class_dropout}")
-        check(pos_weight > 0, "model.pos_weight", f"must be > 0, got {pos_weight}")
-        check(lr > 0, "model.lr", f"must be > 0, got {lr}")
-        check(weight_decay >= 0, "model.weight_decay", f"must be >= 0, got {weight_decay}")
-        check(scheduler in ("cosine", "constant"), "model.scheduler", f"must be 'cosine' or 'constant', got {scheduler!r}")
-        check(0 <= min_lr_ratio <= 1, "model.min_lr_ratio", f"must be in [0, 1], got {min_lr_ratio}")
-        check(coord_scale > 0, "model.coord_scale", f"must be > 0 metres, got {coord_scale}")
-        check(gripper_width > 0 and gripper_depth > 0, "model.gripper_width", f"gripper width and depth must be > 0, got {gripper_width}, {gripper_depth}")
-        if kwargs:
-            raise ConfigError(f"model.{sorted(kwargs)[0]}", f"unknown option of {type(self).__name__}")
-        self.save_hyperparameters()
+        hp = self.hparams_class.from_config(config, "model")
+        check(hp.coupling in ("", self.coupling_kind), "model.coupling",
+              f"{type(self).__name__} is the {self.coupling_kind!r} model; got {hp.coupling!r} (use model=tog_{hp.coupling} instead)")
+        self.hp = hp = dataclasses.replace(hp, coupling=self.coupling_kind)
+        # the checkpoint stores the validated values, plain and nested (floats as floats, lists):
+        # load_from_checkpoint passes them back as keyword arguments, with no config and no pickles
+        self.save_hyperparameters(hp.as_dict())
         self.tasks: list[str] = []
         self.classes: list[str] = []
-        self.num_points = int(num_points)
-        self.embed = TaskClassEmbedding(num_tasks, num_classes, embed_dim, graph=graph, graph_layers=graph_layers,
-                                        task_blind=task_blind)
+        self.num_points = hp.num_points
+        self.embed = TaskClassEmbedding(hp.num_tasks, hp.num_classes, hp.embed_dim, graph=hp.graph,
+                                        graph_layers=hp.graph_layers, task_blind=hp.task_blind)
         self.maps = nn.ModuleDict({f"{stage}_{g}": GroupedMAP() for stage in ("val", "test") for g in MAP_GROUPS})
 
     # -- to be provided by subclasses --------------------------------------------------------
@@ -229,7 +189,7 @@ class TOGModule(L.LightningModule):
     # -- embeddings -----------------------------------------------------------------------------
     def task_class_embedding(self, task: torch.Tensor, object_class: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Embeddings of ids ``(B,)``; in training a ``class_dropout`` share of classes become unknown."""
-        p = self.hparams.class_dropout
+        p = self.hp.loss.class_dropout
         if self.training and p > 0:
             object_class = torch.where(torch.rand(object_class.shape, device=object_class.device) < p,
                                        torch.full_like(object_class, -1), object_class)
@@ -241,7 +201,7 @@ class TOGModule(L.LightningModule):
         valid = labels >= 0
         if not valid.any():
             return logits.sum() * 0.0
-        pw = logits.new_tensor(self.hparams.pos_weight)
+        pw = logits.new_tensor(self.hp.loss.pos_weight)
         return F.binary_cross_entropy_with_logits(logits[valid], labels[valid].float(), pos_weight=pw)
 
     def compute_loss(self, outputs: dict, batch: dict) -> dict[str, torch.Tensor]:
@@ -259,7 +219,7 @@ class TOGModule(L.LightningModule):
             self.num_points = dm.num_points
 
     def _set_vocab(self, tasks: list[str], classes: list[str], source: str) -> None:
-        hp = self.hparams
+        hp = self.hp
         if len(tasks) > hp.num_tasks:
             raise ConfigError("model.num_tasks", f"{source} has {len(tasks)} tasks but the task table holds {hp.num_tasks}; raise model.num_tasks")
         if len(classes) > hp.num_classes:
@@ -292,7 +252,7 @@ class TOGModule(L.LightningModule):
         return outputs, losses
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
-        if self.hparams.graph:
+        if self.hp.graph:
             self.embed.observe(batch["task"], batch["object_class"], (batch["labels"] == 1).any(1))
         _, losses = self._shared_step(batch, "train")
         return losses["loss"]
@@ -336,7 +296,7 @@ class TOGModule(L.LightningModule):
         self._log_maps("test")
 
     def configure_optimizers(self):
-        hp = self.hparams
+        hp = self.hp.optim
         opt = torch.optim.AdamW(self.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
         if hp.scheduler == "constant":
             return opt
@@ -385,8 +345,8 @@ class TOGModule(L.LightningModule):
 
     def _inputs(self, points, task, object_class):
         pts = self._cloud(points)
-        t = torch.tensor([self._id(task, self.tasks, self.hparams.num_tasks, "task")], device=self.device)
-        c = -1 if object_class is None else self._id(object_class, self.classes, self.hparams.num_classes, "object class")
+        t = torch.tensor([self._id(task, self.tasks, self.hp.num_tasks, "task")], device=self.device)
+        c = -1 if object_class is None else self._id(object_class, self.classes, self.hp.num_classes, "object class")
         return pts, t, torch.tensor([c], device=self.device)
 
     @torch.no_grad()
@@ -407,7 +367,7 @@ class TOGModule(L.LightningModule):
         if poses.shape[0] == 0:
             out = pts.new_zeros(0)
         else:
-            cps = control_points_from_poses(poses, self.hparams.gripper_width, self.hparams.gripper_depth)
+            cps = control_points_from_poses(poses, self.hp.gripper_width, self.hp.gripper_depth)
             out = torch.sigmoid(self.score_tensor(self.resample(pts)[None], t, c, cps[None]))
         if was_training:
             self.train()

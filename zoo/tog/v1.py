@@ -15,13 +15,13 @@ Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
 
 import torch
 from torch import nn
 
-from zoo.errors import check
-from zoo.tog.module import TOGModule, check_grouping
+from zoo.tog.hparams import TOGv1HParams
+from zoo.tog.module import TOGModule
 from zoo.tog.pointops import SetAbstraction, SetAbstractionMSG, farthest_point_sample, index_points, mlp
 
 __all__ = ["TOGv1"]
@@ -30,7 +30,8 @@ __all__ = ["TOGv1"]
 class TOGv1(TOGModule):
     """Coupled TOG model: one PointNet++ pass per (cloud + gripper) pair.
 
-    Args:
+    Hyper-parameters (:class:`~zoo.tog.hparams.TOGv1HParams`, every default there):
+
         width: base width ``w``; SA1 MLPs ``[w, w, 2w]`` per scale, SA2 ``[2w, 2w, 4w]`` per scale,
             SA3 ``[4w, 8w]`` (default 16: trainable on two CPU cores).
         object_points: object points kept per view before the gripper is appended (default 256).
@@ -39,33 +40,19 @@ class TOGv1(TOGModule):
         head_width: hidden width of the score MLP (default 64).
         grasp_chunk: grasps encoded per pass (memory only; default 512).
         graph: graph convolution over the task–class graph (default on, as in GCNGrasp).
-        **kwargs: :class:`~zoo.tog.module.TOGModule` arguments.
+        and the options of :class:`~zoo.tog.module.TOGModule` (``loss``, ``optim``, embeddings).
     """
 
     zoo_name = "tog_v1"
     coupling_kind = "v1"
 
-    def __init__(
-        self,
-        width: int = 16,
-        object_points: int = 128,
-        npoints: Sequence[int] = (32, 8),
-        radii: Sequence[Sequence[float]] = ((0.03, 0.06), (0.06, 0.12)),
-        nsamples: Sequence[Sequence[int]] = ((8, 16), (8, 16)),
-        head_width: int = 64,
-        grasp_chunk: int = 512,
-        graph: bool = True,
-        **kwargs: Any,
-    ):
-        for key, val in (("width", width), ("object_points", object_points), ("head_width", head_width), ("grasp_chunk", grasp_chunk)):
-            check(isinstance(val, int) and not isinstance(val, bool) and val >= 1, f"model.{key}", f"must be an int >= 1, got {val!r}")
-        npoints = [int(n) for n in npoints]
-        check(len(npoints) == 2 and 6 <= npoints[0] and npoints[1] >= 1, "model.npoints",
-              f"needs 2 ints (SA1 >= 6 for the control points, SA2 >= 1), got {npoints}")
-        radii, nsamples = check_grouping(radii, nsamples)
-        super().__init__(graph=graph, **kwargs)
-        w, e, cs = width, self.hparams.embed_dim, self.hparams.coord_scale
-        radii = [[r / cs for r in level] for level in radii]  # in network units
+    hparams_class = TOGv1HParams
+
+    def __init__(self, **config: Any):
+        super().__init__(**config)
+        hp = self.hp
+        w, e, cs, npoints, nsamples, head_width = hp.width, hp.embed_dim, hp.coord_scale, hp.npoints, hp.nsamples, hp.head_width
+        radii = [[r / cs for r in level] for level in hp.radii]  # in network units
         self.sa1 = SetAbstractionMSG(npoints[0], radii[0], nsamples[0], 1, [[w, w, 2 * w]] * len(radii[0]), first=6)
         self.sa2 = SetAbstractionMSG(npoints[1], radii[1], nsamples[1], self.sa1.out_channels, [[2 * w, 2 * w, 4 * w]] * len(radii[1]))
         self.sa3 = SetAbstraction(None, None, None, self.sa2.out_channels, [4 * w, 8 * w], group_all=True)
@@ -74,7 +61,7 @@ class TOGv1(TOGModule):
     # -- network ------------------------------------------------------------------------------
     def object_cloud(self, points: torch.Tensor) -> torch.Tensor:
         """``(B, N, 3)`` -> ``(B, object_points, 3)`` by farthest point sampling (once per view)."""
-        m = self.hparams.object_points
+        m = self.hp.object_points
         if points.shape[1] == m:
             return points
         return index_points(points, farthest_point_sample(points, m))
@@ -93,9 +80,9 @@ class TOGv1(TOGModule):
                   control_points: torch.Tensor) -> torch.Tensor:
         """Logits ``(R,)`` of grasps ``(R, 6, 3)`` on the views ``sample (R,)`` (indices into ``obj (B, P, 3)``, ``te``, ``ce``); metres."""
         out = []
-        cs = self.hparams.coord_scale
+        cs = self.hp.coord_scale
         obj, control_points = obj / cs, control_points / cs
-        chunk = self.hparams.grasp_chunk
+        chunk = self.hp.grasp_chunk
         for i in range(0, len(sample), chunk):
             s, cp = sample[i:i + chunk], control_points[i:i + chunk]
             f = self.encode_grasps(obj[s], cp)

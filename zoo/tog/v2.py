@@ -29,15 +29,15 @@ Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from zoo.errors import check
-from zoo.tog.module import TOGModule, check_grouping, grasp_centres
+from zoo.tog.hparams import TOGv2HParams
+from zoo.tog.module import TOGModule, grasp_centres
 from zoo.tog.pointops import FeaturePropagation, SetAbstraction, SetAbstractionMSG, index_points, knn, mlp, three_interpolate
 
 __all__ = ["TOGv2", "representative_point", "affordance_target"]
@@ -96,7 +96,8 @@ def affordance_target(xyz: torch.Tensor, centre: torch.Tensor, sigma: float) -> 
 class TOGv2(TOGModule):
     """Decoupled TOG model: encode the view once, score any number of grasps by kNN contact queries.
 
-    Args:
+    Hyper-parameters (:class:`~zoo.tog.hparams.TOGv2HParams`, every default there):
+
         width: base width ``w`` of the encoder; SA1 MLPs ``[w, w, 2w]`` per scale, SA2
             ``[2w, 2w, 4w]`` per scale, SA3 ``[4w, 8w]``, feature propagation ``[4w]``, ``[2w]``,
             ``[2w]`` (default 16: trains on two CPU cores; GCNGrasp's encoder is about 8× wider).
@@ -108,45 +109,25 @@ class TOGv2(TOGModule):
         contact_width: width of the control-point MLP (default 32; one hidden layer + the
             factorised first layer).
         head_width: hidden width of the grasp and affordance heads (default 64).
-        affordance_weight: λ of the affordance loss (default 0.5; 0 disables it).
-        affordance_sigma: σ (metres) of the Gaussian affordance target (default 0.03: about the
+        affordance.weight: λ of the affordance loss (default 0.5; 0 disables it).
+        affordance.sigma: σ (metres) of the Gaussian affordance target (default 0.03: about the
             fingers' contact area).
-        rep_alpha: α of :func:`representative_point` (default 0.5).
+        affordance.rep_alpha: α of :func:`representative_point` (default 0.5).
         graph: graph convolution over the task–class graph (default off for v2).
-        **kwargs: :class:`~zoo.tog.module.TOGModule` arguments.
+        and the options of :class:`~zoo.tog.module.TOGModule` (``loss``, ``optim``, embeddings).
     """
 
     zoo_name = "tog_v2"
     coupling_kind = "v2"
 
-    def __init__(
-        self,
-        width: int = 16,
-        npoints: Sequence[int] = (128, 32),
-        radii: Sequence[Sequence[float]] = ((0.02, 0.05), (0.05, 0.10)),
-        nsamples: Sequence[Sequence[int]] = ((16, 32), (16, 32)),
-        knn: int = 16,
-        contact_width: int = 32,
-        head_width: int = 64,
-        affordance_weight: float = 0.5,
-        affordance_sigma: float = 0.03,
-        rep_alpha: float = 0.5,
-        **kwargs: Any,
-    ):
-        check(isinstance(width, int) and width >= 1, "model.width", f"must be an int >= 1, got {width!r}")
-        npoints = [int(n) for n in npoints]
-        check(len(npoints) == 2 and all(n >= 1 for n in npoints), "model.npoints", f"needs 2 positive ints (SA1, SA2), got {npoints}")
-        radii, nsamples = check_grouping(radii, nsamples)
-        for key, val in (("knn", knn), ("contact_width", contact_width), ("head_width", head_width)):
-            check(isinstance(val, int) and val >= 1, f"model.{key}", f"must be an int >= 1, got {val!r}")
-        check(affordance_weight >= 0, "model.affordance_weight", f"must be >= 0, got {affordance_weight}")
-        check(affordance_sigma > 0, "model.affordance_sigma", f"must be > 0 metres, got {affordance_sigma}")
-        check(0 <= rep_alpha < 1, "model.rep_alpha", f"must be in [0, 1), got {rep_alpha}")
-        affordance_weight, affordance_sigma, rep_alpha = float(affordance_weight), float(affordance_sigma), float(rep_alpha)
-        super().__init__(**kwargs)
-        w, hp = width, self.hparams
-        e = hp.embed_dim
-        radii = [[r / hp.coord_scale for r in level] for level in radii]  # in network units
+    hparams_class = TOGv2HParams
+
+    def __init__(self, **config: Any):
+        super().__init__(**config)
+        hp = self.hp
+        w, e, npoints, nsamples = hp.width, hp.embed_dim, hp.npoints, hp.nsamples
+        contact_width, head_width = hp.contact_width, hp.head_width
+        radii = [[r / hp.coord_scale for r in level] for level in hp.radii]  # in network units
         self.sa1 = SetAbstractionMSG(npoints[0], radii[0], nsamples[0], 0, [[w, w, 2 * w]] * len(radii[0]))
         self.sa2 = SetAbstractionMSG(npoints[1], radii[1], nsamples[1], self.sa1.out_channels, [[2 * w, 2 * w, 4 * w]] * len(radii[1]))
         self.sa3 = SetAbstraction(None, None, None, self.sa2.out_channels, [4 * w, 8 * w], group_all=True)
@@ -167,7 +148,7 @@ class TOGv2(TOGModule):
         (dense, task-aware), ``l1_xyz (B, M, 3)`` (metres) and ``l1_feat (B, M, 2w)`` (the
         affordance head's points), ``g (B, 8w)``.
         """
-        cs = self.hparams.coord_scale
+        cs = self.hp.coord_scale
         points = points / cs
         l1_xyz, l1_f = self.sa1(points, None)
         l2_xyz, l2_f = self.sa2(l1_xyz, l1_f)
@@ -184,9 +165,9 @@ class TOGv2(TOGModule):
     def grasp_logits(self, enc: dict[str, torch.Tensor], control_points: torch.Tensor) -> torch.Tensor:
         """Logits ``(B, G)`` of control points ``(B, G, 6, 3)`` (metres) against an :meth:`encode` result."""
         b, g = control_points.shape[:2]
-        control_points = control_points / self.hparams.coord_scale
+        control_points = control_points / self.hp.coord_scale
         xyz = enc["xyz"]
-        k = min(self.hparams.knn, xyz.shape[1])
+        k = min(self.hp.knn, xyz.shape[1])
         q = control_points.reshape(b, g * 6, 3)
         _, idx = knn(q, xyz, k)                                             # (B, 6G, k)
         pre = self.contact_in(torch.cat([xyz, enc["feat"]], -1))           # W_x p + W_F F + b, per point
@@ -207,20 +188,20 @@ class TOGv2(TOGModule):
     def affordance_loss(self, outputs: dict, batch: dict) -> tuple[torch.Tensor, torch.Tensor]:
         """BCE of the affordance logits against the Gaussian target around each sample's
         representative point, averaged over the samples with a positive grasp; ``(loss, n)``."""
-        hp = self.hparams
+        hp = self.hp.affordance
         idx, valid = representative_point(batch["points"], grasp_centres(batch["control_points"]), batch["labels"], hp.rep_alpha)
         logits = outputs["affordance_logits"]
         if not valid.any():
             return logits.sum() * 0.0, valid.sum()
         rep = index_points(batch["points"], idx[:, None])[:, 0]
-        target = affordance_target(outputs["affordance_xyz"], rep, hp.affordance_sigma)
+        target = affordance_target(outputs["affordance_xyz"], rep, hp.sigma)
         per = F.binary_cross_entropy_with_logits(logits, target, reduction="none").mean(1)
         return per[valid].mean(), valid.sum()
 
     def compute_loss(self, outputs: dict, batch: dict) -> dict[str, torch.Tensor]:
         grasp = self.grasp_loss(outputs["logits"], batch["labels"])
         parts = {"grasp": grasp}
-        lam = self.hparams.affordance_weight
+        lam = self.hp.affordance.weight
         if lam > 0:
             aff, n = self.affordance_loss(outputs, batch)
             parts.update(affordance=aff, affordance_samples=n)
@@ -232,7 +213,7 @@ class TOGv2(TOGModule):
     # -- inference ------------------------------------------------------------------------------
     def score_tensor(self, points, task, object_class, control_points):
         enc = self.encode(points, task, object_class)
-        chunk = self.hparams.score_chunk
+        chunk = self.hp.score_chunk
         return torch.cat([self.grasp_logits(enc, control_points[:, i:i + chunk])[0]
                           for i in range(0, control_points.shape[1], chunk)])
 

@@ -1,0 +1,186 @@
+"""The planar models' hyper-parameters, grouped by what they govern; every default lives here.
+
+=============  ==========================================================================  ==========
+group          options                                                                     models
+=============  ==========================================================================  ==========
+(top level)    ``input_mode``; the network: ``channels``, ``dropout``; Gaussian-GCNN's      all
+               ``dcn``, ``glff``, ``ggt``, ``scales``, ``angle_bins``
+``targets``    target encoding: ``max_width``, ``band``; ``sigma_q``, ``sigma_a``,          all
+               ``sigma_jaw`` (GGT)
+``loss``       ``scale_weights``, ``head_weights``                                         Gaussian-GCNN
+``decoding``   maps -> rectangles: ``quality_sigma``, ``angle_sigma``, ``width_sigma``,     all
+               ``nms_window``, ``quality_threshold``, ``jaw_ratio``; ``angle_readout``
+``optim``      ``lr``, ``weight_decay`` (Adam)                                             all
+=============  ==========================================================================  ==========
+
+``configs/model/<name>.yaml`` holds the same keys nested the same way (``model.targets.sigma_q``).
+The flat names of earlier versions (``model.sigma_q``) are still accepted and put into their group
+(:meth:`zoo.hparams.HParams.from_config`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from zoo.errors import check
+from zoo.hparams import HParams, check_positive
+
+__all__ = ["INPUT_MODES", "Targets", "GaussianTargets", "GaussianLoss", "Decoding", "GaussianDecoding", "Optim",
+           "PlanarHParams", "GRConvNetHParams", "GaussianGCNNHParams"]
+
+INPUT_MODES = ("depth", "rgb", "rgbd")
+
+
+@dataclass(frozen=True)
+class Targets(HParams):
+    """Target encoding: how each rectangle becomes the maps the network is trained on.
+
+    ``max_width``: gripper opening in pixels that the width map's 1.0 stands for (decoding
+    multiplies back by it); ``band``: fraction of each rectangle's opening labelled graspable
+    (1/3 in GG-CNN).
+    """
+
+    max_width: float = 150.0
+    band: float = 1.0 / 3.0
+
+    def check(self, prefix: str) -> None:
+        check(self.max_width > 0, f"{prefix}.max_width", f"must be > 0 pixels, got {self.max_width}")
+        check(0 < self.band <= 1, f"{prefix}.band", f"must be in (0, 1], got {self.band}")
+
+
+@dataclass(frozen=True)
+class GaussianTargets(Targets):
+    """:class:`Targets` and the Gaussian-guided ones (``ggt``; :func:`~zoo.planar.targets.ggt_targets`).
+
+    ``sigma_q``: σ of the quality Gaussian across the centre line, as a fraction of each
+    rectangle's opening; ``sigma_a``: σ of the angle label, in bins; ``sigma_jaw``: σ of the
+    shallow decay along the jaw, as a multiple of the jaw size (``inf`` = none).
+    """
+
+    sigma_q: float = 1.0 / 12.0
+    sigma_a: float = 1.0
+    sigma_jaw: float = 1.0
+
+    def check(self, prefix: str) -> None:
+        super().check(prefix)
+        for key in ("sigma_q", "sigma_a", "sigma_jaw"):
+            check_positive(getattr(self, key), f"{prefix}.{key}")
+
+
+@dataclass(frozen=True)
+class GaussianLoss(HParams):
+    """Loss weights of the full, 1/2 and 1/4 scales (the first ``scales`` used) and of the
+    quality, angle and width heads."""
+
+    scale_weights: tuple[float, ...] = (1.0, 0.5, 0.25)
+    head_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
+
+    def check(self, prefix: str) -> None:
+        hw = list(self.head_weights)
+        check(len(hw) == 3 and all(v >= 0 for v in hw) and sum(hw) > 0,
+              f"{prefix}.head_weights", f"needs 3 weights >= 0 (quality, angle, width) not all 0, got {hw}")
+
+
+@dataclass(frozen=True)
+class Decoding(HParams):
+    """Maps -> rectangles: Gaussian smoothing of the quality (2.0 in GG-CNN), angle and width
+    (1.0 in GG-CNN) maps before reading them, the non-maximum suppression window (pixels), the
+    minimum peak quality, and the decoded jaw as a fraction of the opening."""
+
+    quality_sigma: float = 2.0
+    angle_sigma: float = 2.0
+    width_sigma: float = 1.0
+    nms_window: int = 21
+    quality_threshold: float = 0.2
+    jaw_ratio: float = 0.5
+
+    def check(self, prefix: str) -> None:
+        for key in ("quality_sigma", "angle_sigma", "width_sigma"):
+            val = getattr(self, key)
+            check(val >= 0, f"{prefix}.{key}", f"must be >= 0, got {val}")
+        check(self.nms_window >= 1, f"{prefix}.nms_window", f"must be >= 1 pixel, got {self.nms_window}")
+        check(0 <= self.quality_threshold < 1, f"{prefix}.quality_threshold",
+              f"must be in [0, 1), got {self.quality_threshold}")
+        check(self.jaw_ratio > 0, f"{prefix}.jaw_ratio", f"must be > 0, got {self.jaw_ratio}")
+
+
+@dataclass(frozen=True)
+class GaussianDecoding(Decoding):
+    """:class:`Decoding` and the angle readout of the angle bins (``ggt``): ``soft`` (circular
+    soft-argmax around the best bin) or ``argmax``."""
+
+    angle_readout: str = "soft"
+
+    def check(self, prefix: str) -> None:
+        super().check(prefix)
+        check(self.angle_readout in ("soft", "argmax"), f"{prefix}.angle_readout",
+              f"must be 'soft' or 'argmax', got {self.angle_readout!r}")
+
+
+@dataclass(frozen=True)
+class Optim(HParams):
+    """Adam's learning rate and weight decay."""
+
+    lr: float = 1e-3
+    weight_decay: float = 0.0
+
+    def check(self, prefix: str) -> None:
+        check(self.lr > 0, f"{prefix}.lr", f"must be > 0, got {self.lr}")
+        check(self.weight_decay >= 0, f"{prefix}.weight_decay", f"must be >= 0, got {self.weight_decay}")
+
+
+@dataclass(frozen=True)
+class PlanarHParams(HParams):
+    """GG-CNN and GG-CNN2: ``input_mode`` ``depth`` (1 channel), ``rgb`` (3) or ``rgbd`` (4,
+    depth first), and the groups."""
+
+    input_mode: str = "depth"
+    targets: Targets = field(default_factory=Targets)
+    decoding: Decoding = field(default_factory=Decoding)
+    optim: Optim = field(default_factory=Optim)
+
+    def check(self, prefix: str) -> None:
+        check(self.input_mode in INPUT_MODES, f"{prefix}.input_mode",
+              f"must be one of {sorted(INPUT_MODES)}, got {self.input_mode!r}")
+
+
+@dataclass(frozen=True)
+class GRConvNetHParams(PlanarHParams):
+    """GR-ConvNet: channel width ``C`` of the first layer (32 in the paper) and the dropout
+    before the heads (0.1 in the paper's training)."""
+
+    channels: int = 32
+    dropout: float = 0.1
+
+    def check(self, prefix: str) -> None:
+        super().check(prefix)
+        check(self.channels >= 1, f"{prefix}.channels", f"must be an int >= 1, got {self.channels!r}")
+        check(0 <= self.dropout < 1, f"{prefix}.dropout", f"must be in [0, 1), got {self.dropout}")
+
+
+@dataclass(frozen=True)
+class GaussianGCNNHParams(PlanarHParams):
+    """Gaussian-GCNN (defaults: the full model): the parts as flags, output ``scales`` (1 or 3),
+    ``angle_bins`` K, stem width ``channels``, ``dropout`` before the heads; see
+    :class:`~zoo.planar.gaussian_gcnn.GaussianGCNN`."""
+
+    dcn: bool = True
+    glff: bool = True
+    ggt: bool = True
+    scales: int = 3
+    angle_bins: int = 18
+    channels: int = 16
+    dropout: float = 0.0
+    targets: GaussianTargets = field(default_factory=GaussianTargets)
+    loss: GaussianLoss = field(default_factory=GaussianLoss)
+    decoding: GaussianDecoding = field(default_factory=GaussianDecoding)
+
+    def check(self, prefix: str) -> None:
+        super().check(prefix)
+        check(self.scales in (1, 3), f"{prefix}.scales", f"must be 1 or 3, got {self.scales!r}")
+        check(self.angle_bins >= 2, f"{prefix}.angle_bins", f"must be an int >= 2, got {self.angle_bins!r}")
+        check(self.channels >= 1, f"{prefix}.channels", f"must be an int >= 1, got {self.channels!r}")
+        check(0 <= self.dropout < 1, f"{prefix}.dropout", f"must be in [0, 1), got {self.dropout}")
+        sw = list(self.loss.scale_weights)
+        check(len(sw) >= self.scales and all(v >= 0 for v in sw) and sum(sw[:self.scales]) > 0,
+              f"{prefix}.loss.scale_weights",
+              f"needs {self.scales} weights >= 0 (full, 1/2, 1/4) not all 0, got {sw}")
