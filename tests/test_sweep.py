@@ -75,7 +75,7 @@ def test_resume_runs_only_the_missing_trials_and_report(tmp_path):
     md = (out / "report.md").read_text()
     assert "| number | model.optim.lr | val/loss | state |" in md and md.count("| COMPLETE |") == 3
     assert "## Best configuration" in md
-    for png in ("history.png", "param_model_lr.png"):
+    for png in ("history.png", "param_model_optim_lr.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import typing
-import warnings
 from collections.abc import Mapping
 from typing import Any, ClassVar, TypeVar
 
@@ -180,8 +179,9 @@ def check_positive(value: float, key: str, what: str = "") -> None:
 
 def translate_overrides(overrides: list[str], hparams_classes: list[type[HParams]] | None = None) -> list[str]:
     """Command-line overrides with the flat model keys of earlier versions rewritten to their
-    group (``model.sigma_q=0.1`` -> ``model.targets.sigma_q=0.1``), with a ``FutureWarning``
-    naming the new key. ``hparams_classes``: the models' (default: every zoo model's
+    group (``model.sigma_q=0.1`` -> ``model.targets.sigma_q=0.1``), so that commands written for
+    them keep working (silently: an error about the value then names the new key, and the
+    command's one-line error contract holds). ``hparams_classes``: the models' (default: every zoo model's
     ``hparams_class``, imported only when an override may need it). A flat name is rewritten only
     where every model that has it puts it in the same group; other overrides pass unchanged."""
     def split(o: str) -> tuple[str, str, str]:
@@ -209,8 +209,6 @@ def translate_overrides(overrides: list[str], hparams_classes: list[type[HParams
         sign, key, tail = split(o)
         name = key[len("model."):]
         if o in candidates and name in table and name not in clash:
-            new = f"model.{table[name]}"
-            warnings.warn(f"{key} is now {new}; please use the new key", FutureWarning, stacklevel=2)
-            o = f"{sign}{new}{tail}"
+            o = f"{sign}model.{table[name]}{tail}"
         out.append(o)
     return out

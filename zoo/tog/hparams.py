@@ -123,6 +123,7 @@ class TOGHParams(HParams):
 class TOGv1HParams(TOGHParams):
     """TOG-v1 (coupled; :class:`~zoo.tog.TOGv1`)."""
 
+    coupling: str = "v1"
     width: int = 16
     object_points: int = 128
     npoints: tuple[int, ...] = (32, 8)
@@ -147,6 +148,7 @@ class TOGv1HParams(TOGHParams):
 class TOGv2HParams(TOGHParams):
     """TOG-v2 (decoupled, with the affordance head; :class:`~zoo.tog.TOGv2`)."""
 
+    coupling: str = "v2"
     width: int = 16
     npoints: tuple[int, ...] = (128, 32)
     radii: tuple[tuple[float, ...], ...] = ((0.02, 0.05), (0.05, 0.10))
