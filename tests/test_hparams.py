@@ -95,3 +95,26 @@ def test_composed_config_reaches_the_model_groups():
     model = instantiate(cfg.model)
     assert model.hp.targets.sigma_q == 0.2 and model.hp.targets.sigma_a == 2.0
     assert model.hp.decoding.angle_readout == "argmax" and model.hp.channels == 4
+
+
+def test_shipped_sweeps_search_only_model_keys_that_exist():
+    """Every ``model.*`` key a sweep spec searches (space or repeated configs) is a key of the
+    model config its base selects: a renamed hyper-parameter cannot leave a sweep behind."""
+    root = CONFIGS.parents[1]
+    checked = 0
+    for spec_path in sorted((root / "sweeps").glob("*.yaml")):
+        spec = OmegaConf.to_container(OmegaConf.load(spec_path))
+        model = next((b.split("=", 1)[1] for b in spec.get("base", []) if b.startswith("model=")), None)
+        if model is None:
+            continue
+        cfg = OmegaConf.load(CONFIGS / f"{model}.yaml")
+        keys = list(spec.get("space", {}))
+        for config in spec.get("sampler", {}).get("configs", []):
+            keys += list(config)
+        for size in spec.get("sizes", {}).values():
+            keys += [o.split("=", 1)[0] for o in size]
+        for key in keys:
+            if key.startswith("model."):
+                assert OmegaConf.select(cfg, key[len("model."):]) is not None, f"{spec_path.name}: {key} is not in configs/model/{model}.yaml"
+                checked += 1
+    assert checked >= 8
