@@ -8,8 +8,8 @@ ckpt: null              # TOG checkpoint (TOG-v2 for affordance=model)
 report: false           # true: all planners of pipeline.planners + report files; false: affordance_vp only
 results: null           # RUN/plan_results.json: rebuild that run's plan_report.md/json from it (runs nothing)
 device: cpu
-threads: 1              # torch intra-op threads for the model (1: a 1-2 k-point cloud is faster on one thread, 20x on a loaded
-                        # 2-core machine; 0 = torch's default)
+threads: 1              # torch intra-op threads for the model (1: a 1-2 k-point cloud runs fastest on one thread, above all
+                        # on a loaded machine, where parallel regions stall; 0 = torch's default)
 seed: 0                 # depth noise and the random planner, per scene
 images: 4               # scenes drawn as PNG (affordance field, target region, candidate cameras)
 progress: true
@@ -54,7 +54,7 @@ planner:                # zoo/tog/viewplan.py AffordanceVP (defaults and reasons
   occlusion_softness: 0.01
   upsample_k: 3
   up: [0.0, 0.0, 1.0]
-  cluster_backend: open3d   # open3d | sklearn
+  cluster_backend: auto     # auto (open3d when it loads, else scikit-learn) | open3d | sklearn
   chunk_pairs: 65536        # candidate-obstacle pairs per vectorised block (speed only)
 
 pipeline:               # zoo/tog/plan_pipeline.py PlanPipeline
