@@ -29,7 +29,9 @@ def test_a_valid_config_passes():
     ("data__batch_size", True, "data.batch_size: must be an integer, got True"),
     ("trainer__max_epochs", "abc", "trainer.max_epochs: must be an integer, got 'abc'"),
     ("trainer__deterministic", "yes", "trainer.deterministic"),
-    ("model__lr", "abc", "model.lr: must be a number, got 'abc'"),
+    ("model__lr", "abc", "model.optim.lr: must be a number, got 'abc'"),     # a flat key of earlier versions, in its group
+    ("model__optim", {"weight_decay": "abc"}, "model.optim.weight_decay: must be a number, got 'abc'"),
+    ("model__decoding", {"nms_window": 1.5}, "model.decoding.nms_window: must be an integer, got 1.5"),
     ("model__input_mode", 3, "model.input_mode: must be a string, got 3"),
 ])
 def test_wrong_types_name_the_full_key(key, value, expect):

@@ -71,6 +71,19 @@ class HParams:
     @classmethod
     def from_config(cls: type[T], values: Mapping | None = None, prefix: str = "model") -> T:
         """Validated instance from plain values (nested mappings for the groups; flat keys accepted)."""
+        obj = cls(**cls._kwargs(values, prefix, build=True))
+        obj.check(prefix)
+        return obj
+
+    @classmethod
+    def check_types(cls, values: Mapping | None, prefix: str = "model") -> None:
+        """The type and key checks of :meth:`from_config` alone, for a config that may still hold
+        interpolations (``${data.input}``, left for later): what :mod:`zoo.typecheck` runs on a
+        composed config before anything is built."""
+        cls._kwargs(values, prefix, build=False)
+
+    @classmethod
+    def _kwargs(cls, values: Mapping | None, prefix: str, build: bool) -> dict[str, Any]:
         if values is None:
             values = {}
         if not isinstance(values, Mapping):
@@ -99,12 +112,16 @@ class HParams:
         for f in dataclasses.fields(cls):
             key = f"{prefix}.{f.name}"
             if f.name in groups:
-                kwargs[f.name] = groups[f.name].from_config(nested[f.name], key)
+                if build:
+                    kwargs[f.name] = groups[f.name].from_config(nested[f.name], key)
+                else:
+                    groups[f.name].check_types(nested[f.name], key)
             elif f.name in values:
-                kwargs[f.name] = _coerce(values[f.name], hints[f.name], key)
-        obj = cls(**kwargs)
-        obj.check(prefix)
-        return obj
+                value = values[f.name]
+                if not build and isinstance(value, str) and value.startswith("${"):
+                    continue            # an unresolved interpolation: judged once resolved
+                kwargs[f.name] = _coerce(value, hints[f.name], key)
+        return kwargs
 
     @classmethod
     def option_paths(cls) -> list[str]:
@@ -148,7 +165,7 @@ def _coerce(value: Any, tp: Any, key: str) -> Any:
     if tp is int:
         if _is_number(value) and float(value).is_integer():
             return int(value)
-        raise ConfigError(key, f"must be an int, got {value!r}")
+        raise ConfigError(key, f"must be an integer, got {value!r}")
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(key, f"must be true or false, got {value!r}")

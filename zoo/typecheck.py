@@ -7,7 +7,9 @@ and for every node with a ``_target_`` compares each given value with the annota
 parameter in the target's signature (a class's ``__init__``, following ``**kwargs`` up its bases):
 ``int`` refuses ``1.5``, ``True`` and ``"abc"``; ``float`` takes ints; ``bool`` takes only
 booleans; ``str`` refuses numbers for choices. Unions and ``None`` are understood; annotations it
-cannot judge (tensors, callables, ``Any``) pass. The error is a :class:`ConfigError` with the full
+cannot judge (tensors, callables, ``Any``) pass. A zoo model (a class with an ``hparams_class``,
+:mod:`zoo.hparams`) is judged by its hyper-parameter dataclass instead, groups and flat keys of
+earlier versions included. The error is a :class:`ConfigError` with the full
 config path a user types (``data.batch_size: must be an integer, got 1.5``).
 """
 from __future__ import annotations
@@ -127,6 +129,10 @@ def check_config_types(node, key: str = "") -> None:
     if not isinstance(node, dict):
         return
     target = _target(node["_target_"]) if isinstance(node.get("_target_"), str) else None
+    hparams_class = getattr(target, "hparams_class", None)
+    if hparams_class is not None and hasattr(hparams_class, "check_types"):
+        hparams_class.check_types(node, key or "model")     # a zoo model: its hyper-parameter dataclass judges
+        return
     annotations = _annotations(target) if target is not None else {}
     for name, value in node.items():
         if name.startswith("_"):
