@@ -1,0 +1,121 @@
+"""The trial loop of a sweep: :func:`run_worker` asks the study for trials and runs each with the
+verb's :class:`TrialRunner`; :func:`run_workers` starts worker processes."""
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from zoo.sweep.spec import Spec, trial_overrides
+from zoo.sweep.storage import counts, heartbeat, open_storage, open_study, reap, study_lock
+
+__all__ = ["TrialRunner", "run_trial", "run_worker", "run_workers", "STALL_FAILURES"]
+
+STALL_FAILURES = 3          # a worker stops after this many failed trials in a row
+
+
+@dataclass(frozen=True)
+class TrialRunner:
+    """How one verb runs a sweep trial in this process; each sweepable verb of ``zoo.cli`` registers one.
+
+    ``compose(overrides) -> (cfg, choices)`` composes the verb's config; ``run(cfg, choices, trial,
+    metric) -> (value, metrics)`` runs it and returns the objective and every metric it logged
+    (raising ``optuna.TrialPruned`` to prune, ``ConfigError('spec.metric', ...)`` when ``metric``
+    is not among them); ``overrides`` are appended to every trial's overrides; ``report_extras(study,
+    out_dir, spec)`` adds the verb's sections to ``zoo sweep report``.
+    """
+
+    compose: Callable[[list[str]], tuple]
+    run: Callable[..., tuple[float, dict]]
+    overrides: tuple[str, ...] = ()
+    report_extras: Callable | None = None
+
+
+def run_trial(spec: Spec, trial, runner: TrialRunner) -> float:
+    """One trial in this process: the spec's overrides plus the trial's parameters, run by ``runner``."""
+    overrides, params = trial_overrides(spec, trial)
+    run_dir = (spec.root / "runs" / spec.study / f"trial-{trial.number:04d}").resolve()
+    all_overrides = spec.overrides() + overrides + [f"run_dir={run_dir}", *runner.overrides]
+    trial.set_user_attr("run_dir", str(run_dir))
+    trial.set_user_attr("overrides", all_overrides)
+    trial.set_user_attr("config", {k: v for k, v in params.items()})
+    cfg, choices = runner.compose(all_overrides)
+    value, metrics = runner.run(cfg, choices, trial, spec.metric)
+    value = float(value)
+    trial.set_user_attr("metric", value)
+    trial.set_user_attr("val", metrics)
+    return value
+
+
+def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 0, log=print) -> dict:
+    """Ask for and run trials (each by ``runner``) until the study holds ``spec.n_target()``
+    COMPLETE + PRUNED (+ RUNNING) trials."""
+    import optuna
+    from optuna.trial import TrialState
+
+    storage = open_storage(storage_url)
+    study = open_study(spec, storage, worker)
+    target = spec.n_target()
+    failures = ran = 0
+    while failures < STALL_FAILURES:
+        with study_lock(spec, storage, storage_url):
+            reap(study)
+            c = counts(study)
+            if c["COMPLETE"] + c["PRUNED"] + c["RUNNING"] >= target:
+                break
+            trial = study.ask()
+            trial.set_user_attr("worker", {"host": socket.gethostname(), "pid": os.getpid()})
+        ran += 1
+        with heartbeat(trial, storage):
+            try:
+                value = run_trial(spec, trial, runner)
+            except optuna.TrialPruned as exc:
+                study.tell(trial, state=TrialState.PRUNED)
+                log(f"trial {trial.number}: pruned ({exc})")
+                failures = 0
+                continue
+            except KeyboardInterrupt:
+                trial.set_user_attr("error", "interrupted")
+                study.tell(trial, state=TrialState.FAIL)
+                raise
+            except Exception as exc:  # a failed run is recorded, the study goes on
+                msg = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
+                trial.set_user_attr("error", msg)
+                study.tell(trial, state=TrialState.FAIL)
+                log(f"trial {trial.number}: failed: {msg}")
+                failures += 1
+                continue
+        study.tell(trial, value)
+        failures = 0
+        log(f"trial {trial.number}: {spec.metric} = {value:.4f}")
+    if failures >= STALL_FAILURES:
+        log(f"worker {worker}: stopped after {failures} failed trials in a row")
+    return {"ran": ran, **counts(study)}
+
+
+def run_workers(argv: list[str], storage_url: str, n: int, timeout: float | None = None) -> list[int]:
+    """Run ``n`` worker processes (``python -m zoo sweep ... --worker i``) and wait for them."""
+    base = [a for a in argv]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[2]), os.environ.get("PYTHONPATH", "")])}
+    procs = []
+    for i in range(n):
+        cmd = [sys.executable, "-m", "zoo", "sweep", *base, "--storage", storage_url, "--worker", str(i)]
+        procs.append(subprocess.Popen(cmd, env=env))
+        time.sleep(0.2)
+    codes = []
+    try:
+        for p in procs:
+            codes.append(p.wait(timeout=timeout))
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    return codes
+
+
