@@ -20,16 +20,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import arch_metrics  # noqa: E402
 
-# contract id (pyproject.toml) -> met on this branch
-CONTRACTS = ("leaves", "metrics", "data", "data-acyclic")
-# broken until the zoo/cli/ package (every verb, with its Hydra composition, under zoo/cli/) and the
-# planar networks' own fast bodies (zoo/planar/fast.py importing no network) land
-PENDING = {
-    "hydra": "verbs outside zoo/cli (zoo/sim/cli.py, zoo/ortho/cli.py, zoo/tog/plan_cli.py, zoo/planar/export.py) "
-             "import Hydra/OmegaConf until they move into the zoo/cli/ package",
-    "zoo-acyclic": "zoo.cli <-> zoo.sweep <-> zoo.ortho.cli, zoo.planar.export -> zoo.cli and zoo.planar.module <-> "
-                   "zoo.planar.fast <-> the networks remain until zoo/cli/, zoo/sweep/ and the per-network fast bodies land",
-}
+# contract ids (pyproject.toml), all met
+CONTRACTS = ("leaves", "metrics", "data", "data-acyclic", "hydra", "zoo-acyclic")
 
 _LINT = """
 import contextlib, io, json, sys
@@ -57,18 +49,11 @@ def lint(root: Path, contracts, tmp: Path) -> dict[str, dict]:
 
 @pytest.fixture(scope="module")
 def checkout_lint(tmp_path_factory):
-    return lint(ROOT, CONTRACTS + tuple(PENDING), tmp_path_factory.mktemp("lint"))
+    return lint(ROOT, CONTRACTS, tmp_path_factory.mktemp("lint"))
 
 
 @pytest.mark.parametrize("contract", CONTRACTS)
 def test_import_contract_is_kept(checkout_lint, contract):
-    res = checkout_lint[contract]
-    assert res["kept"], res["report"][-3000:]
-
-
-@pytest.mark.parametrize("contract", sorted(PENDING))
-def test_pending_import_contract(checkout_lint, request, contract):
-    request.applymarker(pytest.mark.xfail(strict=False, reason=PENDING[contract]))
     res = checkout_lint[contract]
     assert res["kept"], res["report"][-3000:]
 
@@ -90,6 +75,8 @@ def test_contracts_fail_when_a_forbidden_import_is_added(tmp_path):
     _append(tree / "zoo" / "geometry" / "iou.py", "from zoo.errors import DataError  # noqa")     # leaf -> project
     _append(tree / "zoo" / "metrics" / "rectangle.py", "import datamodules.splits  # noqa")       # metrics -> data
     _append(tree / "datamodules" / "splits.py", "import datamodules.planar.datamodule  # noqa")   # a cycle
+    _append(tree / "zoo" / "planar" / "targets.py", "import omegaconf  # noqa")                   # Hydra outside zoo.cli
+    _append(tree / "zoo" / "hparams.py", "import zoo.planar.hparams  # noqa")                     # zoo package cycle
     res = lint(tree, CONTRACTS, tmp_path)
     assert {cid: r["kept"] for cid, r in res.items()} == {cid: False for cid in CONTRACTS}
     assert "datamodules.planar.base -> zoo.planar" in res["data"]["report"]
@@ -111,15 +98,11 @@ def test_no_import_cycle_touches_the_data_layer_or_the_leaves(graph_cycles):
     assert not touching, touching
 
 
-@pytest.mark.xfail(strict=False, reason="zoo.cli <-> zoo.ortho.cli <-> zoo.sweep and zoo.planar.module <-> zoo.planar.fast "
-                   "<-> the networks remain until zoo/cli/, zoo/sweep/ and the per-network fast bodies land")
 def test_no_import_cycle_between_files(graph_cycles):
     files, _ = graph_cycles
     assert not files, files
 
 
-@pytest.mark.xfail(strict=False, reason="zoo.cli <-> zoo.ortho <-> zoo.planar <-> zoo.sweep (zoo/planar/export.py and the "
-                   "ortho verbs import zoo.cli) remains until zoo/cli/ and zoo/sweep/ land")
 def test_no_import_cycle_between_packages(graph_cycles):
     _, packages = graph_cycles
     assert not packages, packages
