@@ -139,7 +139,7 @@ def test_sweep_report_of_a_missing_study_creates_no_storage(tmp_path, capsys):
     import yaml
 
     spec = tmp_path / "ghost.yaml"
-    spec.write_text(yaml.safe_dump({"base": ["model=ggcnn"], "space": {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2}}}))
+    spec.write_text(yaml.safe_dump({"base": ["model=ggcnn"], "space": {"model.optim.lr": {"type": "float", "low": 1e-4, "high": 1e-2}}}))
     assert main(["sweep", "report", str(spec)]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and "ghost" in err[0]

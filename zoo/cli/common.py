@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Callable
 
 from zoo.errors import ConfigError, DataError
+from zoo.hparams import translate_overrides
 
 __all__ = ["CONFIG_DIR", "Verb", "UsageError", "run_verb", "error_line", "quiet_libraries", "compose", "compose_verb",
            "split_args", "instantiate", "print_cfg", "new_run_dir", "resolve_run", "write_run_config", "build_trainer",
@@ -125,6 +126,8 @@ def compose(config_name: str, overrides: list[str]):
 
     if not CONFIG_DIR.is_dir():
         raise UsageError(f"config directory not found: {CONFIG_DIR} (set GRASPZOO_CONFIGS)")
+    if config_name != "classify":      # the zoo models' flat keys of earlier versions -> their groups
+        overrides = translate_overrides(list(overrides))
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):

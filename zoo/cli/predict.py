@@ -32,7 +32,7 @@ def run(argv: list[str]) -> int:
         return predict_camera(cfg)
     import glob as globlib
 
-    from zoo.planar.fast import retain_freed_memory
+    from zoo.runtime import retain_freed_memory
 
     retain_freed_memory()          # an inference process: reuse freed feature maps (see its docstring)
 

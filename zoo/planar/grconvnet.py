@@ -14,17 +14,16 @@ Parameters (counted by ``tests/test_grconvnet.py``): 1,900,900 for RGB-D input (
 """
 from __future__ import annotations
 
-from typing import Any
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from zoo.errors import check
 from zoo.planar.blocks import ResidualBlock, pad_to_multiple
+from zoo.planar.fast import FastBody, FastResidual, FusedConv, PhaseConvTranspose
+from zoo.planar.hparams import GRConvNetHParams
 from zoo.planar.module import PlanarGraspModule
 
-__all__ = ["GRConvNetNet", "GRConvNet"]
+__all__ = ["GRConvNetNet", "FastGRConvNetBody", "GRConvNet"]
 
 HEADS = ("quality", "cos", "sin", "width")
 
@@ -65,30 +64,46 @@ class GRConvNetNet(nn.Module):
         y = self.dropout(self.conv6(y))
         return {name: head(y)[..., :h, :w] for name, head in self.heads.items()}
 
+    def fast_body(self) -> FastBody:
+        """The inference path of :meth:`forward` (:func:`zoo.planar.fast.to_inference`); the
+        padding to a multiple of 4 and the crop are the driver's."""
+        return FastBody(FastGRConvNetBody(self), self.heads, pad_multiple=4)
+
+
+class FastGRConvNetBody(nn.Module):
+    """GR-ConvNet inference body: :meth:`GRConvNetNet.forward` up to the heads with every batch
+    norm folded, the transposed convolutions as phase convolutions, channels-last (dropout is the
+    identity in eval mode)."""
+
+    def __init__(self, net: GRConvNetNet):
+        super().__init__()
+        self.layers = nn.Sequential(
+            FusedConv.from_conv(net.conv1, net.bn1, True), FusedConv.from_conv(net.conv2, net.bn2, True),
+            FusedConv.from_conv(net.conv3, net.bn3, True), *[FastResidual(b) for b in net.residual],
+            PhaseConvTranspose(net.conv4, net.bn4, True), PhaseConvTranspose(net.conv5, net.bn5, True),
+            PhaseConvTranspose(net.conv6),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.layers(x)
+
 
 class GRConvNet(PlanarGraspModule):
     """GR-ConvNet as a zoo entry.
 
-    Args:
-        channels: channel width ``C`` of the first layer (32 in the paper); the network widens to
-            ``2C`` and ``4C``.
-        dropout: dropout probability before the heads (0.1 in the paper's training).
-        **kwargs: :class:`~zoo.planar.module.PlanarGraspModule` arguments (input mode, decoding).
+    Hyper-parameters (:class:`~zoo.planar.hparams.GRConvNetHParams`): ``channels``, the channel
+    width ``C`` of the first layer (32 in the paper; the network widens to ``2C`` and ``4C``),
+    ``dropout`` before the heads (0.1 in the paper's training), and the planar groups
+    (``targets``, ``decoding``, ``optim``).
     """
 
     zoo_name = "grconvnet"
     input_size = (224, 224)
     size_multiple = 4
-
-    def __init__(self, channels: int = 32, dropout: float = 0.1, **kwargs: Any):
-        check(isinstance(channels, int) and not isinstance(channels, bool) and channels >= 1,
-              "model.channels", f"must be an int >= 1, got {channels!r}")
-        check(0 <= dropout < 1, "model.dropout", f"must be in [0, 1), got {dropout}")
-        channels, dropout = int(channels), float(dropout)
-        super().__init__(**kwargs)
+    hparams_class = GRConvNetHParams
 
     def build_network(self) -> nn.Module:
-        return GRConvNetNet(self.input_channels, self.hparams.channels, self.hparams.dropout)
+        return GRConvNetNet(self.input_channels, self.hp.channels, self.hp.dropout)
 
     def compute_loss(self, outputs: dict[str, torch.Tensor], grasps: torch.Tensor) -> dict[str, torch.Tensor]:
         """GR-ConvNet loss: the sum of the Smooth-L1 losses of the four maps."""
