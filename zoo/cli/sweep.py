@@ -17,7 +17,7 @@ from zoo.sweep import default_storage, find_spec, load_spec, load_study, open_st
 from zoo.sweep.spec import first_value
 from zoo.sweep.storage import counts
 
-__all__ = ["VERB", "run", "parse", "compose_for", "trial_runner", "sweepable_verbs"]
+__all__ = ["VERB", "run", "parse", "compose_for", "trial_runner", "sweepable_verbs", "report_command"]
 
 # option -> (type, smallest value) of ``zoo sweep``; ``report`` takes the ones marked in REPORT_OPTIONS
 OPTIONS = {"--trials": (int, 1), "--workers": (int, 1), "--worker": (int, 0), "--storage": (str, None), "--study": (str, None)}
@@ -107,18 +107,31 @@ def run(argv: list[str]) -> int:
     print(f"study {spec.study}: {before['COMPLETE'] + before['PRUNED']} of {spec.n_target()} trials done; storage {storage_url}")
     if opts["workers"] == 1:
         run_worker(spec, storage_url, runner, 0)
-    else:
-        run_workers(argv, storage_url, opts["workers"])
+    elif 2 in run_workers(argv, storage_url, opts["workers"]):
+        return 2                            # a worker stopped the study and printed why
     c = counts(study)
     print(f"study {spec.study}: {c['COMPLETE']} complete, {c['PRUNED']} pruned, {c['FAIL']} failed "
-          f"(target {spec.n_target()}); report: zoo sweep report {spec.path}" + (f" --storage {opts['storage']}" if opts["storage"] else "")
-          + (f" --study {opts['study']}" if opts["study"] else ""))
+          f"(target {spec.n_target()}); report: {report_command(spec, opts)}")
     try:
         best = study.best_trial
         print(f"best: trial {best.number} {spec.metric} = {best.value:.4f} {json.dumps(best.user_attrs.get('config', best.params))}")
     except ValueError:
         pass
     return 0
+
+
+def report_command(spec, opts: dict) -> str:
+    """The ``zoo sweep report`` command line of the study just run (its spec, size, storage, study)."""
+    import shlex
+
+    words = ["zoo", "sweep", "report", str(spec.path)]
+    if opts.get("size", "smoke") != "smoke":
+        words.append(f"size={opts['size']}")
+    if opts.get("storage"):
+        words += ["--storage", opts["storage"]]
+    if opts.get("study"):
+        words += ["--study", opts["study"]]
+    return " ".join(shlex.quote(w) for w in words)
 
 
 def report(argv: list[str]) -> int:

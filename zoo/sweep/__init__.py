@@ -10,6 +10,7 @@ A spec (YAML, see ``sweeps/``)::
     metric: val/acc
     direction: maximize            # | minimize
     sampler: {type: tpe, seed: 0}  # | {type: grid} | {type: repeat, configs: [{k: v}, ...], seeds: [0, 1, 2]}
+                                   #   (tpe/random: seeded per trial from seed and the trial number)
     pruner: {type: median, n_warmup_steps: 1}   # | {type: threshold, lower, upper} | {type: none}
     trials: 20                     # target number of COMPLETE + PRUNED trials
     sizes: {smoke: [...], full: [...]}          # picked with size=smoke|full (default smoke)

@@ -149,6 +149,9 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
     if not isinstance(sampler, dict) or sampler.get("type") not in SAMPLERS:
         got = sampler.get("type") if isinstance(sampler, dict) else sampler
         raise _err("sampler.type", f"expected one of {', '.join(SAMPLERS)}, got {got!r}")
+    seed = sampler.get("seed")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)):
+        raise _err("sampler.seed", f"expected an integer (or null for an unseeded sampler), got {seed!r}")
     space_raw = raw.get("space") or {}
     if not isinstance(space_raw, dict):
         raise _err("space", f"expected a mapping of config key -> distribution, got {space_raw!r}")

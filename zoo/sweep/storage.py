@@ -13,24 +13,75 @@ from pathlib import Path
 from zoo.errors import ConfigError
 from zoo.sweep.spec import Spec
 
-__all__ = ["HEARTBEAT_S", "make_sampler", "make_pruner", "default_storage", "open_storage", "open_study", "load_study",
+__all__ = ["HEARTBEAT_S", "trial_seed", "make_sampler", "make_pruner", "default_storage", "open_storage", "open_study", "load_study",
            "file_lock", "pg_lock", "study_lock", "counts", "reap", "heartbeat"]
 
 HEARTBEAT_S = 60
 
 
-def make_sampler(spec: Spec, worker: int = 0):
-    """The Optuna sampler of a spec (seeded per worker)."""
+def trial_seed(seed: int, number: int) -> int:
+    """The sampler seed of trial ``number`` of a study seeded ``seed`` (decorrelated by numpy's SeedSequence)."""
+    import numpy as np
+
+    return int(np.random.SeedSequence([int(seed) % 2**63, int(number)]).generate_state(1)[0])
+
+
+def _per_trial_sampler_class():
+    import optuna
+
+    class PerTrialSampler(optuna.samplers.BaseSampler):
+        """A sampler made afresh for each trial, seeded from (study seed, trial number).
+
+        A sampler seeded once per process draws the same points in every process that starts
+        with that seed: two workers of one study, or a study resumed later. Trial numbers are
+        unique within a study, so seeding by them gives each trial its own draws, and a study
+        (with its history) is reproduced trial by trial from its seed.
+        """
+
+        def __init__(self, make, seed: int):
+            self._make, self._seed = make, int(seed)
+            self._number, self._sampler = None, None
+
+        def _for(self, trial):
+            if trial.number != self._number:
+                self._number, self._sampler = trial.number, self._make(trial_seed(self._seed, trial.number))
+            return self._sampler
+
+        def infer_relative_search_space(self, study, trial):
+            return self._for(trial).infer_relative_search_space(study, trial)
+
+        def sample_relative(self, study, trial, search_space):
+            return self._for(trial).sample_relative(study, trial, search_space)
+
+        def sample_independent(self, study, trial, param_name, param_distribution):
+            return self._for(trial).sample_independent(study, trial, param_name, param_distribution)
+
+        def before_trial(self, study, trial) -> None:
+            self._for(trial).before_trial(study, trial)
+
+        def after_trial(self, study, trial, state, values) -> None:
+            self._for(trial).after_trial(study, trial, state, values)
+
+        def reseed_rng(self) -> None:       # the seed of each trial is fixed by its number
+            return None
+
+    return PerTrialSampler
+
+
+def make_sampler(spec: Spec):
+    """The Optuna sampler of a spec. A seeded TPE or random sampler is seeded per trial (from the
+    spec's seed and the trial number, :func:`trial_seed`), so concurrent workers and resumed
+    studies draw new points; the grid samplers pick among the points not yet run."""
     import optuna
 
     kind = spec.sampler["type"]
     seed = spec.sampler.get("seed")
-    seed = None if seed is None else int(seed) + worker
     if kind in ("grid", "repeat"):
         return _GridSampler(spec.grid(), seed=seed)
-    if kind == "random":
-        return optuna.samplers.RandomSampler(seed=seed)
-    return optuna.samplers.TPESampler(seed=seed)
+    make = optuna.samplers.RandomSampler if kind == "random" else optuna.samplers.TPESampler
+    if seed is None:
+        return make()
+    return _per_trial_sampler_class()(lambda s: make(seed=s), seed)
 
 
 def _grid_sampler_class():
@@ -87,20 +138,38 @@ def open_storage(url: str):
     import warnings
 
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-    try:
-        return RDBStorage(url, heartbeat_interval=HEARTBEAT_S, grace_period=2 * HEARTBEAT_S,
-                          heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
-    except Exception as exc:
-        raise ConfigError("--storage", f"cannot open {url}: {str(exc).strip().splitlines()[0]}") from None
+    import random
+    import time
+
+    for attempt in range(CREATE_RETRIES + 1):
+        try:
+            return RDBStorage(url, heartbeat_interval=HEARTBEAT_S, grace_period=2 * HEARTBEAT_S,
+                              heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
+        except Exception as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            if attempt < CREATE_RETRIES and _creation_race(first):
+                time.sleep(random.uniform(0.05, 0.3))
+                continue
+            raise ConfigError("--storage", f"cannot open {url}: {first}") from None
 
 
-def open_study(spec: Spec, storage, worker: int = 0):
+CREATE_RETRIES = 20     # attempts at opening a storage that another process is creating at the same time
+_RACE = ("UNIQUE constraint failed", "already exists", "database is locked", "duplicate key value")
+
+
+def _creation_race(message: str) -> bool:
+    """Whether opening a storage failed because another process created its schema at the same
+    moment (two first starts on one new database): opening it again then succeeds."""
+    return any(text in message for text in _RACE)
+
+
+def open_study(spec: Spec, storage):
     """Create or load the spec's study; a stored direction that differs from the spec's is refused."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name=spec.study, storage=storage, load_if_exists=True,
-                                direction=spec.direction, sampler=make_sampler(spec, worker), pruner=make_pruner(spec))
+                                direction=spec.direction, sampler=make_sampler(spec), pruner=make_pruner(spec))
     if study.direction.name.lower() != spec.direction:
         raise ConfigError("spec.direction", f"the stored study {spec.study!r} is {study.direction.name.lower()}; the spec says {spec.direction}")
     return study

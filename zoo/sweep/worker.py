@@ -7,10 +7,12 @@ import socket
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from zoo.errors import ConfigError
 from zoo.sweep.spec import Spec, trial_overrides
 from zoo.sweep.storage import counts, heartbeat, open_storage, open_study, reap, study_lock
 
@@ -45,7 +47,11 @@ def run_trial(spec: Spec, trial, runner: TrialRunner) -> float:
     trial.set_user_attr("overrides", all_overrides)
     trial.set_user_attr("config", {k: v for k, v in params.items()})
     cfg, choices = runner.compose(all_overrides)
-    value, metrics = runner.run(cfg, choices, trial, spec.metric)
+    with warnings.catch_warnings():
+        # Optuna's Lightning pruning callback warns at each validation when the metric is missing;
+        # the runner raises ConfigError('spec.metric') for it after the run, which stops the study
+        warnings.filterwarnings("ignore", message=r".*is not in the evaluation logs for pruning.*")
+        value, metrics = runner.run(cfg, choices, trial, spec.metric)
     value = float(value)
     trial.set_user_attr("metric", value)
     trial.set_user_attr("val", metrics)
@@ -54,12 +60,14 @@ def run_trial(spec: Spec, trial, runner: TrialRunner) -> float:
 
 def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 0, log=print) -> dict:
     """Ask for and run trials (each by ``runner``) until the study holds ``spec.n_target()``
-    COMPLETE + PRUNED (+ RUNNING) trials."""
+    COMPLETE + PRUNED (+ RUNNING) trials. A failed trial is recorded and the study goes on, except
+    when the runner says that ``spec.metric`` was not logged (``ConfigError('spec.metric', ...)``):
+    that trial is failed and the error raised, since every other trial would fail the same way."""
     import optuna
     from optuna.trial import TrialState
 
     storage = open_storage(storage_url)
-    study = open_study(spec, storage, worker)
+    study = open_study(spec, storage)
     target = spec.n_target()
     failures = ran = 0
     while failures < STALL_FAILURES:
@@ -87,6 +95,8 @@ def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 
                 msg = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
                 trial.set_user_attr("error", msg)
                 study.tell(trial, state=TrialState.FAIL)
+                if isinstance(exc, ConfigError) and exc.key == "spec.metric":
+                    raise                       # no trial can give this metric: the study stops here
                 log(f"trial {trial.number}: failed: {msg}")
                 failures += 1
                 continue
