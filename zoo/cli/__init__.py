@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-from zoo.cli.common import CONFIG_DIR, UsageError, Verb, compose, run_verb, verb_help
+from zoo.cli.common import CONFIG_DIR, UsageError, Verb, compose, error_line, quote_path_overrides, run_verb, verb_help
 
 __all__ = ["VERB_NAMES", "load_verb", "verbs", "usage", "main", "compose", "CONFIG_DIR", "UsageError", "Verb"]
 
@@ -60,4 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help") for a in rest):
         print(verb_help(verb))
         return 0
+    if name != "data":                      # every other verb takes Hydra overrides
+        try:
+            rest = quote_path_overrides(rest)
+        except UsageError as exc:
+            print(error_line(name, exc), file=sys.stderr)
+            return 2
     return run_verb(verb, rest)

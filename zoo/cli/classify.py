@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from zoo.cli.common import Verb, compose, compose_verb, instantiate, load_checkpoint, metrics_table, quiet_libraries, \
-    resolve_run, write_run_config
+from zoo.cli.common import Verb, check_output_path, compose, compose_verb, instantiate, load_checkpoint, metrics_table, \
+    quiet_libraries, resolve_run, write_run_config
 from zoo.errors import ConfigError, DataError
 from zoo.sweep import TrialRunner
 
@@ -123,7 +123,8 @@ def _partitions(cfg, ds, kept: np.ndarray, labels: np.ndarray, groups: list[str]
 def classify_run(cfg, choices: dict | None = None, progress: bool = False) -> dict:
     """Evaluate one composed ``classify`` config; writes the run directory, returns the summary."""
     _validate(cfg)
-    run_dir = resolve_run(cfg, choices or {}, "classify")
+    key = "run_dir" if cfg.get("run_dir") else "runs_root"
+    run_dir = check_output_path(resolve_run(cfg, choices or {}, "classify"), key, directory=True)
     data_key, ds, items, kept = _dataset(cfg, progress)
     labels = np.array([it["label"] for it in items], dtype=np.int64)
     groups = [it["instance_id"] for it in items]

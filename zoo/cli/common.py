@@ -20,7 +20,8 @@ from zoo.errors import ConfigError, DataError
 
 __all__ = ["CONFIG_DIR", "Verb", "UsageError", "run_verb", "error_line", "quiet_libraries", "compose", "compose_verb",
            "split_args", "instantiate", "print_cfg", "new_run_dir", "resolve_run", "write_run_config", "build_trainer",
-           "metrics_table", "scalar_metrics", "load_checkpoint", "verb_help", "config_keys"]
+           "metrics_table", "scalar_metrics", "load_checkpoint", "verb_help", "config_keys", "check_output_path",
+           "is_path_key", "quote_path_overrides", "PATH_KEYS"]
 
 CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parents[2] / "configs"))
 
@@ -370,3 +371,101 @@ def verb_help(verb: Verb) -> str:
     if verb.examples:
         lines += ["", "examples:"] + [f"  {e}" for e in verb.examples]
     return "\n".join(lines)
+
+
+# -- destinations ------------------------------------------------------------------------------------
+def check_output_path(path, key: str, suffixes: tuple[str, ...] | None = None, directory: bool = False) -> Path:
+    """Check, before any work, that ``zoo`` can write ``path`` (the value of config key ``key``); returns it.
+
+    A file destination must not be a directory, must end in one of ``suffixes`` when they are given
+    (lower-case, with the dot), and must be writable: an existing file opens for appending (nothing is
+    changed), otherwise a scratch file is created and removed in the nearest folder that exists (the
+    missing folders below it are made by the writer) - so a read-only file system or an immutable
+    folder is found even for root. ``directory=True``: a folder destination, which must not be a file
+    and whose nearest existing folder must be writable. Every failure is ``ConfigError(key, ...)``
+    naming the path and the reason.
+    """
+    import tempfile
+
+    if path is None or not str(path).strip():
+        raise ConfigError(key, "needs a path")
+    p = Path(str(path)).expanduser()
+    if directory:
+        if p.exists() and not p.is_dir():
+            raise ConfigError(key, f"{p} is a file; expected a folder")
+    else:
+        if p.is_dir():
+            want = f" ending in {', '.join(suffixes)}" if suffixes else ""
+            raise ConfigError(key, f"{p} is a directory; expected a file name{want}")
+        if suffixes and p.suffix.lower() not in suffixes:
+            got = f"{p.suffix!r}" if p.suffix else "no extension"
+            raise ConfigError(key, f"{p} has {got}; expected a file ending in {', '.join(suffixes)}")
+        if p.exists():
+            try:
+                open(p, "ab").close()
+            except OSError as exc:
+                raise ConfigError(key, f"cannot write {p}: {exc.strerror or exc}") from None
+            return p
+    folder = p if directory else p.parent
+    folder = folder if str(folder) else Path(".")
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ConfigError(key, f"cannot create {p}: {folder} is a file, not a folder")
+    try:
+        tempfile.TemporaryFile(dir=folder, prefix=".zoo-write-check-").close()
+    except OSError as exc:
+        raise ConfigError(key, f"cannot write {p}: folder {folder} is not writable ({exc.strerror or exc})") from None
+    return p
+
+
+# -- path values on the command line -----------------------------------------------------------------
+PATH_KEYS = ("input", "output", "rgb", "ckpt", "ckpt_path", "out", "results", "run_dir", "runs_root", "jacquard_output")
+PATH_LEAVES = ("root", "dirpath", "save_dir")      # data.root, objects.root, data.taskgrasp.root, ...
+_PLAIN = re.compile(r"[\w/.\-:~+@%*?]*", re.ASCII)  # what Hydra reads unquoted exactly as typed
+
+
+def is_path_key(key: str) -> bool:
+    """Whether the config key ``key`` (``+``/``~`` prefixes allowed) holds a file or folder path."""
+    bare = key.lstrip("+~")
+    return bare in PATH_KEYS or bare.rsplit(".", 1)[-1] in PATH_LEAVES
+
+
+def quote_path_overrides(argv: list[str]) -> list[str]:
+    """Make ``key=value`` arguments with spaces, non-ASCII or other special characters readable by Hydra.
+
+    The value of a path key (:func:`is_path_key`) is quoted for Hydra (``input=/data/my scans/é.tiff``
+    works unquoted); a value already quoted, or holding an interpolation ``${...}``, is left as it is.
+    Any other ``key=value`` that Hydra cannot read is refused with a :class:`UsageError` that says
+    how to quote it. Arguments without ``=`` and options are passed through.
+    """
+    from zoo.sweep.spec import hydra_quote
+
+    out = []
+    for arg in argv:
+        key, eq, value = arg.partition("=")
+        if not eq or arg.startswith("-") or not key or _PLAIN.fullmatch(value) or value[:1] in ("'", '"') or "${" in value:
+            out.append(arg)
+        elif is_path_key(key):
+            out.append(f"{key}={hydra_quote(value)}")
+        else:
+            _check_override_syntax(key, value, arg)
+            out.append(arg)
+    return out
+
+
+def _check_override_syntax(key: str, value: str, arg: str) -> None:
+    """A :class:`UsageError` saying how to quote ``value`` when Hydra cannot read ``key=value``."""
+    if value[:1] in ("[", "{"):
+        return                  # a list or mapping: Hydra's own error names what is wrong in it
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        OverridesParser.create().parse_override(arg)
+    except Exception as exc:
+        from zoo.sweep.spec import hydra_quote
+
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        quoted = f"{key}={hydra_quote(value)}"
+        raise UsageError(f"{key}: Hydra cannot read the value {value!r} ({reason}); quote it for Hydra: {quoted} "
+                         f"(in a shell: \"{quoted}\")") from None

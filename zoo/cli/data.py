@@ -4,19 +4,28 @@ from __future__ import annotations
 import argparse
 import re
 
-from zoo.cli.common import UsageError, Verb
+from zoo.cli.common import UsageError, Verb, check_output_path
 from zoo.errors import ConfigError
 
 __all__ = ["VERB", "run"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises its complaint as one :class:`UsageError` line instead of printing usage."""
+
+    def error(self, message):
+        raise UsageError(f"{message} (see zoo data --help)")
+
+
 def _parsers() -> tuple[argparse.ArgumentParser, dict]:
     """The parser of ``zoo data`` and its sub-parsers by action."""
-    parser = argparse.ArgumentParser(prog="zoo data", description="make or convert datasets")
+    parser = _Parser(prog="zoo data", description="make or convert datasets")
     sub = parser.add_subparsers(dest="action", required=True)
     make = sub.add_parser("make", help="write a synthetic dataset to disk")
     make.add_argument("kind", choices=["synthetic_planar"])
-    make.add_argument("--out", required=True, help="output directory")
+    make.add_argument("--out", required=True, help="output directory (refused if it holds files, unless --force)")
+    make.add_argument("--force", action="store_true",
+                      help="write into a folder that holds files (files of the same names are replaced)")
     make.add_argument("--n", type=int, default=100, help="number of images")
     make.add_argument("--seed", type=int, default=0)
     make.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (Cornell's 640x480 by default)")
@@ -36,12 +45,7 @@ def _options() -> str:
 def run(argv: list[str]) -> int:
     """``zoo data make|convert ...``."""
     parser, _ = _parsers()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:
-        if exc.code:
-            raise UsageError("bad arguments to zoo data (see zoo data --help)") from None
-        raise
+    args = parser.parse_args(argv)
     if args.action == "convert":
         from datamodules.planar.cornell import convert_cornell
 
@@ -54,6 +58,11 @@ def run(argv: list[str]) -> int:
     m = re.fullmatch(r"(\d+)x(\d+)", args.size)
     if not m:
         raise ConfigError("--size", f"expected WIDTHxHEIGHT such as 640x480, got {args.size!r}")
+    out = check_output_path(args.out, "--out", directory=True)
+    if out.is_dir() and any(out.iterdir()) and not args.force:
+        n = sum(1 for _ in out.iterdir())
+        raise ConfigError("--out", f"{out} is not empty ({n} entr{'y' if n == 1 else 'ies'}); "
+                                   f"give an empty or new folder, or --force to write into it")
     from datamodules.planar.synthetic import SyntheticPlanarGenerator, make_cornell_dataset
 
     width, height = int(m.group(1)), int(m.group(2))

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from zoo.cli.common import Verb, compose_verb, load_checkpoint
+from zoo.cli.common import Verb, check_output_path, compose_verb, load_checkpoint
 from zoo.errors import ConfigError
 
 __all__ = ["VERB", "run"]
@@ -29,11 +29,16 @@ def run(argv: list[str]) -> int:
     fmt = str(cfg.format)
     if fmt not in FORMATS:
         raise ConfigError("format", f"must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    from zoo.typecheck import check_value
+
+    check_value("size", cfg.get("size"), int)
+    check_value("opset", cfg.get("opset"), int)
+    check_value("tolerance", cfg.get("tolerance"), float)
     if cfg.get("size") is not None and int(cfg.size) < 1:
         raise ConfigError("size", f"must be >= 1 pixel, got {cfg.size}")
+    default = Path(str(ckpt)).with_suffix(".onnx" if fmt == "onnx" else ".torchscript.pt")
+    out = check_output_path(Path(cfg.out) if cfg.get("out") else default, "out")    # before any work
     model = load_checkpoint(ckpt, "planar", "export")
-    default = Path(ckpt).with_suffix(".onnx" if fmt == "onnx" else ".torchscript.pt")
-    out = Path(cfg.out) if cfg.get("out") else default
     summary = export_model(model, out, fmt, opset=int(cfg.opset), size=cfg.get("size"))
     summary["ckpt"] = str(ckpt)
     if cfg.get("check", True):

@@ -21,7 +21,8 @@ import time
 import warnings
 from pathlib import Path
 
-from zoo.cli.common import Verb, compose_verb, load_checkpoint, new_run_dir, quiet_libraries, write_run_config
+from zoo.cli.common import Verb, check_output_path, compose_verb, load_checkpoint, new_run_dir, quiet_libraries, \
+    write_run_config
 from zoo.errors import ConfigError
 
 __all__ = ["VERB", "run", "load_tog_model"]
@@ -87,6 +88,7 @@ def run(argv: list[str]) -> int:
     needs_model = popts.get("affordance") == "model" or popts.get("scorer") == "model"
     if needs_model and not cfg.ckpt:
         raise ConfigError("ckpt", "zoo plan needs ckpt=PATH to a TOG-v2 checkpoint (or pipeline.affordance=oracle pipeline.scorer=oracle)")
+    check_output_path(cfg.run_dir or cfg.runs_root, "run_dir" if cfg.run_dir else "runs_root", directory=True)
     quiet_libraries()
     model = load_tog_model(cfg.ckpt, cfg.device) if needs_model else None
     if model is not None:
@@ -158,6 +160,7 @@ def _rebuild(path: Path) -> int:
         extra = max(len(s) for r in results for s in r["planners"].values()) - 1
     except (ValueError, KeyError, TypeError) as exc:
         raise ConfigError("results", f"{path}: not a zoo plan results file ({exc})") from None
+    check_output_path(path.parent / "plan_report.md", "results")
     old_path = path.parent / "plan_report.json"
     old = json.loads(old_path.read_text()) if old_path.is_file() else {}
     summary = {**old, **summarise(results, extra)}

@@ -3,12 +3,13 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 from pathlib import Path
 
-from zoo.cli.common import Verb, compose_verb, load_checkpoint
+from zoo.cli.common import Verb, check_output_path, compose_verb, load_checkpoint
 from zoo.errors import ConfigError, DataError
 
-__all__ = ["VERB", "run", "DEPTH_SUFFIXES"]
+__all__ = ["VERB", "run", "DEPTH_SUFFIXES", "IMAGE_SUFFIXES", "min_input_side", "small_image_warning"]
 
 
 def run(argv: list[str]) -> int:
@@ -26,8 +27,7 @@ def run(argv: list[str]) -> int:
     except MissingMandatoryValue as exc:
         key = re.search(r"full_key: (\S+)", str(exc))
         raise ConfigError(key.group(1) if key else "predict", "is required (zoo predict ckpt=PATH input=FILE)") from None
-    if int(cfg.n) < 1:
-        raise ConfigError("n", f"must be >= 1, got {cfg.n}")
+    _positive_int(cfg, "n")
     import glob as globlib
 
     from zoo.planar.fast import retain_freed_memory
@@ -43,15 +43,21 @@ def run(argv: list[str]) -> int:
     from datamodules.images import read_depth_image, read_rgb_image
     from zoo.viz import draw_grasps
 
+    out = Path(cfg.output) if cfg.get("output") else Path(inp).with_name(Path(inp).stem + "_grasps.png")
+    check_output_path(out, "output", IMAGE_SUFFIXES)       # before the checkpoint is loaded
     model = load_checkpoint(ckpt, "planar", "predict", cfg.device)
     model.fast_inference = bool(cfg.get("fast", True))
     depth = read_depth_image(inp) if getattr(model.hparams, "input_mode", "depth") != "rgb" else None
     rgb = read_rgb_image(cfg.rgb) if cfg.get("rgb") else None
+    image = depth if depth is not None else rgb
+    small = small_image_warning(model, [(Path(str(inp)), image.shape[:2])])
+    if small:
+        print(small, file=sys.stderr)
     grasps = model.predict_grasps(depth, rgb=rgb, n=int(cfg.n))
-    out = Path(cfg.output) if cfg.get("output") else Path(inp).with_name(Path(inp).stem + "_grasps.png")
     out.parent.mkdir(parents=True, exist_ok=True)
     background = depth if depth is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-    cv2.imwrite(str(out), draw_grasps(background, grasps))
+    if not cv2.imwrite(str(out), draw_grasps(background, grasps)) or not out.is_file():
+        raise ConfigError("output", f"could not write the overlay {out}")
     keys = ("cx", "cy", "angle", "width", "jaw", "quality")
     result = {"input": str(inp), "ckpt": str(ckpt), "overlay": str(out),
               "grasps": [dict(zip(keys, map(float, np.round(row, 5)))) for row in grasps]}
@@ -60,6 +66,39 @@ def run(argv: list[str]) -> int:
 
 
 DEPTH_SUFFIXES = (".tiff", ".tif", ".png", ".npy", ".exr")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")    # what the overlay can be written as
+
+
+def _positive_int(cfg, key: str) -> int:
+    """``cfg[key]`` as an integer >= 1, or ``ConfigError(key, ...)``."""
+    from zoo.typecheck import check_value
+
+    value = cfg.get(key)
+    check_value(key, value, int)
+    if int(value) < 1:
+        raise ConfigError(key, f"must be >= 1, got {value}")
+    return int(value)
+
+
+def min_input_side(model) -> int:
+    """The smallest image side the model's grasps mean anything on: below the non-maximum
+    suppression window the whole image is one window, and below the network's size multiple the
+    image is padded up to a single cell of its coarsest feature map."""
+    return max(int(getattr(model, "size_multiple", 1)), int(getattr(model.hparams, "nms_window", 1)))
+
+
+def small_image_warning(model, shapes: list[tuple[Path, tuple[int, int]]]) -> str | None:
+    """One warning line for the images (``(path, (height, width))``) smaller than the model's
+    minimum (:func:`min_input_side`), or ``None``."""
+    side = min_input_side(model)
+    small = [(p, hw) for p, hw in shapes if min(hw) < side]
+    if not small:
+        return None
+    name = getattr(model, "zoo_name", None) or type(model).__name__
+    (p, (h, w)), more = small[0], len(small) - 1
+    also = f" (and {more} more image{'s' if more > 1 else ''})" if more else ""
+    return (f"zoo predict: warning: {p} is {w}x{h} pixels{also}, smaller than the {side}x{side} minimum of {name} "
+            f"(model.nms_window={model.hparams.nms_window}, size multiple {model.size_multiple}); expect few or no grasps")
 
 
 def _stream_inputs(inp: str) -> tuple[list[Path], Path]:
@@ -88,13 +127,10 @@ def _predict_stream(cfg) -> int:
     if cfg.get("rgb"):
         raise ConfigError("rgb", "streaming mode (input=DIR or a glob) reads depth images only; predict RGB "
                                  "models one file at a time")
-    batch_size = int(cfg.get("batch_size", 8))
-    if batch_size < 1:
-        raise ConfigError("batch_size", f"must be >= 1, got {batch_size}")
+    batch_size = _positive_int(cfg, "batch_size")
     files, default_out = _stream_inputs(str(cfg.input))
     out = Path(cfg.output) if cfg.get("output") else default_out
-    if out.suffix.lower() != ".jsonl":
-        raise ConfigError("output", f"streaming mode writes JSON lines: expected a .jsonl file, got {out}")
+    check_output_path(out, "output", (".jsonl",))          # JSON lines; checked before the checkpoint is loaded
     import numpy as np
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -107,6 +143,7 @@ def _predict_stream(cfg) -> int:
     n = int(cfg.n)
     keys = ("cx", "cy", "angle", "width", "jaw", "quality")
     skipped: list[tuple[str, str]] = []
+    small: list[tuple[Path, tuple[int, int]]] = []
     written = 0
     console = Console(stderr=True)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -135,6 +172,7 @@ def _predict_stream(cfg) -> int:
                     batch.append((p, read_depth_image(p)))
                 except (DataError, OSError, ValueError) as exc:
                     skipped.append((str(p), str(exc)))
+            small.extend((p, d.shape[:2]) for p, d in batch)
             for p, rows in predict(batch) if batch else []:
                 grasps = [dict(zip(keys, map(float, np.round(row, 5)))) for row in rows]
                 fh.write(json.dumps({"input": str(p), "grasps": grasps}) + "\n")
@@ -143,6 +181,9 @@ def _predict_stream(cfg) -> int:
             bar.update(task, advance=len(files[start:start + batch_size]), skipped=len(skipped))
     for path, reason in skipped:
         console.print(f"skipped {path}: {reason}", markup=False, highlight=False)
+    warning = small_image_warning(model, small)
+    if warning:
+        console.print(warning, markup=False, highlight=False)
     summary = {"ckpt": str(cfg.ckpt), "output": str(out), "images": len(files), "written": written,
                "skipped": len(skipped), "skipped_files": [{"file": p, "reason": r} for p, r in skipped]}
     print(json.dumps(summary, indent=2))

@@ -14,8 +14,8 @@ import importlib.util
 import json
 from pathlib import Path
 
-from zoo.cli.common import UsageError, Verb, compose, load_checkpoint, new_run_dir, quiet_libraries, split_args, \
-    write_run_config
+from zoo.cli.common import UsageError, Verb, check_output_path, compose, load_checkpoint, new_run_dir, quiet_libraries, \
+    split_args, write_run_config
 from zoo.errors import ConfigError
 
 __all__ = ["VERB", "run", "load_planar_model", "camera_from_config"]
@@ -177,6 +177,7 @@ def run(argv: list[str]) -> int:
     if cfg.views == "ortho" and not _ortho_available():
         raise ConfigError("views", "views=ortho needs zoo.ortho's grasps on orthographic views (zoo/ortho/grasps.py), "
                                    "which this installation does not have; use views=top")
+    check_output_path(cfg.run_dir or cfg.runs_root, "run_dir" if cfg.run_dir else "runs_root", directory=True)
     import tempfile
 
     from zoo.sim.execute import markdown_table, ortho_planner, run_protocol

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from zoo.errors import ConfigError
 
-__all__ = ["Spec", "load_spec", "find_spec", "trial_overrides", "override_value", "first_value",
+__all__ = ["Spec", "load_spec", "find_spec", "trial_overrides", "override_value", "hydra_quote", "first_value",
            "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
 
 FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb")
@@ -209,6 +209,17 @@ def override_value(v) -> str:
     if isinstance(v, float):
         return repr(v)
     return str(v)
+
+
+def hydra_quote(text: str) -> str:
+    """``text`` as a quoted Hydra override value, read back as exactly ``text`` (any character,
+    quotes and backslashes included): Hydra's quoted strings escape a quote, and the backslashes
+    just before one, with a backslash."""
+    import re
+
+    body = re.sub(r"(\\*)'", lambda m: m.group(1) * 2 + "\\'", text)
+    body = re.sub(r"(\\+)$", lambda m: m.group(1) * 2, body)
+    return f"'{body}'"
 
 
 def trial_overrides(spec: Spec, trial) -> tuple[list[str], dict]:

@@ -3,6 +3,7 @@ verb's :class:`TrialRunner`; :func:`run_workers` starts worker processes."""
 from __future__ import annotations
 
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -13,7 +14,7 @@ from pathlib import Path
 from typing import Callable
 
 from zoo.errors import ConfigError
-from zoo.sweep.spec import Spec, trial_overrides
+from zoo.sweep.spec import Spec, hydra_quote, trial_overrides
 from zoo.sweep.storage import counts, heartbeat, open_storage, open_study, reap, study_lock
 
 __all__ = ["TrialRunner", "run_trial", "run_worker", "run_workers", "STALL_FAILURES"]
@@ -42,7 +43,8 @@ def run_trial(spec: Spec, trial, runner: TrialRunner) -> float:
     """One trial in this process: the spec's overrides plus the trial's parameters, run by ``runner``."""
     overrides, params = trial_overrides(spec, trial)
     run_dir = (spec.root / "runs" / spec.study / f"trial-{trial.number:04d}").resolve()
-    all_overrides = spec.overrides() + overrides + [f"run_dir={run_dir}", *runner.overrides]
+    plain = re.fullmatch(r"[\w/.\-:~+@%]*", str(run_dir), re.ASCII)    # else quoted for Hydra (spaces, accents, ...)
+    all_overrides = spec.overrides() + overrides + [f"run_dir={run_dir if plain else hydra_quote(str(run_dir))}", *runner.overrides]
     trial.set_user_attr("run_dir", str(run_dir))
     trial.set_user_attr("overrides", all_overrides)
     trial.set_user_attr("config", {k: v for k, v in params.items()})
