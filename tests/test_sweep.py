@@ -88,12 +88,23 @@ def test_pruner_prunes(tmp_path):
 
 
 def test_failed_trial_is_recorded_and_study_goes_on(tmp_path):
-    space = {"model.lr": {"type": "categorical", "choices": [0.001]}}
-    path = _spec(tmp_path, "fail", space=space, sampler={"type": "grid"}, trials=1, metric="val/nope")
+    space = {"model.nms_window": {"type": "categorical", "choices": [0, 5]}}     # 0 is refused by the model
+    path = _spec(tmp_path, "fail", space=space, sampler={"type": "grid"}, trials=2)
     assert main(["sweep", str(path)]) == 0
-    trials = _trials(path, "fail")
-    assert trials and all(t.state.name == "FAIL" for t in trials)
-    assert "val/nope" in trials[0].user_attrs["error"]
+    trials = {t.params["model.nms_window"]: t for t in _trials(path, "fail")}
+    assert trials[0].state.name == "FAIL" and "model.nms_window" in trials[0].user_attrs["error"]
+    assert trials[5].state.name == "COMPLETE"
+
+
+def test_a_metric_no_trial_logs_stops_the_study_with_one_line(tmp_path, capsys):
+    space = {"model.lr": {"type": "float", "low": 1e-4, "high": 1e-2, "log": True}}
+    path = _spec(tmp_path, "nometric", space=space, sampler={"type": "tpe", "seed": 0}, trials=3, metric="val/nope")
+    assert main(["sweep", str(path)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith("zoo sweep: error: spec.metric: 'val/nope'"), err
+    assert "val/loss" in err[0] and "val/acc" in err[0]                        # what was logged
+    trials = _trials(path, "nometric")
+    assert [t.state.name for t in trials] == ["FAIL"] and "val/nope" in trials[0].user_attrs["error"]
 
 
 @pytest.mark.parametrize("fields,key", [
