@@ -420,7 +420,8 @@ def check_output_path(path, key: str, suffixes: tuple[str, ...] | None = None, d
 
 
 # -- path values on the command line -----------------------------------------------------------------
-PATH_KEYS = ("input", "output", "rgb", "ckpt", "ckpt_path", "out", "results", "run_dir", "runs_root", "jacquard_output")
+PATH_KEYS = ("input", "output", "rgb", "ckpt", "ckpt_path", "resume", "out", "results", "run_dir", "runs_root",
+             "jacquard_output")
 PATH_LEAVES = ("root", "dirpath", "save_dir")      # data.root, objects.root, data.taskgrasp.root, ...
 _PLAIN = re.compile(r"[\w/.\-:~+@%*?]*", re.ASCII)  # what Hydra reads unquoted exactly as typed
 
