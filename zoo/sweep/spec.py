@@ -7,7 +7,7 @@ from pathlib import Path
 
 from zoo.errors import ConfigError
 
-__all__ = ["Spec", "load_spec", "find_spec", "trial_overrides", "override_value", "first_value",
+__all__ = ["Spec", "load_spec", "find_spec", "trial_overrides", "override_value", "hydra_quote", "first_value",
            "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
 
 FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb")
@@ -149,6 +149,9 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
     if not isinstance(sampler, dict) or sampler.get("type") not in SAMPLERS:
         got = sampler.get("type") if isinstance(sampler, dict) else sampler
         raise _err("sampler.type", f"expected one of {', '.join(SAMPLERS)}, got {got!r}")
+    seed = sampler.get("seed")
+    if seed is not None and (not isinstance(seed, int) or isinstance(seed, bool)):
+        raise _err("sampler.seed", f"expected an integer (or null for an unseeded sampler), got {seed!r}")
     space_raw = raw.get("space") or {}
     if not isinstance(space_raw, dict):
         raise _err("space", f"expected a mapping of config key -> distribution, got {space_raw!r}")
@@ -206,6 +209,17 @@ def override_value(v) -> str:
     if isinstance(v, float):
         return repr(v)
     return str(v)
+
+
+def hydra_quote(text: str) -> str:
+    """``text`` as a quoted Hydra override value, read back as exactly ``text`` (any character,
+    quotes and backslashes included): Hydra's quoted strings escape a quote, and the backslashes
+    just before one, with a backslash."""
+    import re
+
+    body = re.sub(r"(\\*)'", lambda m: m.group(1) * 2 + "\\'", text)
+    body = re.sub(r"(\\+)$", lambda m: m.group(1) * 2, body)
+    return f"'{body}'"
 
 
 def trial_overrides(spec: Spec, trial) -> tuple[list[str], dict]:

@@ -3,15 +3,18 @@ verb's :class:`TrialRunner`; :func:`run_workers` starts worker processes."""
 from __future__ import annotations
 
 import os
+import re
 import socket
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from zoo.sweep.spec import Spec, trial_overrides
+from zoo.errors import ConfigError
+from zoo.sweep.spec import Spec, hydra_quote, trial_overrides
 from zoo.sweep.storage import counts, heartbeat, open_storage, open_study, reap, study_lock
 
 __all__ = ["TrialRunner", "run_trial", "run_worker", "run_workers", "STALL_FAILURES"]
@@ -40,12 +43,17 @@ def run_trial(spec: Spec, trial, runner: TrialRunner) -> float:
     """One trial in this process: the spec's overrides plus the trial's parameters, run by ``runner``."""
     overrides, params = trial_overrides(spec, trial)
     run_dir = (spec.root / "runs" / spec.study / f"trial-{trial.number:04d}").resolve()
-    all_overrides = spec.overrides() + overrides + [f"run_dir={run_dir}", *runner.overrides]
+    plain = re.fullmatch(r"[\w/.\-:~+@%]*", str(run_dir), re.ASCII)    # else quoted for Hydra (spaces, accents, ...)
+    all_overrides = spec.overrides() + overrides + [f"run_dir={run_dir if plain else hydra_quote(str(run_dir))}", *runner.overrides]
     trial.set_user_attr("run_dir", str(run_dir))
     trial.set_user_attr("overrides", all_overrides)
     trial.set_user_attr("config", {k: v for k, v in params.items()})
     cfg, choices = runner.compose(all_overrides)
-    value, metrics = runner.run(cfg, choices, trial, spec.metric)
+    with warnings.catch_warnings():
+        # Optuna's Lightning pruning callback warns at each validation when the metric is missing;
+        # the runner raises ConfigError('spec.metric') for it after the run, which stops the study
+        warnings.filterwarnings("ignore", message=r".*is not in the evaluation logs for pruning.*")
+        value, metrics = runner.run(cfg, choices, trial, spec.metric)
     value = float(value)
     trial.set_user_attr("metric", value)
     trial.set_user_attr("val", metrics)
@@ -54,12 +62,14 @@ def run_trial(spec: Spec, trial, runner: TrialRunner) -> float:
 
 def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 0, log=print) -> dict:
     """Ask for and run trials (each by ``runner``) until the study holds ``spec.n_target()``
-    COMPLETE + PRUNED (+ RUNNING) trials."""
+    COMPLETE + PRUNED (+ RUNNING) trials. A failed trial is recorded and the study goes on, except
+    when the runner says that ``spec.metric`` was not logged (``ConfigError('spec.metric', ...)``):
+    that trial is failed and the error raised, since every other trial would fail the same way."""
     import optuna
     from optuna.trial import TrialState
 
     storage = open_storage(storage_url)
-    study = open_study(spec, storage, worker)
+    study = open_study(spec, storage)
     target = spec.n_target()
     failures = ran = 0
     while failures < STALL_FAILURES:
@@ -87,6 +97,8 @@ def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 
                 msg = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
                 trial.set_user_attr("error", msg)
                 study.tell(trial, state=TrialState.FAIL)
+                if isinstance(exc, ConfigError) and exc.key == "spec.metric":
+                    raise                       # no trial can give this metric: the study stops here
                 log(f"trial {trial.number}: failed: {msg}")
                 failures += 1
                 continue
