@@ -94,15 +94,28 @@ def test_bins_below_one_is_a_config_error(cloud):
 def test_view_order_entropy_first_then_variance(cloud):
     origin, R = local_reference_frame(cloud)
     views = distribution_matrices(to_frame(cloud, origin, R), 15)
-    ent, var = view_entropy(views), view_variance(views)
-    order = view_order(views)
+    ent = view_entropy(views)
+    order = view_order(views)                            # the reference rule: increasing flattened-bin variance
+    ref_var = view_variance(views, "reference")
     assert order[0] == int(np.argmax(ent))
-    assert var[order[1]] >= var[order[2]]
+    assert ref_var[order[1]] <= ref_var[order[2]]
+    old = distribution_matrices(to_frame(cloud, origin, R), 15, layout="transposed")
+    spatial = view_order(old, "spatial")                 # GraspZoo's earlier rule: decreasing spatial variance
+    var = view_variance(old, "spatial")
+    assert spatial[0] == int(np.argmax(ent))
+    assert var[spatial[1]] >= var[spatial[2]]
+    assert np.allclose(view_variance(views, "spatial"), var)          # the spatial variance ignores the layout
     by_entropy = view_order(views, "entropy")
     assert list(by_entropy) == list(np.argsort(-ent, kind="stable"))
     d = good_descriptor(cloud, bins=15).reshape(3, 15, 15)
     assert np.allclose(d, views[order])
     assert view_entropy(d[:1])[0] == pytest.approx(ent.max())
+    d_old = good_descriptor(cloud, bins=15, order="spatial", layout="transposed").reshape(3, 15, 15)
+    assert np.allclose(d_old, old[spatial])
+    with pytest.raises(ConfigError, match="order"):
+        good_descriptor(cloud, order="entropy_variance")
+    with pytest.raises(ConfigError, match="layout"):
+        good_descriptor(cloud, layout="columns")
 
 
 def test_entropy_and_variance_by_hand():
@@ -110,7 +123,58 @@ def test_entropy_and_variance_by_hand():
     v[0, 0, 0] = v[0, 3, 3] = 0.5                       # two bins: 1 bit; corners far apart
     assert view_entropy(v)[0] == pytest.approx(1.0)
     centre = np.array([0.125, 0.875])
-    assert view_variance(v)[0] == pytest.approx(2 * np.var(centre))
+    assert view_variance(v, "spatial")[0] == pytest.approx(2 * np.var(centre))
+    # the reference: bins 1 and 16 of the flattened view, less the mean of the 16 values (1/16)
+    assert view_variance(v)[0] == pytest.approx(0.5 * (1 - 1 / 16) ** 2 + 0.5 * (16 - 1 / 16) ** 2)
+
+
+def _product_cloud():
+    """60 points on the 8 corners of a box, the frame's axes by construction.
+
+    Per axis two values, the positive one more frequent (so the sign disambiguation keeps it) and
+    the mean 0; x, y, z independent, so the covariance is diagonal with variances 3 > 0.405 > 0.0576:
+    x = 1 (3 of 4) or -3; y = 0.45 (2 of 3) or -0.9; z = 0.12 (4 of 5) or -0.48.
+    """
+    import itertools
+
+    X, Y, Z = [1.0] * 3 + [-3.0], [0.45] * 2 + [-0.9], [0.12] * 4 + [-0.48]
+    return np.array(list(itertools.product(X, Y, Z)))
+
+
+def test_view_order_on_a_hand_built_cloud():
+    """With 4 bins the support is L = 4 (the x side), one bin per unit from the box's corner:
+    x falls in bins 0 / 3 (1/4, 3/4), y in 1 / 2 (1/3, 2/3), z in 1 / 2 (1/5, 4/5). Each view is the
+    product of two marginals, so its entropy is the sum of theirs:
+    YoZ 0.918 + 0.722 = 1.640, XoZ 0.811 + 0.722 = 1.533, XoY 0.811 + 0.918 = 1.730 -> XoY first.
+    Reference variance Σ p_k (k + 1 - 1/16)², k = 4 i_u + i_v: YoZ (cells k = 5, 6, 9, 10 with
+    1/15, 4/15, 2/15, 8/15) 92.154; XoZ (k = 1, 2, 13, 14 with 1/20, 4/20, 3/20, 12/20) 164.929 ->
+    increasing: YoZ, XoZ. The spatial variance (marginal variances in units of the support) is
+    YoZ (2/9 + 4/25) / 16 = 0.0239 and XoZ (27/16 + 4/25) / 16 = 0.1155, so the earlier rule
+    (decreasing) gives the other order: XoZ, YoZ."""
+    p = _product_cloud()
+    origin, R = local_reference_frame(p)
+    assert np.allclose(R, np.eye(3)) and np.allclose(origin, 0.0)
+    views = distribution_matrices(to_frame(p, origin, R), 4)
+    h = lambda q: -(q * math.log2(q) + (1 - q) * math.log2(1 - q))  # noqa: E731
+    assert view_entropy(views) == pytest.approx([h(1 / 3) + h(1 / 5), h(1 / 4) + h(1 / 5), h(1 / 4) + h(1 / 3)])
+    k = np.array([5, 6, 9, 10]) + 1 - 1 / 16
+    yoz = (k ** 2 * np.array([1, 4, 2, 8]) / 15).sum()
+    k = np.array([1, 2, 13, 14]) + 1 - 1 / 16
+    xoz = (k ** 2 * np.array([1, 4, 3, 12]) / 20).sum()
+    assert view_variance(views)[:2] == pytest.approx([yoz, xoz]) and yoz == pytest.approx(92.1539, abs=1e-4)
+    assert view_variance(views, "spatial")[:2] == pytest.approx([(2 / 9 + 4 / 25) / 16, (27 / 16 + 4 / 25) / 16])
+    assert views[2][3, 2] == pytest.approx(3 / 4 * 2 / 3)           # reference layout: row = X bin, column = Y bin
+    assert distribution_matrices(to_frame(p, origin, R), 4, layout="transposed")[2][2, 3] == pytest.approx(0.5)
+    assert list(view_order(views)) == [2, 0, 1]                     # XoY, YoZ, XoZ
+    assert list(view_order(views, "spatial")) == [2, 1, 0]          # XoY, XoZ, YoZ
+    d = good_descriptor(p, bins=4)
+    assert np.allclose(d, views[[2, 0, 1]].reshape(-1))
+    rng = np.random.default_rng(5)
+    for seed in range(3):                                           # the same order wherever the cloud is
+        moved = 0.3 * p @ _rotation(seed).T + rng.normal(size=3)
+        assert np.abs(good_descriptor(moved[rng.permutation(len(p))], bins=4) - d).max() < 1e-12
+        _, info = orthographic_views(moved, bins=4, kind="count", return_info=True)
+        assert info["planes"] == ["XoY", "YoZ", "XoZ"]
 
 
 def test_depth_views_match_a_per_point_reference():
@@ -124,16 +188,21 @@ def test_depth_views_match_a_per_point_reference():
     assert np.allclose(counts.reshape(-1), good_descriptor(p, bins=n))
     local = to_frame(p, info["origin"], info["R"])
     L, lo = info["L"], info["lo"]
-    for k, name in enumerate(info["planes"]):
-        u, v, w = PLANES[name]
-        ref = np.zeros((n, n))
-        for q in local:                                 # brute force, one point at a time
-            c = min(int((q[u] - lo[u]) / L * n), n - 1)
-            r = min(int((q[v] - lo[v]) / L * n), n - 1)
-            ref[r, c] = max(ref[r, c], 1 - (local[:, w].max() - q[w]) / (1.1 * L))
-        assert np.allclose(views[k], ref)
-        assert views[k].max() == pytest.approx(1.0) and (views[k] >= 0).all()
-        assert ((views[k] > 0) == (counts[k] > 0)).all()  # background 0 exactly where no point falls
+    for layout in ("reference", "transposed"):
+        views, info = orthographic_views(p, bins=n, kind="depth", return_info=True, layout=layout)
+        counts = orthographic_views(p, bins=n, kind="count", layout=layout)
+        for k, name in enumerate(info["planes"]):
+            u, v, w = PLANES[name]
+            # reference: rows bin the plane's first axis u; transposed: rows bin v
+            assert tuple(info["image_axes"][k]) == ((v, u, w) if layout == "reference" else (u, v, w))
+            ref = np.zeros((n, n))
+            for q in local:                                 # brute force, one point at a time
+                c = min(int((q[u] - lo[u]) / L * n), n - 1)
+                r = min(int((q[v] - lo[v]) / L * n), n - 1)
+                ref[r, c] = max(ref[r, c], 1 - (local[:, w].max() - q[w]) / (1.1 * L))
+            assert np.allclose(views[k], ref if layout == "transposed" else ref.T)
+            assert views[k].max() == pytest.approx(1.0) and (views[k] >= 0).all()
+            assert ((views[k] > 0) == (counts[k] > 0)).all()  # background 0 exactly where no point falls
 
 
 # -- grasps on views ------------------------------------------------------------------------------

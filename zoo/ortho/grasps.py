@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 
 from zoo.errors import ConfigError, DataError
-from zoo.ortho.good import DEPTH_MARGIN, PLANES, check_points, orthographic_views, to_frame
+from zoo.ortho.good import DEPTH_MARGIN, check_points, orthographic_views, to_frame
 
 __all__ = ["ViewGrasp", "view_depth_image", "predict_view_grasps", "view_grasp_to_6dof"]
 
@@ -54,34 +54,82 @@ def _auto_close(bins: int, n_points: int) -> int:
 
 
 def view_depth_image(points, bins: int = 300, camera_distance: float = 0.5, scale: float = 1.0,
-                     close: int | None = None) -> tuple[np.ndarray, dict]:
+                     close: int | None = None, pixel: float | None = None, toward=None,
+                     order_bins: int | None = None, order: str = "reference") -> tuple[np.ndarray, dict]:
     """The most informative view as a float32 ``(bins, bins)`` depth image in metres, and its geometry.
 
+    ``pixel=None`` (default): the view fills the image, ``L / bins`` cloud units per pixel (the
+    OrthographicNet views). ``pixel=P``: ``P`` metres per pixel, the image centred on the centre of
+    the cloud's extent in the view plane, so that an object has the size in pixels a camera with
+    that pixel size gives it (what a planar model trained on such a camera expects); points
+    outside the image are left out. ``toward``: a direction in the cloud's coordinates (e.g. from
+    the object to the sensor); the viewer is put on the side of the view plane it points to (the
+    visible, reachable side), i.e. the view looks along ``−w`` when ``R[w] · toward >= 0`` and along
+    ``+w`` otherwise; ``None`` keeps the ``+w`` side. ``order_bins``: the bins of the GOOD
+    distributions that rank the views (default ``bins``); ``order``: their rule
+    (:func:`zoo.ortho.good.view_order`).
+
     The returned ``info`` is :func:`orthographic_views`' plus ``camera_distance``, ``scale``,
-    ``pixel`` (metres per pixel), ``plane`` (``(u, v, w)`` frame axes of the view) and ``close``.
+    ``pixel`` (metres per pixel), ``units_per_pixel`` (cloud units), ``plane`` (frame axes of the
+    image columns, rows and of the projection), ``image_lo`` (cloud units of the lower edges of
+    column 0 and row 0 along those axes), ``side`` (+1: viewer on the ``+w`` side, −1: on the
+    ``−w`` side), ``size`` (pixels) and ``close``.
     """
     if not camera_distance > 0:
         raise ConfigError("camera_distance", f"must be > 0 metres, got {camera_distance}")
     if not scale > 0:
         raise ConfigError("scale", f"must be > 0 metres per unit, got {scale}")
+    if pixel is not None and not pixel > 0:
+        raise ConfigError("pixel", f"must be > 0 metres per pixel (or null: the view fills the image), got {pixel}")
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or int(bins) < 2:
+        raise ConfigError("bins", f"must be an integer >= 2 pixels, got {bins!r}")
+    size = int(bins)
     p = check_points(points)
-    views, info = orthographic_views(p, bins=bins, kind="depth", return_info=True)
-    near = views[0].astype(np.float32)
-    k = _auto_close(info["bins"], len(p)) if close is None else int(close)
+    _, info = orthographic_views(p, bins=int(order_bins or size), kind="count", order=order, return_info=True)
+    col, row, w = (int(a) for a in info["image_axes"][0])
+    R, origin, L = info["R"], info["origin"], info["L"]
+    local = to_frame(p, origin, R)
+    side = 1.0
+    if toward is not None:
+        t = np.asarray(toward, np.float64).reshape(-1)
+        if t.shape != (3,) or not np.isfinite(t).all() or not np.linalg.norm(t) > 0:
+            raise DataError(f"toward must be a non-zero finite 3-vector, got {t.tolist()}")
+        side = 1.0 if float(R[w] @ t) >= 0 else -1.0
+    if pixel is None:
+        units = L / size
+        lo = np.array([info["lo"][col], info["lo"][row]])
+    else:
+        units = float(pixel) / scale
+        mid = (local[:, [col, row]].min(0) + local[:, [col, row]].max(0)) / 2
+        lo = mid - size / 2 * units
+    h = side * local[:, w]                                        # height towards the viewer
+    c = np.floor((local[:, col] - lo[0]) / units).astype(np.int64)
+    r = np.floor((local[:, row] - lo[1]) / units).astype(np.int64)
+    if pixel is None:                                             # the support holds every point
+        c, r = np.clip(c, 0, size - 1), np.clip(r, 0, size - 1)
+    inside = (c >= 0) & (c < size) & (r >= 0) & (r < size)
+    if not inside.any():
+        raise DataError(f"no point of the cloud falls inside the {size} x {size} view at {pixel} m per pixel")
+    near = np.zeros(size * size)
+    # nearness in (0, 1]: 1 on the surface nearest the viewer, above 0 on the farthest (a margin)
+    np.maximum.at(near, r[inside] * size + c[inside], 1.0 - (h.max() - h[inside]) / ((1.0 + DEPTH_MARGIN) * L))
+    near = near.reshape(size, size).astype(np.float32)
+    if close is None:
+        occupied = max(int(np.count_nonzero(near)), 1)
+        k = _auto_close(size, len(p)) if pixel is None else _auto_close(int(math.sqrt(occupied) * 1.5), int(inside.sum()))
+    else:
+        k = int(close)
     if k < 1:
         raise ConfigError("close", f"must be >= 1 pixel (1 = no closing), got {close}")
     if k > 1:
         import cv2
 
         near = cv2.morphologyEx(near, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
-    plane = PLANES[info["planes"][0]]
-    L = info["L"]
-    local_w = to_frame(p, info["origin"], info["R"])[:, plane[2]]
-    extent = float(local_w.max() - local_w.min())
-    behind = (1.0 - near) * (1.0 + DEPTH_MARGIN) * L           # w_max - w, cloud units
+    extent = float(h.max() - h.min())
+    behind = (1.0 - near) * (1.0 + DEPTH_MARGIN) * L             # h_max - h, cloud units
     depth = np.where(near > 0, camera_distance + behind * scale, camera_distance + extent * scale)
-    info = {**info, "camera_distance": float(camera_distance), "scale": float(scale),
-            "pixel": L / info["bins"] * scale, "plane": plane, "close": k}
+    info = {**info, "camera_distance": float(camera_distance), "scale": float(scale), "pixel": units * scale,
+            "units_per_pixel": units, "plane": (col, row, w), "image_lo": lo, "side": side, "size": size, "close": k}
     return depth.astype(np.float32), info
 
 
@@ -97,20 +145,25 @@ def view_grasp_to_6dof(rect, view_info: dict, points, insertion: float = 0.0) ->
         raise DataError(f"rect must be (cx, cy, angle, width, jaw[, quality]) with finite values, got {r.tolist()}")
     p = check_points(points)
     u_ax, v_ax, w_ax = view_info["plane"]
-    R, origin, n, L, lo = view_info["R"], view_info["origin"], view_info["bins"], view_info["L"], view_info["lo"]
-    px = L / n                                                 # cloud units per pixel
+    R, origin = view_info["R"], view_info["origin"]
+    if "units_per_pixel" in view_info:
+        px, lo_u, lo_v = view_info["units_per_pixel"], *view_info["image_lo"]
+    else:                                                      # orthographic_views' own geometry
+        px = view_info["L"] / view_info["bins"]
+        lo_u, lo_v = view_info["lo"][u_ax], view_info["lo"][v_ax]
+    side = float(view_info.get("side", 1.0))
     cx, cy, angle, width, jaw = r[:5]
-    u = lo[u_ax] + (cx + 0.5) * px                             # pixel c covers [c, c+1) -> its centre is c + 0.5
-    v = lo[v_ax] + (cy + 0.5) * px
+    u = lo_u + (cx + 0.5) * px                                 # pixel c covers [c, c+1) -> its centre is c + 0.5
+    v = lo_v + (cy + 0.5) * px
     local = to_frame(p, origin, R)
     d = np.hypot(local[:, u_ax] - u, local[:, v_ax] - v)
     radius = max(1.5 * px, 1.5 * float(d.min()))
-    w = float(local[d <= radius, w_ax].max()) - float(insertion)
+    h = float((side * local[d <= radius, w_ax]).max()) - float(insertion)   # nearest surface, then deeper
     centre = np.zeros(3)
-    centre[[u_ax, v_ax, w_ax]] = (u, v, w)
+    centre[[u_ax, v_ax, w_ax]] = (u, v, side * h)
     e = np.eye(3)
     closing = math.cos(angle) * e[u_ax] - math.sin(angle) * e[v_ax]
-    approach = -e[w_ax]
+    approach = -side * e[w_ax]
     rot_local = np.stack([closing, np.cross(approach, closing), approach], 1)   # columns x, y, z
     pose = np.eye(4)
     pose[:3, :3] = R.T @ rot_local
@@ -121,15 +174,19 @@ def view_grasp_to_6dof(rect, view_info: dict, points, insertion: float = 0.0) ->
 
 
 def predict_view_grasps(model, points, n: int = 5, bins: int | None = None, camera_distance: float = 0.5,
-                        scale: float = 1.0, close: int | None = None, insertion: float = 0.0) -> dict:
+                        scale: float = 1.0, close: int | None = None, insertion: float = 0.0,
+                        pixel: float | None = None, toward=None, order_bins: int | None = None,
+                        order: str = "reference") -> dict:
     """``model.predict_grasps`` on the most informative depth view, each rectangle lifted to 6-DoF.
 
-    ``bins`` defaults to the model's input size (300 for GG-CNN). Returns ``{"rects": (k, 6)
-    view pixels, "grasps": [ViewGrasp], "depth": (bins, bins) metres, "info": view geometry}``.
+    ``bins`` defaults to the model's input size (300 for GG-CNN); ``pixel``, ``toward``,
+    ``order_bins``, ``order``: see :func:`view_depth_image`. Returns ``{"rects": (k, 6) view
+    pixels, "grasps": [ViewGrasp], "depth": (bins, bins) metres, "info": view geometry}``.
     """
     if bins is None:
         bins = int(getattr(model, "input_size", (300, 300))[0])
-    depth, info = view_depth_image(points, bins=bins, camera_distance=camera_distance, scale=scale, close=close)
+    depth, info = view_depth_image(points, bins=bins, camera_distance=camera_distance, scale=scale, close=close,
+                                   pixel=pixel, toward=toward, order_bins=order_bins, order=order)
     rects = np.asarray(model.predict_grasps(depth, n=n))
     grasps = [view_grasp_to_6dof(row, info, points, insertion=insertion) for row in rects]   # n grasps, not points
     return {"rects": rects, "grasps": grasps, "depth": depth, "info": info}
