@@ -55,7 +55,7 @@ def _auto_close(bins: int, n_points: int) -> int:
 
 def view_depth_image(points, bins: int = 300, camera_distance: float = 0.5, scale: float = 1.0,
                      close: int | None = None, pixel: float | None = None, toward=None,
-                     order_bins: int | None = None, order: str = "reference") -> tuple[np.ndarray, dict]:
+                     order_bins: int | None = None, order: str = "reference", support=None) -> tuple[np.ndarray, dict]:
     """The most informative view as a float32 ``(bins, bins)`` depth image in metres, and its geometry.
 
     ``pixel=None`` (default): the view fills the image, ``L / bins`` cloud units per pixel (the
@@ -67,7 +67,12 @@ def view_depth_image(points, bins: int = 300, camera_distance: float = 0.5, scal
     visible, reachable side), i.e. the view looks along ``−w`` when ``R[w] · toward >= 0`` and along
     ``+w`` otherwise; ``None`` keeps the ``+w`` side. ``order_bins``: the bins of the GOOD
     distributions that rank the views (default ``bins``); ``order``: their rule
-    (:func:`zoo.ortho.good.view_order`).
+    (:func:`zoo.ortho.good.view_order`). ``support``: ``(point, normal)`` of the plane the object
+    stands on (the table), in the cloud's coordinates; background pixels then hold the depth at
+    which their ray meets that plane (between the nearest surface and ``L`` behind the farthest
+    point), as a camera sees the table around an object, instead of the plane at the object's far
+    side — which for a cloud seen from one side (a box's top face) is the object's own surface,
+    so that the object would vanish from the image.
 
     The returned ``info`` is :func:`orthographic_views`' plus ``camera_distance``, ``scale``,
     ``pixel`` (metres per pixel), ``units_per_pixel`` (cloud units), ``plane`` (frame axes of the
@@ -127,10 +132,35 @@ def view_depth_image(points, bins: int = 300, camera_distance: float = 0.5, scal
         near = cv2.morphologyEx(near, cv2.MORPH_CLOSE, np.ones((k, k), np.uint8))
     extent = float(h.max() - h.min())
     behind = (1.0 - near) * (1.0 + DEPTH_MARGIN) * L             # h_max - h, cloud units
-    depth = np.where(near > 0, camera_distance + behind * scale, camera_distance + extent * scale)
+    back = np.full((size, size), extent)
+    if support is not None:
+        back = _support_depth(support, R, origin, (col, row, w), side, float(h.max()), lo, units, size, extent, L)
+    depth = np.where(near > 0, camera_distance + behind * scale, camera_distance + back * scale)
     info = {**info, "camera_distance": float(camera_distance), "scale": float(scale), "pixel": units * scale,
             "units_per_pixel": units, "plane": (col, row, w), "image_lo": lo, "side": side, "size": size, "close": k}
     return depth.astype(np.float32), info
+
+
+def _support_depth(support, R, origin, axes, side, h_max, lo, units, size, extent, L) -> np.ndarray:
+    """Per pixel, the distance behind the nearest surface level at which the view ray meets the plane."""
+    try:
+        x0, normal = (np.asarray(a, np.float64).reshape(3) for a in support)
+    except (TypeError, ValueError):
+        raise DataError(f"support must be (point, normal), two 3-vectors, got {support!r}") from None
+    if not (np.isfinite(x0).all() and np.isfinite(normal).all() and np.linalg.norm(normal) > 0):
+        raise DataError(f"support must be a finite point and a non-zero normal, got {support!r}")
+    col, row, w = axes
+    nf = R @ normal                                              # the normal in frame coordinates
+    u = lo[0] + (np.arange(size) + 0.5) * units
+    v = lo[1] + (np.arange(size) + 0.5) * units
+    # ray of pixel (r, c): frame point q(t) with q[col] = u_c, q[row] = v_r, q[w] = side (h_max - t)
+    # the plane's signed distance (times |normal|) at q(t) is num - den t
+    num = float(normal @ (origin - x0)) + nf[col] * u[None, :] + nf[row] * v[:, None] + nf[w] * side * h_max
+    den = side * nf[w]
+    cap = extent + L
+    if abs(den) < 1e-9 * float(np.linalg.norm(normal)):         # rays parallel to the plane: above it, never met
+        return np.where(num >= 0, cap, 0.0)
+    return np.clip(num / den, 0.0, cap)
 
 
 def view_grasp_to_6dof(rect, view_info: dict, points, insertion: float = 0.0) -> ViewGrasp:
@@ -176,17 +206,18 @@ def view_grasp_to_6dof(rect, view_info: dict, points, insertion: float = 0.0) ->
 def predict_view_grasps(model, points, n: int = 5, bins: int | None = None, camera_distance: float = 0.5,
                         scale: float = 1.0, close: int | None = None, insertion: float = 0.0,
                         pixel: float | None = None, toward=None, order_bins: int | None = None,
-                        order: str = "reference") -> dict:
+                        order: str = "reference", support=None) -> dict:
     """``model.predict_grasps`` on the most informative depth view, each rectangle lifted to 6-DoF.
 
     ``bins`` defaults to the model's input size (300 for GG-CNN); ``pixel``, ``toward``,
-    ``order_bins``, ``order``: see :func:`view_depth_image`. Returns ``{"rects": (k, 6) view
+    ``order_bins``, ``order``, ``support``: see :func:`view_depth_image`. Returns ``{"rects": (k, 6) view
     pixels, "grasps": [ViewGrasp], "depth": (bins, bins) metres, "info": view geometry}``.
     """
     if bins is None:
         bins = int(getattr(model, "input_size", (300, 300))[0])
     depth, info = view_depth_image(points, bins=bins, camera_distance=camera_distance, scale=scale, close=close,
-                                   pixel=pixel, toward=toward, order_bins=order_bins, order=order)
+                                   pixel=pixel, toward=toward, order_bins=order_bins, order=order,
+                                   support=support)
     rects = np.asarray(model.predict_grasps(depth, n=n))
     grasps = [view_grasp_to_6dof(row, info, points, insertion=insertion) for row in rects]   # n grasps, not points
     return {"rects": rects, "grasps": grasps, "depth": depth, "info": info}

@@ -254,45 +254,14 @@ def top_down_planner(predict: Callable, camera, params: SimParams, max_opening: 
     return plan
 
 
-def ortho_planner(model, camera, params: SimParams, max_opening: float, n: int) -> Callable:
-    """``views=ortho``: the object's points seen by the depth camera (back-projected pixels more than
-    5 mm above the table, in world metres) -> :func:`zoo.ortho.grasps.predict_view_grasps` (a planar
-    model on the most informative orthographic view) -> 6-DoF grasps executed along their approach.
+def ortho_planner(model, camera, params: SimParams, max_opening: float, n: int, **kwargs) -> Callable:
+    """``views=ortho``: :func:`zoo.sim.ortho.ortho_planner` (the steps and their conventions are in
+    :mod:`zoo.sim.ortho`): the object's points seen by the depth camera -> the most informative
+    orthographic view at the camera's pixel size, seen from the camera's side -> a planar model
+    -> 6-DoF grasps executed along their approach, lifted clear of the table."""
+    from zoo.sim.ortho import ortho_planner as impl
 
-    The gripper frame is the view grasp's pose with z reversed (the view pose's z is the approach,
-    the gripper's z points away from the object); the fingertips go ``grasp_depth`` beyond the
-    surface point along the approach, and no lower than ``table_clearance``. A grasp whose
-    approach rises (it would come from under the table) is not executed and counts as a failed
-    attempt of reason ``from_below``.
-    """
-    from zoo.ortho.grasps import predict_view_grasps
-
-    def plan(depth, rgb):
-        h, w = depth.shape
-        vv, uu = np.mgrid[0:h, 0:w]
-        pts = pixel_to_world(uu, vv, depth, camera).reshape(-1, 3)
-        keep = (depth.reshape(-1) > 0) & (pts[:, 2] > 0.005)
-        pts = pts[keep]
-        if len(pts) < 10:
-            return depth, np.zeros((0, 6)), []
-        out = predict_view_grasps(model, pts, n=n)
-        poses = []
-        flip = np.diag([1.0, -1.0, -1.0])
-        for r, g in zip(np.asarray(out["rects"], np.float64).reshape(-1, 6), out["grasps"]):
-            rot = g.pose[:3, :3] @ flip
-            if rot[2, 2] < 0.0:  # the approach rises: it comes from under the table
-                poses.append("from_below")
-                continue
-            tip = g.pose[:3, 3] + g.pose[:3, 2] * params.grasp_depth
-            tip[2] = max(tip[2], params.table_clearance)
-            yaw = math.atan2(rot[1, 0], rot[0, 0])
-            poses.append(GraspPose(position=tuple(float(c) for c in tip), yaw=float(yaw), opening=float(min(g.width, max_opening)),
-                                   width=float(g.width), jaw=float(g.jaw), surface_z=float(g.pose[2, 3]),
-                                   quality=float(g.quality), rect=tuple(float(x) for x in r), clipped=bool(g.width > max_opening),
-                                   rotation=tuple(float(x) for x in rot.ravel())))
-        return out["depth"], np.asarray(out["rects"], np.float64).reshape(-1, 6), poses
-
-    return plan
+    return impl(model, camera, params, max_opening, n, **kwargs)
 
 
 # --------------------------------------------------------------------------------------------

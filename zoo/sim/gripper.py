@@ -27,11 +27,34 @@ import numpy as np
 
 from zoo.errors import ConfigError
 
-__all__ = ["GRIPPER_URDF", "URDF_MAX_OPENING", "GripperParams", "Gripper"]
+__all__ = ["GRIPPER_URDF", "URDF_MAX_OPENING", "GripperParams", "Gripper", "gripper_boxes", "lowest_point"]
 
 GRIPPER_URDF = Path(__file__).resolve().parent / "assets" / "parallel_gripper.urdf"
 URDF_MAX_OPENING = 0.16  # twice the finger joints' upper limit in the URDF
 FINGER_LENGTH = 0.06  # fingertip to palm, metres (the URDF's finger boxes)
+FINGER_SIZE = (0.012, 0.025, FINGER_LENGTH)  # the URDF's finger collision boxes (x thickness, y, z)
+PALM_SIZE = (0.20, 0.03, 0.02)               # the URDF's palm collision box
+PALM_Z = 0.07                                # its centre above the TCP
+
+
+def gripper_boxes(opening: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(centre, size)`` of the collision boxes in the gripper frame at ``opening`` (the URDF's)."""
+    half = float(opening) / 2
+    t = FINGER_SIZE[0]
+    fingers = [(np.array([s * (half + t / 2), 0.0, FINGER_LENGTH / 2]), np.array(FINGER_SIZE)) for s in (-1.0, 1.0)]
+    return fingers + [(np.array([0.0, 0.0, PALM_Z]), np.array(PALM_SIZE))]
+
+
+def lowest_point(rotation, opening: float) -> float:
+    """World z of the gripper's lowest point relative to its TCP, for the 3x3 ``rotation``
+    (columns: the gripper's x, y, z in the world) with the fingers at ``opening``."""
+    rot = np.asarray(rotation, np.float64).reshape(3, 3)
+    corners = np.array([[a, b, c] for a in (-0.5, 0.5) for b in (-0.5, 0.5) for c in (-0.5, 0.5)])
+    low = np.inf
+    for centre, size in gripper_boxes(opening):
+        z = ((centre + corners * size) @ rot.T)[:, 2]
+        low = min(low, float(z.min()))
+    return low
 
 
 @dataclass(frozen=True)
