@@ -2,8 +2,12 @@
 # (zoo/sim). Each object alone; `attempts` seeded poses per object; on each pose the model's
 # `grasps_per_object` best grasps are each executed from a fresh reset (a rank that succeeded
 # is not tried again while stop_on_success). Needs the sim extra: pip install -e ".[sim]".
+defaults:
+  - _self_
+  - preset: null        # preset=thesis: the orthographic thread's 10 categories x 3 instances x 3 grasps (configs/preset/)
+
 ckpt: ???
-objects:                # aliases (zoo.sim.world.ALIASES), random_urdfs/NNN, synthetic/SHAPE[/INDEX], or a .urdf path
+objects:                # aliases (zoo.sim.world.ALIASES), random_urdfs/NNN, synthetic/SHAPE[/INDEX], restaurant/CATEGORY[/INDEX], or a .urdf path
   - cube
   - jenga
   - lego

@@ -399,6 +399,11 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
         from datamodules.synthetic_planar import SyntheticPlanarGenerator
 
         kwargs = {"size": (self.image_size, self.image_size), **self.generator_kwargs, "seed": self.seed}
+        views = kwargs.pop("views", "top")      # ortho: the scenes as orthographic views (datamodules/ortho_views.py)
+        if views not in ("top", "ortho"):
+            raise ConfigError("data.generator.views", f"must be top or ortho, got {views!r}")
+        if views == "ortho":
+            from datamodules.ortho_views import OrthoViewGenerator as SyntheticPlanarGenerator  # noqa: F811
         try:
             gen = SyntheticPlanarGenerator(**kwargs)
         except (TypeError, ValueError) as exc:

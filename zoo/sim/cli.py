@@ -193,7 +193,7 @@ def cmd_simulate(argv: list[str]) -> int:
                                    "which this installation does not have; use views=top")
     import tempfile
 
-    from zoo.sim.execute import markdown_table, ortho_planner, run_protocol
+    from zoo.sim.execute import category_table, markdown_table, ortho_planner, run_protocol
     from zoo.sim.world import resolve_object
 
     cache = Path(tempfile.mkdtemp(prefix="graspzoo-sim-"))
@@ -225,6 +225,8 @@ def cmd_simulate(argv: list[str]) -> int:
     result["model"] = model.zoo_name
     result["camera_note"] = note
     table = markdown_table(result)
+    if any(c["objects"] > 1 for c in result["per_category"].values()):
+        table += "\n" + category_table(result)
     (run_dir / "sim_results.json").write_text(json.dumps(result, indent=2))
     (run_dir / "sim_results.md").write_text(f"# zoo simulate: {ckpt}\n\n{note}\n\n{table}")
     print(note)

@@ -59,6 +59,8 @@ __all__ = [
     "execute_grasp",
     "run_protocol",
     "markdown_table",
+    "category_table",
+    "object_category",
 ]
 
 
@@ -294,7 +296,8 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
     ``executed_attempts`` / ``executed_success`` (leaving out attempts with no grasp to execute), ``objects``,
     ``objects_grasped``, ``object_success``, ``reasons``), ``per_object`` (name -> the same
     per object), ``per_rank`` (rank -> attempts/successes/rate), ``attempts`` (one record per
-    executed attempt), ``seconds``.
+    executed attempt), ``per_category`` (:func:`object_category` -> objects, objects grasped, object
+    success, attempts, successes, grasp success), ``seconds``.
     """
     import tempfile
 
@@ -405,12 +408,43 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
                "objects": len(per_object), "objects_grasped": grasped,
                "object_success": grasped / len(per_object) if per_object else 0.0,
                "reasons": dict(sorted(reasons.items()))}
+    per_category: dict = {}
+    for name, o in per_object.items():
+        c = per_category.setdefault(object_category(name), {"objects": 0, "objects_grasped": 0, "attempts": 0, "successes": 0})
+        c["objects"] += 1
+        c["objects_grasped"] += int(o["grasped"])
+        c["attempts"] += o["attempts"]
+        c["successes"] += o["successes"]
+    for c in per_category.values():
+        c["object_success"] = c["objects_grasped"] / c["objects"]
+        c["grasp_success"] = c["successes"] / c["attempts"] if c["attempts"] else 0.0
     per_rank = {str(r + 1): {"attempts": int(rank_att[r]), "successes": int(rank_succ[r]),
                              "grasp_success": float(rank_succ[r] / rank_att[r]) if rank_att[r] else 0.0} for r in range(G)}
-    return {"overall": overall, "per_object": per_object, "per_rank": per_rank, "attempts": records,
+    return {"overall": overall, "per_object": per_object, "per_category": per_category, "per_rank": per_rank,
+            "attempts": records,
             "protocol": {"attempts": attempts, "grasps_per_object": G, "seed": int(seed),
                          "execution": asdict(params), "gripper": asdict(gripper_params), "camera": camera.to_dict()},
             "seconds": time.perf_counter() - t0}
+
+
+def object_category(name: str) -> str:
+    """The category of an object name: the name without a trailing ``/INDEX`` (``restaurant/mug/2`` ->
+    ``restaurant/mug``); names without an index are their own category."""
+    head, _, tail = str(name).rpartition("/")
+    return head if head and tail.isdigit() else str(name)
+
+
+def category_table(result: dict) -> str:
+    """Object success and total (grasp) success per category of a :func:`run_protocol` result, in Markdown."""
+    lines = ["| category | objects grasped | object success | grasps | successes | total success |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for name, c in result["per_category"].items():
+        lines.append(f"| {name} | {c['objects_grasped']}/{c['objects']} | {c['object_success']:.1%} | {c['attempts']} | "
+                     f"{c['successes']} | {c['grasp_success']:.1%} |")
+    ov = result["overall"]
+    lines.append(f"| **all** | {ov['objects_grasped']}/{ov['objects']} | **{ov['object_success']:.1%}** | {ov['attempts']} | "
+                 f"{ov['successes']} | **{ov['grasp_success']:.1%}** |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown_table(result: dict) -> str:

@@ -13,7 +13,9 @@ Objects (:func:`resolve_object`): the aliases of :data:`ALIASES` (``mug``, ``duc
 to a ``.urdf`` file; and ``synthetic/SHAPE[/INDEX]``: one of the shape families of
 :mod:`datamodules.synthetic_planar` (box, cylinder, ellipse, l_shape, t_shape, stick,
 ring_handle, arc, wire) with the generator's own parameter draws, exported as convex OBJ pieces
-and a URDF in a temporary folder (:func:`write_synthetic_urdf`).
+and a URDF in a temporary folder (:func:`write_synthetic_urdf`); and ``restaurant/CATEGORY[/INDEX]``:
+the parametric meshes of the ten restaurant categories of :mod:`datamodules.objects` (bottle,
+bowl, flask, fork, knife, mug, plate, spoon, teapot, vase), upright (:func:`write_restaurant_urdf`).
 
 :class:`World` (PyBullet, DIRECT mode, headless) is deterministic: a fixed time step, fixed solver
 iterations, deterministic overlapping pairs, and every :meth:`World.reset` starts a fresh
@@ -46,6 +48,8 @@ __all__ = [
     "synthetic_pieces",
     "write_obj",
     "write_synthetic_urdf",
+    "restaurant_pieces",
+    "write_restaurant_urdf",
 ]
 
 INSTALL_HINT = 'pip install -e ".[sim]"'
@@ -246,6 +250,37 @@ def synthetic_pieces(shape: str, index: int = 0, min_part: float = 0.006) -> lis
     raise DataError(f"synthetic object: no mesh export for shape {shape!r}")  # pragma: no cover
 
 
+def restaurant_pieces(category: str, index: int = 0) -> list[np.ndarray]:
+    """Convex pieces of ``restaurant/CATEGORY/INDEX``: a mesh of one of the restaurant categories of
+    :mod:`datamodules.objects` (bottle, bowl, flask, fork, knife, mug, plate, spoon, teapot, vase)
+    with its own dimension draws from a generator seeded with ``(index, crc32(category))``, standing
+    upright (z up, base at z = 0). Each connected part of the mesh (a mug's body and handle, a
+    fork's handle and tines, a teapot's body, spout, handle and knob) becomes the convex hull of its
+    vertices: a solid of its outline (a bowl or a mug is filled to its rim), as PyBullet collides a
+    moving mesh by its convex hull; the camera sees the same pieces.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from datamodules.objects import OBJECT_CLASSES, _shape
+
+    if category not in OBJECT_CLASSES:
+        raise DataError(f"restaurant object: unknown category {category!r}; known: {', '.join(OBJECT_CLASSES)}")
+    v, f = _shape(category, np.random.default_rng([int(index), zlib.crc32(category.encode())]))
+    v = v - [0.0, 0.0, v[:, 2].min()]
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(v), len(v)))
+    n, label = connected_components(graph, directed=False)
+    used = np.zeros(len(v), bool)
+    used[f.ravel()] = True
+    pieces = []
+    for k in range(n):
+        pts = np.unique(np.round(v[(label == k) & used], 9), axis=0)
+        if len(pts) >= 4 and np.linalg.matrix_rank(pts - pts.mean(0), tol=1e-7) == 3:
+            pieces.append(pts)
+    return pieces
+
+
 def _hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Convex hull -> ``(vertices, triangles with outward winding, volume)``."""
     from scipy.spatial import ConvexHull
@@ -276,11 +311,22 @@ def write_synthetic_urdf(shape: str, index: int, out_dir: Path, density: float =
     Mass = ``density`` x the summed piece volumes (400 kg/m^3, a light wood or plastic), clipped to
     [0.02, 0.5] kg; PyBullet derives the inertia from the collision shapes.
     """
+    return _write_pieces_urdf(f"synthetic_{shape}_{int(index)}", synthetic_pieces(shape, index), out_dir, density, friction)
+
+
+def write_restaurant_urdf(category: str, index: int, out_dir: Path, density: float = 400.0,
+                          friction: float = 1.0) -> Path:
+    """Export ``restaurant/category/index`` (:func:`restaurant_pieces`) as OBJ pieces + a URDF, as
+    :func:`write_synthetic_urdf` does; returns the URDF path."""
+    return _write_pieces_urdf(f"restaurant_{category}_{int(index)}", restaurant_pieces(category, index), out_dir,
+                              density, friction)
+
+
+def _write_pieces_urdf(stem: str, pieces, out_dir: Path, density: float, friction: float) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    stem = f"synthetic_{shape}_{int(index)}"
     elems, volume = [], 0.0
-    for k, pts in enumerate(synthetic_pieces(shape, index)):
+    for k, pts in enumerate(pieces):
         v, tri, vol = _hull(pts)
         volume += vol
         mesh = f"{stem}_{k}.obj"
@@ -308,7 +354,7 @@ class ObjectSpec:
 
     name: str
     urdf: Path
-    source: str  # "pybullet_data" | "file" | "synthetic"
+    source: str  # "pybullet_data" | "file" | "synthetic" | "restaurant"
 
 
 def _pybullet_data_dir() -> Path:
@@ -320,6 +366,7 @@ def _pybullet_data_dir() -> Path:
 
 _RANDOM = re.compile(r"random_urdfs/(\d{3,4})(?:/\1\.urdf)?")
 _SYNTH = re.compile(r"synthetic/([a-z_]+)(?:/(\d+))?")
+_REST = re.compile(r"restaurant/([a-z_]+)(?:/(\d+))?")
 
 
 def resolve_object(name: str, cache_dir: Path | None = None) -> ObjectSpec:
@@ -327,13 +374,18 @@ def resolve_object(name: str, cache_dir: Path | None = None) -> ObjectSpec:
 
     ``name`` is an alias (:data:`ALIASES`), ``random_urdfs/NNN`` (``pybullet_data``), a path to a
     ``.urdf`` file (absolute, relative to the working directory, or inside ``pybullet_data``) or
-    ``synthetic/SHAPE[/INDEX]`` (written to ``cache_dir``, a temporary folder by default).
+    ``synthetic/SHAPE[/INDEX]`` or ``restaurant/CATEGORY[/INDEX]`` (written to ``cache_dir``, a
+    temporary folder by default).
     """
     name = str(name).strip()
     m = _SYNTH.fullmatch(name)
     if m:
         folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.mkdtemp(prefix="graspzoo-sim-"))
         return ObjectSpec(name, write_synthetic_urdf(m.group(1), int(m.group(2) or 0), folder), "synthetic")
+    m = _REST.fullmatch(name)
+    if m:
+        folder = Path(cache_dir) if cache_dir is not None else Path(tempfile.mkdtemp(prefix="graspzoo-sim-"))
+        return ObjectSpec(name, write_restaurant_urdf(m.group(1), int(m.group(2) or 0), folder), "restaurant")
     if name in ALIASES:
         path, source = _pybullet_data_dir() / ALIASES[name], "pybullet_data"
     elif _RANDOM.fullmatch(name):
@@ -346,7 +398,7 @@ def resolve_object(name: str, cache_dir: Path | None = None) -> ObjectSpec:
             path, source = (inside, "pybullet_data") if inside.is_file() else (path.resolve(), "file")
     else:
         raise DataError(f"object {name!r}: not a known object; expected one of {', '.join(ALIASES)}, "
-                        f"random_urdfs/NNN, synthetic/SHAPE[/INDEX] or a path to a .urdf file")
+                        f"random_urdfs/NNN, synthetic/SHAPE[/INDEX], restaurant/CATEGORY[/INDEX] or a path to a .urdf file")
     if not path.is_file():
         raise DataError(f"object {name!r}: URDF not found: {path}")
     return ObjectSpec(name, path, source)
