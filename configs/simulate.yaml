@@ -24,7 +24,11 @@ attempts: 3             # object poses per object (seeded)
 grasps_per_object: 3    # ranked grasps tried on each pose
 seed: 0
 images: true            # PNG of each camera view with the ranked grasps drawn
-views: top              # top (the depth camera) | ortho (needs zoo.ortho's grasps on orthographic views)
+views: top              # top (the depth camera) | ortho (GOOD's most informative orthographic view, zoo/sim/ortho.py)
+ortho:                  # views=ortho settings
+  order_bins: 15        # GOOD bins per side that rank the three views (15: GOOD's default)
+  order: reference      # reference (PCL's GOOD: entropy, then increasing variance) | spatial | entropy
+  pixel: null           # metres per view pixel; null = the camera's at the table (z / fx)
 device: cpu
 name: null              # run name; default simulate-<model>
 runs_root: checkpoints  # results go to <runs_root>/<name>/<timestamp>/

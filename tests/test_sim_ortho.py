@@ -229,3 +229,59 @@ def test_ortho_protocol_on_a_synthetic_object(pb, tmp_path):
     for rec in res["attempts"]:
         m = np.asarray(rec["grasp"]["rotation"]).reshape(3, 3)
         assert m[2, 2] > 0.99                                           # a flat box: the top view, from above
+
+
+def test_restaurant_objects_and_the_thesis_preset(pb, tmp_path, run_zoo):
+    from datamodules.objects import OBJECT_CLASSES
+    from zoo.sim.world import World, resolve_object
+
+    spec = resolve_object("restaurant/mug/1", tmp_path)
+    assert spec.source == "restaurant" and spec.urdf.is_file()
+    assert len(list(tmp_path.glob("restaurant_mug_1_*.obj"))) == 2          # body and handle
+    with World(CAM) as w:
+        w.reset()
+        w.add_object(spec, 0.0, 0.0, 0.0)
+        w.settle()
+        assert w.object_bottom() == pytest.approx(0.0, abs=0.004)           # standing on the table
+    res = run_zoo("simulate", "ckpt=x.ckpt", "preset=thesis", "views=ortho", "--cfg", "job")
+    assert res.returncode == 0, res.stderr
+    import yaml
+
+    cfg = yaml.safe_load(res.stdout)
+    assert cfg["objects"] == [f"restaurant/{c}/{i}" for c in OBJECT_CLASSES for i in range(3)]
+    assert cfg["attempts"] == 3 and cfg["grasps_per_object"] == 1 and cfg["execution"]["stop_on_success"] is False
+
+
+def test_simulate_views_ortho_end_to_end(pb, tmp_path, run_zoo):
+    """`zoo simulate views=ortho` on one object: each executed grasp approaches orthogonally to its
+    view plane (the gripper's z is the view normal), from the camera's side, above the table."""
+    import json
+
+    import lightning as L
+    import torch
+
+    from zoo.planar import GGCNN
+
+    torch.manual_seed(0)
+    model = GGCNN(quality_threshold=0.1)
+    with torch.no_grad():
+        model.net.heads["quality"].bias.fill_(1.0)          # untrained weights, but grasps above the threshold
+    ckpt = tmp_path / "ggcnn.ckpt"
+    torch.save({"state_dict": model.state_dict(), "hyper_parameters": dict(model.hparams), "zoo_model": "ggcnn",
+                "pytorch-lightning_version": L.__version__}, ckpt)
+    out = tmp_path / "run"
+    res = run_zoo("simulate", f"ckpt={ckpt}", "objects=[restaurant/mug/0]", "attempts=1", "grasps_per_object=2",
+                  "views=ortho", f"run_dir={out}", "images=true", "execution.stop_on_success=false")
+    assert res.returncode == 0, res.stderr
+    result = json.loads((out / "sim_results.json").read_text())
+    assert result["views"] == "ortho" and result["per_category"]["restaurant/mug"]["objects"] == 1
+    executed = [r for r in result["attempts"] if "steps" in r]
+    assert executed, result["overall"]
+    for rec in executed:
+        g = rec["grasp"]
+        rot = np.asarray(g["rotation"]).reshape(3, 3)
+        assert np.allclose(rot.T @ rot, np.eye(3), atol=1e-9)
+        assert np.allclose(rot[:, 2], g["view_normal"], atol=1e-9)          # approach = -normal of the view plane
+        assert rot[2, 2] >= 0 and g["position"][2] >= 0.004 - 1e-9
+        assert np.hypot(*g["position"][:2]) < 0.45 / math.sqrt(2) + 0.06     # inside the 0.45 m wide view
+    assert (out / "images" / "restaurant_mug_0_t0.png").is_file()

@@ -215,7 +215,11 @@ def cmd_simulate(argv: list[str]) -> int:
     def predict(depth, rgb):
         return model.predict_grasps(depth if mode != "rgb" else None, rgb=rgb if mode != "depth" else None, n=n)
 
-    planner = ortho_planner(model, camera, exe, grip.max_opening, n) if cfg.views == "ortho" else None
+    planner = None
+    if cfg.views == "ortho":
+        from zoo.sim.ortho import ortho_options
+
+        planner = ortho_planner(model, camera, exe, grip.max_opening, n, **ortho_options(cfg.get("ortho")))
     result = run_protocol(predict, objects, camera, attempts=int(cfg.attempts), grasps_per_object=n, seed=int(cfg.seed),
                           params=exe, gripper_params=grip, physics=phys,
                           images_dir=run_dir / "images" if cfg.images else None, progress=True, cache_dir=cache,

@@ -100,6 +100,7 @@ class GraspPose:
     rect: tuple[float, ...]
     clipped: bool
     rotation: tuple[float, ...] | None = None  # 3x3 row-major gripper frame (z away from the object); None: Rz(yaw)
+    view_normal: tuple[float, ...] | None = None  # views=ortho: the view plane's normal, towards the viewer (world)
 
     def matrix(self) -> np.ndarray:
         """The gripper frame's rotation (columns: closing axis x, jaw axis y, z away from the object)."""

@@ -44,7 +44,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["camera_points", "view_pixel", "gripper_pose", "ortho_planner", "ORDER_BINS"]
+__all__ = ["camera_points", "view_pixel", "gripper_pose", "ortho_planner", "ortho_options", "ORDER_BINS", "TABLE"]
 
 ORDER_BINS = 15           # bins per side of the GOOD distributions that rank the views
 MIN_POINTS = 10
@@ -87,7 +87,29 @@ def gripper_pose(grasp, params, max_opening: float, rect=None):
     r = tuple(float(x) for x in np.asarray(rect, np.float64).reshape(-1)) if rect is not None else ()
     return GraspPose(position=tuple(float(c) for c in tip), yaw=float(yaw), opening=opening, width=float(grasp.width),
                      jaw=float(grasp.jaw), surface_z=float(pose[2, 3]), quality=float(grasp.quality), rect=r,
-                     clipped=bool(grasp.width > max_opening), rotation=tuple(float(x) for x in rot.ravel()))
+                     clipped=bool(grasp.width > max_opening), rotation=tuple(float(x) for x in rot.ravel()),
+                     view_normal=tuple(float(x) for x in -pose[:3, 2]))
+
+
+def ortho_options(node) -> dict:
+    """The ``ortho`` node of ``configs/simulate.yaml`` -> keyword arguments of :func:`ortho_planner`
+    (``order_bins``, ``order``, ``pixel``), or ``ConfigError("ortho.KEY", ...)``."""
+    from zoo.errors import ConfigError
+    from zoo.ortho.good import ORDERS
+
+    opts = dict(node or {})
+    unknown = sorted(set(opts) - {"order_bins", "order", "pixel"})
+    if unknown:
+        raise ConfigError(f"ortho.{unknown[0]}", "unknown key; expected order_bins, order, pixel")
+    b = opts.get("order_bins", ORDER_BINS)
+    if isinstance(b, bool) or not isinstance(b, int) or b < 1:
+        raise ConfigError("ortho.order_bins", f"must be an integer >= 1, got {b!r}")
+    if opts.get("order", "reference") not in ORDERS:
+        raise ConfigError("ortho.order", f"must be one of {', '.join(ORDERS)}, got {opts.get('order')!r}")
+    px = opts.get("pixel")
+    if px is not None and not (isinstance(px, (int, float)) and not isinstance(px, bool) and px > 0):
+        raise ConfigError("ortho.pixel", f"must be > 0 metres per pixel or null (the camera's), got {px!r}")
+    return opts
 
 
 def ortho_planner(model, camera, params, max_opening: float, n: int, order_bins: int = ORDER_BINS,
