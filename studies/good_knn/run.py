@@ -44,6 +44,7 @@ def main(argv=None) -> int:
     ap.add_argument("--features", default="good,ggcnn")
     ap.add_argument("--out", default=str(ROOT / "studies" / "good_knn"))
     ap.add_argument("--n-per-class", type=int, default=40)
+    ap.add_argument("--studies", default="k,bins", help="which of k, bins")
     args = ap.parse_args(argv)
 
     from datamodules.objects import SyntheticObjectDataset, kfold_splits
@@ -61,9 +62,14 @@ def main(argv=None) -> int:
         import zoo
 
         model = zoo.load(args.ckpt)
-    rows, results = [], {}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    rows, results = [], {}
+    if (out / "trials.csv").is_file() and (out / "results.json").is_file():   # add to an earlier run's tables
+        with open(out / "trials.csv", newline="") as fh:
+            rows = [r for r in csv.DictReader(fh) if r["feature"] not in args.features.split(",")]
+        results = {k: v for k, v in json.loads((out / "results.json").read_text()).items()
+                   if k.split("/")[0] not in args.features.split(",")}
     for feature in args.features.split(","):
         cache: dict[int, np.ndarray] = {}
 
@@ -76,6 +82,8 @@ def main(argv=None) -> int:
             return cache[bins]
 
         for study, values in (("k", KS), ("bins", BINS)):
+            if study not in args.studies.split(","):
+                continue
             acc: dict[str, list[float]] = {}
             for value in values:
                 k, bins = (value, 150) if study == "k" else (3, value)

@@ -6,25 +6,30 @@ grasp network on it and lifts the best rectangle back to the object:
 
 - :func:`view_depth_image` renders the first view (:func:`zoo.ortho.good.orthographic_views`) as
   a depth image in the units the planar models are trained on (metres): a virtual orthographic
-  camera looks along ``−w`` from ``camera_distance`` (default 0.5 m, about the Cornell/GG-CNN
-  camera height) in front of the object's nearest point, so a pixel holds
-  ``camera_distance + (w_max − w) · scale`` with ``w`` the nearest surface in that pixel and
-  ``scale`` metres per cloud unit (1.0 for clouds in metres, e.g. the synthetic and restaurant
-  objects; set it for ModelNet meshes, whose units are arbitrary). Background is the "table"
-  plane at the object's far side, ``camera_distance + (w_max − w_min) · scale``. Sparse clouds
-  leave empty pixels inside the silhouette; a grey closing of the nearness map (dilation fills a
-  hole with the nearest neighbouring surface, erosion restores the outline) with a square kernel
-  of ``close`` pixels fills them — by default ``bins / √N`` rounded up to odd, the typical gap
-  between N surface points spread over a ``bins × bins`` view.
+  camera looks along the projection axis from ``camera_distance`` (default 0.5 m, about the
+  Cornell/GG-CNN camera height) in front of the object's nearest point, so a pixel holds
+  ``camera_distance + (h_max − h) · scale`` with ``h`` the nearest surface in that pixel measured
+  towards the viewer and ``scale`` metres per cloud unit (1.0 for clouds in metres, e.g. the
+  synthetic and restaurant objects; set it for ModelNet meshes, whose units are arbitrary). The
+  viewer is on the ``+w`` side of the view plane, or on the side a given ``toward`` direction
+  points to (``info["side"]`` = ±1). By default the view fills the image (``L / bins`` per pixel)
+  and the background is the plane at the object's far side, ``camera_distance + (h_max − h_min) ·
+  scale``; ``pixel=`` sets metres per pixel (the object centred, at the size a camera of that
+  pixel size gives it) and ``support=`` a plane (the table) that the background rays meet. Sparse
+  clouds leave empty pixels inside the silhouette; a grey closing of the nearness map (dilation
+  fills a hole with the nearest neighbouring surface, erosion restores the outline) with a square
+  kernel of ``close`` pixels fills them — by default the typical gap between the points, rounded
+  up to odd: ``bins / √N`` when the view fills the image, twice ``√(silhouette box area / N)``
+  pixels with ``pixel=``.
 - :func:`predict_view_grasps` runs any planar model's ``predict_grasps`` on that image.
 - :func:`view_grasp_to_6dof` maps a rectangle ``(cx, cy, angle, width, jaw[, quality])`` of the
   view back to a 4 × 4 gripper pose in the cloud's own frame: the approach (pose z axis) is
-  orthogonal to the projection plane, pointing into the object (``−w``); the centre lies on the
-  nearest surface under the rectangle centre, ``insertion`` cloud units deeper; the closing axis
-  (pose x axis) is the rectangle's grasp axis ``cos a · u − sin a · v`` (pixel x = column = u,
-  pixel y = row = v, angle counter-clockwise on screen as in :mod:`zoo.geometry.rectangles`); pose
-  y = z × x. Width and jaw are converted from pixels to metres with the pixel size ``L / bins``
-  times ``scale``.
+  orthogonal to the projection plane, pointing into the object (``−side · w``); the centre lies
+  on the nearest surface under the rectangle centre, ``insertion`` cloud units deeper; the
+  closing axis (pose x axis) is the rectangle's grasp axis ``cos a · c − sin a · r`` with ``c``,
+  ``r`` the frame axes of the image columns and rows (``info["plane"]``; pixel x = column, pixel y
+  = row, angle counter-clockwise on screen as in :mod:`zoo.geometry.rectangles`); pose y = z × x.
+  Width and jaw are converted from pixels to metres with the pixel size.
 """
 from __future__ import annotations
 
@@ -119,9 +124,12 @@ def view_depth_image(points, bins: int = 300, camera_distance: float = 0.5, scal
     # nearness in (0, 1]: 1 on the surface nearest the viewer, above 0 on the farthest (a margin)
     np.maximum.at(near, r[inside] * size + c[inside], 1.0 - (h.max() - h[inside]) / ((1.0 + DEPTH_MARGIN) * L))
     near = near.reshape(size, size).astype(np.float32)
-    if close is None:
-        occupied = max(int(np.count_nonzero(near)), 1)
-        k = _auto_close(size, len(p)) if pixel is None else _auto_close(int(math.sqrt(occupied) * 1.5), int(inside.sum()))
+    if close is None and pixel is None:
+        k = _auto_close(size, len(p))
+    elif close is None:                                           # twice the typical gap between the points
+        box = np.ptp(local[inside][:, [col, row]], 0) / units + 1
+        k = int(math.ceil(2 * math.sqrt(float(box[0] * box[1]) / int(inside.sum()))))
+        k = k if k % 2 else k + 1
     else:
         k = int(close)
     if k < 1:
