@@ -285,3 +285,26 @@ def test_simulate_views_ortho_end_to_end(pb, tmp_path, run_zoo):
         assert rot[2, 2] >= 0 and g["position"][2] >= 0.004 - 1e-9
         assert np.hypot(*g["position"][:2]) < 0.45 / math.sqrt(2) + 0.06     # inside the 0.45 m wide view
     assert (out / "images" / "restaurant_mug_0_t0.png").is_file()
+
+
+def test_ortho_options_and_categories_are_checked():
+    from zoo.errors import ConfigError, DataError
+    from zoo.sim.execute import object_category
+    from zoo.sim.ortho import ortho_options
+
+    assert ortho_options({"order_bins": 300, "order": "spatial"}) == {"order_bins": 300, "order": "spatial"}
+    for bad, key in (({"order_bins": 0}, "ortho.order_bins"), ({"order": "random"}, "ortho.order"),
+                     ({"pixel": -1.0}, "ortho.pixel"), ({"bins": 3}, "ortho.bins")):
+        with pytest.raises(ConfigError, match=key):
+            ortho_options(bad)
+    assert object_category("restaurant/mug/2") == "restaurant/mug" and object_category("mug") == "mug"
+    assert object_category("synthetic/box") == "synthetic/box" and object_category("random_urdfs/000") == "random_urdfs"
+    cloud = _box_top()
+    with pytest.raises(ConfigError, match="pixel"):
+        view_depth_image(cloud, bins=64, pixel=0.0)
+    with pytest.raises(DataError, match="toward"):
+        view_depth_image(cloud, bins=64, toward=[0.0, 0.0, 0.0])
+    with pytest.raises(DataError, match="support"):
+        view_depth_image(cloud, bins=64, support=((0, 0, 0), (0, 0, 0)))
+    with pytest.raises(DataError, match="no point"):           # 2 pixels of 1 um at the centre: between grid points
+        view_depth_image(cloud, bins=2, pixel=1e-6)
