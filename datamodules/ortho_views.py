@@ -103,7 +103,7 @@ class OrthoViewGenerator:
         pixel = cam.height / cam.fx
         view, info = view_depth_image(pts, bins=size, pixel=pixel, toward=-pts.mean(0), support=support,
                                       order_bins=self.order_bins)
-        R, (col, row, w), side = info["R"], info["plane"], info["side"]
+        R, w, side = info["R"], info["plane"][2], info["side"]
         if side * R[w] @ np.array([0.0, 0.0, -1.0]) < math.cos(math.radians(self.max_tilt)):
             return None
         grasps, keep = self._move(s["grasps"], depth, obj, info, cam)

@@ -402,10 +402,11 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
         views = kwargs.pop("views", "top")      # ortho: the scenes as orthographic views (datamodules/ortho_views.py)
         if views not in ("top", "ortho"):
             raise ConfigError("data.generator.views", f"must be top or ortho, got {views!r}")
+        make = SyntheticPlanarGenerator
         if views == "ortho":
-            from datamodules.ortho_views import OrthoViewGenerator as SyntheticPlanarGenerator  # noqa: F811
+            from datamodules.ortho_views import OrthoViewGenerator as make
         try:
-            gen = SyntheticPlanarGenerator(**kwargs)
+            gen = make(**kwargs)
         except (TypeError, ValueError) as exc:
             raise ConfigError("data.generator", str(exc)) from None
         out, start = {}, 0
