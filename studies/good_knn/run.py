@@ -65,11 +65,12 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows, results = [], {}
+    redo = {(f, st) for f in args.features.split(",") for st in args.studies.split(",")}
     if (out / "trials.csv").is_file() and (out / "results.json").is_file():   # add to an earlier run's tables
         with open(out / "trials.csv", newline="") as fh:
-            rows = [r for r in csv.DictReader(fh) if r["feature"] not in args.features.split(",")]
+            rows = [r for r in csv.DictReader(fh) if (r["feature"], r["study"]) not in redo]
         results = {k: v for k, v in json.loads((out / "results.json").read_text()).items()
-                   if k.split("/")[0] not in args.features.split(",")}
+                   if tuple(k.split("/")) not in redo}
     for feature in args.features.split(","):
         cache: dict[int, np.ndarray] = {}
 
