@@ -2,8 +2,12 @@
 # (zoo/sim). Each object alone; `attempts` seeded poses per object; on each pose the model's
 # `grasps_per_object` best grasps are each executed from a fresh reset (a rank that succeeded
 # is not tried again while stop_on_success). Needs the sim extra: pip install -e ".[sim]".
+defaults:
+  - _self_
+  - preset: null        # preset=thesis: the orthographic thread's 10 categories x 3 instances x 3 grasps (configs/preset/)
+
 ckpt: ???
-objects:                # aliases (zoo.sim.world.ALIASES), random_urdfs/NNN, synthetic/SHAPE[/INDEX], or a .urdf path
+objects:                # aliases (zoo.sim.world.ALIASES), random_urdfs/NNN, synthetic/SHAPE[/INDEX], restaurant/CATEGORY[/INDEX], or a .urdf path
   - cube
   - jenga
   - lego
@@ -20,7 +24,11 @@ attempts: 3             # object poses per object (seeded)
 grasps_per_object: 3    # ranked grasps tried on each pose
 seed: 0
 images: true            # PNG of each camera view with the ranked grasps drawn
-views: top              # top (the depth camera) | ortho (needs zoo.ortho's grasps on orthographic views)
+views: top              # top (the depth camera) | ortho (GOOD's most informative orthographic view, zoo/sim/ortho.py)
+ortho:                  # views=ortho settings
+  order_bins: 15        # GOOD bins per side that rank the three views (15: GOOD's default)
+  order: reference      # reference (PCL's GOOD: entropy, then increasing variance) | spatial | entropy
+  pixel: null           # metres per view pixel; null = the camera's at the table (z / fx)
 device: cpu
 name: null              # run name; default simulate-<model>
 runs_root: checkpoints  # results go to <runs_root>/<name>/<timestamp>/

@@ -76,6 +76,7 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
         n_test: int = 200,
         augment: dict | None = None,
         generator: dict | None = None,
+        generator_factory=None,
         root: str | None = None,
         pin_memory: bool = False,
         split: str = "image",
@@ -120,6 +121,10 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
         self.sizes = {"train": int(n_train), "val": int(n_val), "test": int(n_test)}
         self.augment = aug
         self.generator_kwargs = dict(generator or {})
+        if generator_factory is not None and not callable(generator_factory):
+            raise ConfigError("data.generator_factory", f"must be a generator class (a _target_ with _partial_: true), "
+                                                        f"got {generator_factory!r}")
+        self.generator_factory = generator_factory or SyntheticPlanarGenerator
         self.root = root
         self.pin_memory = pin_memory
         self.split_settings = {"split": split, "folds": int(folds), "fold": int(fold),
@@ -141,13 +146,13 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
         gen = getattr(self.datasets.get("train"), "generator", None)
         if gen is None and self.source == "synthetic":
             kwargs = {"size": (self.image_size, self.image_size), **self.generator_kwargs, "seed": self.seed}
-            gen = SyntheticPlanarGenerator(**kwargs)
+            gen = self.generator_factory(**kwargs)
         return None if gen is None else float(gen.camera.height / gen.camera.fx)
 
     def _synthetic(self) -> dict[str, PlanarDataset]:
         kwargs = {"size": (self.image_size, self.image_size), **self.generator_kwargs, "seed": self.seed}
         try:
-            gen = SyntheticPlanarGenerator(**kwargs)
+            gen = self.generator_factory(**kwargs)
         except (TypeError, ValueError) as exc:
             raise ConfigError("data.generator", str(exc)) from None
         out, start = {}, 0

@@ -203,7 +203,7 @@ def run(argv: list[str]) -> int:
     check_output_path(cfg.run_dir or cfg.runs_root, "run_dir" if cfg.run_dir else "runs_root", directory=True)
     import tempfile
 
-    from zoo.sim.execute import markdown_table, ortho_planner, run_protocol
+    from zoo.sim.execute import category_table, markdown_table, run_protocol
     from zoo.sim.world import resolve_object
 
     cache = Path(tempfile.mkdtemp(prefix="graspzoo-sim-"))
@@ -225,7 +225,11 @@ def run(argv: list[str]) -> int:
     def predict(depth, rgb):
         return model.predict_grasps(depth if mode != "rgb" else None, rgb=rgb if mode != "depth" else None, n=n)
 
-    planner = ortho_planner(model, camera, exe, grip.max_opening, n) if cfg.views == "ortho" else None
+    planner = None
+    if cfg.views == "ortho":
+        from zoo.sim.ortho import ortho_options, ortho_planner
+
+        planner = ortho_planner(model, camera, exe, grip.max_opening, n, **ortho_options(cfg.get("ortho")))
     result = run_protocol(predict, objects, camera, attempts=int(cfg.attempts), grasps_per_object=n, seed=int(cfg.seed),
                           params=exe, gripper_params=grip, physics=phys,
                           images_dir=run_dir / "images" if cfg.images else None, progress=True, cache_dir=cache,
@@ -235,6 +239,8 @@ def run(argv: list[str]) -> int:
     result["model"] = model.zoo_name
     result["camera_note"] = note
     table = markdown_table(result)
+    if any(c["objects"] > 1 for c in result["per_category"].values()):
+        table += "\n" + category_table(result)
     (run_dir / "sim_results.json").write_text(json.dumps(result, indent=2))
     (run_dir / "sim_results.md").write_text(f"# zoo simulate: {ckpt}\n\n{note}\n\n{table}")
     print(note)

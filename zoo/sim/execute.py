@@ -19,7 +19,7 @@ descend along the camera axis, close until contact force or full closure, lift b
 ``lift_height``, hold for ``hold_time``; success if the object's lowest point is then at least
 ``success_height`` above the table.
 
-With ``views=ortho`` (:func:`ortho_planner`) the grasps come from :mod:`zoo.ortho.grasps` on the
+With ``views=ortho`` (:func:`zoo.sim.ortho.ortho_planner`) the grasps come from :mod:`zoo.ortho.grasps` on the
 most informative orthographic view of the object's visible points and are executed as 6-DoF
 grasps along their own approach.
 
@@ -55,10 +55,11 @@ __all__ = [
     "grasp_pose_to_rect",
     "object_pose_for",
     "top_down_planner",
-    "ortho_planner",
     "execute_grasp",
     "run_protocol",
     "markdown_table",
+    "category_table",
+    "object_category",
 ]
 
 
@@ -98,6 +99,7 @@ class GraspPose:
     rect: tuple[float, ...]
     clipped: bool
     rotation: tuple[float, ...] | None = None  # 3x3 row-major gripper frame (z away from the object); None: Rz(yaw)
+    view_normal: tuple[float, ...] | None = None  # views=ortho: the view plane's normal, towards the viewer (world)
 
     def matrix(self) -> np.ndarray:
         """The gripper frame's rotation (columns: closing axis x, jaw axis y, z away from the object)."""
@@ -254,47 +256,6 @@ def top_down_planner(predict: Callable, camera, params: SimParams, max_opening: 
     return plan
 
 
-def ortho_planner(model, camera, params: SimParams, max_opening: float, n: int) -> Callable:
-    """``views=ortho``: the object's points seen by the depth camera (back-projected pixels more than
-    5 mm above the table, in world metres) -> :func:`zoo.ortho.grasps.predict_view_grasps` (a planar
-    model on the most informative orthographic view) -> 6-DoF grasps executed along their approach.
-
-    The gripper frame is the view grasp's pose with z reversed (the view pose's z is the approach,
-    the gripper's z points away from the object); the fingertips go ``grasp_depth`` beyond the
-    surface point along the approach, and no lower than ``table_clearance``. A grasp whose
-    approach rises (it would come from under the table) is not executed and counts as a failed
-    attempt of reason ``from_below``.
-    """
-    from zoo.ortho.grasps import predict_view_grasps
-
-    def plan(depth, rgb):
-        h, w = depth.shape
-        vv, uu = np.mgrid[0:h, 0:w]
-        pts = pixel_to_world(uu, vv, depth, camera).reshape(-1, 3)
-        keep = (depth.reshape(-1) > 0) & (pts[:, 2] > 0.005)
-        pts = pts[keep]
-        if len(pts) < 10:
-            return depth, np.zeros((0, 6)), []
-        out = predict_view_grasps(model, pts, n=n)
-        poses = []
-        flip = np.diag([1.0, -1.0, -1.0])
-        for r, g in zip(np.asarray(out["rects"], np.float64).reshape(-1, 6), out["grasps"]):
-            rot = g.pose[:3, :3] @ flip
-            if rot[2, 2] < 0.0:  # the approach rises: it comes from under the table
-                poses.append("from_below")
-                continue
-            tip = g.pose[:3, 3] + g.pose[:3, 2] * params.grasp_depth
-            tip[2] = max(tip[2], params.table_clearance)
-            yaw = math.atan2(rot[1, 0], rot[0, 0])
-            poses.append(GraspPose(position=tuple(float(c) for c in tip), yaw=float(yaw), opening=float(min(g.width, max_opening)),
-                                   width=float(g.width), jaw=float(g.jaw), surface_z=float(g.pose[2, 3]),
-                                   quality=float(g.quality), rect=tuple(float(x) for x in r), clipped=bool(g.width > max_opening),
-                                   rotation=tuple(float(x) for x in rot.ravel())))
-        return out["depth"], np.asarray(out["rects"], np.float64).reshape(-1, 6), poses
-
-    return plan
-
-
 # --------------------------------------------------------------------------------------------
 # the protocol
 # --------------------------------------------------------------------------------------------
@@ -320,12 +281,13 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
 
     ``predict(depth, rgb) -> (k, 6)`` ranked rectangles (e.g. a planar model's
     ``predict_grasps``), executed top-down (:func:`top_down_planner`); or ``planner(depth, rgb)
-    -> (image, rows, poses)`` for other ways to plan (:func:`ortho_planner`). Objects are resolved first (a missing URDF fails before any
+    -> (image, rows, poses)`` for other ways to plan (:func:`zoo.sim.ortho.ortho_planner`). Objects are resolved first (a missing URDF fails before any
     simulation). Keys: ``overall`` (``attempts``, ``successes``, ``grasp_success``,
     ``executed_attempts`` / ``executed_success`` (leaving out attempts with no grasp to execute), ``objects``,
     ``objects_grasped``, ``object_success``, ``reasons``), ``per_object`` (name -> the same
     per object), ``per_rank`` (rank -> attempts/successes/rate), ``attempts`` (one record per
-    executed attempt), ``seconds``.
+    executed attempt), ``per_category`` (:func:`object_category` -> objects, objects grasped, object
+    success, attempts, successes, grasp success), ``seconds``.
     """
     import tempfile
 
@@ -436,12 +398,43 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
                "objects": len(per_object), "objects_grasped": grasped,
                "object_success": grasped / len(per_object) if per_object else 0.0,
                "reasons": dict(sorted(reasons.items()))}
+    per_category: dict = {}
+    for name, o in per_object.items():
+        c = per_category.setdefault(object_category(name), {"objects": 0, "objects_grasped": 0, "attempts": 0, "successes": 0})
+        c["objects"] += 1
+        c["objects_grasped"] += int(o["grasped"])
+        c["attempts"] += o["attempts"]
+        c["successes"] += o["successes"]
+    for c in per_category.values():
+        c["object_success"] = c["objects_grasped"] / c["objects"]
+        c["grasp_success"] = c["successes"] / c["attempts"] if c["attempts"] else 0.0
     per_rank = {str(r + 1): {"attempts": int(rank_att[r]), "successes": int(rank_succ[r]),
                              "grasp_success": float(rank_succ[r] / rank_att[r]) if rank_att[r] else 0.0} for r in range(G)}
-    return {"overall": overall, "per_object": per_object, "per_rank": per_rank, "attempts": records,
+    return {"overall": overall, "per_object": per_object, "per_category": per_category, "per_rank": per_rank,
+            "attempts": records,
             "protocol": {"attempts": attempts, "grasps_per_object": G, "seed": int(seed),
                          "execution": asdict(params), "gripper": asdict(gripper_params), "camera": camera.to_dict()},
             "seconds": time.perf_counter() - t0}
+
+
+def object_category(name: str) -> str:
+    """The category of an object name: the name without a trailing ``/INDEX`` (``restaurant/mug/2`` ->
+    ``restaurant/mug``); names without an index are their own category."""
+    head, _, tail = str(name).rpartition("/")
+    return head if head and tail.isdigit() else str(name)
+
+
+def category_table(result: dict) -> str:
+    """Object success and total (grasp) success per category of a :func:`run_protocol` result, in Markdown."""
+    lines = ["| category | objects grasped | object success | grasps | successes | total success |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for name, c in result["per_category"].items():
+        lines.append(f"| {name} | {c['objects_grasped']}/{c['objects']} | {c['object_success']:.1%} | {c['attempts']} | "
+                     f"{c['successes']} | {c['grasp_success']:.1%} |")
+    ov = result["overall"]
+    lines.append(f"| **all** | {ov['objects_grasped']}/{ov['objects']} | **{ov['object_success']:.1%}** | {ov['attempts']} | "
+                 f"{ov['successes']} | **{ov['grasp_success']:.1%}** |")
+    return "\n".join(lines) + "\n"
 
 
 def markdown_table(result: dict) -> str:
