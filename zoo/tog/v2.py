@@ -37,6 +37,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from zoo.errors import check
+from zoo.tog import contact
 from zoo.tog.module import TOGModule, check_grouping, grasp_centres
 from zoo.tog.pointops import FeaturePropagation, SetAbstraction, SetAbstractionMSG, index_points, knn, mlp, three_interpolate
 
@@ -181,20 +182,41 @@ class TOGv2(TOGModule):
         l0_f = self.fp1(points, l1_xyz, points, l1_f)
         return {"xyz": points, "feat": l0_f, "l1_xyz": l1_xyz * cs, "l1_feat": l1_f, "g": g}
 
-    def grasp_logits(self, enc: dict[str, torch.Tensor], control_points: torch.Tensor) -> torch.Tensor:
-        """Logits ``(B, G)`` of control points ``(B, G, 6, 3)`` (metres) against an :meth:`encode` result."""
+    def grasp_logits(self, enc: dict[str, torch.Tensor], control_points: torch.Tensor, reference: bool = False) -> torch.Tensor:
+        """Logits ``(B, G)`` of control points ``(B, G, 6, 3)`` (metres) against an :meth:`encode` result.
+
+        Without autograd on the CPU the contact features come from the compiled kernels of
+        :mod:`zoo.tog.contact` (grid kNN, fused contact MLP: the same function, no ``(6G, k, C)``
+        tensor); ``reference=True`` (and every other case: training, CUDA) runs the torch path.
+        """
         b, g = control_points.shape[:2]
         control_points = control_points / self.hparams.coord_scale
         xyz = enc["xyz"]
         k = min(self.hparams.knn, xyz.shape[1])
         q = control_points.reshape(b, g * 6, 3)
-        _, idx = knn(q, xyz, k)                                             # (B, 6G, k)
         pre = self.contact_in(torch.cat([xyz, enc["feat"]], -1))           # W_x p + W_F F + b, per point
         shift = q @ self.contact_in.weight[:, :3].T                         # W_x c, per control point
-        h = index_points(pre, idx) - shift.unsqueeze(2)                     # = W [p − c; F] + b
-        h = self.contact_mlp(h).amax(2).reshape(b, g, -1)                   # (B, G, 6·contact_width)
+        if not reference and self._compiled_contacts(pre, q):
+            ln1, _, lin, ln2, _ = self.contact_mlp
+            h = torch.stack([contact.contact_features(pre[i], xyz[i], q[i], shift[i], k, ln1, lin, ln2) for i in range(b)])
+            h = h.reshape(b, g, -1)
+        else:
+            _, idx = knn(q, xyz, k)                                         # (B, 6G, k)
+            h = index_points(pre, idx) - shift.unsqueeze(2)                 # = W [p − c; F] + b
+            h = self.contact_mlp(h).amax(2).reshape(b, g, -1)               # (B, G, 6·contact_width)
         z = torch.cat([h, control_points.reshape(b, g, 18), enc["g"][:, None].expand(-1, g, -1)], -1)
         return self.grasp_head(z)[..., 0]
+
+    def _compiled_contacts(self, pre: torch.Tensor, q: torch.Tensor) -> bool:
+        """Whether :mod:`zoo.tog.contact`'s kernels compute this call's contact features exactly:
+        CPU float32 tensors, no gradient wanted, the contact MLP as built here."""
+        if not contact.available() or pre.device.type != "cpu" or pre.dtype != torch.float32 or q.dtype != torch.float32:
+            return False
+        if torch.is_grad_enabled() and (pre.requires_grad or q.requires_grad):
+            return False
+        kinds = [type(m) for m in self.contact_mlp]
+        return kinds == [nn.LayerNorm, nn.ReLU, nn.Linear, nn.LayerNorm, nn.ReLU] and all(
+            m.elementwise_affine and tuple(m.normalized_shape) == (m.weight.shape[0],) for m in self.contact_mlp if isinstance(m, nn.LayerNorm))
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         """Batch -> ``logits (B, G)``, ``affordance_logits (B, M)`` at ``affordance_xyz (B, M, 3)``."""

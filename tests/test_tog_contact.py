@@ -1,0 +1,152 @@
+"""TOG-v2's compiled grasp-head kernels (zoo/tog/contact.py) against the torch path they replace."""
+import numpy as np
+import pytest
+import torch
+
+from zoo.geometry.poses import control_points
+from zoo.tog import TOGv2, contact
+from zoo.tog.pointops import knn
+
+pytestmark = [pytest.mark.usefixtures("one_thread"),
+              pytest.mark.skipif(not contact.available(), reason="numba is not installed")]
+
+
+def brute_knn_sets(query, xyz, k):
+    d2 = ((query[:, None].astype(np.float64) - xyz[None].astype(np.float64)) ** 2).sum(-1)
+    return np.sort(d2, 1)[:, :k], d2
+
+
+def random_poses(n, gen, spread=0.05):
+    q = torch.randn(n, 4, generator=gen)
+    q = q / q.norm(dim=1, keepdim=True)
+    w, x, y, z = q.unbind(1)
+    rot = torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+                       2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+                       2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], 1).view(n, 3, 3)
+    poses = torch.eye(4).repeat(n, 1, 1)
+    poses[:, :3, :3] = rot
+    poses[:, :3, 3] = torch.randn(n, 3, generator=gen) * spread
+    return poses
+
+
+@pytest.mark.parametrize("shape", ["ellipsoid", "flat", "line", "duplicates", "tiny"])
+def test_grid_knn_is_exact(shape):
+    rng = np.random.default_rng(3)
+    n = {"tiny": 17, "duplicates": 300}.get(shape, 700)
+    xyz = rng.normal(size=(n, 3))
+    if shape == "ellipsoid":
+        xyz = xyz / np.linalg.norm(xyz, axis=1, keepdims=True) * [1.6, 1.0, 0.8]
+    elif shape == "flat":
+        xyz[:, 2] = 0.0
+    elif shape == "line":
+        xyz[:, 1:] = 0.0
+    elif shape == "duplicates":
+        xyz = np.concatenate([xyz, xyz[rng.integers(0, n, 400)]])
+    xyz = xyz.astype(np.float32)
+    # queries on, near and far from the cloud (tens of cloud sizes away)
+    query = np.concatenate([xyz[:50] + rng.normal(size=xyz[:50].shape) * 0.01, rng.normal(size=(300, 3)) * 2,
+                            rng.normal(size=(20, 3)) * 40]).astype(np.float32)
+    for k in (1, 4, 16, 17):
+        if k > len(xyz):
+            continue
+        idx, ambiguous = contact.grid_knn(query, xyz, k)
+        want, d2 = brute_knn_sets(query, xyz, k)
+        got = np.sort(np.take_along_axis(d2, idx, 1), 1)
+        assert idx.shape == (len(query), k) and (idx >= 0).all() and (idx < len(xyz)).all()
+        assert all(len(set(row)) == k for row in idx), "an index repeats within a row"
+        np.testing.assert_array_equal(got, want)
+        if shape == "duplicates":
+            assert not ambiguous.all()
+
+
+def test_grid_knn_flags_ties_at_the_kth_neighbour():
+    # query at the origin, points on a sphere: every distance ties -> flagged (unless k = N)
+    xyz = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1], [3, 0, 0]], np.float32)
+    q = np.zeros((1, 3), np.float32)
+    assert contact.grid_knn(q, xyz, 2)[1][0]
+    assert not contact.grid_knn(q, xyz, 6)[1][0]          # the 7th is well beyond the 6th
+    # the same point twice at the boundary is no ambiguity (same coordinates, same features)
+    xyz2 = np.array([[1, 0, 0], [2, 0, 0], [2, 0, 0], [5, 0, 0]], np.float32)
+    assert not contact.grid_knn(q, xyz2, 2)[1][0]
+    with pytest.raises(ValueError, match="k=5"):
+        contact.grid_knn(q, xyz2, 5)
+
+
+def perturbed_v2(seed=0, **kwargs):
+    """A TOG-v2 with random weights and LayerNorm affines away from their (1, 0) init, negative
+    scales included, so that no step of the fused kernel can lean on the initial values."""
+    torch.manual_seed(seed)
+    model = TOGv2(**kwargs).eval()
+    with torch.no_grad():
+        for m in model.modules():
+            if isinstance(m, torch.nn.LayerNorm):
+                m.weight.copy_(torch.randn_like(m.weight))
+                m.bias.copy_(torch.randn_like(m.bias) * 0.5)
+    return model
+
+
+@pytest.mark.parametrize("case", ["default", "resampled", "near"])
+def test_fast_grasp_logits_match_the_torch_path(case):
+    gen = torch.Generator().manual_seed(1)
+    model = perturbed_v2()
+    n_pts = 300 if case == "resampled" else 1024  # resampled: the cloud holds repeated points
+    pts = torch.randn(n_pts, 3, generator=gen)
+    pts = pts / pts.norm(dim=1, keepdim=True) * torch.tensor([0.08, 0.05, 0.04])
+    poses = random_poses(1500, gen, spread=0.01 if case == "near" else 0.05)
+    cps = torch.as_tensor(control_points(poses), dtype=torch.float32)[None]
+    with torch.no_grad():
+        enc = model.encode(model.resample(pts)[None], torch.tensor([0]), torch.tensor([-1]))
+        ref = model.grasp_logits(enc, cps, reference=True)
+        fast = model.grasp_logits(enc, cps)
+    assert fast.shape == ref.shape == (1, 1500)
+    assert (torch.sigmoid(fast) - torch.sigmoid(ref)).abs().max() <= 1e-5
+    assert (fast - ref).abs().max() <= 1e-4 * max(1.0, ref.abs().max().item())
+
+
+def test_score_uses_the_kernels_and_agrees_with_the_torch_path(monkeypatch):
+    gen = torch.Generator().manual_seed(2)
+    model = perturbed_v2(seed=1, knn=8, contact_width=16, width=8)
+    pts = torch.randn(1024, 3, generator=gen) * 0.04
+    poses = random_poses(700, gen)
+    calls = []
+    real = contact.contact_features
+    monkeypatch.setattr(contact, "contact_features", lambda *a, **kw: calls.append(1) or real(*a, **kw))
+    torch.set_num_threads(2)  # the kernels split the queries over the intra-op threads (the fixture restores 1)
+    fast = model.score(pts.numpy(), 0, poses.numpy())
+    torch.set_num_threads(1)
+    assert calls, "score() did not use the compiled kernels"
+    monkeypatch.setenv("GRASPZOO_NO_NUMBA", "1")
+    calls.clear()
+    plain = model.score(pts.numpy(), 0, poses.numpy())
+    assert not calls
+    np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-5)
+
+
+def test_training_forward_keeps_the_differentiable_path(monkeypatch):
+    model = perturbed_v2(seed=2).train()
+    monkeypatch.setattr(contact, "contact_features", lambda *a, **kw: pytest.fail("kernel used under autograd"))
+    gen = torch.Generator().manual_seed(3)
+    pts = torch.randn(2, 1024, 3, generator=gen) * 0.04
+    cps = torch.as_tensor(control_points(random_poses(2 * 8, gen).view(2, 8, 4, 4)), dtype=torch.float32)
+    enc = model.encode(pts, torch.tensor([0, 1]), torch.tensor([0, 1]))
+    model.grasp_logits(enc, cps).sum().backward()
+    assert model.contact_in.weight.grad is not None and model.contact_in.weight.grad.abs().sum() > 0
+
+
+def test_ambiguous_queries_take_the_torch_neighbours():
+    # control points at the centre of a ring of equidistant points: the k-th neighbour is a tie
+    model = perturbed_v2(seed=3, knn=5)
+    ang = torch.linspace(0, 2 * np.pi, 33)[:-1]
+    ring = torch.stack([ang.cos(), ang.sin(), torch.zeros_like(ang)], 1) * 0.03
+    pts = torch.cat([ring, torch.randn(1024 - 32, 3, generator=torch.Generator().manual_seed(4)) * 0.02 + 0.2])
+    poses = torch.eye(4).repeat(3, 1, 1)
+    cps = torch.as_tensor(control_points(poses), dtype=torch.float32)[None]
+    cps[0, :, :, :] = 0.0  # all six control points at the ring's centre
+    with torch.no_grad():
+        enc = model.encode(pts[None], torch.tensor([0]), torch.tensor([-1]))
+        q = (cps / model.hparams.coord_scale).reshape(-1, 3)
+        assert contact.grid_knn(q.numpy(), enc["xyz"][0].numpy(), 5)[1].all()
+        ref = model.grasp_logits(enc, cps, reference=True)
+        fast = model.grasp_logits(enc, cps)
+    torch.testing.assert_close(fast, ref, rtol=0, atol=1e-5)
+    assert knn(q[None], enc["xyz"], 5)[1].shape == (1, 18, 5)

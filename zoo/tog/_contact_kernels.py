@@ -1,0 +1,180 @@
+"""numba kernels of :mod:`zoo.tog.contact` (imported on first use: numba's import is slow)."""
+import math
+
+import numba
+import numpy as np
+
+_jit = numba.njit(cache=True, nogil=True)
+_jit_fast = numba.njit(cache=True, nogil=True, fastmath=True)
+
+
+@_jit
+def build_grid(xyz, cell):
+    n = xyz.shape[0]
+    lo = np.empty(3, np.float64)
+    dims = np.empty(3, np.int64)
+    for a in range(3):
+        mn, mx = np.inf, -np.inf
+        for i in range(n):
+            v = xyz[i, a]
+            mn = min(mn, v)
+            mx = max(mx, v)
+        lo[a] = mn
+        dims[a] = int((mx - mn) / cell) + 1
+    ncell = dims[0] * dims[1] * dims[2]
+    ids = np.empty(n, np.int64)
+    c = np.empty(3, np.int64)
+    for i in range(n):
+        for a in range(3):
+            c[a] = min(max(int((xyz[i, a] - lo[a]) / cell), 0), dims[a] - 1)
+        ids[i] = (c[0] * dims[1] + c[1]) * dims[2] + c[2]
+    order = np.argsort(ids, kind="mergesort")
+    starts = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        starts[ids[i] + 1] += 1
+    for c in range(ncell):
+        starts[c + 1] += starts[c]
+    sxyz = np.empty((n, 3), np.float64)
+    for j in range(n):
+        for a in range(3):
+            sxyz[j, a] = xyz[order[j], a]
+    return lo, dims, starts, sxyz, order
+
+@_jit
+def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx_out, flag_out, q0, q1):
+    n = sxyz.shape[0]
+    keep = min(k + 2, n)  # the k nearest and the two after them (near-tie test)
+    bd = np.empty(keep, np.float64)
+    bi = np.empty(keep, np.int64)
+    c = np.empty(3, np.int64)
+    qv = np.empty(3, np.float64)
+    for qi in range(q0, q1):
+        for a in range(3):
+            qv[a] = query[qi, a]
+            c[a] = min(max(int(math.floor((qv[a] - lo[a]) / cell)), 0), dims[a] - 1)
+        for s in range(keep):
+            bd[s] = np.inf
+            bi[s] = -1
+        r = 0
+        while True:
+            for ix in range(max(c[0] - r, 0), min(c[0] + r + 1, dims[0])):
+                ex = ix == c[0] - r or ix == c[0] + r
+                for iy in range(max(c[1] - r, 0), min(c[1] + r + 1, dims[1])):
+                    exy = ex or iy == c[1] - r or iy == c[1] + r
+                    iz = max(c[2] - r, 0)
+                    while iz < min(c[2] + r + 1, dims[2]):
+                        if exy or iz == c[2] - r or iz == c[2] + r:
+                            cid = (ix * dims[1] + iy) * dims[2] + iz
+                            j0, j1 = starts[cid], starts[cid + 1]
+                            if j0 < j1:  # skip a cell that cannot hold a point nearer than the kept ones
+                                tx = max(lo[0] + ix * cell - qv[0], qv[0] - lo[0] - (ix + 1) * cell, 0.0)
+                                ty = max(lo[1] + iy * cell - qv[1], qv[1] - lo[1] - (iy + 1) * cell, 0.0)
+                                tz = max(lo[2] + iz * cell - qv[2], qv[2] - lo[2] - (iz + 1) * cell, 0.0)
+                                if tx * tx + ty * ty + tz * tz > bd[keep - 1]:
+                                    j1 = j0
+                            for j in range(j0, j1):
+                                dx = sxyz[j, 0] - qv[0]
+                                dy = sxyz[j, 1] - qv[1]
+                                dz = sxyz[j, 2] - qv[2]
+                                d = dx * dx + dy * dy + dz * dz
+                                if d < bd[keep - 1]:
+                                    s = keep - 1
+                                    while s > 0 and bd[s - 1] > d:
+                                        bd[s] = bd[s - 1]
+                                        bi[s] = bi[s - 1]
+                                        s -= 1
+                                    bd[s] = d
+                                    bi[s] = j
+                            iz += 1
+                        else:  # inside the ring: only its two z faces are new
+                            iz = c[2] + r if c[2] + r > iz else iz + 1
+            # distance from the query to the cells outside the visited block: they lie in the
+            # (up to six) boxes beyond its faces, within the grid
+            bound = np.inf
+            for a in range(3):
+                for side in range(2):
+                    if (side == 0 and c[a] - r <= 0) or (side == 1 and c[a] + r + 1 >= dims[a]):
+                        continue
+                    d2 = 0.0
+                    for e in range(3):
+                        blo = lo[e]
+                        bhi = lo[e] + dims[e] * cell
+                        if e == a and side == 0:
+                            bhi = lo[a] + (c[a] - r) * cell
+                        elif e == a:
+                            blo = lo[a] + (c[a] + r + 1) * cell
+                        t = max(blo - qv[e], qv[e] - bhi, 0.0)
+                        d2 += t * t
+                    bound = min(bound, d2)
+            if bound == np.inf or bound > bd[keep - 1] * (1.0 + 1e-9) + 1e-12:
+                break
+            r += 1
+        for s in range(k):
+            idx_out[qi, s] = order[bi[s]]
+        flag = False
+        if n > k:
+            q2 = qv[0] * qv[0] + qv[1] * qv[1] + qv[2] * qv[2]
+            tau = tau_rel * (q2 + r2max) + 1e-12
+            if bd[k] - bd[k - 1] <= tau:
+                same = True
+                for a in range(3):
+                    same = same and sxyz[bi[k], a] == sxyz[bi[k - 1], a]
+                if not same or (keep > k + 1 and bd[k + 1] - bd[k - 1] <= tau):
+                    flag = True
+        flag_out[qi] = flag
+
+@_jit_fast
+def pooled_range(pre, shift, idx, g1, b1, eps1, w2t, b2, g2, b2n, eps2, out, q0, q1):
+    kk = idx.shape[1]
+    ch = pre.shape[1]
+    co = w2t.shape[1]
+    h = np.empty(ch, np.float32)
+    xs = np.empty(ch + 1, np.float32)
+    rows = np.empty(ch + 1, np.int64)
+    v = np.empty(co, np.float32)
+    best = np.empty(co, np.float32)
+    inv_ch = np.float32(1.0 / ch)
+    inv_co = np.float32(1.0 / co)
+    for qi in range(q0, q1):
+        for o in range(co):
+            best[o] = -np.inf
+        for s in range(kk):
+            j = idx[qi, s]
+            m = np.float32(0.0)
+            for i in range(ch):
+                h[i] = pre[j, i] - shift[qi, i]
+                m += h[i]
+            m *= inv_ch
+            var = np.float32(0.0)
+            for i in range(ch):
+                h[i] -= m
+                var += h[i] * h[i]
+            rstd = np.float32(1.0) / np.sqrt(var * inv_ch + eps1)
+            for o in range(co):
+                v[o] = b2[o]
+            nz = 0  # the positive inputs of the Linear (after the ReLU), compacted without branches
+            for i in range(ch):
+                x = h[i] * rstd * g1[i] + b1[i]
+                xs[nz] = x
+                rows[nz] = i
+                nz += x > 0
+            for t in range(nz):
+                x = xs[t]
+                i = rows[t]
+                for o in range(co):
+                    v[o] += x * w2t[i, o]
+            m2 = np.float32(0.0)
+            for o in range(co):
+                m2 += v[o]
+            m2 *= inv_co
+            var2 = np.float32(0.0)
+            for o in range(co):
+                v[o] -= m2
+                var2 += v[o] * v[o]
+            rstd2 = np.float32(1.0) / np.sqrt(var2 * inv_co + eps2)
+            for o in range(co):
+                y = v[o] * rstd2 * g2[o] + b2n[o]
+                if y > best[o]:
+                    best[o] = y
+        for o in range(co):
+            out[qi, o] = max(best[o], np.float32(0.0))

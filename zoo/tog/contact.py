@@ -1,0 +1,150 @@
+"""CPU kernels of TOG-v2's grasp head at inference: exact grid kNN and a fused contact MLP.
+
+TOG-v2 scores a grasp by the ``k`` nearest encoded points of each of its six control points: a
+gather, a subtraction, ``LayerNorm → ReLU → Linear → LayerNorm → ReLU`` per neighbour and a
+max over the neighbours (:meth:`zoo.tog.TOGv2.grasp_logits`). In torch that is a brute-force
+``(6G, N)`` distance matrix, a ``topk`` over it and several passes over a ``(6G, k, C)`` tensor.
+Here, with `numba <https://numba.pydata.org>`_ compiled loops (no GIL, one slice of the queries
+per torch intra-op thread):
+
+- :func:`grid_knn` — the exact ``k`` nearest points by a uniform voxel grid over the cloud with
+  sorted cell lists, searched in rings of cells around the query's cell until no unvisited cell
+  can hold a nearer point. Where the ``k``-th and the next neighbour are at nearly the same
+  distance (closer than the rounding of the torch path's ``‖q‖² + ‖p‖² − 2 q·p``) the query is
+  flagged, and :func:`contact_features` hands such queries to the torch kNN
+  (:func:`zoo.tog.pointops.knn`) so that the chosen set is the one the torch path chooses.
+- :func:`pooled_contacts` — per query, the gathered, shifted, normalised and projected
+  neighbours reduced to their channel-wise maximum without storing them: ``ReLU`` after the max
+  (it is monotone) and everything else per neighbour in registers.
+
+Both are used only where they give the torch path's result (CPU, float32, no autograd); every
+other case runs the torch path. The kernels are compiled on first use and cached on disk.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import torch
+
+__all__ = ["available", "grid_knn", "pooled_contacts", "contact_features", "GRID_POINTS_PER_CELL"]
+
+GRID_POINTS_PER_CELL = 4.0  # mean points per cell of the bounding box's grid (cell side from it)
+_MIN_PARALLEL = 256  # queries below which one thread does the work
+
+
+_HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+
+
+def available() -> bool:
+    """Whether the compiled kernels can run (numba installed and not disabled by
+    ``GRASPZOO_NO_NUMBA=1``)."""
+    return _HAVE_NUMBA and os.environ.get("GRASPZOO_NO_NUMBA", "") not in ("1", "true", "yes")
+
+
+def _kernels():
+    if not _HAVE_NUMBA:
+        raise RuntimeError("zoo.tog.contact's kernels need numba (pip install numba)")
+    from zoo.tog import _contact_kernels
+
+    return _contact_kernels
+
+
+def _split(n: int) -> list[tuple[int, int]]:
+    threads = max(1, torch.get_num_threads())
+    if n < _MIN_PARALLEL or threads == 1:
+        return [(0, n)]
+    step = -(-n // threads)
+    return [(i, min(n, i + step)) for i in range(0, n, step)]
+
+
+_POOL: dict[int, ThreadPoolExecutor] = {}
+
+
+def _run(fn, n: int, *args) -> None:
+    """``fn(*args, q0, q1)`` over ``[0, n)``, one slice per torch intra-op thread (the kernels release the GIL)."""
+    parts = _split(n)
+    if len(parts) == 1:
+        fn(*args, 0, n)
+        return
+    pool = _POOL.get(len(parts))
+    if pool is None:
+        pool = _POOL[len(parts)] = ThreadPoolExecutor(len(parts), thread_name_prefix="graspzoo-contact")
+    for f in [pool.submit(fn, *args, a, b) for a, b in parts]:
+        f.result()
+
+
+def _cell_size(xyz: np.ndarray) -> float:
+    ext = xyz.max(0) - xyz.min(0)
+    big = float(ext.max())
+    if big <= 0:
+        return 1.0
+    vol = float(np.prod(np.maximum(ext, big / 64)))
+    return max((vol * GRID_POINTS_PER_CELL / len(xyz)) ** (1 / 3), big / 256)
+
+
+# the torch path's squared distances ‖q‖² + ‖p‖² − 2 q·p are rounded within a few float32 ulps of
+# ‖q‖² + ‖p‖²; neighbours closer than this (relative to that sum) may be ordered either way there
+_TIE_REL = 1e-6
+
+
+def grid_knn(query: np.ndarray, xyz: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ``k`` nearest points of ``xyz (N, 3)`` to each row of ``query (Q, 3)`` (float arrays).
+
+    Returns ``(idx (Q, k) int64, ambiguous (Q,) bool)``: indices in no particular order, and
+    whether the ``k``-th and the next nearest distances are within the float32 rounding of
+    :func:`zoo.tog.pointops.square_distance` (where the torch path may choose either; duplicated
+    points do not count).
+    """
+    kern = _kernels()
+    xyz = np.ascontiguousarray(xyz, np.float64)
+    query = np.ascontiguousarray(query, np.float64)
+    n = len(xyz)
+    if not 1 <= k <= n:
+        raise ValueError(f"k={k} must be in [1, {n}] (the number of points)")
+    cell = _cell_size(xyz)
+    lo, dims, starts, sxyz, order = kern.build_grid(xyz, cell)
+    idx = np.empty((len(query), k), np.int64)
+    flag = np.empty(len(query), np.bool_)
+    r2max = float((xyz * xyz).sum(1).max())
+    _run(kern.knn_range, len(query), query, lo, cell, dims, starts, sxyz, order, k, _TIE_REL, r2max, idx, flag)
+    return idx, flag
+
+
+def pooled_contacts(pre: np.ndarray, shift: np.ndarray, idx: np.ndarray, ln1, linear, ln2) -> np.ndarray:
+    """``max_j ReLU(LN2(W2 ReLU(LN1(pre[idx_j] − shift)) + b2))`` per query, without the ``(Q, k, C)`` tensor.
+
+    ``pre (N, C)``, ``shift (Q, C)``, ``idx (Q, k)``; ``ln1``, ``ln2`` :class:`torch.nn.LayerNorm`
+    (over the last dimension, with affine parameters) and ``linear`` the :class:`torch.nn.Linear`
+    between them. Returns ``(Q, C_out)`` float32.
+    """
+    kern = _kernels()
+
+    def arr(t):
+        return np.ascontiguousarray(t.detach().cpu().numpy(), np.float32)
+
+    out = np.empty((len(idx), linear.out_features), np.float32)
+    _run(kern.pooled_range, len(idx), np.ascontiguousarray(pre, np.float32), np.ascontiguousarray(shift, np.float32),
+         np.ascontiguousarray(idx, np.int64), arr(ln1.weight), arr(ln1.bias), np.float32(ln1.eps),
+         arr(linear.weight.T), arr(linear.bias), arr(ln2.weight), arr(ln2.bias), np.float32(ln2.eps), out)
+    return out
+
+
+def contact_features(pre: torch.Tensor, xyz: torch.Tensor, query: torch.Tensor, shift: torch.Tensor, k: int,
+                     ln1, linear, ln2) -> torch.Tensor:
+    """The pooled contact features ``(Q, C_out)`` of TOG-v2's grasp head for one cloud.
+
+    ``pre (N, C)`` the per-point first-layer projections, ``xyz (N, 3)`` the encoded points,
+    ``query (Q, 3)`` the control points and ``shift (Q, C)`` their projections (network units).
+    Queries whose ``k``-th neighbour is ambiguous (:func:`grid_knn`) take their neighbours from
+    :func:`zoo.tog.pointops.knn`.
+    """
+    from zoo.tog.pointops import knn
+
+    idx, ambiguous = grid_knn(query.numpy(), xyz.numpy(), k)
+    if ambiguous.any():
+        rows = torch.from_numpy(np.flatnonzero(ambiguous))
+        idx[rows.numpy()] = knn(query[rows][None], xyz[None], k)[1][0].numpy()
+    return torch.from_numpy(pooled_contacts(pre.numpy(), shift.numpy(), idx, ln1, linear, ln2))
