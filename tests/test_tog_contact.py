@@ -150,3 +150,65 @@ def test_ambiguous_queries_take_the_torch_neighbours():
         fast = model.grasp_logits(enc, cps)
     torch.testing.assert_close(fast, ref, rtol=0, atol=1e-5)
     assert knn(q[None], enc["xyz"], 5)[1].shape == (1, 18, 5)
+
+
+@pytest.mark.parametrize("n", [64, 134, 1024])
+def test_point_op_kernels_give_the_torch_indices(n):
+    from zoo.tog.pointops import ball_query, farthest_point_sample, reference_ops, square_distance
+
+    gen = torch.Generator().manual_seed(n)
+    x = torch.randn(3, n, 3, generator=gen) * 0.05
+    x[:, n // 2:] = x[:, : n - n // 2]  # repeated points: ties everywhere
+    centres = x[:, :20]
+    d2 = square_distance(centres, x)
+    with reference_ops():
+        want_fps = [farthest_point_sample(x, min(100, n), first) for first in (1, 6)]
+        want_bq = [ball_query(x, centres, r, 16, d2=d2) for r in (1e-4, 0.02, 0.3)]
+        want_knn = knn(centres, x, 5)
+    for first, want in zip((1, 6), want_fps):
+        assert torch.equal(farthest_point_sample(x, min(100, n), first), want)
+    for r, want in zip((1e-4, 0.02, 0.3), want_bq):
+        assert torch.equal(ball_query(x, centres, r, 16, d2=d2), want)
+    d, i = knn(centres, x, 5)
+    assert torch.equal(d, want_knn[0])
+    # equal distances may come in another order than topk's: compare the distances they select
+    assert torch.equal(torch.gather(square_distance(centres, x), -1, i), want_knn[0])
+
+
+def _batch(b=4, g=16, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    pts = torch.randn(b, 1024, 3, generator=gen)
+    pts = pts / pts.norm(dim=-1, keepdim=True) * torch.tensor([0.08, 0.05, 0.04])
+    cps = torch.as_tensor(control_points(random_poses(b * g, gen).view(b, g, 4, 4)), dtype=torch.float32)
+    labels = torch.randint(-1, 2, (b, g), generator=gen).float()
+    labels[:, 0] = 1.0
+    return {"points": pts, "task": torch.arange(b) % 3, "object_class": torch.arange(b) % 2, "control_points": cps, "labels": labels}
+
+
+@pytest.mark.parametrize("name,kwargs", [("v2", {}), ("v2", {"affordance_weight": 0.0, "graph": True}), ("v1", {}),
+                                         ("v1", {"graph": False, "grasp_chunk": 7})])
+def test_training_gradients_match_the_original_ops(name, kwargs):
+    """Loss and every parameter's gradient of a training step: the kernels, ``index_select`` and
+    ``max`` pooling against the original torch ops (``reference_ops``), <= 1e-4 relative."""
+    from zoo.tog import TOGv1
+    from zoo.tog.pointops import reference_ops
+
+    torch.manual_seed(0)
+    model = (perturbed_v2(**kwargs) if name == "v2" else TOGv1(**kwargs)).train()
+    batch = _batch()
+
+    def step():
+        model.zero_grad()
+        torch.manual_seed(7)  # class dropout
+        loss = model.compute_loss(model(batch), batch)["loss"]
+        loss.backward()
+        return loss.detach(), {n: p.grad.clone() for n, p in model.named_parameters() if p.grad is not None}
+
+    with reference_ops():
+        loss_ref, grads_ref = step()
+    loss, grads = step()
+    assert grads.keys() == grads_ref.keys() and len(grads) > 10
+    torch.testing.assert_close(loss, loss_ref, rtol=1e-5, atol=0)
+    for n, g in grads_ref.items():
+        err = (grads[n] - g).norm() / g.norm().clamp_min(1e-12)
+        assert err <= 1e-4, f"{n}: relative gradient error {err:.2e}"

@@ -22,39 +22,60 @@ other case runs the torch path. The kernels are compiled on first use and cached
 """
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
 
-__all__ = ["available", "grid_knn", "pooled_contacts", "contact_features", "GRID_POINTS_PER_CELL"]
+__all__ = ["available", "torch_only", "cpu_kernels", "run", "grid_knn", "pooled_contacts", "contact_features", "GRID_POINTS_PER_CELL"]
 
 GRID_POINTS_PER_CELL = 4.0  # mean points per cell of the bounding box's grid (cell side from it)
 _MIN_PARALLEL = 256  # queries below which one thread does the work
 
 
 _HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+_OFF = threading.local()
 
 
 def available() -> bool:
-    """Whether the compiled kernels can run (numba installed and not disabled by
-    ``GRASPZOO_NO_NUMBA=1``)."""
-    return _HAVE_NUMBA and os.environ.get("GRASPZOO_NO_NUMBA", "") not in ("1", "true", "yes")
+    """Whether the compiled kernels can run: numba installed, not disabled by
+    ``GRASPZOO_NO_NUMBA=1``, not inside :func:`torch_only`."""
+    return (_HAVE_NUMBA and not getattr(_OFF, "depth", 0)
+            and os.environ.get("GRASPZOO_NO_NUMBA", "") not in ("1", "true", "yes"))
+
+
+@contextlib.contextmanager
+def torch_only():
+    """Within the block (this thread) every TOG op runs its plain torch implementation."""
+    _OFF.depth = getattr(_OFF, "depth", 0) + 1
+    try:
+        yield
+    finally:
+        _OFF.depth -= 1
+
+
+def cpu_kernels(*tensors: torch.Tensor):
+    """The kernel module when the compiled kernels can serve these tensors (CPU, float32), else None."""
+    if not available() or any(t.device.type != "cpu" or t.dtype != torch.float32 for t in tensors):
+        return None
+    return _kernels()
 
 
 def _kernels():
     if not _HAVE_NUMBA:
         raise RuntimeError("zoo.tog.contact's kernels need numba (pip install numba)")
-    from zoo.tog import _contact_kernels
+    from zoo.tog import _kernels
 
-    return _contact_kernels
+    return _kernels
 
 
-def _split(n: int) -> list[tuple[int, int]]:
+def _split(n: int, min_parallel: int) -> list[tuple[int, int]]:
     threads = max(1, torch.get_num_threads())
-    if n < _MIN_PARALLEL or threads == 1:
+    if n < min_parallel or threads == 1:
         return [(0, n)]
     step = -(-n // threads)
     return [(i, min(n, i + step)) for i in range(0, n, step)]
@@ -63,9 +84,10 @@ def _split(n: int) -> list[tuple[int, int]]:
 _POOL: dict[int, ThreadPoolExecutor] = {}
 
 
-def _run(fn, n: int, *args) -> None:
-    """``fn(*args, q0, q1)`` over ``[0, n)``, one slice per torch intra-op thread (the kernels release the GIL)."""
-    parts = _split(n)
+def run(fn, n: int, *args, min_parallel: int = _MIN_PARALLEL) -> None:
+    """``fn(*args, q0, q1)`` over ``[0, n)``, one slice per torch intra-op thread (the kernels
+    release the GIL) when there are at least ``min_parallel`` items."""
+    parts = _split(n, min_parallel)
     if len(parts) == 1:
         fn(*args, 0, n)
         return
@@ -109,7 +131,7 @@ def grid_knn(query: np.ndarray, xyz: np.ndarray, k: int) -> tuple[np.ndarray, np
     idx = np.empty((len(query), k), np.int64)
     flag = np.empty(len(query), np.bool_)
     r2max = float((xyz * xyz).sum(1).max())
-    _run(kern.knn_range, len(query), query, lo, cell, dims, starts, sxyz, order, k, _TIE_REL, r2max, idx, flag)
+    run(kern.knn_range, len(query), query, lo, cell, dims, starts, sxyz, order, k, _TIE_REL, r2max, idx, flag)
     return idx, flag
 
 
@@ -126,7 +148,7 @@ def pooled_contacts(pre: np.ndarray, shift: np.ndarray, idx: np.ndarray, ln1, li
         return np.ascontiguousarray(t.detach().cpu().numpy(), np.float32)
 
     out = np.empty((len(idx), linear.out_features), np.float32)
-    _run(kern.pooled_range, len(idx), np.ascontiguousarray(pre, np.float32), np.ascontiguousarray(shift, np.float32),
+    run(kern.pooled_range, len(idx), np.ascontiguousarray(pre, np.float32), np.ascontiguousarray(shift, np.float32),
          np.ascontiguousarray(idx, np.int64), arr(ln1.weight), arr(ln1.bias), np.float32(ln1.eps),
          arr(linear.weight.T), arr(linear.bias), arr(ln2.weight), arr(ln2.bias), np.float32(ln2.eps), out)
     return out
@@ -139,12 +161,13 @@ def contact_features(pre: torch.Tensor, xyz: torch.Tensor, query: torch.Tensor, 
     ``pre (N, C)`` the per-point first-layer projections, ``xyz (N, 3)`` the encoded points,
     ``query (Q, 3)`` the control points and ``shift (Q, C)`` their projections (network units).
     Queries whose ``k``-th neighbour is ambiguous (:func:`grid_knn`) take their neighbours from
-    :func:`zoo.tog.pointops.knn`.
+    :func:`zoo.tog.pointops.knn`'s torch ``topk``.
     """
     from zoo.tog.pointops import knn
 
     idx, ambiguous = grid_knn(query.numpy(), xyz.numpy(), k)
     if ambiguous.any():
         rows = torch.from_numpy(np.flatnonzero(ambiguous))
-        idx[rows.numpy()] = knn(query[rows][None], xyz[None], k)[1][0].numpy()
+        with torch_only():
+            idx[rows.numpy()] = knn(query[rows][None], xyz[None], k)[1][0].numpy()
     return torch.from_numpy(pooled_contacts(pre.numpy(), shift.numpy(), idx, ln1, linear, ln2))

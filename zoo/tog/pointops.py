@@ -2,8 +2,12 @@
 Feature Learning on Point Sets in a Metric Space", NeurIPS 2017).
 
 Everything is batched, channels-last (``(B, N, C)``) and device-agnostic; neighbour searches are
-``cdist`` + ``topk`` (no custom kernels, no Python loops over points). Farthest point sampling
-loops over the number of *samples*, each iteration vectorised over the batch and the points.
+squared-distance matrices + ``topk``, farthest point sampling loops over the number of
+*samples*, each iteration vectorised over the batch and the points. On the CPU, the index
+computations (sampling, ball query, the selection of the ``k`` smallest distances) run as
+compiled loops over the same distances (:mod:`zoo.tog.contact`; the same indices, no autograd
+involved: gradients flow through the gathers as before); :func:`zoo.tog.contact.torch_only` or
+``GRASPZOO_NO_NUMBA=1`` keeps everything in torch.
 
 - :func:`farthest_point_sample` — iterative FPS (Sec. 3.2 of the paper, "sampling layer").
 - :func:`ball_query` — the first ``k`` points within ``radius`` of each centre ("grouping layer").
@@ -16,13 +20,18 @@ loops over the number of *samples*, each iteration vectorised over the batch and
 """
 from __future__ import annotations
 
+import contextlib
+import threading
 from typing import Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
+from zoo.tog import contact
+
 __all__ = [
-    "square_distance", "farthest_point_sample", "ball_query", "knn", "index_points", "group",
+    "square_distance", "farthest_point_sample", "ball_query", "knn", "index_points", "max_pool", "reference_ops", "group",
     "three_interpolate", "mlp", "SetAbstraction", "SetAbstractionMSG", "FeaturePropagation",
 ]
 
@@ -53,6 +62,11 @@ def farthest_point_sample(xyz: torch.Tensor, n: int, first: int = 1) -> torch.Te
     idx = torch.empty(b, n, dtype=torch.long, device=xyz.device)
     idx[:, :first] = torch.arange(first, device=xyz.device)
     dist = square_distance(xyz, xyz[:, :first]).amin(-1)  # (B, N) distance to the picked set
+    kern = contact.cpu_kernels(xyz)
+    if kern is not None:
+        out = np.empty((b, n), np.int64)
+        contact.run(kern.fps_range, b, _np(xyz), _np(dist), n, first, out, min_parallel=4)
+        return torch.from_numpy(out)
     for i in range(first, n):
         nxt = dist.argmax(-1)
         idx[:, i] = nxt
@@ -75,6 +89,12 @@ def ball_query(xyz: torch.Tensor, centres: torch.Tensor, radius: float, k: int,
     b, num = xyz.shape[:2]
     m = centres.shape[1]
     d2 = square_distance(centres, xyz) if d2 is None else d2  # (B, M, N)
+    kern = contact.cpu_kernels(d2)
+    if kern is not None:
+        out = np.empty((b * m, k), np.int64)
+        # the comparison in float32, as torch's ``d2 <= radius * radius`` makes it
+        contact.run(kern.ball_query_range, b * m, _np(d2).reshape(b * m, num), np.float32(radius * radius), k, out)
+        return torch.from_numpy(out).view(b, m, k)
     inside = d2 <= radius * radius
     # slot of each in-radius point = its rank among the in-radius points (cumsum); the others and
     # those beyond the k-th go to a spare slot k that is dropped
@@ -96,15 +116,63 @@ def knn(query: torch.Tensor, xyz: torch.Tensor, k: int) -> tuple[torch.Tensor, t
     if k > xyz.shape[1]:
         raise ValueError(f"k={k} exceeds the number of points {xyz.shape[1]}")
     d2 = square_distance(query, xyz)
-    return d2.topk(k, dim=-1, largest=False, sorted=True)
+    kern = contact.cpu_kernels(d2)
+    if kern is None:
+        return d2.topk(k, dim=-1, largest=False, sorted=True)
+    rows = d2.shape[0] * d2.shape[1]
+    val, idx = np.empty((rows, k), np.float32), np.empty((rows, k), np.int64)
+    contact.run(kern.smallest_range, rows, _np(d2).reshape(rows, -1), k, val, idx)
+    idx = torch.from_numpy(idx).view(*d2.shape[:2], k)
+    if d2.requires_grad:
+        return d2.gather(-1, idx), idx
+    return torch.from_numpy(val).view(*d2.shape[:2], k), idx
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    """A C-contiguous numpy view (or copy) of a CPU tensor, out of autograd."""
+    return np.ascontiguousarray(t.detach().numpy())
 
 
 def index_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-    """Gather rows: ``points (B, N, C)``, ``idx (B, *S)`` int64 -> ``(B, *S, C)``."""
-    b, c = points.shape[0], points.shape[-1]
+    """Gather rows: ``points (B, N, C)``, ``idx (B, *S)`` int64 -> ``(B, *S, C)``.
+
+    One ``index_select`` of whole rows over the flattened batch (its backward is an
+    ``index_add_`` of rows, cheaper than ``gather``/``scatter_add_`` of single elements).
+    """
+    b, n, c = points.shape
     flat = idx.reshape(b, -1)
-    out = points.gather(1, flat.unsqueeze(-1).expand(-1, -1, c))
+    if getattr(_REFERENCE, "depth", 0):
+        return points.gather(1, flat.unsqueeze(-1).expand(-1, -1, c)).view(*idx.shape, c)
+    if b > 1:
+        flat = flat + torch.arange(b, device=idx.device).mul_(n)[:, None]
+    out = points.reshape(b * n, c).index_select(0, flat.reshape(-1))
     return out.view(*idx.shape, c)
+
+
+def max_pool(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """Max over ``dim`` (PointNet++'s symmetric pooling). ``max`` rather than ``amax``: the same
+    values, and the backward scatters into the one selected entry per output instead of masking
+    every tied one (ties come from the repeated padding indices of :func:`ball_query`, identical
+    rows, so the gradient reaching the inputs and the weights is the same)."""
+    if getattr(_REFERENCE, "depth", 0):
+        return x.amax(dim)
+    return x.max(dim).values
+
+
+_REFERENCE = threading.local()
+
+
+@contextlib.contextmanager
+def reference_ops():
+    """Within the block (this thread): the original formulations of every op here — ``gather``
+    for :func:`index_points`, ``amax`` for :func:`max_pool`, torch FPS, ball query and ``topk``
+    (:func:`zoo.tog.contact.torch_only`). For parity tests and side-by-side benchmarks."""
+    _REFERENCE.depth = getattr(_REFERENCE, "depth", 0) + 1
+    try:
+        with contact.torch_only():
+            yield
+    finally:
+        _REFERENCE.depth -= 1
 
 
 def group(xyz: torch.Tensor, features: torch.Tensor | None, centres: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -192,7 +260,7 @@ class SetAbstraction(nn.Module):
             new_xyz = index_points(xyz, farthest_point_sample(xyz, self.npoint, self.first))
             idx = ball_query(xyz, new_xyz, self.radius, self.nsample)
             grouped = group(xyz, features, new_xyz, idx)
-        return new_xyz, self.mlp(grouped).amax(2)
+        return new_xyz, max_pool(self.mlp(grouped), 2)
 
 
 class SetAbstractionMSG(nn.Module):
@@ -216,7 +284,7 @@ class SetAbstractionMSG(nn.Module):
         d2 = square_distance(new_xyz, xyz)
         for radius, k, layer in zip(self.radii, self.nsamples, self.mlps):
             idx = ball_query(xyz, new_xyz, radius, k, d2=d2)
-            out.append(layer(group(xyz, features, new_xyz, idx)).amax(2))
+            out.append(max_pool(layer(group(xyz, features, new_xyz, idx)), 2))
         return new_xyz, torch.cat(out, -1)
 
 

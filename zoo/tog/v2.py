@@ -29,6 +29,7 @@ Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables
 """
 from __future__ import annotations
 
+import contextlib
 from typing import Any, Sequence
 
 import numpy as np
@@ -39,7 +40,8 @@ from torch import nn
 from zoo.errors import check
 from zoo.tog import contact
 from zoo.tog.module import TOGModule, check_grouping, grasp_centres
-from zoo.tog.pointops import FeaturePropagation, SetAbstraction, SetAbstractionMSG, index_points, knn, mlp, three_interpolate
+from zoo.tog.pointops import (FeaturePropagation, SetAbstraction, SetAbstractionMSG, index_points, knn, mlp, reference_ops,
+                              three_interpolate)
 
 __all__ = ["TOGv2", "representative_point", "affordance_target"]
 
@@ -201,8 +203,9 @@ class TOGv2(TOGModule):
             h = torch.stack([contact.contact_features(pre[i], xyz[i], q[i], shift[i], k, ln1, lin, ln2) for i in range(b)])
             h = h.reshape(b, g, -1)
         else:
-            _, idx = knn(q, xyz, k)                                         # (B, 6G, k)
-            h = index_points(pre, idx) - shift.unsqueeze(2)                 # = W [p − c; F] + b
+            with reference_ops() if reference else contextlib.nullcontext():
+                _, idx = knn(q, xyz, k)                                     # (B, 6G, k)
+                h = index_points(pre, idx) - shift.unsqueeze(2)             # = W [p − c; F] + b
             h = self.contact_mlp(h).amax(2).reshape(b, g, -1)               # (B, G, 6·contact_width)
         z = torch.cat([h, control_points.reshape(b, g, 18), enc["g"][:, None].expand(-1, g, -1)], -1)
         return self.grasp_head(z)[..., 0]

@@ -1,4 +1,4 @@
-"""numba kernels of :mod:`zoo.tog.contact` (imported on first use: numba's import is slow)."""
+"""numba kernels of :mod:`zoo.tog.contact` and :mod:`zoo.tog.pointops` (imported on first use: numba's import is slow)."""
 import math
 
 import numba
@@ -178,3 +178,81 @@ def pooled_range(pre, shift, idx, g1, b1, eps1, w2t, b2, g2, b2n, eps2, out, q0,
                     best[o] = y
         for o in range(co):
             out[qi, o] = max(best[o], np.float32(0.0))
+
+
+@_jit
+def fps_range(xyz, dist0, n, first, idx_out, b0, b1):
+    """Farthest point sampling of rows ``b0 .. b1-1``, as :func:`zoo.tog.pointops.farthest_point_sample`
+    computes it: ``dist0`` the distances to the first picks, then per pick ``Σ (p − c)²`` in
+    float32 and the first index of the largest distance."""
+    num = xyz.shape[1]
+    dist = np.empty(num, np.float32)
+    for b in range(b0, b1):
+        for j in range(num):
+            dist[j] = dist0[b, j]
+        for i in range(first):
+            idx_out[b, i] = i
+        for i in range(first, n):
+            nxt = 0
+            best = dist[0]
+            for j in range(1, num):
+                if dist[j] > best:
+                    best = dist[j]
+                    nxt = j
+            idx_out[b, i] = nxt
+            cx, cy, cz = xyz[b, nxt, 0], xyz[b, nxt, 1], xyz[b, nxt, 2]
+            for j in range(num):
+                dx = xyz[b, j, 0] - cx
+                dy = xyz[b, j, 1] - cy
+                dz = xyz[b, j, 2] - cz
+                d = dx * dx + dy * dy
+                d = d + dz * dz
+                if d < dist[j]:
+                    dist[j] = d
+
+
+@_jit
+def ball_query_range(d2, r2, k, idx_out, r0, r1):
+    """Rows ``r0 .. r1-1`` of ``d2 (R, N)``: the first ``k`` indices with ``d2 <= r2``, padded with
+    the first (or, with none, the nearest point), as :func:`zoo.tog.pointops.ball_query`."""
+    num = d2.shape[1]
+    for r in range(r0, r1):
+        cnt = 0
+        for j in range(num):
+            if d2[r, j] <= r2:
+                idx_out[r, cnt] = j
+                cnt += 1
+                if cnt == k:
+                    break
+        if cnt == 0:
+            best = d2[r, 0]
+            arg = 0
+            for j in range(1, num):
+                if d2[r, j] < best:
+                    best = d2[r, j]
+                    arg = j
+            idx_out[r, 0] = arg
+            cnt = 1
+        for s in range(cnt, k):
+            idx_out[r, s] = idx_out[r, 0]
+
+
+@_jit
+def smallest_range(d, k, val_out, idx_out, r0, r1):
+    """Rows ``r0 .. r1-1`` of ``d (R, N)``: the ``k`` smallest values ascending and their indices
+    (equal values: lower index first)."""
+    num = d.shape[1]
+    for r in range(r0, r1):
+        for s in range(k):
+            val_out[r, s] = np.inf
+            idx_out[r, s] = -1
+        for j in range(num):
+            x = d[r, j]
+            if x < val_out[r, k - 1] or idx_out[r, k - 1] < 0:
+                s = k - 1
+                while s > 0 and (val_out[r, s - 1] > x or idx_out[r, s - 1] < 0):
+                    val_out[r, s] = val_out[r, s - 1]
+                    idx_out[r, s] = idx_out[r, s - 1]
+                    s -= 1
+                val_out[r, s] = x
+                idx_out[r, s] = j
