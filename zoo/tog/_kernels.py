@@ -125,57 +125,81 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
 
 @_jit_fast
 def pooled_range(pre, shift, idx, g1, b1, eps1, w2t, b2, g2, b2n, eps2, out, q0, q1):
+    """Queries ``q0 .. q1-1``: ``max_j ReLU(LN2(W2 ReLU(LN1(pre[idx_j] − shift)) + b2))``, two
+    neighbours at a time (two independent chains of reductions in flight). The max is taken on
+    the normalised values before the affine (whose sign decides between max and min: the same
+    result), the ReLU after it (monotone)."""
     kk = idx.shape[1]
     ch = pre.shape[1]
     co = w2t.shape[1]
-    h = np.empty(ch, np.float32)
-    xs = np.empty(ch + 1, np.float32)
-    rows = np.empty(ch + 1, np.int64)
-    v = np.empty(co, np.float32)
+    h = np.empty((2, ch), np.float32)
+    r = np.empty((2, ch), np.float32)
+    v = np.empty((2, co), np.float32)
     best = np.empty(co, np.float32)
     inv_ch = np.float32(1.0 / ch)
     inv_co = np.float32(1.0 / co)
     for qi in range(q0, q1):
         for o in range(co):
             best[o] = -np.inf
-        for s in range(kk):
-            j = idx[qi, s]
-            m = np.float32(0.0)
+        for s0 in range(0, kk, 2):
+            j0 = idx[qi, s0]
+            j1 = idx[qi, s0 + 1] if s0 + 1 < kk else j0
+            ma = np.float32(0.0)
+            mb = np.float32(0.0)
             for i in range(ch):
-                h[i] = pre[j, i] - shift[qi, i]
-                m += h[i]
-            m *= inv_ch
-            var = np.float32(0.0)
+                a = pre[j0, i] - shift[qi, i]
+                b = pre[j1, i] - shift[qi, i]
+                h[0, i] = a
+                h[1, i] = b
+                ma += a
+                mb += b
+            ma *= inv_ch
+            mb *= inv_ch
+            va = np.float32(0.0)
+            vb = np.float32(0.0)
             for i in range(ch):
-                h[i] -= m
-                var += h[i] * h[i]
-            rstd = np.float32(1.0) / np.sqrt(var * inv_ch + eps1)
+                a = h[0, i] - ma
+                b = h[1, i] - mb
+                h[0, i] = a
+                h[1, i] = b
+                va += a * a
+                vb += b * b
+            ra = np.float32(1.0) / np.sqrt(va * inv_ch + eps1)
+            rb = np.float32(1.0) / np.sqrt(vb * inv_ch + eps1)
+            for i in range(ch):
+                r[0, i] = max(h[0, i] * ra * g1[i] + b1[i], np.float32(0.0))
+                r[1, i] = max(h[1, i] * rb * g1[i] + b1[i], np.float32(0.0))
             for o in range(co):
-                v[o] = b2[o]
-            nz = 0  # the positive inputs of the Linear (after the ReLU), compacted without branches
+                v[0, o] = b2[o]
+                v[1, o] = b2[o]
             for i in range(ch):
-                x = h[i] * rstd * g1[i] + b1[i]
-                xs[nz] = x
-                rows[nz] = i
-                nz += x > 0
-            for t in range(nz):
-                x = xs[t]
-                i = rows[t]
+                xa = r[0, i]
+                xb = r[1, i]
                 for o in range(co):
-                    v[o] += x * w2t[i, o]
-            m2 = np.float32(0.0)
+                    w = w2t[i, o]
+                    v[0, o] += xa * w
+                    v[1, o] += xb * w
+            ma = np.float32(0.0)
+            mb = np.float32(0.0)
             for o in range(co):
-                m2 += v[o]
-            m2 *= inv_co
-            var2 = np.float32(0.0)
+                ma += v[0, o]
+                mb += v[1, o]
+            ma *= inv_co
+            mb *= inv_co
+            va = np.float32(0.0)
+            vb = np.float32(0.0)
             for o in range(co):
-                v[o] -= m2
-                var2 += v[o] * v[o]
-            rstd2 = np.float32(1.0) / np.sqrt(var2 * inv_co + eps2)
+                a = v[0, o] - ma
+                b = v[1, o] - mb
+                v[0, o] = a
+                v[1, o] = b
+                va += a * a
+                vb += b * b
+            ra = np.float32(1.0) / np.sqrt(va * inv_co + eps2)
+            rb = np.float32(1.0) / np.sqrt(vb * inv_co + eps2)
             for o in range(co):
-                y = v[o] * rstd2 * g2[o] + b2n[o]
-                if y > best[o]:
-                    best[o] = y
+                y = max(v[0, o] * ra, v[1, o] * rb) if g2[o] >= 0 else min(v[0, o] * ra, v[1, o] * rb)
+                best[o] = max(best[o], y * g2[o] + b2n[o])
         for o in range(co):
             out[qi, o] = max(best[o], np.float32(0.0))
 

@@ -33,7 +33,7 @@ import torch
 
 __all__ = ["available", "torch_only", "cpu_kernels", "run", "grid_knn", "pooled_contacts", "contact_features", "GRID_POINTS_PER_CELL"]
 
-GRID_POINTS_PER_CELL = 4.0  # mean points per cell of the bounding box's grid (cell side from it)
+GRID_POINTS_PER_CELL = 16.0  # mean points per cell of the bounding box's grid (cell side from it)
 _MIN_PARALLEL = 256  # queries below which one thread does the work
 
 
