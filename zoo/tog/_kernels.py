@@ -34,15 +34,17 @@ def build_grid(xyz, cell):
         starts[ids[i] + 1] += 1
     for c in range(ncell):
         starts[c + 1] += starts[c]
-    sxyz = np.empty((n, 3), np.float64)
+    sxyz = np.empty((3, n), np.float64)  # coordinates by axis, in cell order
     for j in range(n):
         for a in range(3):
-            sxyz[j, a] = xyz[order[j], a]
+            sxyz[a, j] = xyz[order[j], a]
     return lo, dims, starts, sxyz, order
 
 @_jit
 def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx_out, flag_out, q0, q1):
-    n = sxyz.shape[0]
+    n = sxyz.shape[1]
+    sx, sy, sz = sxyz[0], sxyz[1], sxyz[2]
+    dbuf = np.empty(n, np.float64)
     keep = min(k + 2, n)  # the k nearest and the two after them (near-tie test)
     bd = np.empty(keep, np.float64)
     bi = np.empty(keep, np.int64)
@@ -72,19 +74,24 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
                                 tz = max(lo[2] + iz * cell - qv[2], qv[2] - lo[2] - (iz + 1) * cell, 0.0)
                                 if tx * tx + ty * ty + tz * tz > bd[keep - 1]:
                                     j1 = j0
-                            for j in range(j0, j1):
-                                dx = sxyz[j, 0] - qv[0]
-                                dy = sxyz[j, 1] - qv[1]
-                                dz = sxyz[j, 2] - qv[2]
-                                d = dx * dx + dy * dy + dz * dz
-                                if d < bd[keep - 1]:
+                            qx, qy, qz = qv[0], qv[1], qv[2]
+                            for j in range(j0, j1):  # distances first (vectorised), then the rare insertions
+                                dx = sx[j] - qx
+                                dy = sy[j] - qy
+                                dz = sz[j] - qz
+                                dbuf[j - j0] = dx * dx + dy * dy + dz * dz
+                            worst = bd[keep - 1]
+                            for t in range(j1 - j0):
+                                d = dbuf[t]
+                                if d < worst:
                                     s = keep - 1
                                     while s > 0 and bd[s - 1] > d:
                                         bd[s] = bd[s - 1]
                                         bi[s] = bi[s - 1]
                                         s -= 1
                                     bd[s] = d
-                                    bi[s] = j
+                                    bi[s] = j0 + t
+                                    worst = bd[keep - 1]
                             iz += 1
                         else:  # inside the ring: only its two z faces are new
                             iz = c[2] + r if c[2] + r > iz else iz + 1
@@ -118,7 +125,7 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
             if bd[k] - bd[k - 1] <= tau:
                 same = True
                 for a in range(3):
-                    same = same and sxyz[bi[k], a] == sxyz[bi[k - 1], a]
+                    same = same and sxyz[a, bi[k]] == sxyz[a, bi[k - 1]]
                 if not same or (keep > k + 1 and bd[k + 1] - bd[k - 1] <= tau):
                     flag = True
         flag_out[qi] = flag
