@@ -34,7 +34,8 @@ BENCHMARKS: dict[str, tuple[str, list[str], list[str]]] = {
     "planar_readers": ("Cornell / Jacquard reading + augmentation, samples/s", ["--n", "12", "--reps", "2"], []),
     "planar_latency": ("planar models: forward and full-pipeline latency, fast vs training path, GFLOP/s", ["--quick"], []),
     "planar_loop": ("GG-CNN predict_grasps in a closed loop, glibc's allocator vs retain_freed_memory()", ["--calls", "60"], []),
-    "tog_scaling": ("TOG-v1 vs TOG-v2: time and memory of scoring N grasps", ["--repeats", "2", "--v1-budget", "20"], []),
+    "tog_scaling": ("TOG-v1 vs TOG-v2: time and memory of scoring N grasps, current vs original ops, training steps",
+                    ["--repeats", "2", "--v1-budget", "20", "--threads", "2"], []),
     "viewplan_speed": ("Affordance-VP planning time per number of candidates", [], []),
     "good_descriptor": ("GOOD descriptor time per cloud", ["--reps", "5"], []),
     "sim_speed": ("PyBullet grasp execution, attempts per minute", ["--attempts", "2"], []),
@@ -150,19 +151,51 @@ def _planar_latency(rec: dict) -> list[str]:
 
 def _tog_scaling(rec: dict) -> list[str]:
     lines = []
+    names = {"tog_v1": "TOG-v1", "tog_v2": "TOG-v2"}
     for dev, res in rec.get("results", {}).items():
-        v1 = {r["n"]: r for r in res.get("tog_v1", [])}
-        v2 = {r["n"]: r for r in res.get("tog_v2", [])}
-        lines += [f"**{dev}**", "", "| N grasps | TOG-v1 ms | TOG-v1 peak MB | TOG-v2 ms | TOG-v2 peak MB |", "|---:|---:|---:|---:|---:|"]
-        for n in sorted(set(v1) | set(v2)):
-            a, b = v1.get(n, {}), v2.get(n, {})
-            ext = " (extrapolated)" if a.get("extrapolated") else ""
-            lines.append(f"| {n:,} | {_fmt(a.get('time_ms'))}{ext} | {_fmt(a.get('peak_mem_mb'))} | {_fmt(b.get('time_ms'))} | {_fmt(b.get('peak_mem_mb'))} |")
-        r = res.get("v2_ratio_max_n_to_1")
+        cols = [k for m in ("tog_v1", "tog_v2") for k in (m, m + "_reference") if k in res]
+        rows = {k: {r["n"]: r for r in res[k]} for k in cols}
+        head = " | ".join(f"{names[k[:6]]}{' reference' if k.endswith('_reference') else ''} {u}" for k in cols
+                          for u in ("ms (CPU ms)", "peak MB"))
+        lines += [f"**{dev}** (current path and, beside it, the original torch ops: `reference_ops()`)", "",
+                  f"| N grasps | {head} |", "|---:|" + "---:|" * (2 * len(cols))]
+        for n in sorted({n for k in cols for n in rows[k]}):
+            cells = []
+            for k in cols:
+                r = rows[k].get(n, {})
+                cpu = f" ({_fmt(r['cpu_ms'])})" if r.get("cpu_ms") is not None else ""
+                cells += [f"{_fmt(r.get('time_ms'))}{cpu}{' (extrapolated)' if r.get('extrapolated') else ''}", _fmt(r.get("peak_mem_mb"))]
+            lines.append(f"| {n:,} | " + " | ".join(cells) + " |")
+        summary = res.get("summary", {})
+        if summary:
+            lines += ["", "| path | t(N max) / t(1) | marginal µs per grasp | marginal CPU µs per grasp | between N |",
+                      "|---|---:|---:|---:|---|"]
+            for k in cols:
+                sm = summary.get(k, {})
+                lines.append(f"| {k} | {_fmt(sm.get('ratio_max_n_to_1'))} | {_fmt(sm.get('marginal_us_per_grasp'))} | "
+                             f"{_fmt(sm.get('marginal_cpu_us_per_grasp'))} | "
+                             f"{', '.join(f'{v:,}' for v in sm.get('marginal_between', []))} |")
+        targets = res.get("targets", {})
+        if targets:
+            lines += ["", "TOG-v2 targets (current path):", ""] + [
+                f"- {key}: {_fmt(t['value'])} (target {_fmt(t['target'])}): **{'met' if t['met'] else 'not met'}**"
+                for key, t in targets.items()]
+        r = res.get("v2_ratio_max_n_to_1")  # records written before the reference columns
         if r:
             lines += ["", f"TOG-v2 time at N = {r['n']:,} / at N = 1: {_fmt(r['ratio'])} (target {r['target']}: "
                       f"{'met' if r['met'] else 'not met'})."]
+        train = rec.get("training", {}).get(dev)
+        if train:
+            lines += ["", "Training step (forward, loss, backward, AdamW):", "",
+                      "| model | path | batch × grasps | ms/step | samples/s | CPU ms/step | speed-up |", "|---|---|---|---:|---:|---:|---:|"]
+            for t in train:
+                lines.append(f"| {t['model']} | {t['path']} | {t['batch']} × {t['grasps_per_sample']} | {_fmt(t['ms_per_step'])} | "
+                             f"{_fmt(t['samples_per_s'])} | {_fmt(t.get('cpu_ms_per_step'))} | {_fmt(t.get('speedup_vs_reference', ''))} |")
         lines.append("")
+    m = rec.get("machine", {})
+    if "load_average" in m:
+        lines += [f"Threads: {m.get('threads')}; load average at the start {_fmt(m['load_average'])}, at the end "
+                  f"{_fmt(m.get('load_average_after'))} (on {m.get('cpus')} CPUs: read the ratios).", ""]
     return lines
 
 
