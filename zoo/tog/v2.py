@@ -16,7 +16,10 @@ The object cloud is encoded once per view, whatever the number of grasps:
    control point); the six pooled vectors, the control points themselves and ``g`` are
    concatenated, and an MLP gives the logit. The first layer of the shared MLP is applied to the
    points before the gather (``W [p − c; F] = (W_x p + W_F F) − W_x c``, exactly the same
-   function), so the per-grasp cost is a gather and a subtraction.
+   function), so the per-grasp cost is a gather and a subtraction. Scoring on the CPU (no
+   autograd) runs this head as compiled kernels (:mod:`zoo.tog.contact`: exact grid kNN, the
+   contact MLP fused per query, no ``(6G, k, C)`` tensor); ``grasp_logits(..., reference=True)``
+   is the torch formulation, which training and CUDA use.
 5. Affordance head: an MLP on the SA1-level (``npoints[0]`` points) propagated features gives a
    per-point logit; :meth:`TOGv2.affordance` upsamples it to all input points (3-NN inverse-
    distance interpolation of the probabilities).
