@@ -167,6 +167,12 @@ def test_point_op_kernels_give_the_torch_indices(n):
         want_knn = knn(centres, x, 5)
     for first, want in zip((1, 6), want_fps):
         assert torch.equal(farthest_point_sample(x, min(100, n), first), want)
+    # more samples than points (they repeat) and fewer points than ball-query slots
+    with reference_ops():
+        want_more = farthest_point_sample(x[:, :40], 64)
+        want_few = ball_query(x[:, :10], centres, 0.05, 16)
+    assert torch.equal(farthest_point_sample(x[:, :40], 64), want_more)
+    assert torch.equal(ball_query(x[:, :10], centres, 0.05, 16), want_few)
     for r, want in zip((1e-4, 0.02, 0.3), want_bq):
         assert torch.equal(ball_query(x, centres, r, 16, d2=d2), want)
     d, i = knn(centres, x, 5)

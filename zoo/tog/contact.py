@@ -165,6 +165,7 @@ def contact_features(pre: torch.Tensor, xyz: torch.Tensor, query: torch.Tensor, 
     """
     from zoo.tog.pointops import knn
 
+    pre, xyz, query, shift = (t.detach() for t in (pre, xyz, query, shift))
     idx, ambiguous = grid_knn(query.numpy(), xyz.numpy(), k)
     if ambiguous.any():
         rows = torch.from_numpy(np.flatnonzero(ambiguous))
