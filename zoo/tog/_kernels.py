@@ -132,80 +132,133 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
 
 @_jit_fast
 def pooled_range(pre, shift, idx, g1, b1, eps1, w2t, b2, g2, b2n, eps2, out, q0, q1):
-    """Queries ``q0 .. q1-1``: ``max_j ReLU(LN2(W2 ReLU(LN1(pre[idx_j] − shift)) + b2))``, two
-    neighbours at a time (two independent chains of reductions in flight). The max is taken on
-    the normalised values before the affine (whose sign decides between max and min: the same
+    """Queries ``q0 .. q1-1``: ``max_j ReLU(LN2(W2 ReLU(LN1(pre[idx_j] − shift)) + b2))``, four
+    neighbours at a time (four independent chains of reductions in flight; a last group short of
+    four repeats the first neighbour, which leaves the max unchanged). The max is taken on the
+    normalised values before LN2's affine (whose sign decides between max and min: the same
     result), the ReLU after it (monotone)."""
     kk = idx.shape[1]
     ch = pre.shape[1]
     co = w2t.shape[1]
-    h = np.empty((2, ch), np.float32)
-    r = np.empty((2, ch), np.float32)
-    v = np.empty((2, co), np.float32)
+    h = np.empty((4, ch), np.float32)
+    v = np.empty((4, co), np.float32)
     best = np.empty(co, np.float32)
     inv_ch = np.float32(1.0 / ch)
     inv_co = np.float32(1.0 / co)
     for qi in range(q0, q1):
         for o in range(co):
             best[o] = -np.inf
-        for s0 in range(0, kk, 2):
+        for s0 in range(0, kk, 4):
             j0 = idx[qi, s0]
             j1 = idx[qi, s0 + 1] if s0 + 1 < kk else j0
-            ma = np.float32(0.0)
-            mb = np.float32(0.0)
+            j2 = idx[qi, s0 + 2] if s0 + 2 < kk else j0
+            j3 = idx[qi, s0 + 3] if s0 + 3 < kk else j0
+            m0 = np.float32(0.0)
+            m1 = np.float32(0.0)
+            m2 = np.float32(0.0)
+            m3 = np.float32(0.0)
             for i in range(ch):
-                a = pre[j0, i] - shift[qi, i]
-                b = pre[j1, i] - shift[qi, i]
-                h[0, i] = a
-                h[1, i] = b
-                ma += a
-                mb += b
-            ma *= inv_ch
-            mb *= inv_ch
-            va = np.float32(0.0)
-            vb = np.float32(0.0)
+                sh = shift[qi, i]
+                x0 = pre[j0, i] - sh
+                x1 = pre[j1, i] - sh
+                x2 = pre[j2, i] - sh
+                x3 = pre[j3, i] - sh
+                h[0, i] = x0
+                h[1, i] = x1
+                h[2, i] = x2
+                h[3, i] = x3
+                m0 += x0
+                m1 += x1
+                m2 += x2
+                m3 += x3
+            m0 *= inv_ch
+            m1 *= inv_ch
+            m2 *= inv_ch
+            m3 *= inv_ch
+            u0 = np.float32(0.0)
+            u1 = np.float32(0.0)
+            u2 = np.float32(0.0)
+            u3 = np.float32(0.0)
             for i in range(ch):
-                a = h[0, i] - ma
-                b = h[1, i] - mb
-                h[0, i] = a
-                h[1, i] = b
-                va += a * a
-                vb += b * b
-            ra = np.float32(1.0) / np.sqrt(va * inv_ch + eps1)
-            rb = np.float32(1.0) / np.sqrt(vb * inv_ch + eps1)
+                x0 = h[0, i] - m0
+                x1 = h[1, i] - m1
+                x2 = h[2, i] - m2
+                x3 = h[3, i] - m3
+                h[0, i] = x0
+                h[1, i] = x1
+                h[2, i] = x2
+                h[3, i] = x3
+                u0 += x0 * x0
+                u1 += x1 * x1
+                u2 += x2 * x2
+                u3 += x3 * x3
+            r0 = np.float32(1.0) / np.sqrt(u0 * inv_ch + eps1)
+            r1 = np.float32(1.0) / np.sqrt(u1 * inv_ch + eps1)
+            r2 = np.float32(1.0) / np.sqrt(u2 * inv_ch + eps1)
+            r3 = np.float32(1.0) / np.sqrt(u3 * inv_ch + eps1)
             for i in range(ch):
-                r[0, i] = max(h[0, i] * ra * g1[i] + b1[i], np.float32(0.0))
-                r[1, i] = max(h[1, i] * rb * g1[i] + b1[i], np.float32(0.0))
+                gi, bi = g1[i], b1[i]
+                h[0, i] = max(h[0, i] * r0 * gi + bi, np.float32(0.0))
+                h[1, i] = max(h[1, i] * r1 * gi + bi, np.float32(0.0))
+                h[2, i] = max(h[2, i] * r2 * gi + bi, np.float32(0.0))
+                h[3, i] = max(h[3, i] * r3 * gi + bi, np.float32(0.0))
             for o in range(co):
-                v[0, o] = b2[o]
-                v[1, o] = b2[o]
+                bo = b2[o]
+                v[0, o] = bo
+                v[1, o] = bo
+                v[2, o] = bo
+                v[3, o] = bo
             for i in range(ch):
-                xa = r[0, i]
-                xb = r[1, i]
+                y0 = h[0, i]
+                y1 = h[1, i]
+                y2 = h[2, i]
+                y3 = h[3, i]
                 for o in range(co):
                     w = w2t[i, o]
-                    v[0, o] += xa * w
-                    v[1, o] += xb * w
-            ma = np.float32(0.0)
-            mb = np.float32(0.0)
+                    v[0, o] += y0 * w
+                    v[1, o] += y1 * w
+                    v[2, o] += y2 * w
+                    v[3, o] += y3 * w
+            m0 = np.float32(0.0)
+            m1 = np.float32(0.0)
+            m2 = np.float32(0.0)
+            m3 = np.float32(0.0)
             for o in range(co):
-                ma += v[0, o]
-                mb += v[1, o]
-            ma *= inv_co
-            mb *= inv_co
-            va = np.float32(0.0)
-            vb = np.float32(0.0)
+                m0 += v[0, o]
+                m1 += v[1, o]
+                m2 += v[2, o]
+                m3 += v[3, o]
+            m0 *= inv_co
+            m1 *= inv_co
+            m2 *= inv_co
+            m3 *= inv_co
+            u0 = np.float32(0.0)
+            u1 = np.float32(0.0)
+            u2 = np.float32(0.0)
+            u3 = np.float32(0.0)
             for o in range(co):
-                a = v[0, o] - ma
-                b = v[1, o] - mb
-                v[0, o] = a
-                v[1, o] = b
-                va += a * a
-                vb += b * b
-            ra = np.float32(1.0) / np.sqrt(va * inv_co + eps2)
-            rb = np.float32(1.0) / np.sqrt(vb * inv_co + eps2)
+                x0 = v[0, o] - m0
+                x1 = v[1, o] - m1
+                x2 = v[2, o] - m2
+                x3 = v[3, o] - m3
+                v[0, o] = x0
+                v[1, o] = x1
+                v[2, o] = x2
+                v[3, o] = x3
+                u0 += x0 * x0
+                u1 += x1 * x1
+                u2 += x2 * x2
+                u3 += x3 * x3
+            r0 = np.float32(1.0) / np.sqrt(u0 * inv_co + eps2)
+            r1 = np.float32(1.0) / np.sqrt(u1 * inv_co + eps2)
+            r2 = np.float32(1.0) / np.sqrt(u2 * inv_co + eps2)
+            r3 = np.float32(1.0) / np.sqrt(u3 * inv_co + eps2)
             for o in range(co):
-                y = max(v[0, o] * ra, v[1, o] * rb) if g2[o] >= 0 else min(v[0, o] * ra, v[1, o] * rb)
+                z0 = v[0, o] * r0
+                z1 = v[1, o] * r1
+                z2 = v[2, o] * r2
+                z3 = v[3, o] * r3
+                y = max(z0, z1, z2, z3) if g2[o] >= 0 else min(z0, z1, z2, z3)
                 best[o] = max(best[o], y * g2[o] + b2n[o])
         for o in range(co):
             out[qi, o] = max(best[o], np.float32(0.0))

@@ -221,8 +221,9 @@ class TOGv2(TOGModule):
         if torch.is_grad_enabled() and (pre.requires_grad or q.requires_grad):
             return False
         kinds = [type(m) for m in self.contact_mlp]
+        norms = [m for m in self.contact_mlp if isinstance(m, nn.LayerNorm)]
         return kinds == [nn.LayerNorm, nn.ReLU, nn.Linear, nn.LayerNorm, nn.ReLU] and all(
-            m.elementwise_affine and tuple(m.normalized_shape) == (m.weight.shape[0],) for m in self.contact_mlp if isinstance(m, nn.LayerNorm))
+            m.elementwise_affine and m.bias is not None and tuple(m.normalized_shape) == (m.weight.shape[0],) for m in norms)
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         """Batch -> ``logits (B, G)``, ``affordance_logits (B, M)`` at ``affordance_xyz (B, M, 3)``."""
