@@ -70,6 +70,8 @@ def test_grid_knn_flags_ties_at_the_kth_neighbour():
     assert not contact.grid_knn(q, xyz2, 2)[1][0]
     with pytest.raises(ValueError, match="k=5"):
         contact.grid_knn(q, xyz2, 5)
+    with pytest.raises(ValueError, match="finite"):
+        contact.grid_knn(np.full((1, 3), np.nan, np.float32), xyz2, 2)
 
 
 def perturbed_v2(seed=0, **kwargs):

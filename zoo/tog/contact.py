@@ -17,8 +17,12 @@ per torch intra-op thread):
   neighbours reduced to their channel-wise maximum without storing them: ``ReLU`` after the max
   (it is monotone) and everything else per neighbour in registers.
 
-Both are used only where they give the torch path's result (CPU, float32, no autograd); every
-other case runs the torch path. The kernels are compiled on first use and cached on disk.
+Both are used only where they give the torch path's result (CPU, float32, no autograd, finite
+control points); every other case runs the torch path. :mod:`zoo.tog.pointops` runs its index
+computations (farthest point sampling, ball query, the ``k`` smallest distances) on the kernels
+of :mod:`zoo.tog._kernels` too, through :func:`cpu_kernels` and :func:`run`;
+:func:`torch_only` (or ``GRASPZOO_NO_NUMBA=1``) switches all of them off. The kernels are
+compiled on first use and cached on disk.
 """
 from __future__ import annotations
 
@@ -126,6 +130,8 @@ def grid_knn(query: np.ndarray, xyz: np.ndarray, k: int) -> tuple[np.ndarray, np
     n = len(xyz)
     if not 1 <= k <= n:
         raise ValueError(f"k={k} must be in [1, {n}] (the number of points)")
+    if not (np.isfinite(xyz).all() and np.isfinite(query).all()):
+        raise ValueError("grid_knn: points and queries must be finite")
     cell = _cell_size(xyz)
     lo, dims, starts, sxyz, order = kern.build_grid(xyz, cell)
     idx = np.empty((len(query), k), np.int64)

@@ -215,8 +215,10 @@ class TOGv2(TOGModule):
 
     def _compiled_contacts(self, pre: torch.Tensor, q: torch.Tensor) -> bool:
         """Whether :mod:`zoo.tog.contact`'s kernels compute this call's contact features exactly:
-        CPU float32 tensors, no gradient wanted, the contact MLP as built here."""
+        CPU float32 tensors, no gradient wanted, finite control points, the contact MLP as built here."""
         if not contact.available() or pre.device.type != "cpu" or pre.dtype != torch.float32 or q.dtype != torch.float32:
+            return False
+        if not torch.isfinite(q).all():
             return False
         if torch.is_grad_enabled() and (pre.requires_grad or q.requires_grad):
             return False
