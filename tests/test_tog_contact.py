@@ -220,3 +220,22 @@ def test_training_gradients_match_the_original_ops(name, kwargs):
     for n, g in grads_ref.items():
         err = (grads[n] - g).norm() / g.norm().clamp_min(1e-12)
         assert err <= 1e-4, f"{n}: relative gradient error {err:.2e}"
+
+
+def test_kernels_run_in_a_forked_child_after_the_parent_used_its_threads():
+    import multiprocessing as mp
+
+    rng = np.random.default_rng(0)
+    xyz, q = rng.normal(size=(200, 3)).astype(np.float32), rng.normal(size=(600, 3)).astype(np.float32)
+    torch.set_num_threads(2)
+    want = contact.grid_knn(q, xyz, 4)[0]  # 600 queries over two threads: the pool exists now
+    torch.set_num_threads(1)
+    ctx = mp.get_context("fork")
+    with ctx.Pool(1) as pool:
+        got = pool.apply_async(_child_knn, (q, xyz)).get(timeout=120)
+    np.testing.assert_array_equal(np.sort(got, 1), np.sort(want, 1))
+
+
+def _child_knn(q, xyz):
+    torch.set_num_threads(2)
+    return contact.grid_knn(q, xyz, 4)[0]

@@ -85,7 +85,7 @@ def _split(n: int, min_parallel: int) -> list[tuple[int, int]]:
     return [(i, min(n, i + step)) for i in range(0, n, step)]
 
 
-_POOL: dict[int, ThreadPoolExecutor] = {}
+_POOL: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
 def run(fn, n: int, *args, min_parallel: int = _MIN_PARALLEL) -> None:
@@ -95,9 +95,10 @@ def run(fn, n: int, *args, min_parallel: int = _MIN_PARALLEL) -> None:
     if len(parts) == 1:
         fn(*args, 0, n)
         return
-    pool = _POOL.get(len(parts))
+    key = (os.getpid(), len(parts))  # a forked child does not inherit the parent's pool threads
+    pool = _POOL.get(key)
     if pool is None:
-        pool = _POOL[len(parts)] = ThreadPoolExecutor(len(parts), thread_name_prefix="graspzoo-contact")
+        pool = _POOL[key] = ThreadPoolExecutor(len(parts), thread_name_prefix="graspzoo-contact")
     for f in [pool.submit(fn, *args, a, b) for a, b in parts]:
         f.result()
 
