@@ -16,7 +16,10 @@ The object cloud is encoded once per view, whatever the number of grasps:
    control point); the six pooled vectors, the control points themselves and ``g`` are
    concatenated, and an MLP gives the logit. The first layer of the shared MLP is applied to the
    points before the gather (``W [p − c; F] = (W_x p + W_F F) − W_x c``, exactly the same
-   function), so the per-grasp cost is a gather and a subtraction.
+   function), so the per-grasp cost is a gather and a subtraction. Scoring on the CPU (no
+   autograd) runs this head as compiled kernels (:mod:`zoo.tog.contact`: exact grid kNN, the
+   contact MLP fused per query, no ``(6G, k, C)`` tensor); ``grasp_logits(..., reference=True)``
+   is the torch formulation, which training and CUDA use.
 5. Affordance head: an MLP on the SA1-level (``npoints[0]`` points) propagated features gives a
    per-point logit; :meth:`TOGv2.affordance` upsamples it to all input points (3-NN inverse-
    distance interpolation of the probabilities).
@@ -29,16 +32,18 @@ Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables
 """
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from zoo.tog import contact
 from zoo.tog.hparams import TOGv2HParams
 from zoo.tog.module import TOGModule, grasp_centres
-from zoo.tog.pointops import FeaturePropagation, SetAbstraction, SetAbstractionMSG, index_points, knn, mlp, three_interpolate
+from zoo.tog.pointops import (FeaturePropagation, SetAbstraction, SetAbstractionMSG, index_points, knn, mlp, reference_ops,
+                              three_interpolate)
 
 __all__ = ["TOGv2", "representative_point", "affordance_target"]
 
@@ -162,20 +167,45 @@ class TOGv2(TOGModule):
         l0_f = self.fp1(points, l1_xyz, points, l1_f)
         return {"xyz": points, "feat": l0_f, "l1_xyz": l1_xyz * cs, "l1_feat": l1_f, "g": g}
 
-    def grasp_logits(self, enc: dict[str, torch.Tensor], control_points: torch.Tensor) -> torch.Tensor:
-        """Logits ``(B, G)`` of control points ``(B, G, 6, 3)`` (metres) against an :meth:`encode` result."""
+    def grasp_logits(self, enc: dict[str, torch.Tensor], control_points: torch.Tensor, reference: bool = False) -> torch.Tensor:
+        """Logits ``(B, G)`` of control points ``(B, G, 6, 3)`` (metres) against an :meth:`encode` result.
+
+        Without autograd on the CPU the contact features come from the compiled kernels of
+        :mod:`zoo.tog.contact` (grid kNN, fused contact MLP: the same function, no ``(6G, k, C)``
+        tensor); ``reference=True`` (and every other case: training, CUDA) runs the torch path.
+        """
         b, g = control_points.shape[:2]
         control_points = control_points / self.hp.coord_scale
         xyz = enc["xyz"]
         k = min(self.hp.knn, xyz.shape[1])
         q = control_points.reshape(b, g * 6, 3)
-        _, idx = knn(q, xyz, k)                                             # (B, 6G, k)
         pre = self.contact_in(torch.cat([xyz, enc["feat"]], -1))           # W_x p + W_F F + b, per point
         shift = q @ self.contact_in.weight[:, :3].T                         # W_x c, per control point
-        h = index_points(pre, idx) - shift.unsqueeze(2)                     # = W [p − c; F] + b
-        h = self.contact_mlp(h).amax(2).reshape(b, g, -1)                   # (B, G, 6·contact_width)
+        if not reference and self._compiled_contacts(pre, q):
+            ln1, _, lin, ln2, _ = self.contact_mlp
+            h = torch.stack([contact.contact_features(pre[i], xyz[i], q[i], shift[i], k, ln1, lin, ln2, knn) for i in range(b)])
+            h = h.reshape(b, g, -1)
+        else:
+            with reference_ops() if reference else contextlib.nullcontext():
+                _, idx = knn(q, xyz, k)                                     # (B, 6G, k)
+                h = index_points(pre, idx) - shift.unsqueeze(2)             # = W [p − c; F] + b
+            h = self.contact_mlp(h).amax(2).reshape(b, g, -1)               # (B, G, 6·contact_width)
         z = torch.cat([h, control_points.reshape(b, g, 18), enc["g"][:, None].expand(-1, g, -1)], -1)
         return self.grasp_head(z)[..., 0]
+
+    def _compiled_contacts(self, pre: torch.Tensor, q: torch.Tensor) -> bool:
+        """Whether :mod:`zoo.tog.contact`'s kernels compute this call's contact features exactly:
+        CPU float32 tensors, no gradient wanted, finite control points, the contact MLP as built here."""
+        if not contact.available() or pre.device.type != "cpu" or pre.dtype != torch.float32 or q.dtype != torch.float32:
+            return False
+        if not torch.isfinite(q).all():
+            return False
+        if torch.is_grad_enabled() and (pre.requires_grad or q.requires_grad):
+            return False
+        kinds = [type(m) for m in self.contact_mlp]
+        norms = [m for m in self.contact_mlp if isinstance(m, nn.LayerNorm)]
+        return kinds == [nn.LayerNorm, nn.ReLU, nn.Linear, nn.LayerNorm, nn.ReLU] and all(
+            m.elementwise_affine and m.bias is not None and tuple(m.normalized_shape) == (m.weight.shape[0],) for m in norms)
 
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
         """Batch -> ``logits (B, G)``, ``affordance_logits (B, M)`` at ``affordance_xyz (B, M, 3)``."""
