@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.graspzoo-installed
 DEMO   := checkpoints/demo
 
-.PHONY: venv demo test bench clean
+.PHONY: venv demo test readme-check bench clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# every command README.md shows, run at smoke size (tests/test_readme_commands.py; the cheap ones are in `make test`)
+readme-check: $(STAMP)
+	$(PY) -m pytest -q -m slow tests/test_readme_commands.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
