@@ -25,6 +25,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -302,6 +303,13 @@ def make_bin(bin_dir: Path) -> Path:
     return bin_dir
 
 
+def _kill_group(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
 class Workspace:
     """A scratch working directory; ``run`` executes a command line there with ``bash -c``."""
 
@@ -338,12 +346,19 @@ class Workspace:
     def run(self, text: str, timeout: float = 600, env: dict | None = None) -> Result:
         before = self.runs()
         t0 = time.monotonic()
+        # a session of its own, so that a timeout (or an interrupted test) ends every process it started
+        proc = subprocess.Popen(["bash", "-c", text], cwd=self.cwd, env=self.env(env), stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
         try:
-            proc = subprocess.run(["bash", "-c", text], cwd=self.cwd, env=self.env(env), stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True, timeout=timeout)
-            rc, out = proc.returncode, proc.stdout
-        except subprocess.TimeoutExpired as exc:
-            out = exc.stdout.decode(errors="replace") if isinstance(exc.stdout, bytes) else (exc.stdout or "")
-            rc, out = -9, out + f"\n[timed out after {timeout:.0f} s]"
+            out, _ = proc.communicate(timeout=timeout)
+            rc = proc.returncode
+        except subprocess.TimeoutExpired:
+            _kill_group(proc)
+            out, _ = proc.communicate()
+            rc, out = -9, (out or "") + f"\n[timed out after {timeout:.0f} s]"
+        except BaseException:
+            _kill_group(proc)
+            proc.wait()
+            raise
         new = sorted(self.runs() - before, key=lambda p: p.stat().st_mtime)
         return Result(text, rc, out, time.monotonic() - t0, new)

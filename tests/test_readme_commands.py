@@ -321,9 +321,15 @@ def _needs_skip(case: Case) -> str | None:
     return None
 
 
+def _budget(key: str) -> int:
+    """Seconds a command may take with the commands it needs first."""
+    case = TABLE.get(key) or SETUP[key]
+    return case.timeout + sum(_budget(dep) for dep in case.after)
+
+
 def _params():
     for key, case in TABLE.items():
-        marks = []
+        marks = [pytest.mark.timeout(_budget(key) + 60)]
         if case.skip:
             marks.append(pytest.mark.skip(reason=case.skip))
         elif not case.cheap:
@@ -451,3 +457,11 @@ def test_a_failing_or_silent_command_fails_the_check(tmp_path):
     assert silent.rc == 0
     with pytest.raises(AssertionError, match="did not print 'all good'"):
         check_result(silent, commands["python benchmarks/ok.py"].expect)
+
+
+def test_a_command_past_its_time_is_ended_with_its_children(tmp_path):
+    ws = Workspace(tmp_path / "ws", make_bin(tmp_path / "bin"))
+    result = ws.run("sleep 60 & echo started; wait", timeout=2)
+    assert result.rc == -9 and result.seconds < 30 and "started" in result.output and "timed out after 2 s" in result.output
+    with pytest.raises(AssertionError, match=r"exited -9"):
+        check_result(result)
