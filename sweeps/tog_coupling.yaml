@@ -1,7 +1,7 @@
 # Coupled (TOG-v1) vs decoupled (TOG-v2) scoring on complete and partial views, repeated seeds
 # (GCNGrasp-VP, Tong et al., 2026, against GCNGrasp, Murali et al., 2020).
 study: tog_coupling
-base: [data=synthetic_tog, callbacks=minimal, logger=csv]
+base: [model=tog_v2, data=synthetic_tog, callbacks=minimal, logger=csv]   # model: set per configuration below
 metric: val/instance_map
 direction: maximize
 sampler:

@@ -149,10 +149,7 @@ TABLE: dict[str, Case] = {
         data=("taskgrasp",), smoke=f"{TASKGRASP} {TOG_V2} {SHORT}"),
     "python -m zoo sweep sweeps/tog_lambda.yaml": Case(copy=("sweeps",), smoke="--trials 2"),
     "python -m zoo sweep sweeps/tog_coupling.yaml": Case(
-        copy=("sweeps",), smoke="--trials 2",
-        xfail="the spec's smoke size sets model.width, checked against the base config before a repeat "
-              "configuration picks the model: 'zoo sweep: error: model.width: unknown config key'",
-        fails_with="model.width: unknown config key"),
+        copy=("sweeps",), smoke="--trials 2"),
     "OMP_NUM_THREADS=1 python -m zoo fit model=tog_v2 data=synthetic_tog trainer.max_epochs=8 callbacks=minimal": Case(
         thread="tog", smoke=f"{TOG} {TOG_V2} {SHORT}"),
     "zoo test ckpt=BEST data=synthetic_tog": Case(
