@@ -72,3 +72,23 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="session")
+def grasping_ggcnn(tmp_path_factory):
+    """``(checkpoint path, model)``: a randomly initialised GG-CNN that puts grasps on every image
+    (quality threshold 0, quality bias 1), saved as a zoo checkpoint; for CLI tests of predict/export."""
+    import lightning as L
+    import torch
+
+    from zoo.planar import GGCNN
+
+    torch.manual_seed(0)
+    model = GGCNN(quality_threshold=0.0)
+    with torch.no_grad():
+        model.net.heads["quality"].bias.fill_(1.0)     # random weights: every image has grasps
+    trainer = L.Trainer(max_steps=0, logger=False, enable_checkpointing=False, enable_progress_bar=False)
+    trainer.strategy.connect(model)
+    path = tmp_path_factory.mktemp("ckpt") / "m.ckpt"
+    trainer.save_checkpoint(path)
+    return path, model.eval()

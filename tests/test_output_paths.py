@@ -8,26 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from zoo.cli import main
 
 
 @pytest.fixture(scope="module")
-def ckpt(tmp_path_factory):
-    import lightning as L
-
-    from zoo.planar import GGCNN
-
-    torch.manual_seed(0)
-    model = GGCNN(quality_threshold=0.0)
-    with torch.no_grad():
-        model.net.heads["quality"].bias.fill_(1.0)     # random weights: every image has grasps
-    trainer = L.Trainer(max_steps=0, logger=False, enable_checkpointing=False, enable_progress_bar=False)
-    trainer.strategy.connect(model)
-    path = tmp_path_factory.mktemp("ckpt") / "m.ckpt"
-    trainer.save_checkpoint(path)
-    return path
+def ckpt(grasping_ggcnn):
+    return grasping_ggcnn[0]
 
 
 @pytest.fixture

@@ -4,24 +4,12 @@ import json
 import cv2
 import numpy as np
 import pytest
-import torch
 
-from zoo.planar import GGCNN
 
 
 @pytest.fixture(scope="module")
-def ckpt(tmp_path_factory):
-    import lightning as L
-
-    torch.manual_seed(0)
-    model = GGCNN(quality_threshold=0.0)
-    with torch.no_grad():
-        model.net.heads["quality"].bias.fill_(1.0)     # random weights: every image has grasps
-    trainer = L.Trainer(max_steps=0, logger=False, enable_checkpointing=False, enable_progress_bar=False)
-    trainer.strategy.connect(model)
-    path = tmp_path_factory.mktemp("ckpt") / "m.ckpt"
-    trainer.save_checkpoint(path)
-    return path, model.eval()
+def ckpt(grasping_ggcnn):
+    return grasping_ggcnn
 
 
 def depth_scene(seed, shape=(96, 108)):
