@@ -13,7 +13,8 @@ seed: 0
 name: null              # run name; defaults to the model's config name
 runs_root: checkpoints  # each run gets <runs_root>/<name>/<timestamp>/
 run_dir: null           # set to pin the run directory
-ckpt_path: null         # fit: resume from this checkpoint (its run directory is reused)
+resume: null            # fit: resume the run in this directory from its checkpoints/last.ckpt, with its own config
+ckpt_path: null         # fit: resume from this checkpoint (in RUN/checkpoints/: as resume=RUN, from that file)
 ckpt: null              # test: checkpoint to evaluate
 monitor:
   metric: val/acc       # what the best checkpoint is chosen by

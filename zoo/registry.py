@@ -54,7 +54,7 @@ def _unreadable_reason(path: Path, exc: BaseException) -> str:
         return (f"the file holds a pickled Python object ({glob.group(1)}) that safe loading refuses: not written by "
                 "GraspZoo (for a GR-ConvNet / GG-CNN checkpoint of the original projects use `zoo import`)")
     if "invalid load key" in text or "Weights only load failed" in text or "UnpicklingError" in type(exc).__name__:
-        return "not a PyTorch checkpoint (unreadable contents)"
+        return "not a readable checkpoint (not a PyTorch checkpoint: unreadable contents)"
     first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
     return f"not a readable checkpoint ({type(exc).__name__}: {first[:200]})"
 
@@ -103,7 +103,7 @@ def load(path: str | Path, map_location: str | torch.device = "cpu", thread: str
     cls = get(name)
     if thread is not None and cls.thread != thread:
         takes = ", ".join(f"zoo {v}" for v in THREAD_VERBS.get(cls.thread, ()))
-        raise CheckpointError(f"{path}: a {name} checkpoint (the {cls.thread} thread); "
+        raise CheckpointError(f"{path}: a {name} checkpoint (a {cls.thread} model); "
                               f"{'zoo ' + verb if verb else 'this'} needs a {thread} model; {name} checkpoints are for: {takes}")
     del ckpt
     try:

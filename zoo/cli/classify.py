@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from zoo.cli.common import Verb, compose, compose_verb, instantiate, load_checkpoint, metrics_table, quiet_libraries, \
+from zoo.cli.common import Verb, check_checkpoint, check_types, compose, compose_verb, instantiate, load_checkpoint, metrics_table, quiet_libraries, \
     resolve_run, write_run_config
 from zoo.errors import ConfigError, DataError
 from zoo.sweep import TrialRunner
@@ -70,6 +70,8 @@ def _validate(cfg) -> None:
         raise ConfigError("ckpt", "a planar checkpoint is only used with model.feature=ggcnn")
     if cfg.ckpt and not Path(cfg.ckpt).is_file():
         raise ConfigError("ckpt", f"checkpoint not found: {cfg.ckpt}")
+    if cfg.ckpt:
+        check_checkpoint(cfg.ckpt, "planar", "classify")    # before the objects are loaded
 
 
 def _dataset(cfg, progress: bool):
@@ -167,6 +169,7 @@ def run(argv: list[str]) -> int:
     cfg, choices, _ = compose_verb(_alias(list(argv)), "classify")
     if cfg is None:
         return 0
+    check_types(cfg)
     quiet_libraries()
     from omegaconf import MissingMandatoryValue
 

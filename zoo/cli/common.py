@@ -20,13 +20,17 @@ from zoo.errors import ConfigError, DataError
 
 __all__ = ["CONFIG_DIR", "Verb", "UsageError", "run_verb", "error_line", "quiet_libraries", "compose", "compose_verb",
            "split_args", "instantiate", "print_cfg", "new_run_dir", "resolve_run", "write_run_config", "build_trainer",
-           "metrics_table", "scalar_metrics", "load_checkpoint", "verb_help", "config_keys"]
+           "metrics_table", "scalar_metrics", "load_checkpoint", "check_checkpoint", "check_types", "Interrupted", "verb_help", "config_keys"]
 
 CONFIG_DIR = Path(os.environ.get("GRASPZOO_CONFIGS", Path(__file__).resolve().parents[2] / "configs"))
 
 
 class UsageError(Exception):
     """A command-line mistake; printed as one line."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) that a verb stopped cleanly; the message says where and how to go on."""
 
 
 @dataclass(frozen=True)
@@ -67,8 +71,8 @@ def run_verb(verb: Verb, argv: list[str]) -> int:
     except (UsageError, ConfigError, DataError, FileNotFoundError) as exc:
         print(error_line(verb.name, exc), file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"zoo {verb.name}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(f"zoo {verb.name}: {str(exc) or 'interrupted'}", file=sys.stderr)
         return 130
 
 
@@ -262,33 +266,50 @@ def compose_verb(argv: list[str], config_name: str):
 def load_checkpoint(path, thread: str | None, verb: str, device: str = "cpu", key: str = "ckpt"):
     """Load a zoo checkpoint for ``zoo VERB``; with ``thread`` (``planar``, ``tog``) the model must be of it.
 
-    Every failure is a ``ConfigError(key, ...)`` naming the file and the reason: not found, not a
-    readable checkpoint, not a zoo checkpoint, or a model of another thread.
+    Every failure is a ``ConfigError(key, ...)`` naming the file and the reason
+    (:func:`zoo.registry.load`): not found, empty, truncated, not a checkpoint, not a GraspZoo
+    checkpoint, or a model of another thread and the verbs that take it.
     """
-    import pickle
+    from zoo.errors import CheckpointError
+    from zoo.registry import load
 
-    import zoo
-
-    p = Path(str(path))
-    if not p.is_file():
-        raise ConfigError(key, f"checkpoint not found: {p}")
     try:
-        model = zoo.load(p, map_location=device)
-    except (ValueError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
-        msg = str(exc.args[0] if isinstance(exc, KeyError) and exc.args else exc).strip()
-        msg = msg.splitlines()[0] if msg else type(exc).__name__
-        if "weights_only" in msg or isinstance(exc, (EOFError, pickle.UnpicklingError)):
-            msg = "not a readable checkpoint (truncated, or not a file written by torch.save)"
-        if msg.startswith(str(p)):
-            msg = msg[len(str(p)):].lstrip(": ")
-        if len(msg) > 160:
-            msg = msg[:157] + "..."
-        raise ConfigError(key, f"{p}: {msg}") from None
-    got = getattr(type(model), "thread", None)
+        return load(Path(str(path)), map_location=device, thread=thread, verb=verb)
+    except CheckpointError as exc:
+        raise ConfigError(key, str(exc)) from None
+
+
+def check_checkpoint(path, thread: str | None, verb: str, key: str = "ckpt") -> str:
+    """Check, without loading the weights, that ``path`` is a zoo checkpoint of ``thread`` for ``zoo VERB``;
+    returns its model's name. Failures are a ``ConfigError(key, ...)`` as :func:`load_checkpoint`'s."""
+    from zoo.errors import CheckpointError
+    from zoo.registry import THREAD_VERBS, get, read_checkpoint
+
+    try:
+        name = read_checkpoint(Path(str(path)))["zoo_model"]
+    except CheckpointError as exc:
+        raise ConfigError(key, str(exc)) from None
+    got = get(name).thread
     if thread is not None and got != thread:
-        name = getattr(model, "zoo_name", type(model).__name__)
-        raise ConfigError(key, f"{p} holds a {got or 'non-zoo'} model ({name}); zoo {verb} takes a {thread} checkpoint")
-    return model
+        takes = ", ".join(f"zoo {v}" for v in THREAD_VERBS.get(got, ()))
+        raise ConfigError(key, f"{path}: a {name} checkpoint (a {got} model); zoo {verb} needs a {thread} model; "
+                               f"{name} checkpoints are for: {takes}")
+    return name
+
+
+def check_types(cfg) -> None:
+    """Type-check a composed config against the constructors of its ``_target_`` nodes
+    (:func:`zoo.typecheck.check_config_types`) before anything is instantiated; a
+    ``ConfigError`` names the key (``data.batch_size: must be an integer, got 1.5``)."""
+    from omegaconf import OmegaConf
+
+    from zoo.typecheck import check_config_types
+
+    try:
+        plain = OmegaConf.to_container(cfg, resolve=True)
+    except Exception:           # an interpolation that does not resolve: reported where it is used
+        plain = OmegaConf.to_container(cfg, resolve=False)
+    check_config_types(plain)
 
 
 # -- help ---------------------------------------------------------------------------------------------

@@ -4,18 +4,53 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from zoo.cli.common import Verb, build_trainer, compose, compose_verb, instantiate, metrics_table, quiet_libraries, \
-    resolve_run, scalar_metrics, write_run_config
+from zoo.cli.common import Interrupted, Verb, build_trainer, check_types, compose, instantiate, metrics_table, \
+    print_cfg, quiet_libraries, resolve_run, scalar_metrics, split_args, write_run_config
 from zoo.errors import ConfigError
+from zoo.runs import record_resume
 from zoo.sweep import TrialRunner
 
-__all__ = ["VERB", "fit_run", "run", "TRIAL"]
+__all__ = ["VERB", "fit_run", "resume_config", "run", "TRIAL"]
 
 
-def fit_run(cfg, choices: dict, extra_callbacks: list | None = None):
-    """Train one composed ``fit`` config; returns ``(trainer, summary)`` (also used by ``zoo sweep``)."""
+def _completed(ckpt: Path) -> tuple[int, int]:
+    """``(completed epochs, global step)`` of an end-of-epoch checkpoint such as ``last.ckpt``."""
+    from zoo.loggers import resume_point
+
+    epoch, step = resume_point(ckpt)
+    return epoch + 1, step
+
+
+def _resume_command(run_dir: Path) -> str:
+    import shlex
+    import sys
+
+    prog = "python -m zoo" if sys.argv and sys.argv[0].endswith("__main__.py") else "zoo"
+    return f"{prog} fit resume={shlex.quote(str(run_dir))}"
+
+
+def _interrupted_line(trainer, run_dir: Path) -> str:
+    """Where a run stopped on Ctrl-C, what ``last.ckpt`` holds and how to resume (one line)."""
+    where = f"interrupted in epoch {trainer.current_epoch + 1} of {trainer.max_epochs} at step {trainer.global_step}"
+    last = run_dir / "checkpoints" / "last.ckpt"
+    if not last.is_file():
+        return (f"{where}, before the first checkpoint (checkpoints/last.ckpt is written at the end of each epoch): "
+                f"nothing to resume in {run_dir}")
+    epochs, step = _completed(last)
+    return f"{where}; {last} holds epoch {epochs} (step {step}), the last completed one; resume with: {_resume_command(run_dir)}"
+
+
+def fit_run(cfg, choices: dict, extra_callbacks: list | None = None, resumed: dict | None = None):
+    """Train one composed ``fit`` config; returns ``(trainer, summary)`` (also used by ``zoo sweep``).
+
+    ``resumed`` (from :func:`resume_config`) marks a resume of an existing run: its ``config.yaml``
+    is kept and the resume, with any allowed change, is appended to ``resume_overrides.yaml``.
+    Ctrl-C stops training cleanly and raises :class:`~zoo.cli.common.Interrupted` saying at which
+    epoch and step, what ``last.ckpt`` holds and the command that resumes.
+    """
     if cfg.get("ckpt_path") and not Path(cfg.ckpt_path).is_file():
         raise ConfigError("ckpt_path", f"checkpoint not found: {cfg.ckpt_path}")
+    check_types(cfg)
     quiet_libraries()
     import lightning as L
 
@@ -23,9 +58,17 @@ def fit_run(cfg, choices: dict, extra_callbacks: list | None = None):
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = instantiate(cfg.data, "data")
     model = instantiate(cfg.model, "model")
-    write_run_config(cfg, "fit")
+    if resumed is not None:
+        record_resume(run_dir, cfg.ckpt_path, resumed["changed"])
+    else:
+        write_run_config(cfg, "fit")
     trainer = build_trainer(cfg, extra_callbacks)
-    trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    try:
+        trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+    except SystemExit:
+        if not trainer.interrupted:     # Lightning exits with status 1 after a KeyboardInterrupt
+            raise
+        raise Interrupted(_interrupted_line(trainer, run_dir)) from None
     metrics = scalar_metrics(trainer, "val/")
     ckpt_cb = trainer.checkpoint_callback
     summary = {
@@ -39,12 +82,108 @@ def fit_run(cfg, choices: dict, extra_callbacks: list | None = None):
     return trainer, summary
 
 
+def _key(override: str) -> str:
+    return override.lstrip("+~").split("=", 1)[0]
+
+
+def resume_config(cfg, overrides: list[str]):
+    """``(cfg, resumed)`` for ``resume=RUN`` or ``ckpt_path=CKPT``; ``resumed`` is ``None`` for a new run.
+
+    With a run directory (``RUN/config.yaml`` beside ``RUN/checkpoints/``) the config is the run's
+    own (:func:`zoo.runs.run_config`); a command-line value that differs from it is refused unless
+    its key is in :data:`zoo.runs.RESUME_ALLOWED`. A bare checkpoint (no run directory) resumes
+    with the command line's config in a new run directory, if its model is the config's.
+    """
+    from omegaconf import OmegaConf, open_dict
+
+    from zoo.errors import CheckpointError
+    from zoo.registry import get, read_checkpoint
+    from zoo.runs import RESUME_ALLOWED, RESUME_LOG, flat, resume_changes, run_config, run_dir_of
+
+    res, ckpt = cfg.get("resume"), cfg.get("ckpt_path")
+    if res and ckpt:
+        raise ConfigError("resume", "give resume=RUN or ckpt_path=CKPT, not both")
+    if not res and not ckpt:
+        return cfg, None
+    key = "resume" if res else "ckpt_path"
+    if res:
+        run = Path(str(res))
+        if not (run / "config.yaml").is_file():
+            raise ConfigError("resume", f"{run}: not a run directory of zoo fit (no config.yaml)" if run.is_dir()
+                              else f"run directory not found: {run}")
+        ckpt = run / "checkpoints" / "last.ckpt"
+        if not ckpt.is_file():
+            raise ConfigError("resume", f"{run}: no checkpoints/last.ckpt (it is written at the end of each epoch); "
+                                        "start the run again")
+    else:
+        ckpt = Path(str(ckpt))
+        run = run_dir_of(ckpt)
+    try:
+        raw = read_checkpoint(ckpt)
+    except CheckpointError as exc:
+        raise ConfigError(key, str(exc)) from None
+    name = raw["zoo_model"]
+    del raw
+    if run is None:                     # a checkpoint outside a run directory: the command line's config
+        from zoo.typecheck import _target
+
+        target = _target(str(cfg.model.get("_target_", "")))
+        if target is not None and target is not get(name):
+            raise ConfigError("model", f"{ckpt} holds a {name} model, the config's model is {cfg.model._target_}: "
+                                       f"give model={name}")
+        print(f"zoo fit: {ckpt} is not in a run directory (no config.yaml two levels up): resuming it with the "
+              "command line's config in a new run directory")
+        return cfg, None
+    if cfg.get("run_dir") and Path(str(cfg.run_dir)).resolve() != run.resolve():
+        raise ConfigError("run_dir", f"a resume continues in the checkpoint's run directory {run}, got run_dir={cfg.run_dir}")
+    own = run_config(run)
+    with open_dict(own):
+        own.ckpt_path, own.resume = str(ckpt), None
+        for node in (own.get("logger") or {}).values():
+            if node is not None and "resume_ckpt" in node:
+                node.resume_ckpt = str(ckpt)      # the CSV log keeps its rows up to this checkpoint
+    defaults, _ = compose("fit", [o for o in overrides if _key(o) in ("ckpt_path", "resume")])
+    for c in (cfg, defaults):
+        with open_dict(c):
+            c.run_dir, c.ckpt_path, c.resume = str(run), str(ckpt), None
+    allowed, refused = resume_changes(cfg, defaults, own, [_key(o) for o in overrides])
+    if refused:
+        user = [_key(o) for o in overrides if _key(o) not in ("ckpt_path", "resume")]
+        named = [u for u in user if any(r == u or r.startswith(u + ".") for r in refused)] or refused
+        k = named[0]
+        leaf = next((r for r in refused if r == k or r.startswith(k + ".")), refused[0])
+        old, new = flat(own).get(leaf, "(absent)"), flat(cfg).get(leaf, "(absent)")
+        more = f" (and {', '.join(named[1:4])}{', ...' if len(named) > 4 else ''})" if len(named) > 1 else ""
+        raise ConfigError(k, f"a resume of {run} keeps the run's config ({leaf}={old!r} there, {new!r} given){more}; "
+                             f"only {', '.join(RESUME_ALLOWED)} may change on resume (start a new run for other changes)")
+    from zoo.runs import apply_changes
+
+    apply_changes(own, {k: new for k, (_, new) in allowed.items()})
+    epochs, step = _completed(ckpt)
+    changes = "; ".join(f"{k}: {o!r} -> {n!r}" for k, (o, n) in allowed.items())
+    line = (f"zoo fit: resuming {run} from {ckpt} ({epochs} epoch(s) done, step {step}) with the run's config.yaml"
+            + (f"; changed {changes} (recorded in {run / RESUME_LOG})" if changes else ""))
+    return own, {"run_dir": run, "ckpt": ckpt, "changed": allowed, "epochs": epochs, "line": line}
+
+
 def run(argv: list[str]) -> int:
-    """``zoo fit [--cfg job] [overrides]``."""
-    cfg, choices, _ = compose_verb(argv, "fit")
-    if cfg is None:
+    """``zoo fit [--cfg job] [overrides]``; ``resume=RUN`` or ``ckpt_path=CKPT`` continue a run."""
+    overrides, show = split_args(argv)
+    cfg, choices = compose("fit", overrides)
+    cfg, resumed = resume_config(cfg, overrides)
+    if show:
+        print_cfg(cfg)
         return 0
-    trainer, summary = fit_run(cfg, choices)
+    if resumed is not None:
+        check_types(cfg)
+        print(resumed["line"])
+        max_epochs = cfg.trainer.get("max_epochs")
+        if max_epochs is not None and int(max_epochs) >= 0 and resumed["epochs"] >= int(max_epochs) \
+                and cfg.trainer.get("max_steps", -1) in (None, -1):
+            print(f"zoo fit: {resumed['run_dir']} has finished its {max_epochs} epochs; train on with: "
+                  f"{_resume_command(resumed['run_dir'])} trainer.max_epochs=N (N > {max_epochs})")
+            return 0
+    trainer, summary = fit_run(cfg, choices, resumed=resumed)
     metrics = summary["val"]
     if trainer.is_global_zero:
         if metrics:
@@ -53,8 +192,6 @@ def run(argv: list[str]) -> int:
         if summary["best_checkpoint"]:
             print(f"best checkpoint: {summary['best_checkpoint']}")
     return 0
-
-
 
 
 def _compose(overrides: list[str]):
@@ -76,11 +213,12 @@ TRIAL = TrialRunner(compose=_compose, run=_trial)
 
 VERB = Verb(
     name="fit",
-    help="train a model (resume with ckpt_path=RUN/checkpoints/last.ckpt)",
+    help="train a model (resume a run with resume=RUN: its own config, from checkpoints/last.ckpt)",
     run=run,
     config="fit",
     examples=("zoo fit model=ggcnn2 data.batch_size=16 trainer.max_epochs=5",
               "zoo fit experiment=demo run_dir=checkpoints/demo",
-              "zoo fit ckpt_path=checkpoints/ggcnn/RUN/checkpoints/last.ckpt trainer.max_epochs=10"),
+              "zoo fit resume=checkpoints/ggcnn/RUN                          # the run's config.yaml, from last.ckpt",
+              "zoo fit resume=checkpoints/ggcnn/RUN trainer.max_epochs=10    # extend (recorded in resume_overrides.yaml)"),
     trial=TRIAL,
 )

@@ -1,11 +1,18 @@
-"""``zoo test ckpt=PATH [overrides]``: evaluate a checkpoint on a DataModule's test split."""
+"""``zoo test ckpt=PATH [overrides]``: evaluate a checkpoint on a DataModule's test split.
+
+The model and, unless the command line says otherwise, the data configuration (data group, image
+size, input, split and its seed) are the checkpoint's run's (``RUN/config.yaml``); a bare
+checkpoint's model comes from its stored hyper-parameters (:func:`zoo.runs.take_from_run`).
+One line says what was taken.
+"""
 from __future__ import annotations
 
 import json
 
-from zoo.cli.common import Verb, build_trainer, compose_verb, instantiate, load_checkpoint, metrics_table, \
+from zoo.cli.common import Verb, build_trainer, check_types, compose_verb, instantiate, load_checkpoint, metrics_table, \
     quiet_libraries, resolve_run, scalar_metrics, write_run_config
 from zoo.errors import ConfigError
+from zoo.runs import take_from_run
 
 __all__ = ["VERB", "run"]
 
@@ -21,12 +28,12 @@ def run(argv: list[str]) -> int:
     import lightning as L
     from omegaconf import open_dict
 
+    taken = take_from_run(cfg, cfg.ckpt, overrides, "test")
+    check_types(cfg)
     model = load_checkpoint(cfg.ckpt, None, "test")
-    mode = getattr(model.hparams, "input_mode", None)
     with open_dict(cfg):
-        if mode and not any(o.startswith("data.input=") for o in overrides):
-            cfg.data.input = mode
         cfg.name = cfg.name or model.zoo_name
+    print(taken)
     extra = []
     if cfg.get("jacquard_output"):
         if cfg.data.get("source") != "jacquard":
@@ -57,6 +64,8 @@ VERB = Verb(
     run=run,
     usage="zoo test ckpt=PATH [--cfg job] [KEY=VALUE ...]",
     config="fit",
-    examples=("zoo test ckpt=checkpoints/ggcnn/RUN/checkpoints/last.ckpt",
+    examples=("zoo test ckpt=checkpoints/ggcnn/RUN/checkpoints/last.ckpt      # model and data as RUN/config.yaml",
+              "zoo test ckpt=checkpoints/tog_v2/RUN/checkpoints/last.ckpt data=synthetic_tog",
+              "zoo test ckpt=PATH data.image_size=300                         # another image size",
               "zoo test ckpt=PATH data=jacquard data.root=DIR jacquard_output=OUT"),
 )
