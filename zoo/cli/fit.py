@@ -7,7 +7,7 @@ from pathlib import Path
 from zoo.cli.common import Interrupted, Verb, build_trainer, check_types, compose, instantiate, metrics_table, \
     print_cfg, quiet_libraries, resolve_run, scalar_metrics, split_args, write_run_config
 from zoo.errors import ConfigError
-from zoo.runs import record_resume
+from zoo.cli.common import record_resume
 from zoo.sweep import TrialRunner
 
 __all__ = ["VERB", "fit_run", "resume_config", "run", "TRIAL"]
@@ -59,7 +59,10 @@ def fit_run(cfg, choices: dict, extra_callbacks: list | None = None, resumed: di
     datamodule = instantiate(cfg.data, "data")
     model = instantiate(cfg.model, "model")
     if resumed is not None:
-        record_resume(run_dir, cfg.ckpt_path, resumed["changed"])
+        from lightning.pytorch.utilities import rank_zero_only
+
+        if rank_zero_only.rank == 0:        # DDP runs this script once per process
+            record_resume(run_dir, cfg.ckpt_path, resumed["changed"])
     else:
         write_run_config(cfg, "fit")
     trainer = build_trainer(cfg, extra_callbacks)
@@ -90,15 +93,15 @@ def resume_config(cfg, overrides: list[str]):
     """``(cfg, resumed)`` for ``resume=RUN`` or ``ckpt_path=CKPT``; ``resumed`` is ``None`` for a new run.
 
     With a run directory (``RUN/config.yaml`` beside ``RUN/checkpoints/``) the config is the run's
-    own (:func:`zoo.runs.run_config`); a command-line value that differs from it is refused unless
-    its key is in :data:`zoo.runs.RESUME_ALLOWED`. A bare checkpoint (no run directory) resumes
+    own (:func:`zoo.cli.common.run_config`); a command-line value that differs from it is refused unless
+    its key is in :data:`zoo.cli.common.RESUME_ALLOWED`. A bare checkpoint (no run directory) resumes
     with the command line's config in a new run directory, if its model is the config's.
     """
-    from omegaconf import OmegaConf, open_dict
+    from omegaconf import open_dict
 
     from zoo.errors import CheckpointError
     from zoo.registry import get, read_checkpoint
-    from zoo.runs import RESUME_ALLOWED, RESUME_LOG, flat, resume_changes, run_config, run_dir_of
+    from zoo.cli.common import RESUME_ALLOWED, RESUME_LOG, flat, resume_changes, run_config, run_dir_of
 
     res, ckpt = cfg.get("resume"), cfg.get("ckpt_path")
     if res and ckpt:
@@ -156,7 +159,7 @@ def resume_config(cfg, overrides: list[str]):
         more = f" (and {', '.join(named[1:4])}{', ...' if len(named) > 4 else ''})" if len(named) > 1 else ""
         raise ConfigError(k, f"a resume of {run} keeps the run's config ({leaf}={old!r} there, {new!r} given){more}; "
                              f"only {', '.join(RESUME_ALLOWED)} may change on resume (start a new run for other changes)")
-    from zoo.runs import apply_changes
+    from zoo.cli.common import apply_changes
 
     apply_changes(own, {k: new for k, (_, new) in allowed.items()})
     epochs, step = _completed(ckpt)

@@ -2,7 +2,7 @@
 
 The model and, unless the command line says otherwise, the data configuration (data group, image
 size, input, split and its seed) are the checkpoint's run's (``RUN/config.yaml``); a bare
-checkpoint's model comes from its stored hyper-parameters (:func:`zoo.runs.take_from_run`).
+checkpoint's model comes from its stored hyper-parameters (:func:`zoo.cli.common.take_from_run`).
 One line says what was taken.
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import json
 from zoo.cli.common import Verb, build_trainer, check_types, compose_verb, instantiate, load_checkpoint, metrics_table, \
     quiet_libraries, resolve_run, scalar_metrics, write_run_config
 from zoo.errors import ConfigError
-from zoo.runs import take_from_run
+from zoo.cli.common import take_from_run
 
 __all__ = ["VERB", "run"]
 
