@@ -33,6 +33,19 @@ def zoo(*args, timeout=300, popen=False):
     return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
 
 
+def cli(*args):
+    """``zoo ARGS`` in this process (for refusals, which stop before anything heavy is imported)."""
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+
+    from zoo.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        rc = main(list(map(str, args)))
+    return subprocess.CompletedProcess(args, rc, out.getvalue(), err.getvalue())
+
+
 def one_error_line(res, verb: str, *named: str) -> str:
     """Exit status 2 and one line on stderr, ``zoo VERB: error: ...``, naming each of ``named``."""
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
@@ -80,12 +93,12 @@ def test_resume_restores_the_runs_config_and_refuses_changes(planar_run, tmp_pat
     before = snapshot(run)
     # what the issue reproduced: a different image size and dataset on the command line of a resume
     for form in ([f"ckpt_path={last}"], [f"resume={run}"]):
-        res = zoo("fit", *form, "data.image_size=128", "data.n_train=2000")
+        res = (zoo if "resume" in form[0] else cli)("fit", *form, "data.image_size=128", "data.n_train=2000")
         line = one_error_line(res, "fit", "data.image_size", "96", "128", "data.n_train", "trainer.max_epochs")
         assert str(run) in line
-    one_error_line(zoo("fit", f"resume={run}", "model=ggcnn2"), "fit", "model", "GGCNN2")
-    one_error_line(zoo("fit", f"resume={run}", f"ckpt_path={last}"), "fit", "resume")
-    one_error_line(zoo("fit", f"resume={tmp_path / 'nowhere'}"), "fit", "resume", "nowhere")
+    one_error_line(cli("fit", f"resume={run}", "model=ggcnn2"), "fit", "model", "GGCNN2")
+    one_error_line(cli("fit", f"resume={run}", f"ckpt_path={last}"), "fit", "resume")
+    one_error_line(cli("fit", f"resume={tmp_path / 'nowhere'}"), "fit", "resume", "nowhere")
     assert snapshot(run) == before                       # nothing written, nothing lost
     assert not (run / "resume_overrides.yaml").exists()
     # the same values as the run's own are no change; the run has already done its one epoch
@@ -157,7 +170,8 @@ def test_ctrl_c_stops_a_fit_cleanly_and_prints_the_resume_command(tmp_path):
     ("data.batch_size=abc", "data.batch_size"),
 ])
 def test_wrong_types_are_one_line_naming_the_key_before_anything_runs(override, key, tmp_path):
-    line = one_error_line(zoo("fit", *TINY, override, f"runs_root={tmp_path}"), "fit", key)
+    run = zoo if key == "trainer.max_epochs" else cli         # one through a fresh process
+    line = one_error_line(run("fit", *TINY, override, f"runs_root={tmp_path}"), "fit", key)
     assert "must be" in line
     assert not any(tmp_path.iterdir())
 
@@ -165,7 +179,7 @@ def test_wrong_types_are_one_line_naming_the_key_before_anything_runs(override, 
 def test_wrong_types_on_resume_and_test(planar_run, tmp_path):
     run = copy_run(planar_run, tmp_path)
     before = snapshot(run)
-    one_error_line(zoo("fit", f"resume={run}", "trainer.max_epochs=abc"), "fit", "trainer.max_epochs", "integer")
+    one_error_line(cli("fit", f"resume={run}", "trainer.max_epochs=abc"), "fit", "trainer.max_epochs", "integer")
     assert snapshot(run) == before
     res = zoo("test", f"ckpt={run / 'checkpoints' / 'last.ckpt'}", "data.batch_size=1.5", f"runs_root={tmp_path / 'tests'}")
     one_error_line(res, "test", "data.batch_size", "1.5")
@@ -186,8 +200,6 @@ def bad_checkpoints(tmp_path):
 def test_bad_checkpoints_are_named_with_the_reason_in_every_verb(bad_checkpoints, tmp_path):
     import numpy as np
 
-    from zoo.cli import main
-
     depth = tmp_path / "d.npy"
     np.save(depth, np.full((64, 64), 0.7, np.float32))
     out = tmp_path / "out"
@@ -204,14 +216,7 @@ def test_bad_checkpoints_are_named_with_the_reason_in_every_verb(bad_checkpoints
             if res is not None:                 # one through a fresh process as well
                 one_error_line(res, verb, path.name, reason)
                 continue
-            import io
-            from contextlib import redirect_stderr
-
-            buf = io.StringIO()
-            with redirect_stderr(buf):
-                rc = main(args(path))
-            res = subprocess.CompletedProcess(args, rc, "", buf.getvalue())
-            line = one_error_line(res, verb, path.name, reason)
+            line = one_error_line(cli(*args(path)), verb, path.name, reason)
             assert "Traceback" not in line
     assert not out.exists()                                             # nothing written
 
@@ -221,9 +226,9 @@ def test_a_checkpoint_of_another_thread_names_the_verbs_that_take_it(tog_run, pl
     out = tmp_path / "out"
     for verb, args in {"predict": [f"input={tmp_path / 'x.npy'}"], "export": [f"out={out / 'm.onnx'}"],
                        "classify": ["model.feature=ggcnn", f"runs_root={out}"]}.items():
-        res = zoo(verb, f"ckpt={tog}", *args)
+        res = (zoo if verb == "predict" else cli)(verb, f"ckpt={tog}", *args)
         one_error_line(res, verb, tog.name, "tog_v2", f"zoo {verb} needs a planar model", "zoo plan", "zoo test")
-    res = zoo("plan", f"ckpt={planar_run / 'checkpoints' / 'last.ckpt'}")
+    res = cli("plan", f"ckpt={planar_run / 'checkpoints' / 'last.ckpt'}")
     one_error_line(res, "plan", "last.ckpt", "ggcnn", "zoo plan needs a tog model", "zoo predict")
     assert not out.exists()
 
@@ -260,8 +265,8 @@ def test_test_uses_the_training_image_size_and_refuses_another_model(planar_run,
     res = zoo("test", f"ckpt={last}", "data.image_size=128", f"runs_root={tmp_path / 'b'}")
     assert res.returncode == 0 and "image_size=128 (given)" in res.stdout, res.stderr[-3000:]
     assert yaml.safe_load(next((tmp_path / "b").rglob("test_config.yaml")).read_text())["data"]["image_size"] == 128
-    one_error_line(zoo("test", f"ckpt={last}", "model=tog_v2", f"runs_root={tmp_path / 'c'}"), "test", "model", "ggcnn", "tog_v2")
-    one_error_line(zoo("test", f"ckpt={last}", "model.lr=0.5", f"runs_root={tmp_path / 'c'}"), "test", "model.lr")
+    one_error_line(cli("test", f"ckpt={last}", "model=tog_v2", f"runs_root={tmp_path / 'c'}"), "test", "model", "ggcnn", "tog_v2")
+    one_error_line(cli("test", f"ckpt={last}", "model.lr=0.5", f"runs_root={tmp_path / 'c'}"), "test", "model.lr")
     assert not (tmp_path / "c").exists()
     # a checkpoint outside any run directory: the model from its hyper-parameters, said so
     bare = tmp_path / "bare.ckpt"
