@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib
 import re
+import warnings
 from pathlib import Path
 
 import torch
@@ -56,7 +57,7 @@ def _unreadable_reason(path: Path, exc: BaseException) -> str:
     if "invalid load key" in text or "Weights only load failed" in text or "UnpicklingError" in type(exc).__name__:
         return "not a readable checkpoint (not a PyTorch checkpoint: unreadable contents)"
     first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
-    return f"not a readable checkpoint ({type(exc).__name__}: {first[:200]})"
+    return f"not a readable checkpoint (not a PyTorch checkpoint: torch.load failed with {type(exc).__name__}: {first[:200]})"
 
 
 def read_checkpoint(path: str | Path) -> dict:
@@ -71,7 +72,9 @@ def read_checkpoint(path: str | Path) -> dict:
             raise CheckpointError(f"{path}: is a directory, not a checkpoint file (did you mean {path}/checkpoints/last.ckpt?)")
         raise CheckpointNotFound(f"checkpoint not found: {path}")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():     # torch warns about the "pickle protocol" of random bytes
+            warnings.simplefilter("ignore")
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # corrupt or foreign file
         raise CheckpointError(f"{path}: {_unreadable_reason(path, exc)}") from None
     name = ckpt.get("zoo_model") if isinstance(ckpt, dict) else None
