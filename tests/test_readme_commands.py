@@ -155,10 +155,7 @@ TABLE: dict[str, Case] = {
     "zoo test ckpt=BEST data=synthetic_tog": Case(
         thread="tog", after=("OMP_NUM_THREADS=1 python -m zoo fit model=tog_v2 data=synthetic_tog trainer.max_epochs=8 "
                              "callbacks=minimal",),
-        smoke=f"{TOG} {SHORT}", prints=("test/instance_map", "test/class_map", "test/task_map"),
-        xfail="zoo test composes the default planar model next to the TOG data: InterpolationKeyError "
-              "'data.input' (issue 24: the model must come from the checkpoint)",
-        fails_with="Interpolation key 'data.input' not found"),
+        smoke=f"{TOG} {SHORT}", prints=("test/instance_map", "test/class_map", "test/task_map")),
     # -- orthographic objects
     "python -m zoo classify data=synthetic_objects model.k=3 model.bins=15": Case(smoke=OBJECTS),
     "python -m zoo classify model.feature=ggcnn ckpt=checkpoints/demo/checkpoints/last.ckpt": Case(

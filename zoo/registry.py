@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib
 import re
+import warnings
 from pathlib import Path
 
 import torch
@@ -54,9 +55,9 @@ def _unreadable_reason(path: Path, exc: BaseException) -> str:
         return (f"the file holds a pickled Python object ({glob.group(1)}) that safe loading refuses: not written by "
                 "GraspZoo (for a GR-ConvNet / GG-CNN checkpoint of the original projects use `zoo import`)")
     if "invalid load key" in text or "Weights only load failed" in text or "UnpicklingError" in type(exc).__name__:
-        return "not a PyTorch checkpoint (unreadable contents)"
+        return "not a readable checkpoint (not a PyTorch checkpoint: unreadable contents)"
     first = text.strip().splitlines()[0] if text.strip() else type(exc).__name__
-    return f"not a readable checkpoint ({type(exc).__name__}: {first[:200]})"
+    return f"not a readable checkpoint (not a PyTorch checkpoint: torch.load failed with {type(exc).__name__}: {first[:200]})"
 
 
 def read_checkpoint(path: str | Path) -> dict:
@@ -71,7 +72,9 @@ def read_checkpoint(path: str | Path) -> dict:
             raise CheckpointError(f"{path}: is a directory, not a checkpoint file (did you mean {path}/checkpoints/last.ckpt?)")
         raise CheckpointNotFound(f"checkpoint not found: {path}")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():     # torch warns about the "pickle protocol" of random bytes
+            warnings.simplefilter("ignore")
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # corrupt or foreign file
         raise CheckpointError(f"{path}: {_unreadable_reason(path, exc)}") from None
     name = ckpt.get("zoo_model") if isinstance(ckpt, dict) else None
@@ -103,7 +106,7 @@ def load(path: str | Path, map_location: str | torch.device = "cpu", thread: str
     cls = get(name)
     if thread is not None and cls.thread != thread:
         takes = ", ".join(f"zoo {v}" for v in THREAD_VERBS.get(cls.thread, ()))
-        raise CheckpointError(f"{path}: a {name} checkpoint (the {cls.thread} thread); "
+        raise CheckpointError(f"{path}: a {name} checkpoint (a {cls.thread} model); "
                               f"{'zoo ' + verb if verb else 'this'} needs a {thread} model; {name} checkpoints are for: {takes}")
     pixel_size = ckpt.get("zoo_pixel_size")
     del ckpt
