@@ -166,7 +166,7 @@ def test_ctrl_c_stops_a_fit_cleanly_and_prints_the_resume_command(tmp_path):
 @pytest.mark.parametrize("override, key", [
     ("data.batch_size=1.5", "data.batch_size"),
     ("trainer.max_epochs=abc", "trainer.max_epochs"),
-    ("model.lr=abc", "model.lr"),
+    ("model.optim.lr=abc", "model.optim.lr"),
     ("data.batch_size=abc", "data.batch_size"),
 ])
 def test_wrong_types_are_one_line_naming_the_key_before_anything_runs(override, key, tmp_path):
@@ -266,7 +266,7 @@ def test_test_uses_the_training_image_size_and_refuses_another_model(planar_run,
     assert res.returncode == 0 and "image_size=128 (given)" in res.stdout, res.stderr[-3000:]
     assert yaml.safe_load(next((tmp_path / "b").rglob("test_config.yaml")).read_text())["data"]["image_size"] == 128
     one_error_line(cli("test", f"ckpt={last}", "model=tog_v2", f"runs_root={tmp_path / 'c'}"), "test", "model", "ggcnn", "tog_v2")
-    one_error_line(cli("test", f"ckpt={last}", "model.lr=0.5", f"runs_root={tmp_path / 'c'}"), "test", "model.lr")
+    one_error_line(cli("test", f"ckpt={last}", "model.optim.lr=0.5", f"runs_root={tmp_path / 'c'}"), "test", "model.optim.lr")
     assert not (tmp_path / "c").exists()
     # a checkpoint outside any run directory: the model from its hyper-parameters, said so
     bare = tmp_path / "bare.ckpt"
