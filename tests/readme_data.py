@@ -130,5 +130,36 @@ def write_depth_tiff(path: Path, size: int = 160) -> Path:
     return path
 
 
+def write_camera_frame(folder: Path) -> Path:
+    """A RealSense-style RGB-D frame: ``depth.png`` (uint16 mm, 0 = hole), ``color.png``, ``camera.yaml``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    find_function("render_frame")(folder)
+    return folder
+
+
+def write_object_ply(path: Path) -> Path:
+    """A point cloud in metres (``.ply``, no normals): a box with a rod and a knob."""
+    from zoo.interop.clouds import write_ply
+
+    points, _ = find_function("make_object")(density=8e4)
+    write_ply(path, points)
+    return path
+
+
+def write_foreign_grconvnet(path: Path, channels: int = 8) -> Path:
+    """A state dict of the original GR-ConvNet (RGB-D, ``channels`` wide), as its training scripts save."""
+    import torch
+
+    torch.manual_seed(0)
+    net = find_function("GenerativeResnet")(input_channels=4, channel_size=channels)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(net.eval().state_dict(), path)
+    return path
+
+
+# the files a command names, at that path in its working directory
+FILES = {"depth.tiff": write_depth_tiff, "object.ply": write_object_ply, "camera-frame": write_camera_frame,
+         "path/to/epoch_30_iou_0.97": write_foreign_grconvnet}
+
 WRITERS = {"cornell": write_cornell, "jacquard": write_jacquard, "taskgrasp": write_taskgrasp,
            "ModelNet10": write_modelnet10, "restaurant": write_restaurant}

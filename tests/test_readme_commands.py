@@ -7,7 +7,11 @@ scratch working directory, after three kinds of edits:
 * placeholders become real files: ``/data/cornell`` (and the other datasets a user brings) a small
   copy in the dataset's layout written by tests/readme_data.py, ``RUN`` / ``PATH`` / ``BEST`` /
   ``best-epochNNN`` the run of an earlier command of the same thread (``after``), ``depth.tiff``
-  a depth image, the PostgreSQL URL ``GRASPZOO_TEST_POSTGRES``;
+  a depth image, ``camera.yaml`` / ``depth.png`` / ``color.png`` a RealSense-style frame,
+  ``object.ply`` a point cloud, ``path/to/epoch_30_iou_0.97`` a state dict of the original
+  GR-ConvNet, ``../shared`` the folder beside the repository (rows needing it skip without it),
+  the PostgreSQL URL ``GRASPZOO_TEST_POSTGRES``; other placeholders (``CKPT``, ``VERB``) by
+  ``Case.replace``;
 * ``smoke`` words are appended: Hydra overrides (the later of two wins) or options that shrink data
   and epochs to seconds;
 * ``sweeps/`` and ``benchmarks/`` are copied into the working directory when a command uses them,
@@ -56,13 +60,15 @@ class Case:
     smoke: str = ""               # words appended to the command
     after: tuple[str, ...] = ()   # commands (README or SETUP) of the thread that must have run; the last one's
                                   # run gives RUN, PATH, BEST and best-epochNNN
-    data: tuple[str, ...] = ()    # readme_data.WRITERS keys (at /data/<key>), "depth.tiff", "objects.csv", "cornell-pcd"
+    data: tuple[str, ...] = ()    # readme_data.WRITERS keys (at /data/<key>), readme_data.FILES keys (at that path),
+                                  # "objects.csv", "cornell-pcd", "../shared" (the repository's neighbour shared/)
+    replace: tuple[tuple[str, str], ...] = ()   # (placeholder, text) replaced in the command before it runs
     copy: tuple[str, ...] = ()    # repository folders copied into the working directory
     prints: tuple[str, ...] = ()  # text the output must contain
     files: tuple[str, ...] = ()   # globs (in the working directory) that must match after the run
     cheap: bool = False           # runs in the default suite; otherwise marked slow
     skip: str | None = None       # not run here, with the reason
-    needs: str | None = None      # "cuda" | "postgres": skipped when absent
+    needs: str | None = None      # "cuda" | "postgres" | "shared": skipped when absent
     xfail: str | None = None      # known broken (strict: a fix makes the marker fail until it is removed)
     fails_with: str = ""          # with xfail: text of the known failure; another failure fails the test
     timeout: int = 900
@@ -71,6 +77,14 @@ class Case:
 SKIP_SYNOPSIS = "a synopsis of the command line (placeholders for the verb or spec), not a command"
 FIT = "planar-fit"
 DEMO = "demo"
+SHARED = REPO.parent / "shared"            # `../shared` seen from the repository root; absent in CI
+PEER_GRCONVNET = SHARED / "peer-weights" / "grconvnet3-cornell-rgbd-ch16-epoch_30_iou_0.97"
+TOG_FIT = "OMP_NUM_THREADS=1 python -m zoo fit model=tog_v2 data=synthetic_tog trainer.max_epochs=8 callbacks=minimal"
+IMPORT = "python -m zoo import path/to/epoch_30_iou_0.97 out=checkpoints/imported/grconvnet.ckpt pixel_size=0.0012"
+FRAME_PY = "python block: import math"
+SHARED_IMPORT = ("python -m zoo import ../shared/peer-weights/grconvnet3-cornell-rgbd-ch16-epoch_30_iou_0.97 "
+                 "out=gr.ckpt pixel_size=0.0012")
+THESIS_SMOKE = "objects=[restaurant/mug/0,restaurant/bottle/0] attempts=1"
 
 # Commands that are not in the README but that README commands need first.
 SETUP: dict[str, Case] = {
@@ -103,7 +117,8 @@ TABLE: dict[str, Case] = {
         thread=FIT, after=(".venv/bin/python -m zoo fit",), smoke=f"{PLANAR} {SHORT}", prints=("test/acc_iou25",)),
     ".venv/bin/python -m zoo models": Case(cheap=True, prints=("ggcnn", "tog_v2")),
     "python -m zoo models": Case(cheap=True, prints=("gaussian_gcnn",)),
-    "python -m zoo fit model.lr=-1": Case(cheap=True),
+    "python -m zoo fit model.optim.lr=-1": Case(cheap=True),
+    "zoo VERB --help": Case(cheap=True, replace=(("VERB", "fit"),), prints=("config groups (GROUP=CHOICE", "keys (KEY=VALUE")),
     # -- Cornell and Jacquard
     "python -m zoo data convert cornell /data/cornell": Case(data=("cornell-pcd",),
                                                             files=("userdata/cornell/01/pcd0100d.tiff",)),
@@ -117,6 +132,8 @@ TABLE: dict[str, Case] = {
         data=("jacquard",), smoke=f"{REAL} {SHORT}", files=("preds/*",)),
     # -- Gaussian-guided GCNN, GR-ConvNet, the ablation
     "python -m zoo fit model=gaussian_gcnn model.dcn=false": Case(smoke=f"{PLANAR} {SHORT} {SMALL_CNN}"),
+    "python -m zoo fit model=gaussian_gcnn model.targets.sigma_q=0.1 model.decoding.nms_window=15": Case(
+        smoke=f"{PLANAR} {SHORT} {SMALL_CNN}"),
     **{f"python -m zoo fit experiment=ablation_{row}": Case(thread="ablation", smoke=f"{PLANAR} {SHORT} {SMALL_CNN}")
        for row in ("baseline", "glff", "ggt", "dcn", "glff_ggt", "full", "grconvnet")},
     "python -m zoo test experiment=ablation_full ckpt=checkpoints/ablation_full/RUN/checkpoints/last.ckpt": Case(
@@ -171,12 +188,17 @@ TABLE: dict[str, Case] = {
     "python -m zoo sweep report sweeps/good_k.yaml": Case(thread="good_k", copy=("sweeps",),
                                                           after=("python -m zoo sweep sweeps/good_k.yaml",),
                                                           files=("sweeps/reports/good_k/report.md",)),
-    "zoo sweep sweeps/good_k.yaml size=smoke": Case(copy=("sweeps",), smoke="--trials 4"),
     # -- simulation
     "python -m zoo simulate ckpt=checkpoints/demo/checkpoints/last.ckpt": Case(
         thread=DEMO, after=(DEMO_FIT,), smoke=f"objects=[cube,synthetic/box/0] {SIM}"),
     "python -m zoo simulate ckpt=PATH objects=[mug,duck,synthetic/box/0] attempts=5": Case(
         thread=DEMO, after=(DEMO_FIT,), smoke=SIM),
+    "python -m zoo simulate ckpt=PATH preset=thesis views=ortho": Case(
+        thread=DEMO, after=(DEMO_FIT,), smoke=THESIS_SMOKE),
+    "python -m zoo simulate ckpt=PATH preset=thesis views=top": Case(
+        thread=DEMO, after=(DEMO_FIT,), smoke=THESIS_SMOKE),
+    "zoo fit experiment=demo data.n_train=600 data.n_val=100 trainer.max_epochs=2": Case(smoke=f"{PLANAR} {SHORT}"),
+    "zoo fit data=synthetic_ortho": Case(smoke=f"{PLANAR} {SHORT}"),
     # -- predict, export, own code
     ".venv/bin/python -m zoo predict ckpt=checkpoints/demo/checkpoints/last.ckpt input=depth.tiff n=5": Case(
         thread=DEMO, after=(DEMO_FIT,), data=("depth.tiff",), prints=('"grasps"',), files=("depth_grasps.png",)),
@@ -187,6 +209,23 @@ TABLE: dict[str, Case] = {
     "python block: import zoo": Case(thread=DEMO, after=(DEMO_FIT,), data=("depth.tiff",)),
     ".venv/bin/python -m zoo data make synthetic_planar --out data/synthetic --n 500": Case(
         smoke="--n 2 --size 160x120", files=("data/synthetic/01/pcd0100d.tiff",)),
+    # -- foreign checkpoints, camera frames, TOG on a point cloud
+    IMPORT: Case(thread="import", data=("path/to/epoch_30_iou_0.97",), prints=("input_mode: rgbd",),
+                 files=("checkpoints/imported/grconvnet.ckpt",)),
+    "python -m zoo predict ckpt=CKPT camera=camera.yaml input=depth.png rgb=color.png n=3": Case(
+        thread="import", after=(IMPORT,), data=("camera-frame",),
+        replace=(("ckpt=CKPT", "ckpt=checkpoints/imported/grconvnet.ckpt"),), prints=('"grasps"', '"pixel_size": 0.0012')),
+    FRAME_PY: Case(thread="frame", cheap=True, files=("frame/depth.png", "frame/color.png", "frame/camera.yaml")),
+    SHARED_IMPORT: Case(thread="frame", data=("../shared",), needs="shared", prints=("channels: 16",),
+                        files=("gr.ckpt",)),
+    "python -m zoo predict ckpt=gr.ckpt camera=frame/camera.yaml input=frame/depth.png rgb=frame/color.png n=1": Case(
+        thread="frame", after=(FRAME_PY, SHARED_IMPORT), needs="shared",
+        # what the README says this prints
+        prints=('"scale": [\n      0.95625,\n      0.9416666666666667', '"crop": [\n      194,\n      114,\n      224,\n      224',
+                '"resized": [\n      612,\n      452')),
+    "python -m zoo tog predict ckpt=CKPT cloud=object.ply task=pour object_class=mug n=10 output=grasps.json": Case(
+        thread="tog", after=(TOG_FIT,), data=("object.ply",), replace=(("ckpt=CKPT", "ckpt=BEST"),),
+        smoke="anchors=200", files=("grasps.json",)),
     # -- view planning
     "python -m zoo plan report ckpt=checkpoints/tog_v2/RUN/checkpoints/best-epochNNN.ckpt scenes.instances=4": Case(
         thread="tog-block", after=("python -m zoo fit model=tog_v2 data=synthetic_tog",), smoke=PLAN),
@@ -220,7 +259,7 @@ def _summary(run: Path) -> dict:
 
 
 def resolve(text: str, ws: Workspace, producer: Result | None) -> str:
-    """Placeholders of a README command -> the files of this working directory."""
+    """Placeholders of a README command -> the files of this working directory (after ``Case.replace``)."""
     for key in readme_data.WRITERS:
         text = text.replace(f"/data/{key}", str(ws.cwd / "userdata" / key))
     if "postgresql://" in text:
@@ -265,9 +304,15 @@ class Runner:
     def prepare(self, ws: Workspace, case: Case) -> None:
         ws.copy_from_repo(*case.copy)
         for item in case.data:
-            if item == "depth.tiff":
-                if not (ws.cwd / "depth.tiff").exists():
-                    readme_data.write_depth_tiff(ws.cwd / "depth.tiff")
+            if item in readme_data.FILES:
+                target = ws.cwd if item == "camera-frame" else ws.cwd / item
+                if not target.exists() or item == "camera-frame" and not (target / "camera.yaml").exists():
+                    readme_data.FILES[item](target)
+                continue
+            if item == "../shared":        # `../shared` of a command run in the working directory
+                link = ws.cwd.parent / "shared"
+                if not link.exists():
+                    link.symlink_to(SHARED, target_is_directory=True)
                 continue
             name = {"cornell-pcd": "cornell", "objects.csv": "cornell"}[item] if item not in readme_data.WRITERS else item
             root = ws.cwd / "userdata" / name
@@ -298,7 +343,11 @@ class Runner:
             (ws.cwd / "readme_snippet.py").write_text("\n".join(self.commands[key].code) + "\n")
             text = "python readme_snippet.py"
         else:
-            text = resolve(key, ws, producer)
+            text = key
+            for placeholder, value in case.replace:
+                assert placeholder in text, f"{key!r}: replace names {placeholder!r}, which is not in the command"
+                text = text.replace(placeholder, value)
+            text = resolve(text, ws, producer)
         if case.smoke:
             text = f"{text} {case.smoke}"
         result = ws.run(text, timeout=case.timeout)
@@ -313,6 +362,9 @@ def _needs_skip(case: Case) -> str | None:
 
             if not torch.cuda.is_available():
                 return "needs CUDA (trainer=gpu / size=full / --full); none on this machine"
+        elif need == "shared" and not PEER_GRCONVNET.is_file():
+            return (f"needs the original GR-ConvNet Cornell file at {PEER_GRCONVNET} (../shared/peer-weights, "
+                    "beside the repository: not part of it)")
         elif need == "postgres" and not os.environ.get("GRASPZOO_TEST_POSTGRES"):
             return "needs a PostgreSQL server: set GRASPZOO_TEST_POSTGRES=postgresql://... (.ci/postgres.sh starts one)"
     return None
