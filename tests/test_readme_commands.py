@@ -111,8 +111,11 @@ TABLE: dict[str, Case] = {
     ".venv/bin/python -m zoo fit data.input=rgbd": Case(smoke=f"{PLANAR} {SHORT}"),
     ".venv/bin/python -m zoo fit trainer=gpu logger=tensorboard": Case(smoke=f"{PLANAR} {SHORT}", needs="cuda"),
     ".venv/bin/python -m zoo fit --cfg job": Case(cheap=True, prints=("model:", "data:", "trainer:")),
-    ".venv/bin/python -m zoo fit ckpt_path=checkpoints/ggcnn/RUN/checkpoints/last.ckpt": Case(
-        thread=FIT, after=(".venv/bin/python -m zoo fit",), smoke=f"{PLANAR} {SHORT} trainer.max_epochs=2"),
+    ".venv/bin/python -m zoo fit resume=checkpoints/ggcnn/RUN": Case(
+        thread=FIT, after=(".venv/bin/python -m zoo fit",), smoke=f"{PLANAR} {SHORT}", prints=("resuming",)),
+    ".venv/bin/python -m zoo fit resume=checkpoints/ggcnn/RUN trainer.max_epochs=40": Case(
+        thread=FIT, after=(".venv/bin/python -m zoo fit",), smoke=f"{PLANAR} {SHORT} trainer.max_epochs=2",
+        prints=("changed trainer.max_epochs",)),
     ".venv/bin/python -m zoo test ckpt=checkpoints/ggcnn/RUN/checkpoints/last.ckpt": Case(
         thread=FIT, after=(".venv/bin/python -m zoo fit",), smoke=f"{PLANAR} {SHORT}", prints=("test/acc_iou25",)),
     ".venv/bin/python -m zoo models": Case(cheap=True, prints=("ggcnn", "tog_v2")),
@@ -238,6 +241,9 @@ TABLE: dict[str, Case] = {
     "zoo VERB ...": Case(skip=SKIP_SYNOPSIS),
     "python -m zoo VERB ...": Case(skip=SKIP_SYNOPSIS),
     "zoo sweep SPEC.yaml": Case(skip=SKIP_SYNOPSIS),
+    "zoo test ckpt=RUN/checkpoints/X.ckpt": Case(skip=SKIP_SYNOPSIS),
+    "zoo fit: error: data.batch_size: must be an integer, got 1.5": Case(
+        skip="the output line of the command before it in the prose, not a command"),
 }
 
 
@@ -270,10 +276,10 @@ def resolve(text: str, ws: Workspace, producer: Result | None) -> str:
 
     def run_dir(m: re.Match) -> str:
         assert rel.parent.as_posix() == f"checkpoints/{m.group(1)}", (
-            f"the README's checkpoints/{m.group(1)}/RUN/ is not where `{producer.text}` wrote its run ({rel})")
-        return f"{rel.as_posix()}/"
+            f"the README's checkpoints/{m.group(1)}/RUN is not where `{producer.text}` wrote its run ({rel})")
+        return f"{rel.as_posix()}{m.group(2)}"
 
-    text = re.sub(r"checkpoints/([\w.-]+)/RUN/", run_dir, text)
+    text = re.sub(r"checkpoints/([\w.-]+)/RUN(/|\b)", run_dir, text)
     if "best-epochNNN.ckpt" in text:
         best = sorted((run / "checkpoints").glob("best-epoch*.ckpt"))
         assert len(best) == 1, f"{run}: expected one best-epochNNN.ckpt, found {[b.name for b in best]}"
