@@ -276,7 +276,7 @@ def test_simulate_rejects_foreign_checkpoints(pb, tmp_path, capsys):
     junk.write_bytes(np.random.default_rng(0).bytes(256))
     assert main(["simulate", f"ckpt={junk}", "objects=[cube]", f"runs_root={tmp_path}"]) == 2
     err = capsys.readouterr().err
-    assert "ckpt" in err and "random.ckpt: not a PyTorch checkpoint" in err and len(err.strip().splitlines()) == 1
+    assert "ckpt" in err and "random.ckpt: not a readable checkpoint (not a PyTorch checkpoint" in err and len(err.strip().splitlines()) == 1
     assert main(["simulate", f"ckpt={tmp_path / 'missing.ckpt'}"]) == 2
     assert "checkpoint not found" in capsys.readouterr().err
     assert main(["simulate", f"ckpt={junk}", "objects=[cube,nowhere/thing.urdf]"]) == 2
