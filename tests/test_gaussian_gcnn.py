@@ -428,3 +428,23 @@ def test_gaussian_blur_at_reads_strided_channel_slices():
     idx = torch.randint(0, 23 * 31, (2, 7))
     ref = torch.gather(gaussian_blur(view.contiguous(), 1.5).reshape(2, 3, -1), 2, idx[:, None].expand(2, 3, 7))
     torch.testing.assert_close(gaussian_blur_at(view, idx, 1.5), ref, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("size", [96, 192])
+@pytest.mark.parametrize("opening", [12.0, 16.0, 24.0, 40.0])
+def test_a_net_outputting_the_ggt_targets_decodes_to_their_rectangles_at_the_study_sizes(size, opening):
+    # the study's images (96-192 px) hold rectangles of 12-50 px: the quality Gaussian is then only
+    # 1-4 px wide, and the decoder's smoothing must still leave a peak above the threshold, at the
+    # rectangle's centre, with its angle and width
+    m = GaussianGCNN(scales=1, dcn=False, glff=False)
+    for a in torch.linspace(-math.pi / 2, math.pi / 2, 13)[:-1].tolist():
+        cx, cy = size * 0.4 + 0.3, size * 0.55 - 0.2
+        g = rect(cx, cy, a, opening, opening / 2)
+        best = m.decode(m.encode_targets(g, (size, size)), n=1)[0, 0]
+        assert torch.isfinite(best).all(), (size, opening, a)
+        # within 1.5 px: along the jaw the label decays so little that pixel rounding across the
+        # centre line can move the peak by a pixel there
+        assert math.hypot(best[0] - cx, best[1] - cy) <= 1.5
+        assert float(angle_difference(best[2], torch.tensor(a))) < math.radians(3)
+        assert abs(best[3] - opening) <= 0.05 * opening + 0.5
+        assert rect_match(best[:5], g[0], iou=0.45, angle=math.radians(15))

@@ -62,12 +62,12 @@ from torch import nn
 from torchvision.ops import DeformConv2d
 
 from zoo.planar.blocks import ResidualBlock, conv_bn_relu, pad_to_multiple
-from zoo.planar.decode import angle_from_bins, gaussian_blur, gaussian_blur_at, peak_rows, smoothed_peaks
+from zoo.planar.decode import angle_from_bins, bin_centres, gaussian_blur, gaussian_blur_at, peak_rows, smoothed_peaks
 from zoo.planar.fast import FastBody, FastResidual, FusedConv, FusedDeformConv, fast_layers
 from zoo.planar.hparams import GaussianGCNNHParams
 from zoo.planar.module import PlanarGraspModule
 from zoo.planar.preprocess import normalise_image
-from zoo.planar.targets import ggcnn_targets, ggt_targets, scale_rects
+from zoo.planar.targets import angle_bin_labels, ggcnn_targets, ggt_targets, scale_rects
 
 __all__ = ["ABLATIONS", "DeformConvBNReLU", "GlobalFeatureAggregation", "LocalFeatureEnhancement", "GLFF",
            "FastGLFF", "GaussianGCNNNet", "FastGaussianGCNNBody", "GaussianGCNN"]
@@ -334,15 +334,30 @@ class GaussianGCNN(PlanarGraspModule):
         for stride, ws in zip(self.net.strides, hp.loss.scale_weights):
             pre = "" if stride == 1 else f"s{stride}/"
             t = self.encode_targets(grasps, outputs[pre + "quality"].shape[-2:], stride)
-            parts["quality"] = parts["quality"] + ws * wq * F.smooth_l1_loss(outputs[pre + "quality"], t["quality"])
+            lq = F.smooth_l1_loss(outputs[pre + "quality"], t["quality"], reduction="none")
+            if hp.loss.positive_weight != 1:
+                lq = torch.where(t["quality"] > 0, lq * hp.loss.positive_weight, lq)
+            parts["quality"] = parts["quality"] + ws * wq * lq.mean()
             if hp.ggt:
                 la = F.smooth_l1_loss(outputs[pre + "angle"], t["angle"], reduction="none").sum(1).mean()
+                if hp.loss.angle_reduction == "mean":
+                    la = la / hp.angle_bins
+                elif hp.loss.angle_reduction == "energy":
+                    la = la / self._angle_label_energy
             else:
                 la = F.smooth_l1_loss(outputs[pre + "cos"], t["cos"]) + F.smooth_l1_loss(outputs[pre + "sin"], t["sin"])
             parts["angle"] = parts["angle"] + ws * wa * la
             parts["width"] = parts["width"] + ws * ww * F.smooth_l1_loss(outputs[pre + "width"], t["width"])
         parts["loss"] = parts["quality"] + parts["angle"] + parts["width"]
         return parts
+
+    @property
+    def _angle_label_energy(self) -> float:
+        """``sum_k label_k^2`` of the angle label of an angle at a bin centre: what the summed angle
+        loss of an all-zero output is at a graspable pixel, in units of GG-CNN's ``cos^2 + sin^2 = 1``."""
+        lab = angle_bin_labels(bin_centres(self.hp.angle_bins, dtype=torch.float64)[:1], self.hp.angle_bins,
+                               self.hp.targets.sigma_a)
+        return float((lab ** 2).sum())
 
     @property
     def _angle_window(self) -> int:

@@ -28,6 +28,7 @@ __all__ = ["INPUT_MODES", "Targets", "GaussianTargets", "GaussianLoss", "Decodin
            "PlanarHParams", "GRConvNetHParams", "GaussianGCNNHParams"]
 
 INPUT_MODES = ("depth", "rgb", "rgbd")
+ANGLE_REDUCTIONS = ("sum", "mean", "energy")
 
 
 @dataclass(frozen=True)
@@ -73,11 +74,16 @@ class GaussianLoss(HParams):
 
     scale_weights: tuple[float, ...] = (1.0, 0.5, 0.25)
     head_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
+    angle_reduction: str = "sum"
+    positive_weight: float = 1.0
 
     def check(self, prefix: str) -> None:
         hw = list(self.head_weights)
         check(len(hw) == 3 and all(v >= 0 for v in hw) and sum(hw) > 0,
               f"{prefix}.head_weights", f"needs 3 weights >= 0 (quality, angle, width) not all 0, got {hw}")
+        check(self.angle_reduction in ANGLE_REDUCTIONS, f"{prefix}.angle_reduction",
+              f"must be one of {list(ANGLE_REDUCTIONS)}, got {self.angle_reduction!r}")
+        check(self.positive_weight > 0, f"{prefix}.positive_weight", f"must be > 0, got {self.positive_weight}")
 
 
 @dataclass(frozen=True)
