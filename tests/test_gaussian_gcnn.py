@@ -448,3 +448,70 @@ def test_a_net_outputting_the_ggt_targets_decodes_to_their_rectangles_at_the_stu
         assert float(angle_difference(best[2], torch.tensor(a))) < math.radians(3)
         assert abs(best[3] - opening) <= 0.05 * opening + 0.5
         assert rect_match(best[:5], g[0], iou=0.45, angle=math.radians(15))
+
+
+def _random_outputs(model, batch, seed=0):
+    torch.manual_seed(seed)
+    h, w = batch["image"].shape[-2:]
+    k = model.hp.angle_bins
+    return {"quality": torch.rand(2, 1, h, w), "angle": torch.rand(2, k, h, w), "width": torch.rand(2, 1, h, w)}
+
+
+def test_angle_loss_reductions_scale_the_summed_bins(batch):
+    summed = GaussianGCNN(scales=1, angle_reduction="sum")
+    out = _random_outputs(summed, batch)
+    la = summed.compute_loss(out, batch["grasps"])["angle"]
+    mean = GaussianGCNN(scales=1, angle_reduction="mean").compute_loss(out, batch["grasps"])["angle"]
+    energy = GaussianGCNN(scales=1, angle_reduction="energy").compute_loss(out, batch["grasps"])["angle"]
+    assert torch.allclose(mean, la / 18)
+    # the label's energy: sum_k exp(-d_k^2 / sigma^2) over the bin distances d_k, ~ sqrt(pi) sigma
+    assert torch.allclose(energy, la / sum(math.exp(-(d ** 2)) for d in range(-9, 9)))
+    assert abs(sum(math.exp(-(d ** 2)) for d in range(-9, 9)) - math.sqrt(math.pi)) < 1e-3
+
+
+def test_angle_loss_on_graspable_pixels_ignores_the_bins_elsewhere(batch):
+    m = GaussianGCNN(scales=1, angle_pixels="graspable")
+    out = _random_outputs(m, batch)
+    band = m.encode_targets(batch["grasps"], batch["image"].shape[-2:])["quality"] > 0
+    other = dict(out, angle=torch.where(band, out["angle"], out["angle"] + 5.0))
+    assert torch.allclose(m.compute_loss(out, batch["grasps"])["angle"], m.compute_loss(other, batch["grasps"])["angle"])
+    everywhere = GaussianGCNN(scales=1)
+    assert everywhere.compute_loss(other, batch["grasps"])["angle"] > everywhere.compute_loss(out, batch["grasps"])["angle"]
+
+
+def test_positive_weight_scales_the_quality_loss_of_graspable_pixels(batch):
+    plain, heavy = GaussianGCNN(scales=1), GaussianGCNN(scales=1, positive_weight=3.0)
+    out = _random_outputs(plain, batch)
+    t = plain.encode_targets(batch["grasps"], batch["image"].shape[-2:])
+    per_px = torch.nn.functional.smooth_l1_loss(out["quality"], t["quality"], reduction="none")
+    pos = (per_px * (t["quality"] > 0)).mean()
+    q0, q3 = plain.compute_loss(out, batch["grasps"])["quality"], heavy.compute_loss(out, batch["grasps"])["quality"]
+    assert pos > 0 and torch.allclose(q3, q0 + 2 * pos)
+
+
+def test_harmonic_angle_init_starts_the_bins_as_one_smooth_function_of_the_angle():
+    from zoo.planar.gaussian_gcnn import harmonic_init_
+
+    torch.manual_seed(0)
+    conv = harmonic_init_(torch.nn.Conv2d(16, 18, 3, padding=1))
+    x = torch.randn(1, 16, 12, 12)
+    out = conv(x)[0].reshape(18, -1)                                          # (K, P)
+    sv = torch.linalg.svdvals(out)
+    assert sv[3] < 1e-4 * sv[0] and sv[2] > 1e-2 * sv[0]                       # a constant and one harmonic
+    phi = 2 * bin_centres(18)
+    basis = torch.stack([torch.ones(18), torch.cos(phi), torch.sin(phi)], 1)
+    coef = torch.linalg.lstsq(basis, out).solution                            # (3, P)
+    assert torch.allclose(basis @ coef, out, atol=1e-5)
+    # the best bin is the bin of the harmonic's direction, as a cos/sin head would read it
+    direction = 0.5 * torch.atan2(coef[2], coef[1])
+    best = bin_centres(18)[out.argmax(0)]
+    assert (angle_difference(best, direction) <= math.pi / 36 + 1e-5).all()
+    # each bin keeps the default initialisation's spread
+    ref = torch.nn.Conv2d(16, 18, 3, padding=1).weight.std()
+    assert 0.8 < float(conv.weight.std() / ref) < 1.25
+    # the model option reaches every scale's angle head and only with ggt
+    m = GaussianGCNN(angle_init="harmonic")
+    for heads in m.net.heads.values():
+        w = heads["angle"].weight.reshape(18, -1)
+        assert torch.linalg.svdvals(w)[3] < 1e-4 * torch.linalg.svdvals(w)[0]
+    assert "angle" not in GaussianGCNN(ggt=False, angle_init="harmonic").net.heads["1"]

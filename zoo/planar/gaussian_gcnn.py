@@ -69,7 +69,7 @@ from zoo.planar.module import PlanarGraspModule
 from zoo.planar.preprocess import normalise_image
 from zoo.planar.targets import angle_bin_labels, ggcnn_targets, ggt_targets, scale_rects
 
-__all__ = ["ABLATIONS", "DeformConvBNReLU", "GlobalFeatureAggregation", "LocalFeatureEnhancement", "GLFF",
+__all__ = ["ABLATIONS", "harmonic_init_", "DeformConvBNReLU", "GlobalFeatureAggregation", "LocalFeatureEnhancement", "GLFF",
            "FastGLFF", "GaussianGCNNNet", "FastGaussianGCNNBody", "GaussianGCNN"]
 
 # The rows of the ablation table: flags of each (configs/experiment/ablation_*.yaml mirror these).
@@ -176,6 +176,30 @@ class FastGLFF(nn.Module):
         return x + self.fuse(torch.cat(feats, 1))
 
 
+def harmonic_init_(conv: nn.Conv2d) -> nn.Conv2d:
+    """Initialise a K-bin angle head so that its bins start as one smooth function of the angle.
+
+    Bin ``k`` (centre ``theta_k``, :func:`~zoo.planar.decode.bin_centres`) gets the weights and bias
+    ``(c + sqrt(2) (a cos 2 theta_k + b sin 2 theta_k)) / sqrt(3)`` of three default-initialised
+    filters ``a``, ``b``, ``c``: the first circular harmonic of the angle plus a constant, each
+    bin with the default's variance. At the start the best bin is then the direction of
+    ``(a, b)`` - the angle a ``cos 2θ`` / ``sin 2θ`` head would read - and the gradient the bins
+    send back into the network turns smoothly with the labelled angle, as a ``cos``/``sin``
+    head's does, instead of pointing along K unrelated random directions. Training then sharpens
+    the bins freely (nothing is tied after the start). Returns ``conv``.
+    """
+    k = conv.out_channels
+    base = nn.Conv2d(conv.in_channels, 3, conv.kernel_size, padding=conv.padding, bias=conv.bias is not None)
+    phi = 2 * bin_centres(k, dtype=base.weight.dtype)
+    basis = torch.stack([torch.ones_like(phi), math.sqrt(2) * torch.cos(phi), math.sqrt(2) * torch.sin(phi)], 1)
+    basis = basis[:, [1, 2, 0]] / math.sqrt(3)                      # columns for (a, b, c)
+    with torch.no_grad():
+        conv.weight.copy_(torch.einsum("kj,jchw->kchw", basis, base.weight))
+        if conv.bias is not None:
+            conv.bias.copy_(basis @ base.bias)
+    return conv
+
+
 def _up(cin: int, cout: int) -> nn.Sequential:
     return nn.Sequential(nn.ConvTranspose2d(cin, cout, 4, stride=2, padding=1, bias=False),
                          nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
@@ -191,7 +215,8 @@ class GaussianGCNNNet(nn.Module):
     """
 
     def __init__(self, input_channels: int = 1, channels: int = 16, dcn: bool = True, glff: bool = True,
-                 ggt: bool = True, scales: int = 3, angle_bins: int = 18, dropout: float = 0.0):
+                 ggt: bool = True, scales: int = 3, angle_bins: int = 18, dropout: float = 0.0,
+                 angle_init: str = "random"):
         super().__init__()
         c = channels
         widths = (c, 2 * c, 4 * c, 4 * c, 8 * c)          # at 1, 1/2, 1/4, 1/8, 1/16
@@ -216,6 +241,9 @@ class GaussianGCNNNet(nn.Module):
             str(s): nn.ModuleDict({k: nn.Conv2d(head_channels[s], n, 3, padding=1) for k, n in outs.items()})
             for s in self.strides
         })
+        if ggt and angle_init == "harmonic":
+            for heads in self.heads.values():
+                harmonic_init_(heads["angle"])
         self.dropout = nn.Dropout(p=dropout)
 
     def forward(self, x: torch.Tensor, all_scales: bool = True) -> dict[str, torch.Tensor]:
@@ -308,7 +336,8 @@ class GaussianGCNN(PlanarGraspModule):
     def build_network(self) -> nn.Module:
         hp = self.hp
         return GaussianGCNNNet(self.input_channels, hp.channels, dcn=hp.dcn, glff=hp.glff, ggt=hp.ggt,
-                               scales=hp.scales, angle_bins=hp.angle_bins, dropout=hp.dropout)
+                               scales=hp.scales, angle_bins=hp.angle_bins, dropout=hp.dropout,
+                               angle_init=hp.angle_init)
 
     def forward(self, image: torch.Tensor, all_scales: bool | None = None) -> dict[str, torch.Tensor]:
         """Raw ``(B, C, H, W)`` image -> maps of every output scale, or only the full-resolution
@@ -339,7 +368,10 @@ class GaussianGCNN(PlanarGraspModule):
                 lq = torch.where(t["quality"] > 0, lq * hp.loss.positive_weight, lq)
             parts["quality"] = parts["quality"] + ws * wq * lq.mean()
             if hp.ggt:
-                la = F.smooth_l1_loss(outputs[pre + "angle"], t["angle"], reduction="none").sum(1).mean()
+                la = F.smooth_l1_loss(outputs[pre + "angle"], t["angle"], reduction="none").sum(1, keepdim=True)
+                if hp.loss.angle_pixels == "graspable":
+                    la = la * (t["quality"] > 0)
+                la = la.mean()
                 if hp.loss.angle_reduction == "mean":
                     la = la / hp.angle_bins
                 elif hp.loss.angle_reduction == "energy":

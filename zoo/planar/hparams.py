@@ -29,6 +29,8 @@ __all__ = ["INPUT_MODES", "Targets", "GaussianTargets", "GaussianLoss", "Decodin
 
 INPUT_MODES = ("depth", "rgb", "rgbd")
 ANGLE_REDUCTIONS = ("sum", "mean", "energy")
+ANGLE_PIXELS = ("all", "graspable")
+ANGLE_INITS = ("random", "harmonic")
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,7 @@ class GaussianLoss(HParams):
     scale_weights: tuple[float, ...] = (1.0, 0.5, 0.25)
     head_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
     angle_reduction: str = "sum"
+    angle_pixels: str = "all"
     positive_weight: float = 1.0
 
     def check(self, prefix: str) -> None:
@@ -83,6 +86,8 @@ class GaussianLoss(HParams):
               f"{prefix}.head_weights", f"needs 3 weights >= 0 (quality, angle, width) not all 0, got {hw}")
         check(self.angle_reduction in ANGLE_REDUCTIONS, f"{prefix}.angle_reduction",
               f"must be one of {list(ANGLE_REDUCTIONS)}, got {self.angle_reduction!r}")
+        check(self.angle_pixels in ANGLE_PIXELS, f"{prefix}.angle_pixels",
+              f"must be one of {list(ANGLE_PIXELS)}, got {self.angle_pixels!r}")
         check(self.positive_weight > 0, f"{prefix}.positive_weight", f"must be > 0, got {self.positive_weight}")
 
 
@@ -174,6 +179,7 @@ class GaussianGCNNHParams(PlanarHParams):
     ggt: bool = True
     scales: int = 3
     angle_bins: int = 18
+    angle_init: str = "random"
     channels: int = 16
     dropout: float = 0.0
     targets: GaussianTargets = field(default_factory=GaussianTargets)
@@ -186,6 +192,8 @@ class GaussianGCNNHParams(PlanarHParams):
         check(self.angle_bins >= 2, f"{prefix}.angle_bins", f"must be an int >= 2, got {self.angle_bins!r}")
         check(self.channels >= 1, f"{prefix}.channels", f"must be an int >= 1, got {self.channels!r}")
         check(0 <= self.dropout < 1, f"{prefix}.dropout", f"must be in [0, 1), got {self.dropout}")
+        check(self.angle_init in ANGLE_INITS, f"{prefix}.angle_init",
+              f"must be one of {list(ANGLE_INITS)}, got {self.angle_init!r}")
         sw = list(self.loss.scale_weights)
         check(len(sw) >= self.scales and all(v >= 0 for v in sw) and sum(sw[:self.scales]) > 0,
               f"{prefix}.loss.scale_weights",
