@@ -311,6 +311,11 @@ def test_predict_grasps_any_size_and_in_metres():
     (dict(angle_readout="mean"), "model.decoding.angle_readout"),
     (dict(dropout=1.0), "model.dropout"),
     (dict(band=0), "model.targets.band"),
+    (dict(angle_loss="bce"), "model.loss.angle_loss"),
+    (dict(angle_reduction="max"), "model.loss.angle_reduction"),
+    (dict(angle_pixels="band"), "model.loss.angle_pixels"),
+    (dict(positive_weight=0.0), "model.loss.positive_weight"),
+    (dict(angle_init="zeros"), "model.angle_init"),
 ])
 def test_bad_values_name_the_key(kwargs, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
@@ -508,10 +513,28 @@ def test_harmonic_angle_init_starts_the_bins_as_one_smooth_function_of_the_angle
     assert (angle_difference(best, direction) <= math.pi / 36 + 1e-5).all()
     # each bin keeps the default initialisation's spread
     ref = torch.nn.Conv2d(16, 18, 3, padding=1).weight.std()
-    assert 0.8 < float(conv.weight.std() / ref) < 1.25
+    assert 0.8 < float(conv.weight.detach().std() / ref.detach()) < 1.25
     # the model option reaches every scale's angle head and only with ggt
     m = GaussianGCNN(angle_init="harmonic")
     for heads in m.net.heads.values():
         w = heads["angle"].weight.reshape(18, -1)
         assert torch.linalg.svdvals(w)[3] < 1e-4 * torch.linalg.svdvals(w)[0]
     assert "angle" not in GaussianGCNN(ggt=False, angle_init="harmonic").net.heads["1"]
+
+
+def test_softmax_ce_angle_loss_is_the_cross_entropy_to_the_normalised_label_and_decodes(batch):
+    m = GaussianGCNN(scales=1, angle_loss="softmax_ce")
+    out = _random_outputs(m, batch)
+    t = m.encode_targets(batch["grasps"], batch["image"].shape[-2:])
+    label = t["angle"] / t["angle"].sum(1, keepdim=True).clamp(min=1e-12)
+    ce = -(label * torch.log_softmax(out["angle"], 1)).sum(1)
+    assert torch.allclose(m.compute_loss(out, batch["grasps"])["angle"], ce.mean())
+    # outside every band the label is 0: the bins there cost nothing
+    band = t["quality"] > 0
+    other = dict(out, angle=torch.where(band, out["angle"], 5 * out["angle"]))
+    assert torch.allclose(m.compute_loss(other, batch["grasps"])["angle"], ce.mean())
+    # logits whose softmax is the label decode to the rectangle (the readout takes the softmax)
+    g = rect(50.3, 40.6, 0.4, 30, 15)
+    t = m.encode_targets(g, (96, 96))
+    best = m.decode(dict(t, angle=torch.log(t["angle"].clamp(min=1e-6))), n=1)[0, 0]
+    assert float(angle_difference(best[2], torch.tensor(0.4))) < math.radians(3)

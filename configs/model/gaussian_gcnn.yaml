@@ -10,6 +10,7 @@ glff: true                # GLFF modules (global aggregation + local enhancement
 ggt: true                 # Gaussian-guided targets; false = GG-CNN targets (binary band, cos/sin 2θ)
 scales: 3                 # output scales: 1 (full) or 3 (1/4, 1/2, full, each supervised)
 angle_bins: 18            # K angle bins over [-90°, 90°) (ggt only)
+angle_init: random        # start of the K-bin angle head: random | harmonic (one smooth function of the angle; ggt)
 channels: 16              # stem width C; the network widens to 8C
 dropout: 0.0              # before the heads
 targets:                  # target encoding
@@ -21,6 +22,10 @@ targets:                  # target encoding
 loss:
   scale_weights: [1.0, 0.5, 0.25]   # loss weights of the full, 1/2, 1/4 scales
   head_weights: [1.0, 1.0, 1.0]     # loss weights of the quality, angle, width heads
+  angle_loss: smooth_l1   # K-bin angle loss (ggt): smooth_l1 (regress the labels) | softmax_ce (cross-entropy to the normalised label)
+  angle_reduction: sum    # over the K bins (ggt): sum | mean | energy (sum / the label's squared norm)
+  angle_pixels: all       # where the angle loss counts (ggt): all | graspable (inside a band)
+  positive_weight: 1.0    # quality loss weight of graspable pixels (target > 0), others 1
 decoding:                 # maps -> rectangles
   quality_sigma: 2.0      # smoothing before peak finding
   angle_sigma: 2.0        # smoothing of the angle maps (bin scores or cos/sin)

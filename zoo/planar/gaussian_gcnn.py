@@ -27,7 +27,9 @@ Network (:class:`GaussianGCNNNet`, channel width ``C``, 16 by default):
   isolates the encoding.
 
 Loss: Smooth-L1 of every head at every scale, the angle bins summed, weighted per head
-(``head_weights``) and per scale (``scale_weights``). Decoding: Gaussian smoothing, max-pool
+(``head_weights``) and per scale (``scale_weights``); the K-bin angle loss may instead be a
+cross-entropy, a mean over the bins or count graspable pixels only, and the quality loss may
+weight graspable pixels (:class:`~zoo.planar.hparams.GaussianLoss`). Decoding: Gaussian smoothing, max-pool
 non-maximum suppression on the full-resolution quality map (``nms_window``), angle by
 ``angle_readout`` (argmax, or a circular soft-argmax over the best bin and its neighbours) and
 width from the width map; rectangles in input pixels ranked by quality
@@ -368,7 +370,11 @@ class GaussianGCNN(PlanarGraspModule):
                 lq = torch.where(t["quality"] > 0, lq * hp.loss.positive_weight, lq)
             parts["quality"] = parts["quality"] + ws * wq * lq.mean()
             if hp.ggt:
-                la = F.smooth_l1_loss(outputs[pre + "angle"], t["angle"], reduction="none").sum(1, keepdim=True)
+                if hp.loss.angle_loss == "softmax_ce":
+                    label = t["angle"] / t["angle"].sum(1, keepdim=True).clamp(min=1e-12)
+                    la = -(label * F.log_softmax(outputs[pre + "angle"], 1)).sum(1, keepdim=True)
+                else:
+                    la = F.smooth_l1_loss(outputs[pre + "angle"], t["angle"], reduction="none").sum(1, keepdim=True)
                 if hp.loss.angle_pixels == "graspable":
                     la = la * (t["quality"] > 0)
                 la = la.mean()
@@ -382,6 +388,11 @@ class GaussianGCNN(PlanarGraspModule):
             parts["width"] = parts["width"] + ws * ww * F.smooth_l1_loss(outputs[pre + "width"], t["width"])
         parts["loss"] = parts["quality"] + parts["angle"] + parts["width"]
         return parts
+
+    def _bin_scores(self, scores: torch.Tensor) -> torch.Tensor:
+        """The angle head's outputs as the readout's bin scores: as they are (regressed labels), or
+        their softmax over the bins (dimension 1) when trained with ``angle_loss=softmax_ce``."""
+        return scores.softmax(1) if self.hp.loss.angle_loss == "softmax_ce" else scores
 
     @property
     def _angle_label_energy(self) -> float:
@@ -402,7 +413,7 @@ class GaussianGCNN(PlanarGraspModule):
             return super().grasp_maps(outputs)
         d = self.hp.decoding
         q = gaussian_blur(outputs["quality"], d.quality_sigma)[:, 0]
-        bins = gaussian_blur(outputs["angle"], d.angle_sigma)
+        bins = self._bin_scores(gaussian_blur(outputs["angle"], d.angle_sigma))
         angle = angle_from_bins(bins, d.angle_readout, window=self._angle_window)
         width = gaussian_blur(outputs["width"], d.width_sigma)[:, 0] * self.hp.targets.max_width
         return q, angle, width
@@ -417,7 +428,7 @@ class GaussianGCNN(PlanarGraspModule):
             return super().decode(outputs, n)
         d = self.hp.decoding
         top, idx, safe, w = smoothed_peaks(outputs["quality"], n, d.nms_window, d.quality_threshold, d.quality_sigma)
-        scores = gaussian_blur_at(outputs["angle"], safe, d.angle_sigma)                 # (B, K, k)
+        scores = self._bin_scores(gaussian_blur_at(outputs["angle"], safe, d.angle_sigma))  # (B, K, k)
         angle = angle_from_bins(scores[..., None], d.angle_readout, window=self._angle_window)[..., 0]
         width = gaussian_blur_at(outputs["width"], safe, d.width_sigma)[:, 0] * self.hp.targets.max_width
         return peak_rows(top, idx, angle, width, w, n=n, jaw_ratio=d.jaw_ratio)

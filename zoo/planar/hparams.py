@@ -30,6 +30,7 @@ __all__ = ["INPUT_MODES", "Targets", "GaussianTargets", "GaussianLoss", "Decodin
 INPUT_MODES = ("depth", "rgb", "rgbd")
 ANGLE_REDUCTIONS = ("sum", "mean", "energy")
 ANGLE_PIXELS = ("all", "graspable")
+ANGLE_LOSSES = ("smooth_l1", "softmax_ce")
 ANGLE_INITS = ("random", "harmonic")
 
 
@@ -72,10 +73,35 @@ class GaussianTargets(Targets):
 @dataclass(frozen=True)
 class GaussianLoss(HParams):
     """Loss weights of the full, 1/2 and 1/4 scales (the first ``scales`` used) and of the
-    quality, angle and width heads."""
+    quality, angle and width heads, and how the K-bin angle loss of ``ggt`` is formed.
+
+    Li et al. (2022) train every head by regression on its Gaussian-guided label and leave open
+    how the K angle-bin terms are combined, whether pixels outside the graspable band count, and
+    how positive pixels are weighted. Each choice is an option here; the defaults are the ones
+    the validation split kept (``docs/ggt_lag.md``: 96-px demo scenes, 400 training / 100
+    validation scenes, 100 and 200 steps, one seed): no alternative beat them, so the defaults
+    are the plain reading of the paper.
+
+    - ``angle_loss``: ``smooth_l1`` (default: regress the bin labels, as the paper) or
+      ``softmax_ce`` (cross-entropy of the bins' softmax against the label normalised to sum 1;
+      shift-invariant over the bins, so the network need not first learn the labels' common
+      level; graspable pixels only, the label being 0 elsewhere). ``softmax_ce`` read the angle
+      right at more graspable pixels (46% against 41% within 30°, after 100 steps) but no more
+      top-1 grasps (0.41 against 0.44).
+    - ``angle_reduction``: the Smooth-L1 terms of the K bins ``sum`` (default), ``mean`` (sum /
+      K) or ``energy`` (sum / the label's squared norm ``≈ sqrt(pi) sigma_a``, which makes an
+      all-zero output cost as much per graspable pixel as GG-CNN's ``cos``/``sin`` do). The sum
+      is ~85% of the loss, yet with Adam the balance did not matter (0.44 / 0.41 / 0.37 at IoU
+      0.25, within the ±0.05 of 100 validation scenes).
+    - ``angle_pixels``: ``all`` (default; outside the bands every bin's label is 0) or
+      ``graspable`` (only pixels inside a band count): 0.38 against 0.44.
+    - ``positive_weight``: weight of the quality loss on graspable pixels (target > 0), others 1;
+      a counter to the Gaussian label's few high pixels. Default 1 (unweighted, as the paper).
+    """
 
     scale_weights: tuple[float, ...] = (1.0, 0.5, 0.25)
     head_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
+    angle_loss: str = "smooth_l1"
     angle_reduction: str = "sum"
     angle_pixels: str = "all"
     positive_weight: float = 1.0
@@ -86,6 +112,8 @@ class GaussianLoss(HParams):
               f"{prefix}.head_weights", f"needs 3 weights >= 0 (quality, angle, width) not all 0, got {hw}")
         check(self.angle_reduction in ANGLE_REDUCTIONS, f"{prefix}.angle_reduction",
               f"must be one of {list(ANGLE_REDUCTIONS)}, got {self.angle_reduction!r}")
+        check(self.angle_loss in ANGLE_LOSSES, f"{prefix}.angle_loss",
+              f"must be one of {list(ANGLE_LOSSES)}, got {self.angle_loss!r}")
         check(self.angle_pixels in ANGLE_PIXELS, f"{prefix}.angle_pixels",
               f"must be one of {list(ANGLE_PIXELS)}, got {self.angle_pixels!r}")
         check(self.positive_weight > 0, f"{prefix}.positive_weight", f"must be > 0, got {self.positive_weight}")
@@ -172,7 +200,15 @@ class GRConvNetHParams(PlanarHParams):
 class GaussianGCNNHParams(PlanarHParams):
     """Gaussian-GCNN (defaults: the full model): the parts as flags, output ``scales`` (1 or 3),
     ``angle_bins`` K, stem width ``channels``, ``dropout`` before the heads; see
-    :class:`~zoo.planar.gaussian_gcnn.GaussianGCNN`."""
+    :class:`~zoo.planar.gaussian_gcnn.GaussianGCNN`.
+
+    ``angle_init`` (``ggt``): ``random`` (default: PyTorch's initialisation of the K-bin head,
+    the paper names none) or ``harmonic``
+    (:func:`~zoo.planar.gaussian_gcnn.harmonic_init_`: the bins start as one smooth function of
+    the angle, as a ``cos``/``sin`` head). ``harmonic`` did not make the angle learn faster on
+    the validation split (39% of graspable pixels within 30° after 100 steps against 41%; top-1
+    0.37 against 0.44), so the default stays.
+    """
 
     dcn: bool = True
     glff: bool = True
