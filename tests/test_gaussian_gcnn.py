@@ -538,3 +538,22 @@ def test_softmax_ce_angle_loss_is_the_cross_entropy_to_the_normalised_label_and_
     t = m.encode_targets(g, (96, 96))
     best = m.decode(dict(t, angle=torch.log(t["angle"].clamp(min=1e-6))), n=1)[0, 0]
     assert float(angle_difference(best[2], torch.tensor(0.4))) < math.radians(3)
+
+
+def test_angle_overlap_max_labels_every_valid_angle_where_bands_overlap():
+    a0, a1 = 0.0, 1.2
+    g = torch.tensor([[[40.0, 40.0, a0, 30.0, 20.0], [40.0, 40.0, a1, 30.0, 20.0]]])
+    both = ggt_targets(g, (80, 80), angle_overlap="max")
+    best = ggt_targets(g, (80, 80), angle_overlap="best")
+    lab0, lab1 = (angle_bin_labels(torch.tensor(a), 18, 1.0) for a in (a0, a1))
+    assert torch.allclose(both["angle"][0, :, 40, 40], torch.maximum(lab0, lab1))      # two modes
+    one = best["angle"][0, :, 40, 40]
+    assert torch.allclose(one, lab0) or torch.allclose(one, lab1)                      # one of them
+    # where only one band holds the pixel (along the first rectangle's jaw), its label alone
+    assert torch.allclose(both["angle"][0, :, 48, 40], lab0)
+    for key in ("quality", "width"):                                                   # only the angle changes
+        assert torch.equal(both[key], best[key])
+    assert both["angle"][0, :, 5, 5].abs().sum() == 0
+    assert GaussianGCNN(angle_overlap="max").encode_targets(g, (80, 80))["angle"].equal(both["angle"])
+    with pytest.raises(ConfigError, match=r"model\.targets\.angle_overlap"):
+        GaussianGCNN(angle_overlap="mean")

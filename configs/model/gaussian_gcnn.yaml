@@ -19,6 +19,7 @@ targets:                  # target encoding
   sigma_q: 0.08333333333333333  # σ of the quality Gaussian across the centre line, fraction of the opening (1/12; ggt)
   sigma_a: 1.0            # σ of the angle-bin label, in bins (ggt)
   sigma_jaw: 1.0          # σ of the shallow decay along the jaw, multiple of the jaw size (ggt; .inf = none)
+  angle_overlap: best     # where bands overlap, the angle label: best (the best-quality rectangle's) | max (bin-wise max of all; ggt)
 loss:
   scale_weights: [1.0, 0.5, 0.25]   # loss weights of the full, 1/2, 1/4 scales
   head_weights: [1.0, 1.0, 1.0]     # loss weights of the quality, angle, width heads

@@ -354,7 +354,8 @@ class GaussianGCNN(PlanarGraspModule):
         rects = scale_rects(grasps, 1.0 / stride)
         if self.hp.ggt:
             return ggt_targets(rects, size, angle_bins=self.hp.angle_bins, sigma_q=t.sigma_q, sigma_a=t.sigma_a,
-                               sigma_jaw=t.sigma_jaw, max_width=t.max_width / stride, band=t.band)
+                               sigma_jaw=t.sigma_jaw, max_width=t.max_width / stride, band=t.band,
+                               angle_overlap=t.angle_overlap)
         return ggcnn_targets(rects, size, max_width=t.max_width / stride, band=t.band)
 
     def compute_loss(self, outputs: dict[str, torch.Tensor], grasps: torch.Tensor) -> dict[str, torch.Tensor]:

@@ -63,9 +63,12 @@ class GaussianTargets(Targets):
     sigma_q: float = 1.0 / 12.0
     sigma_a: float = 1.0
     sigma_jaw: float = 1.0
+    angle_overlap: str = "best"
 
     def check(self, prefix: str) -> None:
         super().check(prefix)
+        check(self.angle_overlap in ("best", "max"), f"{prefix}.angle_overlap",
+              f"must be 'best' or 'max', got {self.angle_overlap!r}")
         for key in ("sigma_q", "sigma_a", "sigma_jaw"):
             check_positive(getattr(self, key), f"{prefix}.{key}")
 
@@ -78,7 +81,7 @@ class GaussianLoss(HParams):
     Li et al. (2022) train every head by regression on its Gaussian-guided label and leave open
     how the K angle-bin terms are combined, whether pixels outside the graspable band count, and
     how positive pixels are weighted. Each choice is an option here; the defaults are the ones
-    the validation split kept (``docs/ggt_lag.md``: 96-px demo scenes, 400 training / 100
+    the validation split kept (``studies/ggt_lag/README.md``: 96-px demo scenes, 400 training / 100
     validation scenes, 100 and 200 steps, one seed): no alternative beat them, so the defaults
     are the plain reading of the paper.
 

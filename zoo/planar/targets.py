@@ -143,6 +143,7 @@ def ggt_targets(
     sigma_jaw: float = GaussianTargets.sigma_jaw,
     max_width: float = GaussianTargets.max_width,
     band: float = GaussianTargets.band,
+    angle_overlap: str = GaussianTargets.angle_overlap,
     chunk: int = 16,
 ) -> dict[str, torch.Tensor]:
     """Gaussian-guided target maps from NaN-padded rectangles.
@@ -164,7 +165,11 @@ def ggt_targets(
     - width: ``width / max_width`` clipped to ``[0, 1]``.
 
     Outside every band all maps are 0. Where bands overlap a pixel takes the largest quality and
-    the angle and width of the rectangle that gives it (the earlier one on a tie).
+    the width of the rectangle that gives it (the earlier one on a tie), and with
+    ``angle_overlap="best"`` that rectangle's angle label too; with ``angle_overlap="max"`` the
+    angle label is the bin-wise maximum of the labels of every rectangle whose band holds the
+    pixel, so a pixel where several grasps of different angles are valid is labelled with all
+    of them (the K bins can hold several modes; ``cos``/``sin`` cannot).
 
     Returns:
         dict of float maps ``quality`` ``(B, 1, H, W)``, ``angle`` ``(B, K, H, W)`` and ``width``
@@ -194,7 +199,18 @@ def ggt_targets(
         owner = torch.where(better, arg + s, owner)
     hit = owner >= 0
     gathered = torch.gather(safe, 1, owner.clamp(min=0)[..., None].expand(-1, -1, 5))  # (B, P, 5)
-    angle = angle_bin_labels(gathered[..., 2], angle_bins, sigma_a) * hit[..., None]   # (B, P, K)
+    if angle_overlap == "max":
+        angle = torch.zeros((b, h * w, angle_bins), device=device)
+        labels = angle_bin_labels(safe[..., 2], angle_bins, sigma_a)                       # (B, G, K)
+        for j in range(g):
+            r = safe[:, j : j + 1]
+            u, v = rect_local_coords(r, grid)
+            inside = (u.abs() <= r[..., 3:4] * band / 2) & (v.abs() <= r[..., 4:5] / 2) & valid[:, j : j + 1, None]
+            angle = torch.maximum(angle, inside[:, 0, :, None] * labels[:, j, None, :])
+    elif angle_overlap == "best":
+        angle = angle_bin_labels(gathered[..., 2], angle_bins, sigma_a) * hit[..., None]   # (B, P, K)
+    else:
+        raise ValueError(f"angle_overlap must be 'best' or 'max', got {angle_overlap!r}")
     width = torch.where(hit, (gathered[..., 3] / max_width).clamp(0, 1), torch.zeros_like(best))
     return {
         "quality": best.reshape(b, 1, h, w),
