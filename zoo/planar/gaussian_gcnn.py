@@ -318,9 +318,13 @@ class GaussianGCNN(PlanarGraspModule):
     - ``targets``: ``max_width``, ``band`` and, with ``ggt``, ``sigma_q`` (σ of the quality
       Gaussian across the centre line, a fraction of the opening;
       :func:`~zoo.planar.targets.ggt_targets`), ``sigma_a`` (σ of the angle label, in bins),
-      ``sigma_jaw`` (σ of the decay along the jaw, a multiple of the jaw; ``inf`` = none);
+      ``sigma_jaw`` (σ of the decay along the jaw, a multiple of the jaw; ``inf`` = none),
+      ``angle_overlap`` (the angle label where bands overlap: ``best`` or ``max``);
     - ``loss``: ``scale_weights`` (full, 1/2, 1/4; the first ``scales`` used), ``head_weights``
-      (quality, angle, width);
+      (quality, angle, width), and with ``ggt`` ``angle_loss`` (``smooth_l1`` | ``softmax_ce``),
+      ``angle_reduction`` (over the bins), ``angle_pixels`` (``all`` | ``graspable``),
+      ``positive_weight`` (quality loss on graspable pixels); top level ``angle_init``
+      (``random`` | ``harmonic`` start of the angle head);
     - ``decoding``: smoothing, ``nms_window``, ``quality_threshold``, ``jaw_ratio`` and
       ``angle_readout`` (``soft``: circular soft-argmax around the best bin, or ``argmax``;
       ``ggt`` only);

@@ -4,10 +4,11 @@
 group          options                                                                     models
 =============  ==========================================================================  ==========
 (top level)    ``input_mode``; the network: ``channels``, ``dropout``; Gaussian-GCNN's      all
-               ``dcn``, ``glff``, ``ggt``, ``scales``, ``angle_bins``
+               ``dcn``, ``glff``, ``ggt``, ``scales``, ``angle_bins``, ``angle_init``
 ``targets``    target encoding: ``max_width``, ``band``; ``sigma_q``, ``sigma_a``,          all
-               ``sigma_jaw`` (GGT)
-``loss``       ``scale_weights``, ``head_weights``                                         Gaussian-GCNN
+               ``sigma_jaw``, ``angle_overlap`` (GGT)
+``loss``       ``scale_weights``, ``head_weights``; ``angle_loss``, ``angle_reduction``,    Gaussian-GCNN
+               ``angle_pixels``, ``positive_weight``
 ``decoding``   maps -> rectangles: ``quality_sigma``, ``angle_sigma``, ``width_sigma``,     all
                ``nms_window``, ``quality_threshold``, ``jaw_ratio``; ``angle_readout``
 ``optim``      ``lr``, ``weight_decay`` (Adam)                                             all
@@ -57,7 +58,17 @@ class GaussianTargets(Targets):
 
     ``sigma_q``: σ of the quality Gaussian across the centre line, as a fraction of each
     rectangle's opening; ``sigma_a``: σ of the angle label, in bins; ``sigma_jaw``: σ of the
-    shallow decay along the jaw, as a multiple of the jaw size (``inf`` = none).
+    shallow decay along the jaw, as a multiple of the jaw size (``inf`` = none);
+    ``angle_overlap``: where bands overlap, the angle label of the best-quality rectangle
+    (``best``, default) or the bin-wise maximum of every rectangle's label there (``max``).
+
+    The paper does not say how overlapping rectangles are labelled. In the synthetic scenes 57%
+    of graspable pixels lie in two or more bands and 29% in bands at least 30° apart; with
+    ``best`` their label is the angle of whichever centre line is nearest, which changes from
+    pixel to pixel; ``max`` labels every valid angle, which K bins can hold and ``cos``/``sin``
+    cannot. On the validation split: 0.47 against 0.44 after 100 steps, and with
+    ``loss.angle_loss=softmax_ce`` 0.57 against 0.55 after 200 steps (within one seed's noise);
+    the default stays ``best`` until the multi-seed study.
     """
 
     sigma_q: float = 1.0 / 12.0
@@ -78,28 +89,32 @@ class GaussianLoss(HParams):
     """Loss weights of the full, 1/2 and 1/4 scales (the first ``scales`` used) and of the
     quality, angle and width heads, and how the K-bin angle loss of ``ggt`` is formed.
 
-    Li et al. (2022) train every head by regression on its Gaussian-guided label and leave open
-    how the K angle-bin terms are combined, whether pixels outside the graspable band count, and
-    how positive pixels are weighted. Each choice is an option here; the defaults are the ones
-    the validation split kept (``studies/ggt_lag/README.md``: 96-px demo scenes, 400 training / 100
-    validation scenes, 100 and 200 steps, one seed): no alternative beat them, so the defaults
-    are the plain reading of the paper.
+    Li et al. (2022) label the angle with K circular Gaussian bins; this implementation reads the
+    paper as training every head by Smooth-L1 regression on its label, which leaves open how the
+    K angle-bin terms are combined, whether pixels outside the graspable band count, and how
+    positive pixels are weighted. Each is an option here. The defaults are that plain reading;
+    ``studies/ggt_lag/README.md`` has the validation-split runs (96-px scenes, 400 training /
+    100 validation, seed 0, one seed) behind the notes below.
 
-    - ``angle_loss``: ``smooth_l1`` (default: regress the bin labels, as the paper) or
-      ``softmax_ce`` (cross-entropy of the bins' softmax against the label normalised to sum 1;
-      shift-invariant over the bins, so the network need not first learn the labels' common
-      level; graspable pixels only, the label being 0 elsewhere). ``softmax_ce`` read the angle
-      right at more graspable pixels (46% against 41% within 30°, after 100 steps) but no more
-      top-1 grasps (0.41 against 0.44).
-    - ``angle_reduction``: the Smooth-L1 terms of the K bins ``sum`` (default), ``mean`` (sum /
-      K) or ``energy`` (sum / the label's squared norm ``≈ sqrt(pi) sigma_a``, which makes an
-      all-zero output cost as much per graspable pixel as GG-CNN's ``cos``/``sin`` do). The sum
-      is ~85% of the loss, yet with Adam the balance did not matter (0.44 / 0.41 / 0.37 at IoU
-      0.25, within the ±0.05 of 100 validation scenes).
+    - ``angle_loss``: ``smooth_l1`` (default: regress the bin labels) or ``softmax_ce``
+      (cross-entropy of the bins' softmax against the label normalised to sum 1; the readout then
+      takes the softmax). Regressed bins first learn the labels' part common to all bins (where
+      a grasp is) and after 200 steps still barely say which angle; the cross-entropy is
+      invariant to that common part, so all of its gradient is about the angle. After 200 steps:
+      0.55 at IoU 0.25 against 0.42 (GG-CNN targets 0.63); after 100 steps no better (0.41 /
+      0.44). It is a loss on graspable pixels by construction (the label is 0 elsewhere).
+      Recommended for GGT; not yet the default, which needs the multi-seed check of the study
+      and keeps earlier checkpoints' readout unchanged.
+    - ``angle_reduction``: the K bins' terms ``sum`` (default), ``mean`` (sum / K) or ``energy``
+      (sum / the label's squared norm ``≈ sqrt(pi) sigma_a``, so that an all-zero output costs as
+      much per graspable pixel as GG-CNN's ``cos``/``sin``). The sum is ~85% of the loss, yet
+      under Adam the balance barely mattered: 0.44 / 0.41 / 0.37 after 100 steps (±0.05); with
+      ``softmax_ce`` ``mean`` traded angle misses for width misses at the same 0.55.
     - ``angle_pixels``: ``all`` (default; outside the bands every bin's label is 0) or
-      ``graspable`` (only pixels inside a band count): 0.38 against 0.44.
-    - ``positive_weight``: weight of the quality loss on graspable pixels (target > 0), others 1;
-      a counter to the Gaussian label's few high pixels. Default 1 (unweighted, as the paper).
+      ``graspable`` (only pixels inside a band count): 0.38 against 0.44 after 100 steps.
+    - ``positive_weight``: weight of the quality loss on graspable pixels (target > 0), others 1,
+      against the Gaussian label's few high pixels. Default 1 (unweighted); raising the whole
+      quality weight instead (``head_weights=[4, 1, 1]``) gave 0.30.
     """
 
     scale_weights: tuple[float, ...] = (1.0, 0.5, 0.25)
@@ -205,12 +220,11 @@ class GaussianGCNNHParams(PlanarHParams):
     ``angle_bins`` K, stem width ``channels``, ``dropout`` before the heads; see
     :class:`~zoo.planar.gaussian_gcnn.GaussianGCNN`.
 
-    ``angle_init`` (``ggt``): ``random`` (default: PyTorch's initialisation of the K-bin head,
-    the paper names none) or ``harmonic``
-    (:func:`~zoo.planar.gaussian_gcnn.harmonic_init_`: the bins start as one smooth function of
-    the angle, as a ``cos``/``sin`` head). ``harmonic`` did not make the angle learn faster on
-    the validation split (39% of graspable pixels within 30° after 100 steps against 41%; top-1
-    0.37 against 0.44), so the default stays.
+    ``angle_init`` (``ggt``): ``random`` (default: PyTorch's initialisation of the K-bin head;
+    the paper names none) or ``harmonic`` (:func:`~zoo.planar.gaussian_gcnn.harmonic_init_`: the
+    bins start as one smooth function of the angle, as a ``cos``/``sin`` head). ``harmonic`` did
+    not make the angle learn faster on the validation split (39% of graspable pixels within 30°
+    after 100 steps against 40%; top-1 0.37 against 0.44), so the default stays.
     """
 
     dcn: bool = True
