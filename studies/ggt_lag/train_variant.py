@@ -3,8 +3,9 @@ seed 0, dcn/glff off, one output scale), then the validation split's accuracy at
 miss breakdown (zoo.planar.diagnostics) and the validation losses, as one JSON line.
 
 Usage: python studies/ggt_lag/train_variant.py '{"ggt": true}' EPOCHS [IMAGE_SIZE]
-(env SAVE=path.pt keeps the weights for the probes)."""
-import json, math, sys, time, warnings
+(env SAVE=path.pt keeps the weights for the probes; env SEED=n sets the training seed, 0 by
+default: initialisation, batch order, augmentation; the scenes stay those of data seed 0)."""
+import json, math, os, sys, time, warnings
 import torch, lightning as L
 warnings.filterwarnings("ignore")
 from datamodules.planar import PlanarGraspDataModule
@@ -15,7 +16,7 @@ from zoo.geometry.iou import rect_match_batch
 over = json.loads(sys.argv[1]); epochs = int(sys.argv[2]) if len(sys.argv) > 2 else 2
 size = int(sys.argv[3]) if len(sys.argv) > 3 else 96
 torch.set_num_threads(1)
-L.seed_everything(0, verbose=False)
+L.seed_everything(int(os.environ.get("SEED", 0)), verbose=False)
 dm = PlanarGraspDataModule(image_size=size, n_train=400, n_val=100, n_test=8, batch_size=8, num_workers=0, seed=0)
 cfg = dict(dcn=False, glff=False, scales=1); cfg.update(over)
 model = GaussianGCNN(**cfg)
@@ -23,7 +24,7 @@ t0 = time.time()
 tr = L.Trainer(max_epochs=epochs, logger=False, enable_checkpointing=False, enable_progress_bar=False,
                enable_model_summary=False, num_sanity_val_steps=0, accelerator="cpu", devices=1)
 tr.fit(model, dm)
-import os
+
 if os.environ.get("SAVE"): torch.save(model.state_dict(), os.environ["SAVE"])
 model.eval(); preds, gts, peaks, parts = [], [], [], {}
 with torch.no_grad():

@@ -101,8 +101,9 @@ class GaussianLoss(HParams):
       takes the softmax). Regressed bins first learn the labels' part common to all bins (where
       a grasp is) and after 200 steps still barely say which angle; the cross-entropy is
       invariant to that common part, so all of its gradient is about the angle. After 200 steps:
-      0.55 at IoU 0.25 against 0.42 (GG-CNN targets 0.63); after 100 steps no better (0.41 /
-      0.44). It is a loss on graspable pixels by construction (the label is 0 elsewhere).
+      0.55 at IoU 0.25 against 0.42 (GG-CNN targets 0.63); with ``targets.angle_overlap=max``
+      0.57, and 0.57 against 0.26 with a second training seed (GG-CNN targets 0.55); after 100
+      steps no better (0.41 / 0.44). It is a loss on graspable pixels by construction (the label is 0 elsewhere).
       Recommended for GGT; not yet the default, which needs the multi-seed check of the study
       and keeps earlier checkpoints' readout unchanged.
     - ``angle_reduction``: the K bins' terms ``sum`` (default), ``mean`` (sum / K) or ``energy``
