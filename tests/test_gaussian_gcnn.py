@@ -311,6 +311,11 @@ def test_predict_grasps_any_size_and_in_metres():
     (dict(angle_readout="mean"), "model.decoding.angle_readout"),
     (dict(dropout=1.0), "model.dropout"),
     (dict(band=0), "model.targets.band"),
+    (dict(angle_loss="bce"), "model.loss.angle_loss"),
+    (dict(angle_reduction="max"), "model.loss.angle_reduction"),
+    (dict(angle_pixels="band"), "model.loss.angle_pixels"),
+    (dict(positive_weight=0.0), "model.loss.positive_weight"),
+    (dict(angle_init="zeros"), "model.angle_init"),
 ])
 def test_bad_values_name_the_key(kwargs, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
@@ -428,3 +433,127 @@ def test_gaussian_blur_at_reads_strided_channel_slices():
     idx = torch.randint(0, 23 * 31, (2, 7))
     ref = torch.gather(gaussian_blur(view.contiguous(), 1.5).reshape(2, 3, -1), 2, idx[:, None].expand(2, 3, 7))
     torch.testing.assert_close(gaussian_blur_at(view, idx, 1.5), ref, atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("size", [96, 192])
+@pytest.mark.parametrize("opening", [12.0, 16.0, 24.0, 40.0])
+def test_a_net_outputting_the_ggt_targets_decodes_to_their_rectangles_at_the_study_sizes(size, opening):
+    # the study's images (96-192 px) hold rectangles of 12-50 px: the quality Gaussian is then only
+    # 1-4 px wide, and the decoder's smoothing must still leave a peak above the threshold, at the
+    # rectangle's centre, with its angle and width
+    m = GaussianGCNN(scales=1, dcn=False, glff=False)
+    for a in torch.linspace(-math.pi / 2, math.pi / 2, 13)[:-1].tolist():
+        cx, cy = size * 0.4 + 0.3, size * 0.55 - 0.2
+        g = rect(cx, cy, a, opening, opening / 2)
+        best = m.decode(m.encode_targets(g, (size, size)), n=1)[0, 0]
+        assert torch.isfinite(best).all(), (size, opening, a)
+        # within 1.5 px: along the jaw the label decays so little that pixel rounding across the
+        # centre line can move the peak by a pixel there
+        assert math.hypot(best[0] - cx, best[1] - cy) <= 1.5
+        assert float(angle_difference(best[2], torch.tensor(a))) < math.radians(3)
+        assert abs(best[3] - opening) <= 0.05 * opening + 0.5
+        assert rect_match(best[:5], g[0], iou=0.45, angle=math.radians(15))
+
+
+def _random_outputs(model, batch, seed=0):
+    torch.manual_seed(seed)
+    h, w = batch["image"].shape[-2:]
+    k = model.hp.angle_bins
+    return {"quality": torch.rand(2, 1, h, w), "angle": torch.rand(2, k, h, w), "width": torch.rand(2, 1, h, w)}
+
+
+def test_angle_loss_reductions_scale_the_summed_bins(batch):
+    summed = GaussianGCNN(scales=1, angle_reduction="sum")
+    out = _random_outputs(summed, batch)
+    la = summed.compute_loss(out, batch["grasps"])["angle"]
+    mean = GaussianGCNN(scales=1, angle_reduction="mean").compute_loss(out, batch["grasps"])["angle"]
+    energy = GaussianGCNN(scales=1, angle_reduction="energy").compute_loss(out, batch["grasps"])["angle"]
+    assert torch.allclose(mean, la / 18)
+    # the label's energy: sum_k exp(-d_k^2 / sigma^2) over the bin distances d_k, ~ sqrt(pi) sigma
+    assert torch.allclose(energy, la / sum(math.exp(-(d ** 2)) for d in range(-9, 9)))
+    assert abs(sum(math.exp(-(d ** 2)) for d in range(-9, 9)) - math.sqrt(math.pi)) < 1e-3
+
+
+def test_angle_loss_on_graspable_pixels_ignores_the_bins_elsewhere(batch):
+    m = GaussianGCNN(scales=1, angle_pixels="graspable")
+    out = _random_outputs(m, batch)
+    band = m.encode_targets(batch["grasps"], batch["image"].shape[-2:])["quality"] > 0
+    other = dict(out, angle=torch.where(band, out["angle"], out["angle"] + 5.0))
+    assert torch.allclose(m.compute_loss(out, batch["grasps"])["angle"], m.compute_loss(other, batch["grasps"])["angle"])
+    everywhere = GaussianGCNN(scales=1)
+    assert everywhere.compute_loss(other, batch["grasps"])["angle"] > everywhere.compute_loss(out, batch["grasps"])["angle"]
+
+
+def test_positive_weight_scales_the_quality_loss_of_graspable_pixels(batch):
+    plain, heavy = GaussianGCNN(scales=1), GaussianGCNN(scales=1, positive_weight=3.0)
+    out = _random_outputs(plain, batch)
+    t = plain.encode_targets(batch["grasps"], batch["image"].shape[-2:])
+    per_px = torch.nn.functional.smooth_l1_loss(out["quality"], t["quality"], reduction="none")
+    pos = (per_px * (t["quality"] > 0)).mean()
+    q0, q3 = plain.compute_loss(out, batch["grasps"])["quality"], heavy.compute_loss(out, batch["grasps"])["quality"]
+    assert pos > 0 and torch.allclose(q3, q0 + 2 * pos)
+
+
+def test_harmonic_angle_init_starts_the_bins_as_one_smooth_function_of_the_angle():
+    from zoo.planar.gaussian_gcnn import harmonic_init_
+
+    torch.manual_seed(0)
+    conv = harmonic_init_(torch.nn.Conv2d(16, 18, 3, padding=1))
+    x = torch.randn(1, 16, 12, 12)
+    out = conv(x)[0].reshape(18, -1)                                          # (K, P)
+    sv = torch.linalg.svdvals(out)
+    assert sv[3] < 1e-4 * sv[0] and sv[2] > 1e-2 * sv[0]                       # a constant and one harmonic
+    phi = 2 * bin_centres(18)
+    basis = torch.stack([torch.ones(18), torch.cos(phi), torch.sin(phi)], 1)
+    coef = torch.linalg.lstsq(basis, out).solution                            # (3, P)
+    assert torch.allclose(basis @ coef, out, atol=1e-5)
+    # the best bin is the bin of the harmonic's direction, as a cos/sin head would read it
+    direction = 0.5 * torch.atan2(coef[2], coef[1])
+    best = bin_centres(18)[out.argmax(0)]
+    assert (angle_difference(best, direction) <= math.pi / 36 + 1e-5).all()
+    # each bin keeps the default initialisation's spread
+    ref = torch.nn.Conv2d(16, 18, 3, padding=1).weight.std()
+    assert 0.8 < float(conv.weight.detach().std() / ref.detach()) < 1.25
+    # the model option reaches every scale's angle head and only with ggt
+    m = GaussianGCNN(angle_init="harmonic")
+    for heads in m.net.heads.values():
+        w = heads["angle"].weight.reshape(18, -1)
+        assert torch.linalg.svdvals(w)[3] < 1e-4 * torch.linalg.svdvals(w)[0]
+    assert "angle" not in GaussianGCNN(ggt=False, angle_init="harmonic").net.heads["1"]
+
+
+def test_softmax_ce_angle_loss_is_the_cross_entropy_to_the_normalised_label_and_decodes(batch):
+    m = GaussianGCNN(scales=1, angle_loss="softmax_ce")
+    out = _random_outputs(m, batch)
+    t = m.encode_targets(batch["grasps"], batch["image"].shape[-2:])
+    label = t["angle"] / t["angle"].sum(1, keepdim=True).clamp(min=1e-12)
+    ce = -(label * torch.log_softmax(out["angle"], 1)).sum(1)
+    assert torch.allclose(m.compute_loss(out, batch["grasps"])["angle"], ce.mean())
+    # outside every band the label is 0: the bins there cost nothing
+    band = t["quality"] > 0
+    other = dict(out, angle=torch.where(band, out["angle"], 5 * out["angle"]))
+    assert torch.allclose(m.compute_loss(other, batch["grasps"])["angle"], ce.mean())
+    # logits whose softmax is the label decode to the rectangle (the readout takes the softmax)
+    g = rect(50.3, 40.6, 0.4, 30, 15)
+    t = m.encode_targets(g, (96, 96))
+    best = m.decode(dict(t, angle=torch.log(t["angle"].clamp(min=1e-6))), n=1)[0, 0]
+    assert float(angle_difference(best[2], torch.tensor(0.4))) < math.radians(3)
+
+
+def test_angle_overlap_max_labels_every_valid_angle_where_bands_overlap():
+    a0, a1 = 0.0, 1.2
+    g = torch.tensor([[[40.0, 40.0, a0, 30.0, 20.0], [40.0, 40.0, a1, 30.0, 20.0]]])
+    both = ggt_targets(g, (80, 80), angle_overlap="max")
+    best = ggt_targets(g, (80, 80), angle_overlap="best")
+    lab0, lab1 = (angle_bin_labels(torch.tensor(a), 18, 1.0) for a in (a0, a1))
+    assert torch.allclose(both["angle"][0, :, 40, 40], torch.maximum(lab0, lab1))      # two modes
+    one = best["angle"][0, :, 40, 40]
+    assert torch.allclose(one, lab0) or torch.allclose(one, lab1)                      # one of them
+    # where only one band holds the pixel (along the first rectangle's jaw), its label alone
+    assert torch.allclose(both["angle"][0, :, 48, 40], lab0)
+    for key in ("quality", "width"):                                                   # only the angle changes
+        assert torch.equal(both[key], best[key])
+    assert both["angle"][0, :, 5, 5].abs().sum() == 0
+    assert GaussianGCNN(angle_overlap="max").encode_targets(g, (80, 80))["angle"].equal(both["angle"])
+    with pytest.raises(ConfigError, match=r"model\.targets\.angle_overlap"):
+        GaussianGCNN(angle_overlap="mean")

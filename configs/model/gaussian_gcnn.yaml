@@ -10,6 +10,7 @@ glff: true                # GLFF modules (global aggregation + local enhancement
 ggt: true                 # Gaussian-guided targets; false = GG-CNN targets (binary band, cos/sin 2θ)
 scales: 3                 # output scales: 1 (full) or 3 (1/4, 1/2, full, each supervised)
 angle_bins: 18            # K angle bins over [-90°, 90°) (ggt only)
+angle_init: random        # start of the K-bin angle head: random | harmonic (one smooth function of the angle; ggt)
 channels: 16              # stem width C; the network widens to 8C
 dropout: 0.0              # before the heads
 targets:                  # target encoding
@@ -18,9 +19,14 @@ targets:                  # target encoding
   sigma_q: 0.08333333333333333  # σ of the quality Gaussian across the centre line, fraction of the opening (1/12; ggt)
   sigma_a: 1.0            # σ of the angle-bin label, in bins (ggt)
   sigma_jaw: 1.0          # σ of the shallow decay along the jaw, multiple of the jaw size (ggt; .inf = none)
+  angle_overlap: best     # where bands overlap, the angle label: best (the best-quality rectangle's) | max (bin-wise max of all; ggt)
 loss:
   scale_weights: [1.0, 0.5, 0.25]   # loss weights of the full, 1/2, 1/4 scales
   head_weights: [1.0, 1.0, 1.0]     # loss weights of the quality, angle, width heads
+  angle_loss: smooth_l1   # K-bin angle loss (ggt): smooth_l1 (regress the labels) | softmax_ce (cross-entropy to the normalised label)
+  angle_reduction: sum    # over the K bins (ggt): sum | mean | energy (sum / the label's squared norm)
+  angle_pixels: all       # where the angle loss counts (ggt): all | graspable (inside a band)
+  positive_weight: 1.0    # quality loss weight of graspable pixels (target > 0), others 1
 decoding:                 # maps -> rectangles
   quality_sigma: 2.0      # smoothing before peak finding
   angle_sigma: 2.0        # smoothing of the angle maps (bin scores or cos/sin)

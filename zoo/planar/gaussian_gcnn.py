@@ -27,7 +27,9 @@ Network (:class:`GaussianGCNNNet`, channel width ``C``, 16 by default):
   isolates the encoding.
 
 Loss: Smooth-L1 of every head at every scale, the angle bins summed, weighted per head
-(``head_weights``) and per scale (``scale_weights``). Decoding: Gaussian smoothing, max-pool
+(``head_weights``) and per scale (``scale_weights``); the K-bin angle loss may instead be a
+cross-entropy, a mean over the bins or count graspable pixels only, and the quality loss may
+weight graspable pixels (:class:`~zoo.planar.hparams.GaussianLoss`). Decoding: Gaussian smoothing, max-pool
 non-maximum suppression on the full-resolution quality map (``nms_window``), angle by
 ``angle_readout`` (argmax, or a circular soft-argmax over the best bin and its neighbours) and
 width from the width map; rectangles in input pixels ranked by quality
@@ -62,14 +64,14 @@ from torch import nn
 from torchvision.ops import DeformConv2d
 
 from zoo.planar.blocks import ResidualBlock, conv_bn_relu, pad_to_multiple
-from zoo.planar.decode import angle_from_bins, gaussian_blur, gaussian_blur_at, peak_rows, smoothed_peaks
+from zoo.planar.decode import angle_from_bins, bin_centres, gaussian_blur, gaussian_blur_at, peak_rows, smoothed_peaks
 from zoo.planar.fast import FastBody, FastResidual, FusedConv, FusedDeformConv, fast_layers
 from zoo.planar.hparams import GaussianGCNNHParams
 from zoo.planar.module import PlanarGraspModule
 from zoo.planar.preprocess import normalise_image
-from zoo.planar.targets import ggcnn_targets, ggt_targets, scale_rects
+from zoo.planar.targets import angle_bin_labels, ggcnn_targets, ggt_targets, scale_rects
 
-__all__ = ["ABLATIONS", "DeformConvBNReLU", "GlobalFeatureAggregation", "LocalFeatureEnhancement", "GLFF",
+__all__ = ["ABLATIONS", "harmonic_init_", "DeformConvBNReLU", "GlobalFeatureAggregation", "LocalFeatureEnhancement", "GLFF",
            "FastGLFF", "GaussianGCNNNet", "FastGaussianGCNNBody", "GaussianGCNN"]
 
 # The rows of the ablation table: flags of each (configs/experiment/ablation_*.yaml mirror these).
@@ -176,6 +178,30 @@ class FastGLFF(nn.Module):
         return x + self.fuse(torch.cat(feats, 1))
 
 
+def harmonic_init_(conv: nn.Conv2d) -> nn.Conv2d:
+    """Initialise a K-bin angle head so that its bins start as one smooth function of the angle.
+
+    Bin ``k`` (centre ``theta_k``, :func:`~zoo.planar.decode.bin_centres`) gets the weights and bias
+    ``(c + sqrt(2) (a cos 2 theta_k + b sin 2 theta_k)) / sqrt(3)`` of three default-initialised
+    filters ``a``, ``b``, ``c``: the first circular harmonic of the angle plus a constant, each
+    bin with the default's variance. At the start the best bin is then the direction of
+    ``(a, b)`` - the angle a ``cos 2θ`` / ``sin 2θ`` head would read - and the gradient the bins
+    send back into the network turns smoothly with the labelled angle, as a ``cos``/``sin``
+    head's does, instead of pointing along K unrelated random directions. Training then sharpens
+    the bins freely (nothing is tied after the start). Returns ``conv``.
+    """
+    k = conv.out_channels
+    base = nn.Conv2d(conv.in_channels, 3, conv.kernel_size, padding=conv.padding, bias=conv.bias is not None)
+    phi = 2 * bin_centres(k, dtype=base.weight.dtype)
+    basis = torch.stack([torch.ones_like(phi), math.sqrt(2) * torch.cos(phi), math.sqrt(2) * torch.sin(phi)], 1)
+    basis = basis[:, [1, 2, 0]] / math.sqrt(3)                      # columns for (a, b, c)
+    with torch.no_grad():
+        conv.weight.copy_(torch.einsum("kj,jchw->kchw", basis, base.weight))
+        if conv.bias is not None:
+            conv.bias.copy_(basis @ base.bias)
+    return conv
+
+
 def _up(cin: int, cout: int) -> nn.Sequential:
     return nn.Sequential(nn.ConvTranspose2d(cin, cout, 4, stride=2, padding=1, bias=False),
                          nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
@@ -191,7 +217,8 @@ class GaussianGCNNNet(nn.Module):
     """
 
     def __init__(self, input_channels: int = 1, channels: int = 16, dcn: bool = True, glff: bool = True,
-                 ggt: bool = True, scales: int = 3, angle_bins: int = 18, dropout: float = 0.0):
+                 ggt: bool = True, scales: int = 3, angle_bins: int = 18, dropout: float = 0.0,
+                 angle_init: str = "random"):
         super().__init__()
         c = channels
         widths = (c, 2 * c, 4 * c, 4 * c, 8 * c)          # at 1, 1/2, 1/4, 1/8, 1/16
@@ -216,6 +243,9 @@ class GaussianGCNNNet(nn.Module):
             str(s): nn.ModuleDict({k: nn.Conv2d(head_channels[s], n, 3, padding=1) for k, n in outs.items()})
             for s in self.strides
         })
+        if ggt and angle_init == "harmonic":
+            for heads in self.heads.values():
+                harmonic_init_(heads["angle"])
         self.dropout = nn.Dropout(p=dropout)
 
     def forward(self, x: torch.Tensor, all_scales: bool = True) -> dict[str, torch.Tensor]:
@@ -288,9 +318,13 @@ class GaussianGCNN(PlanarGraspModule):
     - ``targets``: ``max_width``, ``band`` and, with ``ggt``, ``sigma_q`` (σ of the quality
       Gaussian across the centre line, a fraction of the opening;
       :func:`~zoo.planar.targets.ggt_targets`), ``sigma_a`` (σ of the angle label, in bins),
-      ``sigma_jaw`` (σ of the decay along the jaw, a multiple of the jaw; ``inf`` = none);
+      ``sigma_jaw`` (σ of the decay along the jaw, a multiple of the jaw; ``inf`` = none),
+      ``angle_overlap`` (the angle label where bands overlap: ``best`` or ``max``);
     - ``loss``: ``scale_weights`` (full, 1/2, 1/4; the first ``scales`` used), ``head_weights``
-      (quality, angle, width);
+      (quality, angle, width), and with ``ggt`` ``angle_loss`` (``smooth_l1`` | ``softmax_ce``),
+      ``angle_reduction`` (over the bins), ``angle_pixels`` (``all`` | ``graspable``),
+      ``positive_weight`` (quality loss on graspable pixels); top level ``angle_init``
+      (``random`` | ``harmonic`` start of the angle head);
     - ``decoding``: smoothing, ``nms_window``, ``quality_threshold``, ``jaw_ratio`` and
       ``angle_readout`` (``soft``: circular soft-argmax around the best bin, or ``argmax``;
       ``ggt`` only);
@@ -308,7 +342,8 @@ class GaussianGCNN(PlanarGraspModule):
     def build_network(self) -> nn.Module:
         hp = self.hp
         return GaussianGCNNNet(self.input_channels, hp.channels, dcn=hp.dcn, glff=hp.glff, ggt=hp.ggt,
-                               scales=hp.scales, angle_bins=hp.angle_bins, dropout=hp.dropout)
+                               scales=hp.scales, angle_bins=hp.angle_bins, dropout=hp.dropout,
+                               angle_init=hp.angle_init)
 
     def forward(self, image: torch.Tensor, all_scales: bool | None = None) -> dict[str, torch.Tensor]:
         """Raw ``(B, C, H, W)`` image -> maps of every output scale, or only the full-resolution
@@ -323,7 +358,8 @@ class GaussianGCNN(PlanarGraspModule):
         rects = scale_rects(grasps, 1.0 / stride)
         if self.hp.ggt:
             return ggt_targets(rects, size, angle_bins=self.hp.angle_bins, sigma_q=t.sigma_q, sigma_a=t.sigma_a,
-                               sigma_jaw=t.sigma_jaw, max_width=t.max_width / stride, band=t.band)
+                               sigma_jaw=t.sigma_jaw, max_width=t.max_width / stride, band=t.band,
+                               angle_overlap=t.angle_overlap)
         return ggcnn_targets(rects, size, max_width=t.max_width / stride, band=t.band)
 
     def compute_loss(self, outputs: dict[str, torch.Tensor], grasps: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -334,15 +370,42 @@ class GaussianGCNN(PlanarGraspModule):
         for stride, ws in zip(self.net.strides, hp.loss.scale_weights):
             pre = "" if stride == 1 else f"s{stride}/"
             t = self.encode_targets(grasps, outputs[pre + "quality"].shape[-2:], stride)
-            parts["quality"] = parts["quality"] + ws * wq * F.smooth_l1_loss(outputs[pre + "quality"], t["quality"])
+            lq = F.smooth_l1_loss(outputs[pre + "quality"], t["quality"], reduction="none")
+            if hp.loss.positive_weight != 1:
+                lq = torch.where(t["quality"] > 0, lq * hp.loss.positive_weight, lq)
+            parts["quality"] = parts["quality"] + ws * wq * lq.mean()
             if hp.ggt:
-                la = F.smooth_l1_loss(outputs[pre + "angle"], t["angle"], reduction="none").sum(1).mean()
+                if hp.loss.angle_loss == "softmax_ce":
+                    label = t["angle"] / t["angle"].sum(1, keepdim=True).clamp(min=1e-12)
+                    la = -(label * F.log_softmax(outputs[pre + "angle"], 1)).sum(1, keepdim=True)
+                else:
+                    la = F.smooth_l1_loss(outputs[pre + "angle"], t["angle"], reduction="none").sum(1, keepdim=True)
+                if hp.loss.angle_pixels == "graspable":
+                    la = la * (t["quality"] > 0)
+                la = la.mean()
+                if hp.loss.angle_reduction == "mean":
+                    la = la / hp.angle_bins
+                elif hp.loss.angle_reduction == "energy":
+                    la = la / self._angle_label_energy
             else:
                 la = F.smooth_l1_loss(outputs[pre + "cos"], t["cos"]) + F.smooth_l1_loss(outputs[pre + "sin"], t["sin"])
             parts["angle"] = parts["angle"] + ws * wa * la
             parts["width"] = parts["width"] + ws * ww * F.smooth_l1_loss(outputs[pre + "width"], t["width"])
         parts["loss"] = parts["quality"] + parts["angle"] + parts["width"]
         return parts
+
+    def _bin_scores(self, scores: torch.Tensor) -> torch.Tensor:
+        """The angle head's outputs as the readout's bin scores: as they are (regressed labels), or
+        their softmax over the bins (dimension 1) when trained with ``angle_loss=softmax_ce``."""
+        return scores.softmax(1) if self.hp.loss.angle_loss == "softmax_ce" else scores
+
+    @property
+    def _angle_label_energy(self) -> float:
+        """``sum_k label_k^2`` of the angle label of an angle at a bin centre: what the summed angle
+        loss of an all-zero output is at a graspable pixel, in units of GG-CNN's ``cos^2 + sin^2 = 1``."""
+        lab = angle_bin_labels(bin_centres(self.hp.angle_bins, dtype=torch.float64)[:1], self.hp.angle_bins,
+                               self.hp.targets.sigma_a)
+        return float((lab ** 2).sum())
 
     @property
     def _angle_window(self) -> int:
@@ -355,7 +418,7 @@ class GaussianGCNN(PlanarGraspModule):
             return super().grasp_maps(outputs)
         d = self.hp.decoding
         q = gaussian_blur(outputs["quality"], d.quality_sigma)[:, 0]
-        bins = gaussian_blur(outputs["angle"], d.angle_sigma)
+        bins = self._bin_scores(gaussian_blur(outputs["angle"], d.angle_sigma))
         angle = angle_from_bins(bins, d.angle_readout, window=self._angle_window)
         width = gaussian_blur(outputs["width"], d.width_sigma)[:, 0] * self.hp.targets.max_width
         return q, angle, width
@@ -370,7 +433,7 @@ class GaussianGCNN(PlanarGraspModule):
             return super().decode(outputs, n)
         d = self.hp.decoding
         top, idx, safe, w = smoothed_peaks(outputs["quality"], n, d.nms_window, d.quality_threshold, d.quality_sigma)
-        scores = gaussian_blur_at(outputs["angle"], safe, d.angle_sigma)                 # (B, K, k)
+        scores = self._bin_scores(gaussian_blur_at(outputs["angle"], safe, d.angle_sigma))  # (B, K, k)
         angle = angle_from_bins(scores[..., None], d.angle_readout, window=self._angle_window)[..., 0]
         width = gaussian_blur_at(outputs["width"], safe, d.width_sigma)[:, 0] * self.hp.targets.max_width
         return peak_rows(top, idx, angle, width, w, n=n, jaw_ratio=d.jaw_ratio)
