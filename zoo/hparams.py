@@ -24,6 +24,7 @@ from collections.abc import Mapping
 from typing import Any, ClassVar, TypeVar
 
 from zoo.errors import ConfigError
+from zoo.registry import get, models
 
 __all__ = ["HParams", "translate_overrides"]
 
@@ -210,8 +211,6 @@ def translate_overrides(overrides: list[str], hparams_classes: list[type[HParams
     if not candidates:
         return list(overrides)
     if hparams_classes is None:
-        from zoo.registry import get, models
-
         hparams_classes = [c for c in (getattr(get(n), "hparams_class", None) for n in models()) if c is not None]
     table: dict[str, str] = {}
     clash: set[str] = set()

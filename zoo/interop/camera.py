@@ -36,6 +36,9 @@ import cv2
 import numpy as np
 
 from zoo.errors import DataError
+from zoo.geometry.poses import grasp_pose
+from zoo.imaging import inpaint_depth
+from zoo.planar.decode import grasps_to_metric
 
 __all__ = ["CameraInfo", "load_camera", "read_frame", "predict_frame", "frame_scale"]
 
@@ -192,10 +195,6 @@ def predict_frame(model, depth: np.ndarray, camera: CameraInfo, rgb: np.ndarray 
     and ``robot`` when the camera has a pose), and ``view``: the scale factors, working distance,
     and the crop (in resized pixels) that the network saw.
     """
-    from zoo.geometry.poses import grasp_pose
-    from zoo.planar.decode import grasps_to_metric
-    from zoo.planar.preprocess import inpaint_depth
-
     if pixel_size is None:
         pixel_size = getattr(model, "pixel_size", None)
     if pixel_size is not None and not pixel_size > 0:

@@ -11,6 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
+from zoo.geometry.poses import control_points
+from zoo.tog.sampler import sample_antipodal
+
 __all__ = ["predict_cloud", "draw_cloud_grasps"]
 
 
@@ -29,8 +32,6 @@ def predict_cloud(model, points: np.ndarray, task, object_class=None, normals: n
     Returns ``{"grasps": [{"pose", "centre", "width", "score"}], "candidates": G, "affordance": (N,)
     or None, "poses": (G, 4, 4) all candidates, "scores": (G,) or None}``.
     """
-    from zoo.tog.sampler import sample_antipodal
-
     pts = np.asarray(points, dtype=np.float64)
     cand = sample_antipodal(pts, normals, **(sampler or {}))
     poses = cand["poses"]
@@ -61,8 +62,6 @@ def draw_cloud_grasps(path: str | Path, points: np.ndarray, poses: np.ndarray, c
     ``colour_values`` in [0, 1] (affordance; grey without), with the grasps drawn as their
     fingers and palm (best first: the first is drawn thickest)."""
     import cv2
-
-    from zoo.geometry.poses import control_points
 
     pts = np.asarray(points, dtype=np.float64)
     centre = pts.mean(0)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from zoo._optional import import_open3d
 from zoo.errors import DataError
 
 __all__ = ["read_cloud", "write_ply"]
@@ -143,8 +144,6 @@ def _read_pcd(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
         cols = {f: rec[f].astype(np.float64) for f in fields if rec[f].ndim == 1}
     elif kind == "binary_compressed":
         try:
-            from zoo._optional import import_open3d  # type: ignore[import-not-found]
-
             o3d = import_open3d()
         except ImportError:
             try:

@@ -34,6 +34,7 @@ from typing import Any, Callable
 import torch
 
 from zoo.errors import DataError
+from zoo.registry import get
 
 __all__ = ["ForeignPickleError", "ForeignRecord", "RESTRICTED_PICKLE", "ForeignNetwork", "read_foreign",
            "import_checkpoint", "FAMILIES"]
@@ -459,8 +460,6 @@ def import_checkpoint(source: str | Path, out: str | Path | None = None, model: 
     ``tensors`` and ``out``.
     """
     import lightning as L
-
-    from zoo.registry import get
 
     source = Path(source)
     net = read_foreign(source)

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from zoo.errors import ConfigError, DataError
+from zoo.ortho.knn import KNNClassifier, classification_metrics
 
 __all__ = ["evaluate_knn", "draw_confusion"]
 
@@ -13,8 +14,6 @@ __all__ = ["evaluate_knn", "draw_confusion"]
 def evaluate_knn(features: np.ndarray, labels: np.ndarray, partitions, k: int, n_classes: int,
                  distance: str = "chi2", dist_cache: dict | None = None) -> dict:
     """K-NN over partitions: pooled metrics, per-partition instance accuracies, the confusion matrix."""
-    from zoo.ortho.knn import KNNClassifier, classification_metrics
-
     y_true, y_pred, per = [], [], []
     for p, (tr, te) in enumerate(partitions):
         if len(te) == 0:

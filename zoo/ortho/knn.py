@@ -29,6 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 from zoo.errors import ConfigError, DataError
+from zoo.ortho.good import good_descriptor
+from zoo.ortho.grasps import view_depth_image
 
 __all__ = ["FEATURES", "chi2_distances", "KNNClassifier", "classification_metrics", "object_features", "ggcnn_features"]
 
@@ -154,7 +156,6 @@ def ggcnn_features(clouds, model=None, bins: int = 150, normalise: bool = True, 
     import torch
     import torch.nn.functional as F
 
-    from zoo.ortho.grasps import view_depth_image
     from zoo.planar.preprocess import normalise_image
 
     if model is None:
@@ -183,8 +184,6 @@ def ggcnn_features(clouds, model=None, bins: int = 150, normalise: bool = True, 
 
 def object_features(clouds, feature: str = "good", bins: int = 15, model=None, seed: int = 0) -> np.ndarray:
     """``(n, d)`` features of a list of ``(N, 3)`` clouds (see the module docstring)."""
-    from zoo.ortho.good import good_descriptor
-
     if feature not in FEATURES:
         raise ConfigError("model.feature", f"must be one of {', '.join(FEATURES)}, got {feature!r}")
     if feature == "good":

@@ -25,7 +25,7 @@ from zoo.sim.execute import (
     rect_to_grasp_pose,
     world_to_pixel,
 )
-from zoo.sim.world import SimCamera, linearise_depth
+from zoo.sim.world import SimCamera, linearise_depth, require_pybullet
 
 __all__ = [
     "GraspPose",
@@ -45,10 +45,3 @@ def simulated_success(*args, **kwargs):
     from zoo.sim.metric import simulated_success as impl
 
     return impl(*args, **kwargs)
-
-
-def require_pybullet():
-    """Import and return ``pybullet``, or raise ``ImportError`` saying how to install it."""
-    from zoo.sim.world import require_pybullet as impl
-
-    return impl()

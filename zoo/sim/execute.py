@@ -45,6 +45,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from zoo.errors import ConfigError
+from zoo.sim.gripper import Gripper, GripperParams
+from zoo.sim.world import PhysicsParams, World, resolve_object
 
 __all__ = [
     "GraspPose",
@@ -197,8 +199,6 @@ def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams) -> 
     ``lifted``, ``missed`` (closing met nothing), ``dropped`` (touched or squeezed, not held) and
     ``blocked`` (the fingers stopped more than 1 cm above the grasp depth, e.g. on the object).
     """
-    from zoo.sim.gripper import Gripper
-
     body = world.object_id
     goal = np.array(pose.position)
     rot = pose.matrix()
@@ -290,9 +290,6 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
     success, attempts, successes, grasp success), ``seconds``.
     """
     import tempfile
-
-    from zoo.sim.gripper import GripperParams
-    from zoo.sim.world import PhysicsParams, World, resolve_object
 
     params = (params or SimParams()).validate()
     gripper_params = (gripper_params or GripperParams()).validate()

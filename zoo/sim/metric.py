@@ -23,13 +23,15 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from zoo.errors import ConfigError
+from zoo.sim.execute import run_protocol
+from zoo.sim.world import SimCamera
+
 __all__ = ["simulated_success", "SimulatedSuccessCallback", "default_camera"]
 
 
 def default_camera():
     """The synthetic generator's default camera at 300 x 300 px (0.65 m up, 0.45 m of table across)."""
-    from zoo.sim.world import SimCamera
-
     return SimCamera.from_fov((300, 300), 0.65, 0.45)
 
 
@@ -51,8 +53,6 @@ def simulated_success(model, objects: Sequence[str], attempts: int = 3, seed: in
         ``{"grasp_success", "object_success", "attempts", "successes", "objects_grasped",
         "per_object": {name: grasp success}, "result": the full run_protocol dict}``.
     """
-    from zoo.sim.execute import run_protocol
-
     mode = getattr(getattr(model, "hparams", None), "input_mode", "depth")
     n = int(grasps_per_object)
 
@@ -85,8 +85,6 @@ class SimulatedSuccessCallback(_Callback):
 
     def __init__(self, objects: Sequence[str] = ("cube", "jenga", "mug", "synthetic/box/0"), attempts: int = 2,
                  seed: int = 0, grasps_per_object: int = 1, every_n_epochs: int = 1, prefix: str = "sim/"):
-        from zoo.errors import ConfigError
-
         if not objects:
             raise ConfigError("callbacks.sim.objects", "needs at least one object")
         if int(every_n_epochs) < 1:
@@ -99,8 +97,6 @@ class SimulatedSuccessCallback(_Callback):
     def camera_for(trainer):
         """The training data's camera when the fit's DataModule is synthetic (same pixels per metre),
         else :func:`default_camera`."""
-        from zoo.sim.world import SimCamera
-
         dm = getattr(trainer, "datamodule", None)
         if dm is None or getattr(dm, "source", None) != "synthetic":
             return default_camera()

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from datamodules.objects import OBJECT_CLASSES, object_mesh
 from zoo._optional import MissingDependency, import_optional
 from zoo.errors import DataError
 
@@ -262,8 +263,6 @@ def restaurant_pieces(category: str, index: int = 0) -> list[np.ndarray]:
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
-
-    from datamodules.objects import OBJECT_CLASSES, object_mesh
 
     if category not in OBJECT_CLASSES:
         raise DataError(f"restaurant object: unknown category {category!r}; known: {', '.join(OBJECT_CLASSES)}")

@@ -9,6 +9,8 @@ import json
 import math
 from pathlib import Path
 
+from zoo.stats import compare_groups
+
 __all__ = ["write_report", "plot_points", "grid_table"]
 
 W, H, M = 640, 420, 60          # canvas and margin (px)
@@ -162,8 +164,6 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
 
 
 def _repeat_section(spec, complete) -> list[str]:
-    from zoo.stats import compare_groups
-
     groups: dict[str, list[float]] = {}
     for i, cfg in enumerate(spec.sampler["configs"]):
         label = " ".join(f"{k}={v}" for k, v in cfg.items()) or f"config {i}"
