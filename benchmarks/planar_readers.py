@@ -23,7 +23,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))   # the Jacquard writer of the test fixtures
+import zoo  # noqa: E402
+
+# the Jacquard writer of the test fixtures, in the tests/ of the GraspZoo tree imported (also when
+# this script runs from a copy of benchmarks/)
+sys.path.insert(0, str(Path(zoo.__file__).resolve().parents[1] / "tests"))
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
