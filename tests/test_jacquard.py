@@ -197,5 +197,6 @@ def test_fit_and_test_on_jacquard_with_object_split_and_jacquard_output(jacquard
     for p in out.iterdir():
         g = read_jacquard_grasps(p)
         assert ((g[:, :2] >= -50) & (g[:, :2] <= 306)).all()      # original (256-pixel) image coordinates
-    assert main(["test", f"ckpt={run / 'checkpoints' / 'last.ckpt'}", "+jacquard_output=x"]) == 2
+    # the data come from the run (Jacquard) unless told otherwise: on other data the writer is refused
+    assert main(["test", f"ckpt={run / 'checkpoints' / 'last.ckpt'}", "data=synthetic_planar", "+jacquard_output=x"]) == 2
     assert "jacquard_output: writes Jacquard grasp files, needs data=jacquard" in capsys.readouterr().err

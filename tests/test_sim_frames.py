@@ -28,7 +28,7 @@ def test_the_table_is_plain_unless_asked_for_pybullets_checkers():
 
 def test_simulate_config_checks_table_rgba_and_uses_the_recorded_pixel_size(tmp_path):
     from zoo.cli import compose
-    from zoo.sim.cli import _params, camera_from_config
+    from zoo.cli.simulate import _params, camera_from_config
 
     cfg, _ = compose("simulate", ["ckpt=x", "physics.table_rgba=[1, 0.5, 2, 1]"])
     with pytest.raises(ConfigError, match="physics.table_rgba"):

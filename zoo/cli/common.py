@@ -490,12 +490,24 @@ def _short(data) -> str:
 _DATA_SHOWN = ("image_size", "input", "split", "fold", "seed")
 
 
+def _nested(tree: dict, dotted: str):
+    """``tree["a"]["b"]`` for ``"a.b"``, or ``_MISSING``."""
+    node = tree
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return _MISSING
+        node = node[part]
+    return node
+
+
 def take_from_run(cfg, ckpt, overrides: list[str], verb: str = "test") -> str:
     """Make a composed ``fit`` config evaluate ``ckpt`` as it was trained; returns the line saying what was taken.
 
     The model is the checkpoint's: its run's ``model`` node (``RUN/config.yaml`` beside
     ``RUN/checkpoints/``) or, for a bare checkpoint, its stored hyper-parameters. ``model=`` naming
-    another model, or a ``model.KEY=`` that differs from the trained value, is a ``ConfigError``.
+    another model, or a ``model.KEY=`` that differs from the trained value, is a ``ConfigError``;
+    ``model.decoding.*`` (how maps become grasps: threshold, smoothing, suppression window) may be
+    given, and applies.
     The data configuration is the run's (image size, input, split and its seed, data group) with
     the command line's ``data.KEY=`` values on top; ``data=`` (or ``experiment=``) naming another
     DataModule or source uses that one, at the run's image size and input unless they are given.
@@ -528,17 +540,25 @@ def take_from_run(cfg, ckpt, overrides: list[str], verb: str = "test") -> str:
             given = next((o.split("=", 1)[1] for o in overrides if override_keys([o])[0] == "model"), cfg.model._target_)
             raise ConfigError("model", f"{ckpt} holds a {name} model, not {given}: zoo {verb} takes the model from the "
                                        f"checkpoint (leave out model=)")
+    decoding = {}
     for key in keys:
         if key.startswith("model."):
             sub = key[len("model."):]
             new = OmegaConf.select(cfg, key, default=None, throw_on_resolution_failure=False)
-            if sub not in trained or trained[sub] != new:
+            if sub.startswith("decoding."):       # how maps become grasps: an evaluation setting, not a trained one
+                decoding[sub] = new
+                continue
+            old = _nested(trained, sub)
+            if old is _MISSING or old != new:
                 raise ConfigError(key, f"zoo {verb} evaluates the checkpoint's {name} as trained "
-                                       f"({sub}={trained.get(sub, '(absent)')!r}); leave out {key}=")
+                                       f"({sub}={'(absent)' if old is _MISSING else repr(old)}); leave out {key}= "
+                                       f"(model.decoding.* may change)")
     explicit = {k for k in keys if k.startswith("data.")}
     told = "data" in keys or "experiment" in keys
     with open_dict(cfg):
         cfg.model = OmegaConf.create(model)
+        for sub, value in decoding.items():
+            OmegaConf.update(cfg.model, sub, value, force_add=True)
         if own is None:
             mode = trained.get("input_mode")
             if mode and "data.input" not in explicit and "input" in cfg.data:
