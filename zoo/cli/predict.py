@@ -202,7 +202,6 @@ def predict_camera(cfg) -> int:
     import cv2
     import numpy as np
 
-    import zoo
     from zoo.interop.camera import load_camera, predict_frame, read_frame
     from zoo.errors import ConfigError
     from zoo.viz import draw_grasps
@@ -210,7 +209,7 @@ def predict_camera(cfg) -> int:
     camera = load_camera(cfg.camera)
     out = Path(cfg.output) if cfg.get("output") else Path(cfg.input).with_name(Path(cfg.input).stem + "_grasps.png")
     check_output_path(out, "output", IMAGE_SUFFIXES)       # before the checkpoint is loaded
-    model = zoo.load(cfg.ckpt, map_location=cfg.device)
+    model = load_checkpoint(cfg.ckpt, "planar", "predict", device=cfg.device)
     model.fast_inference = bool(cfg.get("fast", True))
     mode = getattr(model.hparams, "input_mode", "depth")
     if mode != "depth" and not cfg.get("rgb"):
