@@ -38,3 +38,5 @@ decoding:                 # maps -> rectangles
 optim:                    # Adam
   lr: 1.0e-3
   weight_decay: 0.0
+  scheduler: constant     # constant | cosine (decay over all optimiser steps to lr * min_lr_ratio)
+  min_lr_ratio: 0.01

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 from zoo.errors import check
 from zoo.hparams import HParams, check_positive
+from zoo.optim import check_schedule
 
 __all__ = ["INPUT_MODES", "Targets", "GaussianTargets", "GaussianLoss", "Decoding", "GaussianDecoding", "Optim",
            "PlanarHParams", "GRConvNetHParams", "GaussianGCNNHParams"]
@@ -176,14 +177,20 @@ class GaussianDecoding(Decoding):
 
 @dataclass(frozen=True)
 class Optim(HParams):
-    """Adam's learning rate and weight decay."""
+    """Adam's learning rate and weight decay, and the schedule: ``scheduler`` ``constant``
+    (default, as GG-CNN and GR-ConvNet train) or ``cosine`` (decay over the run's optimiser steps
+    to ``lr·min_lr_ratio``; :mod:`zoo.optim`), which the fixed-budget studies use so that each
+    run ends on a plateau."""
 
     lr: float = 1e-3
     weight_decay: float = 0.0
+    scheduler: str = "constant"
+    min_lr_ratio: float = 0.01
 
     def check(self, prefix: str) -> None:
         check(self.lr > 0, f"{prefix}.lr", f"must be > 0, got {self.lr}")
         check(self.weight_decay >= 0, f"{prefix}.weight_decay", f"must be >= 0, got {self.weight_decay}")
+        check_schedule(self.scheduler, self.min_lr_ratio, prefix)
 
 
 @dataclass(frozen=True)

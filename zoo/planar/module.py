@@ -18,6 +18,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from zoo.metrics import rectangle_accuracy_collection
+from zoo.optim import configure as configure_optim
 from zoo.planar.decode import decode_at_peaks, gaussian_blur, grasps_to_metric
 from zoo.planar.fast import to_inference
 from zoo.planar.hparams import PlanarHParams
@@ -146,7 +147,7 @@ class PlanarGraspModule(L.LightningModule):
         return self._eval_step(batch, "test", self.test_metrics)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hp.optim.lr, weight_decay=self.hp.optim.weight_decay)
+        return configure_optim(self, torch.optim.Adam, self.hp.optim)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["zoo_model"] = self.zoo_name

@@ -26,6 +26,7 @@ from typing import ClassVar
 from zoo.errors import check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH
 from zoo.hparams import HParams, check_positive
+from zoo.optim import check_schedule
 
 __all__ = ["Loss", "Affordance", "Optim", "TOGHParams", "TOGv1HParams", "TOGv2HParams", "check_grouping"]
 
@@ -85,9 +86,7 @@ class Optim(HParams):
     def check(self, prefix: str) -> None:
         check(self.lr > 0, f"{prefix}.lr", f"must be > 0, got {self.lr}")
         check(self.weight_decay >= 0, f"{prefix}.weight_decay", f"must be >= 0, got {self.weight_decay}")
-        check(self.scheduler in ("cosine", "constant"), f"{prefix}.scheduler",
-              f"must be 'cosine' or 'constant', got {self.scheduler!r}")
-        check(0 <= self.min_lr_ratio <= 1, f"{prefix}.min_lr_ratio", f"must be in [0, 1], got {self.min_lr_ratio}")
+        check_schedule(self.scheduler, self.min_lr_ratio, prefix)
 
 
 @dataclass(frozen=True)

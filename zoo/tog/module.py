@@ -29,6 +29,7 @@ from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points
 from zoo.metrics.grouped_map import GroupedMAP
 from zoo.tog.hparams import TOGHParams, check_grouping  # noqa: F401  (check_grouping: its old home)
 from zoo.tog.pointops import farthest_point_sample
+from zoo.optim import configure as configure_optim
 
 __all__ = ["TOGModule", "TaskClassEmbedding", "control_points_from_poses", "grasp_centres", "instance_group_id",
            "GRIPPER_WIDTH", "GRIPPER_DEPTH"]
@@ -296,13 +297,7 @@ class TOGModule(L.LightningModule):
         self._log_maps("test")
 
     def configure_optimizers(self):
-        hp = self.hp.optim
-        opt = torch.optim.AdamW(self.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
-        if hp.scheduler == "constant":
-            return opt
-        steps = max(1, int(self.trainer.estimated_stepping_batches)) if self._trainer is not None else 1000
-        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps, eta_min=hp.lr * hp.min_lr_ratio)
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        return configure_optim(self, torch.optim.AdamW, self.hp.optim)
 
     # -- inference ------------------------------------------------------------------------------
     def _id(self, value, vocab: list[str], capacity: int, what: str) -> int:
