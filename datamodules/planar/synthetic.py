@@ -476,6 +476,33 @@ class SyntheticPlanarGenerator:
             height[free] = np.float32(rng.uniform(0.003, 0.012))
             mask[free] = -1
 
+    def object_grasps(self, shape, cx: float, cy: float, theta: float, s: float,
+                      rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ground-truth rectangles of one object alone on a flat table, by this generator's rules.
+
+        ``shape`` is a :func:`draw_shape` object whose local origin projects to pixel ``(cx, cy)``,
+        turned by ``theta`` (counter-clockwise on screen, as in the scenes) at ``s`` pixels per
+        metre (the scale at the object's top, as the scenes use); ``rng`` draws the grasp
+        positions (:meth:`_Shape.grasps`). The object is drawn into an empty ``size`` image with
+        the scenes' footprint rule and the positives are kept by the scenes' rules (opening,
+        centre on the object, fingers on the table or well below the grasped surface). Returns
+        ``(rects (G, 5) float32, mask (H, W) int16 with the object as 1, height (H, W) float32)``.
+        """
+        H, W = self.size
+        dx = np.arange(W, dtype=np.float32)[None, :] - np.float32(cx)
+        dy = np.arange(H, dtype=np.float32)[:, None] - np.float32(cy)
+        c, sn = math.cos(theta) / s, math.sin(theta) / s
+        inside, h = shape.render(dx * c - dy * sn, -dx * sn - dy * c)
+        mask = inside.astype(np.int16)
+        height = np.where(inside, np.broadcast_to(h, inside.shape), 0.0).astype(np.float32)
+        objects = [(shape, float(cx), float(cy), float(theta), float(s), (0, H, 0, W))]
+        rects, _, _ = self._positives(rng, objects, mask, height)
+        return rects, mask, height
+
+    def half_jaw(self, s: float) -> HalfJaw:
+        """The half finger size (metres) the shapes keep clear of a part's ends, at ``s`` pixels per metre."""
+        return self._half_jaw(s)
+
     def _to_pixel(self, local: list[tuple], cx, cy, theta, s) -> np.ndarray:
         """Local grasps ``(u, v, alpha, thickness, ...)`` -> ``(G, 5)`` pixel rectangles."""
         a = np.asarray([g[:4] for g in local], np.float64).reshape(-1, 4)

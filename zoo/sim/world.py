@@ -48,6 +48,7 @@ __all__ = [
     "require_pybullet",
     "resolve_object",
     "synthetic_pieces",
+    "synthetic_shape",
     "write_obj",
     "write_synthetic_urdf",
     "restaurant_pieces",
@@ -191,6 +192,19 @@ def _lying_cylinder(x0: float, x1: float, r: float, n: int = 20) -> np.ndarray:
     return np.concatenate([np.c_[np.full(n, x), yz] for x in (x0, x1)])
 
 
+def synthetic_shape(shape: str, index: int = 0, min_part: float = 0.006):
+    """The :func:`datamodules.planar.shapes.draw_shape` object of ``synthetic/SHAPE/INDEX`` and the
+    random stream after its draws, ``(shape, rng)``: its dimensions come from a generator seeded with
+    ``(index, crc32(shape))``; the stream goes on to draw the shape's ground-truth grasp positions
+    (:mod:`zoo.sim.false_positives`). An unknown shape is a ``DataError``."""
+    from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES, draw_shape
+
+    if shape not in SHAPES + EXTRA_SHAPES:
+        raise DataError(f"synthetic object: unknown shape {shape!r}; known: {', '.join(SHAPES + EXTRA_SHAPES)}")
+    rng = np.random.default_rng([int(index), zlib.crc32(shape.encode())])
+    return draw_shape(shape, rng, min_part), rng
+
+
 def synthetic_pieces(shape: str, index: int = 0, min_part: float = 0.006) -> list[np.ndarray]:
     """Convex pieces (each a point set whose hull is the piece) of synthetic shape ``shape``.
 
@@ -200,12 +214,7 @@ def synthetic_pieces(shape: str, index: int = 0, min_part: float = 0.006) -> lis
     of non-convex shapes (L, T, the mug's ring, the arc) are unions of convex parts, as PyBullet
     collides each mesh by its convex hull.
     """
-    from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES, draw_shape
-
-    if shape not in SHAPES + EXTRA_SHAPES:
-        raise DataError(f"synthetic object: unknown shape {shape!r}; known: {', '.join(SHAPES + EXTRA_SHAPES)}")
-    rng = np.random.default_rng([int(index), zlib.crc32(shape.encode())])
-    s = draw_shape(shape, rng, min_part)
+    s, _ = synthetic_shape(shape, index, min_part)
     if shape == "box":
         return [_box(-s.L / 2, s.L / 2, -s.Wd / 2, s.Wd / 2, 0.0, s.top)]
     if shape == "wire":
