@@ -6,7 +6,8 @@ defaults:
   - _self_
   - preset: null        # preset=thesis: the orthographic thread's 10 categories x 3 instances x 3 grasps (configs/preset/)
 
-ckpt: ???
+mode: protocol          # protocol: the grasping protocol below | false_positives: the rectangle metric's false positives (false_positives: below)
+ckpt: ???               # a planar checkpoint (mode=false_positives: or oracle, the ground-truth labels themselves)
 objects:                # aliases (zoo.sim.world.ALIASES), random_urdfs/NNN, synthetic/SHAPE[/INDEX], restaurant/CATEGORY[/INDEX], or a .urdf path
   - cube
   - jenga
@@ -29,6 +30,20 @@ ortho:                  # views=ortho settings
   order_bins: 15        # GOOD bins per side that rank the three views (15: GOOD's default)
   order: reference      # reference (PCL's GOOD: entropy, then increasing variance) | spatial | entropy
   pixel: null           # metres per view pixel; null = the camera's at the table (z / fx)
+false_positives:        # mode=false_positives (zoo/sim/false_positives.py): on `scenes` single-object synthetic scenes the
+                        # top-1 grasp is judged by the rectangle metric against the object's projected ground truth, executed
+                        # (as rank 1 of the protocol) and checked against the analytic shape; FP rate = rectangle-correct
+                        # grasps that fail / rectangle-correct grasps. Writes false_positives.{csv,md,json} and
+                        # false_positives_scenes.csv; the ground truth uses the checkpoint's training generator (camera.match_ckpt).
+  ckpts: null           # a list of checkpoints [P1,P2,...] measured in turn, one CSV row each (e.g. one per study row and seed); null: ckpt
+  scenes: 30            # shapes in turn, instances synthetic/SHAPE/0, /1, ...; poses from `seed`
+  shapes: null          # null: the generator's SHAPES (box cylinder ellipse l_shape t_shape stick ring_handle); arc, wire may be named
+  iou: 0.25             # rectangle metric: IoU above this ...
+  angle: 30.0           # ... and angle difference below this (degrees) with some ground-truth rectangle
+  geometric_angle: null # geometric check: closing direction within this of a graspable part's (degrees; null = angle)
+  offset: 0.25          # geometric check: closing line within this fraction of the part's thickness of a ground-truth grasp centre
+  max_tilt: 10.0        # degrees; scenes whose object settled more tilted (toppled) are left out of the counts
+  labels: null          # one label per checkpoint for the table and CSV (null: the paths)
 device: cpu
 name: null              # run name; default simulate-<model>
 runs_root: checkpoints  # results go to <runs_root>/<name>/<timestamp>/

@@ -1,5 +1,11 @@
 """``zoo simulate ckpt=PATH [objects=[...]] [attempts=3] [grasps_per_object=3] [seed=0] [images=true]``.
 
+With ``mode=false_positives`` (``ckpt=PATH`` or ``false_positives.ckpts=[P1,P2,...]``; ``oracle`` for the
+labels themselves): the rectangle metric's false positives on ``false_positives.scenes`` synthetic scenes
+(:mod:`zoo.sim.false_positives`), one row per checkpoint in ``false_positives.csv``, the scenes in
+``false_positives_scenes.csv``, the table in ``false_positives.md``, everything in
+``false_positives.json``.
+
 Composes ``configs/simulate.yaml`` with the overrides (``objects=[...]`` is applied after composing:
 ``configs/objects/`` is a config group of another thread), loads a planar checkpoint, runs
 :func:`zoo.sim.execute.run_protocol` and writes to the run directory: ``simulate_config.yaml``,
@@ -50,6 +56,24 @@ def _training_camera(ckpt: Path) -> dict | None:
     height = float(gen.get("camera_height", 0.65))
     fov = float(gen.get("fov_metres", 0.45))
     return {"config": str(cfg_path), "image_width": w, "height": height, "fov_metres": fov, "f": w * height / fov}
+
+
+def _training_generator(ckpt: Path) -> dict | None:
+    """Keyword arguments of the synthetic generator a checkpoint was trained on (``data.generator`` of
+    its run's ``config.yaml``), ``None`` when the run config is missing or the data were not synthetic."""
+    cfg_path = ckpt.resolve().parent.parent / "config.yaml"
+    if not cfg_path.is_file():
+        return None
+    from omegaconf import OmegaConf
+
+    try:
+        data = OmegaConf.to_container(OmegaConf.load(cfg_path).get("data") or {}, resolve=False)
+    except Exception:
+        return None
+    if not isinstance(data, dict) or data.get("source") != "synthetic":
+        return None
+    gen = data.get("generator") or {}
+    return dict(gen) if isinstance(gen, dict) else {}
 
 
 def _recorded_pixel_size(ckpt: Path) -> float | None:
@@ -173,6 +197,11 @@ def run(argv: list[str]) -> int:
     if show:
         print(OmegaConf.to_yaml(cfg), end="")
         return 0
+    mode = cfg.get("mode", "protocol")
+    if mode not in ("protocol", "false_positives"):
+        raise ConfigError("mode", f"must be protocol or false_positives, got {mode!r}")
+    if mode == "false_positives":
+        return _run_false_positives(cfg)
     from zoo.runtime import retain_freed_memory
 
     retain_freed_memory()          # an inference loop: reuse freed feature maps (see its docstring)
@@ -254,6 +283,126 @@ def run(argv: list[str]) -> int:
     return 0
 
 
+def _fp_checkpoints(cfg) -> list[str]:
+    """``false_positives.ckpts`` (a list) if given, else ``ckpt``; ``oracle`` stands for the labels themselves."""
+    from omegaconf import MissingMandatoryValue, OmegaConf
+
+    listed = (cfg.get("false_positives") or {}).get("ckpts")
+    if listed is not None:
+        key = "false_positives.ckpts"
+        paths = [str(p) for p in OmegaConf.to_container(listed)] if OmegaConf.is_list(listed) else [str(listed)]
+    else:
+        key = "ckpt"
+        try:
+            paths = [str(cfg.ckpt)]
+        except MissingMandatoryValue:
+            raise ConfigError("ckpt", "is required (zoo simulate mode=false_positives ckpt=PATH, "
+                                      "or false_positives.ckpts=[P1,P2,...])") from None
+    if not paths:
+        raise ConfigError(key, "needs at least one checkpoint")
+    for p in paths:
+        if p != "oracle" and not Path(p).is_file():
+            raise ConfigError(key, f"checkpoint not found: {p}")
+    return paths
+
+
+def _run_false_positives(cfg) -> int:
+    """``zoo simulate mode=false_positives ckpt=PATH`` (or ``false_positives.ckpts=[P1,...]``): :mod:`zoo.sim.false_positives`
+    per checkpoint."""
+    import math
+
+    from omegaconf import OmegaConf, open_dict
+
+    paths = _fp_checkpoints(cfg)
+    fp = cfg.get("false_positives") or {}
+    known = {"ckpts", "scenes", "shapes", "iou", "angle", "geometric_angle", "offset", "max_tilt", "labels"}
+    unknown = sorted(set(fp) - known)
+    if unknown:
+        raise ConfigError(f"false_positives.{unknown[0]}", f"unknown key; expected one of {', '.join(sorted(known))}")
+    labels = list(fp.get("labels") or paths)
+    if len(labels) != len(paths):
+        raise ConfigError("false_positives.labels", f"needs one label per checkpoint ({len(paths)}), got {len(labels)}")
+    shapes = fp.get("shapes")
+    shapes = None if shapes is None else ([str(shapes)] if isinstance(shapes, str) else [str(x) for x in shapes])
+    from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES
+
+    for name in shapes or ():
+        if name not in SHAPES + EXTRA_SHAPES:
+            raise ConfigError("false_positives.shapes", f"unknown shape {name!r}; known: {', '.join(SHAPES + EXTRA_SHAPES)}")
+    if shapes is not None and not shapes:
+        raise ConfigError("false_positives.shapes", "needs at least one shape name (or null for all)")
+    for key in ("iou",):
+        if not 0 < float(fp.get(key, 0.25)) < 1:
+            raise ConfigError(f"false_positives.{key}", f"must be in (0, 1), got {fp.get(key)}")
+    for key in ("angle", "geometric_angle", "max_tilt"):
+        value = fp.get(key, 30.0 if key != "max_tilt" else 10.0)
+        if value is not None and not 0 < float(value) <= 90:
+            raise ConfigError(f"false_positives.{key}", f"must be in (0, 90] degrees, got {value}")
+    if int(fp.get("scenes", 30)) < 1:
+        raise ConfigError("false_positives.scenes", f"must be >= 1, got {fp.get('scenes')}")
+    if int(cfg.seed) < 0:
+        raise ConfigError("seed", f"must be >= 0, got {cfg.seed}")
+    grip, exe, phys = _params(cfg)
+    try:
+        from zoo.sim.world import require_pybullet
+
+        require_pybullet()
+    except ImportError as exc:
+        raise UsageError(f"{exc}") from None
+    check_output_path(cfg.run_dir or cfg.runs_root, "run_dir" if cfg.run_dir else "runs_root", directory=True)
+    import csv
+    import tempfile
+
+    from zoo.sim.false_positives import false_positives_table, summary_markdown
+
+    quiet_libraries()
+
+    def runs():
+        for label, path in zip(labels, paths):
+            if path == "oracle":
+                camera, note = camera_from_config(cfg.camera, None)
+                yield {"label": str(label), "ckpt": path, "model": "oracle", "camera": camera, "note": note}
+                continue
+            camera, note = camera_from_config(cfg.camera, Path(path))
+            generator = _training_generator(Path(path)) if cfg.camera.get("match_ckpt", True) else None
+            yield {"label": str(label), "ckpt": path, "load": lambda p=path: load_planar_model(Path(p), cfg.device),
+                   "camera": camera, "generator": generator, "note": note}
+
+    with open_dict(cfg):
+        cfg.name = cfg.name or "false-positives"
+        if cfg.run_dir is None:
+            cfg.run_dir = str(new_run_dir(Path(cfg.runs_root), cfg.name))
+    run_dir = Path(cfg.run_dir)
+    write_run_config(cfg, "simulate")
+    angle = math.radians(float(fp.get("angle", 30.0)))
+    geo = fp.get("geometric_angle")
+    rows = false_positives_table(
+        runs(), run_dir / "false_positives.csv", shapes=shapes, scenes=int(fp.get("scenes", 30)), seed=int(cfg.seed),
+        iou=float(fp.get("iou", 0.25)), angle=angle, angle_tol=math.radians(float(geo)) if geo is not None else None,
+        offset=float(fp.get("offset", 0.25)), max_tilt=math.radians(float(fp.get("max_tilt", 10.0))), params=exe,
+        gripper_params=grip, physics=phys, cache_dir=Path(tempfile.mkdtemp(prefix="graspzoo-sim-")), progress=True)
+    scene_keys = ["label", "scene", "object", "shape", "index", "tilt_deg", "upright", "gt_rects", "rect_correct", "best_iou",
+                  "angle_error", "sim_success", "sim_reason", "geometric", "geometric_reason", "span", "part", "rect"]
+    with open(run_dir / "false_positives_scenes.csv", "w", newline="") as f:
+        wr = csv.DictWriter(f, scene_keys, extrasaction="ignore")
+        wr.writeheader()
+        for row in rows:
+            for sc in row["result"]["scenes"]:
+                wr.writerow({**{k: ("" if sc.get(k) is None else sc.get(k)) for k in scene_keys}, "label": row["label"]})
+    table = summary_markdown([(r["label"], r["result"]["summary"]) for r in rows])
+    notes = "\n".join(f"- {r['label']}: {r['note']}" for r in rows)
+    (run_dir / "false_positives.json").write_text(json.dumps(
+        [{k: v for k, v in r.items() if k not in ("camera",)} for r in rows], indent=2, default=str))
+    (run_dir / "false_positives.md").write_text(
+        f"# zoo simulate mode=false_positives\n\n{notes}\n\n{table}\n"
+        f"FP = rectangle-correct top-1 grasps that fail (counts over rectangle-correct grasps); "
+        f"{OmegaConf.to_yaml(cfg.get('false_positives') or {}).strip()}\n")
+    print(notes)
+    print(table, end="")
+    print(f"run directory: {run_dir}")
+    return 0
+
+
 VERB = Verb(
     name="simulate",
     help="execute a planar model's grasps in PyBullet and measure grasp success",
@@ -261,5 +410,6 @@ VERB = Verb(
     usage="zoo simulate ckpt=PATH [--cfg job] [KEY=VALUE ...]",
     config="simulate",
     examples=("zoo simulate ckpt=checkpoints/demo/checkpoints/last.ckpt objects=[cube,mug] attempts=3",
-              "zoo simulate ckpt=PATH views=ortho images=false"),
+              "zoo simulate ckpt=PATH views=ortho images=false",
+              "zoo simulate mode=false_positives false_positives.ckpts=[RUN1/checkpoints/last.ckpt,RUN2/checkpoints/last.ckpt]"),
 )

@@ -470,11 +470,12 @@ def false_positives_table(runs: Iterable[dict], path: Path | None = None, **kwar
         model = run.pop("model") if "model" in run else run.pop("load")()
         camera, generator = run.pop("camera", None), run.pop("generator", None)
         res = rectangle_false_positives(model, camera=camera, generator=generator, **kwargs)
-        out.append({**run, **{k: res["summary"][k] for k in SUMMARY_COLUMNS}, "result": res})
+        out.append({**run, "model": res["protocol"]["model"], **{k: res["summary"][k] for k in SUMMARY_COLUMNS},
+                    "result": res})
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        keys = [k for k in out[0] if k != "result"] if out else list(SUMMARY_COLUMNS)
+        keys = list(dict.fromkeys(k for row in out for k in row if k != "result")) or ["model", *SUMMARY_COLUMNS]
         with open(path, "w", newline="") as f:
             wr = csv.DictWriter(f, keys, extrasaction="ignore")
             wr.writeheader()
