@@ -261,3 +261,33 @@ def test_simulate_cli_false_positives_bad_input(grasping_ggcnn, tmp_path, capsys
     assert main(["simulate", "mode=false_positives", f"ckpt={path}", f"runs_root={tmp_path}", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert key in err and len(err.splitlines()) == 1
+
+
+def test_simulate_cli_false_positives_over_a_study_runs_folder(grasping_ggcnn, tmp_path, capsys):
+    """Every trial of a sweep's runs folder, with the camera and the ground truth's pixel rules of its training data."""
+    pytest.importorskip("pybullet")
+    import shutil
+
+    from zoo.cli import main
+
+    path, _ = grasping_ggcnn
+    runs = tmp_path / "runs" / "study"
+    for k, margin in enumerate((3.0, 9.0)):
+        (runs / f"trial-000{k}" / "checkpoints").mkdir(parents=True)
+        shutil.copy(path, runs / f"trial-000{k}" / "checkpoints" / "last.ckpt")
+        (runs / f"trial-000{k}" / "config.yaml").write_text(
+            f"data:\n  source: synthetic\n  image_size: 96\n  generator:\n    margin_px: {margin}\n")
+    (runs / "trial-0002").mkdir()                           # a trial that failed before saving: left out
+    out = tmp_path / "run"
+    assert main(["simulate", "mode=false_positives", f"false_positives.runs_dir={runs}", "false_positives.scenes=1",
+                 f"run_dir={out}"]) == 0, capsys.readouterr().err
+    with open(out / "false_positives.csv") as f:
+        table = list(csv.DictReader(f))
+    assert [r["label"] for r in table] == ["trial-0000", "trial-0001"]
+    assert [r["run_dir"] for r in table] == [str(runs / "trial-0000"), str(runs / "trial-0001")]
+    rows = json.loads((out / "false_positives.json").read_text())
+    assert [r["result"]["protocol"]["generator"]["margin_px"] for r in rows] == [3.0, 9.0]
+    assert rows[0]["result"]["protocol"]["camera"]["fx"] == pytest.approx(96 * 0.65 / 0.45)
+    assert main(["simulate", "mode=false_positives", f"false_positives.runs_dir={tmp_path / 'nowhere'}",
+                 f"runs_root={tmp_path}"]) == 2
+    assert "false_positives.runs_dir" in capsys.readouterr().err

@@ -24,7 +24,7 @@ from zoo.cli.common import UsageError, Verb, check_output_path, compose, load_ch
     split_args, write_run_config
 from zoo.errors import ConfigError
 
-__all__ = ["VERB", "run", "load_planar_model", "camera_from_config"]
+__all__ = ["VERB", "run", "load_planar_model", "camera_from_config", "checkpoint_runs"]
 
 
 def load_planar_model(path, device: str = "cpu"):
@@ -287,7 +287,19 @@ def _fp_checkpoints(cfg) -> list[str]:
     """``false_positives.ckpts`` (a list) if given, else ``ckpt``; ``oracle`` stands for the labels themselves."""
     from omegaconf import MissingMandatoryValue, OmegaConf
 
-    listed = (cfg.get("false_positives") or {}).get("ckpts")
+    fp = cfg.get("false_positives") or {}
+    listed, runs_dir = fp.get("ckpts"), fp.get("runs_dir")
+    if runs_dir is not None:
+        if listed is not None:
+            raise ConfigError("false_positives.runs_dir", "give either false_positives.ckpts or false_positives.runs_dir, not both")
+        root = Path(str(runs_dir))
+        if not root.is_dir():
+            raise ConfigError("false_positives.runs_dir", f"not a folder: {root}")
+        name = str(fp.get("checkpoint") or "last.ckpt")
+        paths = sorted(str(p) for p in root.glob(f"*/checkpoints/{name}"))
+        if not paths:
+            raise ConfigError("false_positives.runs_dir", f"no run in {root} holds checkpoints/{name}")
+        return paths
     if listed is not None:
         key = "false_positives.ckpts"
         paths = [str(p) for p in OmegaConf.to_container(listed)] if OmegaConf.is_list(listed) else [str(listed)]
@@ -306,6 +318,36 @@ def _fp_checkpoints(cfg) -> list[str]:
     return paths
 
 
+DEFAULT_CAMERA = {"match_ckpt": True, "size": [300, 300], "height": 0.65, "fov_metres": 0.45, "near": 0.05, "far": 2.0}
+
+
+def checkpoint_runs(paths, labels=None, camera_cfg=None, device: str = "cpu"):
+    """The runs of :func:`zoo.sim.false_positives.false_positives_table` for checkpoint ``paths`` (``oracle``:
+    the labels): one dict each with ``label`` (default: the path), ``ckpt``, ``run_dir`` (the checkpoint's run,
+    to join a study's trials on), a loader, the simulated camera matched to the training camera
+    (:func:`camera_from_config`; ``camera_cfg`` as ``configs/simulate.yaml``'s ``camera``) and the training
+    generator's settings (the ground truth's pixel rules), and ``note`` (the camera used). A study report calls
+    ``false_positives_table(checkpoint_runs([...one checkpoint per row and seed...]), "fp.csv", scenes=30)``."""
+    from omegaconf import OmegaConf
+
+    from zoo.cli.common import run_dir_of
+
+    cam_cfg = OmegaConf.create(dict(DEFAULT_CAMERA)) if camera_cfg is None else camera_cfg
+    paths = [str(p) for p in paths]
+    labels = [str(x) for x in (labels or paths)]
+    for label, path in zip(labels, paths):
+        if path == "oracle":
+            camera, note = camera_from_config(cam_cfg, None)
+            yield {"label": label, "ckpt": path, "run_dir": "", "model": "oracle", "camera": camera, "note": note}
+            continue
+        camera, note = camera_from_config(cam_cfg, Path(path))
+        generator = _training_generator(Path(path)) if cam_cfg.get("match_ckpt", True) else None
+        run = run_dir_of(path)
+        yield {"label": label, "ckpt": path, "run_dir": str(run) if run is not None else "",
+               "load": lambda p=path: load_planar_model(Path(p), device), "camera": camera, "generator": generator,
+               "note": note}
+
+
 def _run_false_positives(cfg) -> int:
     """``zoo simulate mode=false_positives ckpt=PATH`` (or ``false_positives.ckpts=[P1,...]``): :mod:`zoo.sim.false_positives`
     per checkpoint."""
@@ -315,11 +357,12 @@ def _run_false_positives(cfg) -> int:
 
     paths = _fp_checkpoints(cfg)
     fp = cfg.get("false_positives") or {}
-    known = {"ckpts", "scenes", "shapes", "iou", "angle", "geometric_angle", "offset", "max_tilt", "labels"}
+    known = {"ckpts", "runs_dir", "checkpoint", "scenes", "shapes", "iou", "angle", "geometric_angle", "offset", "max_tilt", "labels"}
     unknown = sorted(set(fp) - known)
     if unknown:
         raise ConfigError(f"false_positives.{unknown[0]}", f"unknown key; expected one of {', '.join(sorted(known))}")
-    labels = list(fp.get("labels") or paths)
+    default = [Path(p).parent.parent.name for p in paths] if fp.get("runs_dir") is not None else paths
+    labels = list(fp.get("labels") or default)
     if len(labels) != len(paths):
         raise ConfigError("false_positives.labels", f"needs one label per checkpoint ({len(paths)}), got {len(labels)}")
     shapes = fp.get("shapes")
@@ -357,17 +400,6 @@ def _run_false_positives(cfg) -> int:
 
     quiet_libraries()
 
-    def runs():
-        for label, path in zip(labels, paths):
-            if path == "oracle":
-                camera, note = camera_from_config(cfg.camera, None)
-                yield {"label": str(label), "ckpt": path, "model": "oracle", "camera": camera, "note": note}
-                continue
-            camera, note = camera_from_config(cfg.camera, Path(path))
-            generator = _training_generator(Path(path)) if cfg.camera.get("match_ckpt", True) else None
-            yield {"label": str(label), "ckpt": path, "load": lambda p=path: load_planar_model(Path(p), cfg.device),
-                   "camera": camera, "generator": generator, "note": note}
-
     with open_dict(cfg):
         cfg.name = cfg.name or "false-positives"
         if cfg.run_dir is None:
@@ -377,7 +409,7 @@ def _run_false_positives(cfg) -> int:
     angle = math.radians(float(fp.get("angle", 30.0)))
     geo = fp.get("geometric_angle")
     rows = false_positives_table(
-        runs(), run_dir / "false_positives.csv", shapes=shapes, scenes=int(fp.get("scenes", 30)), seed=int(cfg.seed),
+        checkpoint_runs(paths, labels, cfg.camera, cfg.device), run_dir / "false_positives.csv", shapes=shapes, scenes=int(fp.get("scenes", 30)), seed=int(cfg.seed),
         iou=float(fp.get("iou", 0.25)), angle=angle, angle_tol=math.radians(float(geo)) if geo is not None else None,
         offset=float(fp.get("offset", 0.25)), max_tilt=math.radians(float(fp.get("max_tilt", 10.0))), params=exe,
         gripper_params=grip, physics=phys, cache_dir=Path(tempfile.mkdtemp(prefix="graspzoo-sim-")), progress=True)
