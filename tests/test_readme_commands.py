@@ -193,6 +193,11 @@ TABLE: dict[str, Case] = {
         thread=DEMO, after=(DEMO_FIT,), smoke=f"objects=[cube,synthetic/box/0] {SIM}"),
     "python -m zoo simulate ckpt=PATH objects=[mug,duck,synthetic/box/0] attempts=5": Case(
         thread=DEMO, after=(DEMO_FIT,), smoke=SIM),
+    "python -m zoo simulate mode=false_positives ckpt=checkpoints/demo/checkpoints/last.ckpt": Case(
+        thread=DEMO, after=(DEMO_FIT,), smoke="false_positives.scenes=2",
+        files=("checkpoints/false-positives/*/false_positives.csv",)),
+    "python -m zoo simulate mode=false_positives ckpt=oracle": Case(
+        smoke="false_positives.scenes=2", prints=("| oracle | 2 | 2/2 = 100.0% |",)),
     "python -m zoo simulate ckpt=PATH preset=thesis views=ortho": Case(
         thread=DEMO, after=(DEMO_FIT,), smoke=THESIS_SMOKE),
     "python -m zoo simulate ckpt=PATH preset=thesis views=top": Case(

@@ -11,6 +11,9 @@ simulator and measures how often the object is lifted:
 - :mod:`zoo.sim.execute` - rectangle -> 3D grasp conversions (pure), one grasp execution and the
   ``zoo simulate`` protocol;
 - :mod:`zoo.sim.metric` - :func:`simulated_success` and a Lightning callback for studies;
+- :mod:`zoo.sim.false_positives` - the rectangle metric's false positives: top-1 grasps on the
+  synthetic shapes judged by the metric (projected analytic ground truth), by execution and by a
+  geometric check against the shape (``zoo simulate mode=false_positives``);
 - the verb ``zoo simulate ckpt=PATH ...`` is :mod:`zoo.cli.simulate`.
 
 PyBullet is an optional extra (``pip install -e ".[sim]"``): it is imported only when a world is

@@ -289,7 +289,7 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
 
     from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES
     from datamodules.planar.synthetic import SyntheticPlanarGenerator
-    from zoo.sim.execute import SimParams, execute_grasp, object_pose_for, top_down_planner
+    from zoo.sim.execute import SimParams, execute_grasp, object_pose_for, rect_to_grasp_pose, top_down_planner
     from zoo.sim.gripper import GripperParams
     from zoo.sim.metric import default_camera
     from zoo.sim.world import PhysicsParams, World, resolve_object, synthetic_shape
@@ -351,8 +351,6 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
                     found = np.concatenate([gt["rects"][k], [1.0]])[None]
                 else:
                     found = np.zeros((0, 6))
-                from zoo.sim.execute import rect_to_grasp_pose
-
                 grasp_poses = [rect_to_grasp_pose(r, depth, camera, params.grasp_depth, params.table_clearance,
                                                   gripper_params.max_opening, params.depth_window) for r in found]
             else:
