@@ -112,6 +112,20 @@ def test_every_ground_truth_grasp_of_every_shape_passes_when_the_gripper_opens_w
             assert res["pass"], (name, index, rect, res)
 
 
+def test_the_rectangle_score_is_the_training_metric():
+    from zoo.geometry.iou import rect_match
+
+    rng = np.random.default_rng(3)
+    gts = np.c_[rng.uniform(90, 110, (6, 2)), rng.uniform(-1.5, 1.5, 6), rng.uniform(20, 60, 6), rng.uniform(8, 30, 6)]
+    hits = 0
+    for _ in range(300):
+        p = np.r_[rng.uniform(80, 120, 2), rng.uniform(-1.6, 1.6), rng.uniform(15, 70), rng.uniform(5, 35)]
+        assert score_grasp(p, gts)["correct"] == rect_match(p, gts)
+        hits += rect_match(p, gts)
+    assert 10 < hits < 290                                  # both answers occur
+    assert not score_grasp(None, gts)["correct"] and not score_grasp(gts[0], np.zeros((0, 5)))["correct"]
+
+
 def test_a_grasp_turned_by_90_degrees_on_a_long_box_fails_both():
     shape = _box(L=0.14, Wd=0.03)
     gt = ground_truth_rects(shape, np.random.default_rng(2), POSE, CAM, GEN)

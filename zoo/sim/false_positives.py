@@ -459,7 +459,7 @@ def false_positives_table(runs: Iterable[dict], path: Path | None = None, **kwar
     Each run is a dict with ``label``, and ``model`` (or ``load``: a function returning it, so
     that one model at a time is in memory), optional ``camera`` and ``generator`` (as
     :func:`rectangle_false_positives`) and any extra keys (``ckpt``, ``row``, ``seed``, ...)
-    copied into the row before the :data:`SUMMARY_COLUMNS`. ``kwargs`` go to every measurement.
+    copied into the row before the :data:`SUMMARY_COLUMNS` (a ``note`` after them). ``kwargs`` go to every measurement.
     Writes ``path`` (CSV) when given; returns the rows, each with its full ``result`` as well.
     """
     out = []
@@ -468,8 +468,9 @@ def false_positives_table(runs: Iterable[dict], path: Path | None = None, **kwar
         model = run.pop("model") if "model" in run else run.pop("load")()
         camera, generator = run.pop("camera", None), run.pop("generator", None)
         res = rectangle_false_positives(model, camera=camera, generator=generator, **kwargs)
+        note = run.pop("note", None)
         out.append({**run, "model": res["protocol"]["model"], **{k: res["summary"][k] for k in SUMMARY_COLUMNS},
-                    "result": res})
+                    **({"note": note} if note is not None else {}), "result": res})
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
