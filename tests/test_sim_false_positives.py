@@ -305,3 +305,19 @@ def test_simulate_cli_false_positives_over_a_study_runs_folder(grasping_ggcnn, t
     assert main(["simulate", "mode=false_positives", f"false_positives.runs_dir={tmp_path / 'nowhere'}",
                  f"runs_root={tmp_path}"]) == 2
     assert "false_positives.runs_dir" in capsys.readouterr().err
+
+
+def test_bad_arguments_of_the_library_call():
+    from zoo.errors import ConfigError
+    from zoo.sim.false_positives import rectangle_false_positives
+
+    with pytest.raises(ConfigError, match="false_positives.shapes.*blob"):
+        rectangle_false_positives("oracle", shapes=("box", "blob"))
+    with pytest.raises(ConfigError, match="false_positives.scenes"):
+        rectangle_false_positives("oracle", scenes=0)
+    with pytest.raises(ConfigError, match="false_positives.generator.*margin_px"):
+        rectangle_false_positives("oracle", generator={"margin_px": -1.0})
+    with pytest.raises(ConfigError, match="model.*'perfect'"):
+        rectangle_false_positives("perfect")
+    with pytest.raises(TypeError, match="model must be"):
+        rectangle_false_positives(42)

@@ -274,8 +274,9 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
         scenes: number of single-object scenes (:func:`scene_names`).
         seed: the pose seed (:func:`zoo.sim.execute.object_pose_for`, trial 0).
         camera: a :class:`~zoo.sim.world.SimCamera` (:func:`zoo.sim.metric.default_camera` if None).
-        generator: keyword arguments of the training data's generator (``margin_px``,
-            ``jaw_ratio``, ``jaw_range_px``, ``max_opening_px``; its image size is the camera's).
+        generator: keyword arguments of the training data's generator; its ``margin_px``,
+            ``jaw_ratio``, ``jaw_range_px`` and ``max_opening_px`` make the ground truth (pixels of
+            the camera, which matches the training camera's pixels per metre), the rest is ignored.
         iou, angle: the rectangle metric's thresholds (radians).
         angle_tol, offset: the geometric check's (``angle_tol`` defaults to ``angle``).
         max_tilt: scenes whose object settled tilted by more are left out of the counts.
@@ -294,8 +295,8 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
     from zoo.sim.metric import default_camera
     from zoo.sim.world import PhysicsParams, World, resolve_object, synthetic_shape
 
-    shapes = tuple(shapes) if shapes is not None else SHAPES
-    if isinstance(shapes, str) or not shapes:
+    shapes = (shapes,) if isinstance(shapes, str) else (tuple(shapes) if shapes is not None else SHAPES)
+    if not shapes:
         raise ConfigError("false_positives.shapes", f"needs a list of shape names, got {shapes!r}")
     for name in shapes:
         if name not in SHAPES + EXTRA_SHAPES:
@@ -307,7 +308,7 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
     camera = camera or default_camera()
     angle_tol = angle if angle_tol is None else angle_tol
     gen_kwargs = {k: v for k, v in dict(generator or {}).items()
-                  if k in ("margin_px", "jaw_ratio", "jaw_range_px", "max_opening_px", "camera_height", "fov_metres")}
+                  if k in ("margin_px", "jaw_ratio", "jaw_range_px", "max_opening_px")}
     try:
         gen = SyntheticPlanarGenerator(size=(camera.height, camera.width), **gen_kwargs)
     except (TypeError, ValueError) as exc:
