@@ -172,7 +172,7 @@ def test_angle_labels_are_circular_gaussians_symmetric_about_the_angle():
 
 def test_ggt_overlaps_take_the_best_quality_and_its_rectangle():
     g = torch.tensor([[[50, 50, 0.1, 60, 30], [56, 50, 1.0, 60, 30], [math.nan] * 5]])
-    t = ggt_targets(g, (100, 100), angle_bins=18)
+    t = ggt_targets(g, (100, 100), angle_bins=18, angle_overlap="best")
     assert torch.isfinite(t["angle"]).all()
     # at (56, 50) the second rectangle's centre (1.0) beats the first's band (u = 6: e^-0.5*(6/5)^2)
     assert t["quality"][0, 0, 50, 56] == pytest.approx(1.0)
@@ -211,7 +211,7 @@ def test_decoding_a_ggt_target_map_returns_its_rectangle(a, readout):
     m = GaussianGCNN(angle_readout=readout)
     for cx, cy in ((140.3, 160.7), (61.0, 49.5)):
         g = rect(cx, cy, a, 72, 36)
-        rows = m.decode(m.encode_targets(g, (300, 300)), n=3)
+        rows = m.decode(m.ideal_outputs(m.encode_targets(g, (300, 300))), n=3)
         best = rows[0, 0]
         assert abs(best[0] - cx) <= 1 and abs(best[1] - cy) <= 1             # within a pixel
         assert float(angle_difference(best[2], torch.tensor(a))) <= math.pi / 18   # within one bin
@@ -445,7 +445,7 @@ def test_a_net_outputting_the_ggt_targets_decodes_to_their_rectangles_at_the_stu
     for a in torch.linspace(-math.pi / 2, math.pi / 2, 13)[:-1].tolist():
         cx, cy = size * 0.4 + 0.3, size * 0.55 - 0.2
         g = rect(cx, cy, a, opening, opening / 2)
-        best = m.decode(m.encode_targets(g, (size, size)), n=1)[0, 0]
+        best = m.decode(m.ideal_outputs(m.encode_targets(g, (size, size))), n=1)[0, 0]
         assert torch.isfinite(best).all(), (size, opening, a)
         # within 1.5 px: along the jaw the label decays so little that pixel rounding across the
         # centre line can move the peak by a pixel there
@@ -475,12 +475,12 @@ def test_angle_loss_reductions_scale_the_summed_bins(batch):
 
 
 def test_angle_loss_on_graspable_pixels_ignores_the_bins_elsewhere(batch):
-    m = GaussianGCNN(scales=1, angle_pixels="graspable")
+    m = GaussianGCNN(scales=1, angle_loss="smooth_l1", angle_pixels="graspable")
     out = _random_outputs(m, batch)
     band = m.encode_targets(batch["grasps"], batch["image"].shape[-2:])["quality"] > 0
     other = dict(out, angle=torch.where(band, out["angle"], out["angle"] + 5.0))
     assert torch.allclose(m.compute_loss(out, batch["grasps"])["angle"], m.compute_loss(other, batch["grasps"])["angle"])
-    everywhere = GaussianGCNN(scales=1)
+    everywhere = GaussianGCNN(scales=1, angle_loss="smooth_l1", angle_pixels="all")
     assert everywhere.compute_loss(other, batch["grasps"])["angle"] > everywhere.compute_loss(out, batch["grasps"])["angle"]
 
 
@@ -557,3 +557,20 @@ def test_angle_overlap_max_labels_every_valid_angle_where_bands_overlap():
     assert GaussianGCNN(angle_overlap="max").encode_targets(g, (80, 80))["angle"].equal(both["angle"])
     with pytest.raises(ConfigError, match=r"model\.targets\.angle_overlap"):
         GaussianGCNN(angle_overlap="mean")
+
+
+def test_checkpoints_written_before_the_cross_entropy_default_load_with_the_loss_they_were_trained_with():
+    m = GaussianGCNN(scales=1)
+    assert (m.hp.loss.angle_loss, m.hp.loss.angle_pixels, m.hp.targets.angle_overlap) == ("softmax_ce", "graspable", "max")
+    # a flat checkpoint of an earlier version, and a grouped one without the three options
+    for stored in ({"ggt": True, "sigma_q": 0.1, "scales": 1}, {"ggt": True, "loss": {"angle_reduction": "sum"}, "targets": {}}):
+        old = GaussianGCNN(scales=1)
+        old.on_load_checkpoint({"hyper_parameters": stored})
+        assert (old.hp.loss.angle_loss, old.hp.loss.angle_pixels, old.hp.targets.angle_overlap) == ("smooth_l1", "all", "best")
+        assert old.hparams["loss"]["angle_loss"] == "smooth_l1" and old.hparams["targets"]["angle_overlap"] == "best"
+        scores = torch.rand(1, 18, 4, 4)
+        assert old._bin_scores(scores).equal(scores)            # the regressed bins are read as they are
+    # a checkpoint that stores them keeps them
+    new = GaussianGCNN(scales=1)
+    new.on_load_checkpoint({"hyper_parameters": m.hparams})
+    assert new.hp == m.hp

@@ -19,13 +19,13 @@ targets:                  # target encoding
   sigma_q: 0.08333333333333333  # σ of the quality Gaussian across the centre line, fraction of the opening (1/12; ggt)
   sigma_a: 1.0            # σ of the angle-bin label, in bins (ggt)
   sigma_jaw: 1.0          # σ of the shallow decay along the jaw, multiple of the jaw size (ggt; .inf = none)
-  angle_overlap: best     # where bands overlap, the angle label: best (the best-quality rectangle's) | max (bin-wise max of all; ggt)
+  angle_overlap: max      # where bands overlap, the angle label: max (bin-wise max of all; ggt) | best (the best-quality rectangle's)
 loss:
   scale_weights: [1.0, 0.5, 0.25]   # loss weights of the full, 1/2, 1/4 scales
   head_weights: [1.0, 1.0, 1.0]     # loss weights of the quality, angle, width heads
-  angle_loss: smooth_l1   # K-bin angle loss (ggt): smooth_l1 (regress the labels) | softmax_ce (cross-entropy to the normalised label)
+  angle_loss: softmax_ce  # K-bin angle loss (ggt): softmax_ce (cross-entropy to the normalised label) | smooth_l1 (regress the labels)
   angle_reduction: sum    # over the K bins (ggt): sum | mean | energy (sum / the label's squared norm)
-  angle_pixels: all       # where the angle loss counts (ggt): all | graspable (inside a band)
+  angle_pixels: graspable # where the angle loss counts (ggt): graspable (inside a band) | all
   positive_weight: 1.0    # quality loss weight of graspable pixels (target > 0), others 1
 decoding:                 # maps -> rectangles
   quality_sigma: 2.0      # smoothing before peak finding

@@ -337,6 +337,10 @@ class GaussianGCNN(PlanarGraspModule):
     variants: ClassVar[dict[str, dict[str, bool]]] = ABLATIONS
 
     hparams_class = GaussianGCNNHParams
+    # GGT's angle loss was a Smooth-L1 regression of the K bins over every pixel with the
+    # best-quality rectangle's label where bands overlap, before the cross-entropy became the default
+    earlier_defaults = {("loss", "angle_loss"): "smooth_l1", ("loss", "angle_pixels"): "all",
+                        ("targets", "angle_overlap"): "best"}
     _finest_only = False        # True inside predict_grasps: run the full-resolution heads only
 
     def build_network(self) -> nn.Module:
@@ -393,6 +397,16 @@ class GaussianGCNN(PlanarGraspModule):
             parts["width"] = parts["width"] + ws * ww * F.smooth_l1_loss(outputs[pre + "width"], t["width"])
         parts["loss"] = parts["quality"] + parts["angle"] + parts["width"]
         return parts
+
+    def ideal_outputs(self, targets: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The outputs of a net that fits ``targets`` (from :meth:`encode_targets`) exactly: the
+        targets themselves, except the angle head of ``angle_loss=softmax_ce``, whose ideal is the
+        logits whose softmax is the normalised label (``log`` of it; uniform where the label is 0)."""
+        if not (self.hp.ggt and self.hp.loss.angle_loss == "softmax_ce"):
+            return dict(targets)
+        label = targets["angle"]
+        norm = label / label.sum(1, keepdim=True).clamp(min=1e-12)
+        return {**targets, "angle": norm.clamp(min=1e-12).log()}
 
     def _bin_scores(self, scores: torch.Tensor) -> torch.Tensor:
         """The angle head's outputs as the readout's bin scores: as they are (regressed labels), or

@@ -68,14 +68,15 @@ class GaussianTargets(Targets):
     ``best`` their label is the angle of whichever centre line is nearest, which changes from
     pixel to pixel; ``max`` labels every valid angle, which K bins can hold and ``cos``/``sin``
     cannot. On the validation split: 0.47 against 0.44 after 100 steps, and with
-    ``loss.angle_loss=softmax_ce`` 0.57 against 0.55 after 200 steps (within one seed's noise);
-    the default stays ``best`` until the multi-seed study.
+    ``loss.angle_loss=softmax_ce`` 0.57 against 0.55 after 200 steps. The default is ``max``
+    (chosen on validation data with :class:`GaussianLoss`'s ``softmax_ce``; checkpoints written
+    before it was the default were trained with ``best`` and load with it).
     """
 
     sigma_q: float = 1.0 / 12.0
     sigma_a: float = 1.0
     sigma_jaw: float = 1.0
-    angle_overlap: str = "best"
+    angle_overlap: str = "max"
 
     def check(self, prefix: str) -> None:
         super().check(prefix)
@@ -93,11 +94,16 @@ class GaussianLoss(HParams):
     Li et al. (2022) label the angle with K circular Gaussian bins; this implementation reads the
     paper as training every head by Smooth-L1 regression on its label, which leaves open how the
     K angle-bin terms are combined, whether pixels outside the graspable band count, and how
-    positive pixels are weighted. Each is an option here. The defaults are that plain reading;
-    ``studies/ggt_lag/README.md`` has the validation-split runs (96-px scenes, 400 training /
-    100 validation, seed 0, one seed) behind the notes below.
+    positive pixels are weighted. Each is an option here. That plain reading (``smooth_l1``,
+    ``all``, with ``targets.angle_overlap=best``) learns the angle far more slowly than GG-CNN's
+    ``cos``/``sin``; the defaults are the cross-entropy below (``softmax_ce``, ``graspable``,
+    ``angle_overlap=max``), chosen on validation data only: ``studies/ggt_lag/README.md`` has the
+    runs (96-px scenes, 400 training / 100 validation, seeds 0 and 1) behind the notes below, and
+    on the hard preset (800 / 200 scenes, seed 0) it reached 0.715 after 700 steps against 0.595
+    for GG-CNN targets on the same net. Checkpoints written before these were the defaults store
+    no value for them and load with the plain reading they were trained with.
 
-    - ``angle_loss``: ``smooth_l1`` (default: regress the bin labels) or ``softmax_ce``
+    - ``angle_loss``: ``smooth_l1`` (regress the bin labels) or ``softmax_ce`` (default)
       (cross-entropy of the bins' softmax against the label normalised to sum 1; the readout then
       takes the softmax). Regressed bins first learn the labels' part common to all bins (where
       a grasp is) and after 200 steps still barely say which angle; the cross-entropy is
@@ -105,15 +111,14 @@ class GaussianLoss(HParams):
       0.55 at IoU 0.25 against 0.42 (GG-CNN targets 0.63); with ``targets.angle_overlap=max``
       0.57, and 0.57 against 0.26 with a second training seed (GG-CNN targets 0.55); after 100
       steps no better (0.41 / 0.44). It is a loss on graspable pixels by construction (the label is 0 elsewhere).
-      Recommended for GGT; not yet the default, which needs the multi-seed check of the study
-      and keeps earlier checkpoints' readout unchanged.
     - ``angle_reduction``: the K bins' terms ``sum`` (default), ``mean`` (sum / K) or ``energy``
       (sum / the label's squared norm ``≈ sqrt(pi) sigma_a``, so that an all-zero output costs as
       much per graspable pixel as GG-CNN's ``cos``/``sin``). The sum is ~85% of the loss, yet
       under Adam the balance barely mattered: 0.44 / 0.41 / 0.37 after 100 steps (±0.05); with
       ``softmax_ce`` ``mean`` traded angle misses for width misses at the same 0.55.
-    - ``angle_pixels``: ``all`` (default; outside the bands every bin's label is 0) or
-      ``graspable`` (only pixels inside a band count): 0.38 against 0.44 after 100 steps.
+    - ``angle_pixels``: ``all`` (outside the bands every bin's label is 0) or ``graspable``
+      (default; only pixels inside a band count): with ``smooth_l1`` 0.38 against 0.44 after 100
+      steps; with ``softmax_ce`` the same loss either way (its label is 0 outside the bands).
     - ``positive_weight``: weight of the quality loss on graspable pixels (target > 0), others 1,
       against the Gaussian label's few high pixels. Default 1 (unweighted); raising the whole
       quality weight instead (``head_weights=[4, 1, 1]``) gave 0.30.
@@ -121,9 +126,9 @@ class GaussianLoss(HParams):
 
     scale_weights: tuple[float, ...] = (1.0, 0.5, 0.25)
     head_weights: tuple[float, ...] = (1.0, 1.0, 1.0)
-    angle_loss: str = "smooth_l1"
+    angle_loss: str = "softmax_ce"
     angle_reduction: str = "sum"
-    angle_pixels: str = "all"
+    angle_pixels: str = "graspable"
     positive_weight: float = 1.0
 
     def check(self, prefix: str) -> None:

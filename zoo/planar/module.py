@@ -47,6 +47,9 @@ class PlanarGraspModule(L.LightningModule):
     input_size: ClassVar[tuple[int, int]] = (300, 300)
     size_multiple: ClassVar[int] = 1
     hparams_class: ClassVar[type[PlanarHParams]] = PlanarHParams
+    # options whose default changed: (group, field) -> the value checkpoints written before the
+    # change were trained with (they store no value for it; see on_load_checkpoint)
+    earlier_defaults: ClassVar[dict[tuple[str, str], Any]] = {}
 
     def __init__(self, **config: Any):
         super().__init__()
@@ -148,6 +151,23 @@ class PlanarGraspModule(L.LightningModule):
 
     def configure_optimizers(self):
         return configure_optim(self, torch.optim.Adam, self.hp.optim)
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        """A checkpoint that stores no value for an option whose default has since changed
+        (:attr:`earlier_defaults`) gets the value it was trained with back."""
+        stored = checkpoint.get("hyper_parameters") or {}
+        flat = {v: k for k, v in self.hparams_class.flat_names().items()}
+        restore: dict[str, dict] = {}
+        for (group, name), value in self.earlier_defaults.items():
+            grouped = stored.get(group)
+            if not (isinstance(grouped, dict) and name in grouped) and flat.get((group, name), name) not in stored:
+                restore.setdefault(group, {})[name] = value
+        if restore:
+            values = self.hp.as_dict()
+            for group, fields in restore.items():
+                values[group].update(fields)
+            self.hp = self.hparams_class.from_config(values, "model")
+            self.hparams.update(self.hp.as_dict())
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["zoo_model"] = self.zoo_name
