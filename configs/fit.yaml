@@ -16,6 +16,7 @@ run_dir: null           # set to pin the run directory
 resume: null            # fit: resume the run in this directory from its checkpoints/last.ckpt, with its own config
 ckpt_path: null         # fit: resume from this checkpoint (in RUN/checkpoints/: as resume=RUN, from that file)
 ckpt: null              # test: checkpoint to evaluate
+test_best: false        # fit: then test the best checkpoint (by monitor.metric on validation): test_metrics.json, test_items.csv
 monitor:
   metric: val/acc       # what the best checkpoint is chosen by
   mode: max

@@ -7,7 +7,7 @@ import lightning as L
 import numpy as np
 import torch
 
-__all__ = ["RNGState"]
+__all__ = ["RNGState", "Plateau", "TestItems"]
 
 
 class RNGState(L.Callback):
@@ -45,3 +45,141 @@ class RNGState(L.Callback):
         random.setstate((version, tuple(internal), gauss))
         if "cuda" in state and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(state["cuda"])
+
+
+class Plateau(L.Callback):
+    """Stop training once the monitored validation metric has reached a plateau.
+
+    After each validation (the sanity check excluded) the value of ``monitor`` is appended to a
+    history. Once at least ``min_epochs`` epochs are complete and the history holds ``patience``
+    values, training stops when the last ``patience`` values span less than ``min_delta``
+    (``max - min < min_delta``; with the defaults: the accuracy moved by less than 1 point over
+    the last 3 validations). The history is kept in checkpoints, so a resumed run applies the
+    rule to the whole run. Values are recorded to 6 decimals, so a float32 metric that moved by
+    exactly ``min_delta`` (e.g. 0.50 -> 0.51) is not taken for a plateau by rounding.
+
+    At the end of fit ``dirpath/convergence.json`` (when ``dirpath`` is given) records
+    ``converged`` (true: the rule stopped the run or held at its last validation; false: it ran to
+    the end of its schedule without reaching a plateau), the epoch it stopped after, the rule and the
+    history; :meth:`summary` returns the same dict.
+    """
+
+    FILE = "convergence.json"
+
+    def __init__(self, monitor: str = "val/acc", min_delta: float = 0.01, patience: int = 3, min_epochs: int = 1,
+                 dirpath: str | None = None):
+        from zoo.errors import check
+
+        check(isinstance(monitor, str) and bool(monitor), "callbacks.plateau.monitor",
+              f"expected a logged metric name such as val/acc, got {monitor!r}")
+        check(float(min_delta) > 0, "callbacks.plateau.min_delta", f"must be > 0, got {min_delta}")
+        check(int(patience) >= 2, "callbacks.plateau.patience", f"must be >= 2 validations, got {patience}")
+        check(int(min_epochs) >= 0, "callbacks.plateau.min_epochs", f"must be >= 0, got {min_epochs}")
+        self.monitor, self.min_delta = monitor, float(min_delta)
+        self.patience, self.min_epochs = int(patience), int(min_epochs)
+        self.dirpath = dirpath
+        self.history: list[list[float]] = []       # [epoch, value] per validation
+        self.converged = False
+        self.stopped_epoch: int | None = None
+
+    def plateaued(self, values: list[float]) -> bool:
+        """Whether the last ``patience`` of ``values`` span less than ``min_delta``."""
+        if len(values) < self.patience:
+            return False
+        last = values[-self.patience:]
+        return max(last) - min(last) < self.min_delta
+
+    def on_validation_end(self, trainer, pl_module) -> None:
+        if trainer.sanity_checking:
+            return
+        value = trainer.callback_metrics.get(self.monitor)
+        if value is None:
+            from zoo.errors import ConfigError
+
+            raise ConfigError("callbacks.plateau.monitor", f"{self.monitor!r} was not logged; logged: "
+                                                           f"{', '.join(sorted(trainer.callback_metrics))}")
+        epoch = int(trainer.current_epoch)
+        self.history.append([epoch, round(float(value), 6)])    # float32 logging noise off: 0.51 is 0.51
+        if epoch + 1 >= self.min_epochs and self.plateaued([v for _, v in self.history]):
+            self.converged = True
+            self.stopped_epoch = epoch
+            trainer.should_stop = True
+
+    def summary(self) -> dict:
+        return {"converged": self.converged, "stopped_epoch": self.stopped_epoch,
+                "epochs_validated": len({e for e, _ in self.history}),
+                "rule": {"monitor": self.monitor, "min_delta": self.min_delta, "patience": self.patience,
+                         "min_epochs": self.min_epochs},
+                "history": [{"epoch": e, self.monitor: v} for e, v in self.history]}
+
+    def on_fit_end(self, trainer, pl_module) -> None:
+        if self.dirpath and trainer.is_global_zero:
+            import json
+            from pathlib import Path
+
+            out = Path(self.dirpath)
+            out.mkdir(parents=True, exist_ok=True)
+            (out / self.FILE).write_text(json.dumps(self.summary(), indent=1) + "\n")
+
+    def state_dict(self) -> dict:
+        return {"history": [list(h) for h in self.history], "converged": self.converged,
+                "stopped_epoch": self.stopped_epoch}
+
+    def load_state_dict(self, state: dict) -> None:
+        if state:
+            self.history = [[int(e), float(v)] for e, v in state.get("history", [])]
+            self.converged = bool(state.get("converged", False))
+            self.stopped_epoch = state.get("stopped_epoch")
+
+
+class TestItems(L.Callback):
+    """Per-image test results: ``path`` gets one CSV row per test image.
+
+    Columns: ``item`` (position in the test split), ``id`` (the image's id, from the batch's
+    ``meta``), one 0/1 column per metric of the module's ``test_metrics`` collection (keys as
+    :func:`zoo.metrics.rectangle_accuracy_collection` names them: ``acc_iou25`` ... at 30°,
+    ``acc_iou25_ang15`` ...), computed by each metric's own
+    :meth:`~zoo.metrics.rectangle.RectangleAccuracy.hits`, and the top-1 grasp ``cx, cy, angle,
+    width, jaw, quality`` (network-input pixels, radians; empty when no grasp was above the
+    threshold). The module's ``test_step`` must return ``{"grasps": (B, N, 6)}`` ranked best first.
+    One process only: each DDP rank would see a shard of the split.
+    """
+
+    GRASP = ("cx", "cy", "angle", "width", "jaw", "quality")
+
+    def __init__(self, path: str):
+        self.path = path
+        self.rows: list[dict] = []
+        self.keys: list[str] = []
+
+    def on_test_start(self, trainer, pl_module) -> None:
+        if trainer.world_size > 1:
+            from zoo.errors import ConfigError
+
+            raise ConfigError("test_best", f"per-image test results need one process, the trainer has {trainer.world_size}")
+        self.rows = []
+        self.keys = list(pl_module.test_metrics.keys(keep_base=True))
+
+    def on_test_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0) -> None:
+        top = outputs["grasps"][:, 0]
+        gts = batch["grasps"]
+        hits = {k: pl_module.test_metrics[k].hits(top[:, :5], gts).cpu().numpy() for k in self.keys}
+        ids = (batch.get("meta") or {}).get("id") or [""] * top.shape[0]
+        rows = top.detach().cpu().double().numpy()
+        for i in range(top.shape[0]):
+            row = {"item": len(self.rows), "id": ids[i]}
+            row.update({k: int(bool(h[i])) for k, h in hits.items()})
+            row.update({g: ("" if not np.isfinite(rows[i, j]) else f"{rows[i, j]:.6g}") for j, g in enumerate(self.GRASP)})
+            self.rows.append(row)
+
+    def on_test_end(self, trainer, pl_module) -> None:
+        import csv
+        from pathlib import Path
+
+        out = Path(self.path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fields = list(self.rows[0]) if self.rows else ["item", "id"]
+        with open(out, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields)
+            w.writeheader()
+            w.writerows(self.rows)

@@ -7,6 +7,7 @@ image_size: 300
 batch_size: 8
 num_workers: 1
 seed: ${seed}
+test_seed: null        # seed of the test scenes (null: seed); pin it to test every seed on the same images
 n_train: 2000
 n_val: 200
 n_test: 200

@@ -39,6 +39,12 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
             crop of native pixels; Jacquard: the whole image resized to this side.
         batch_size, num_workers: loader settings (workers are persistent).
         seed: seed of the generator (and of the splits of file-based sources).
+        test_seed: synthetic source only: seed of the generator that draws the test scenes
+            (``None``: ``seed``, the same generator as train and val). Setting it makes the test
+            images the same for every ``seed``, so runs of different seeds are compared on the
+            same images (a seed study); the test scenes keep their indices after train and val,
+            so with ``test_seed == seed`` they are exactly those of ``test_seed=None``. File-based
+            sources draw the test part with the split's ``seed`` and refuse another ``test_seed``.
         n_train, n_val, n_test: split sizes for the synthetic source.
         augment: ``rotate`` (max degrees, uniform ±), ``scale`` ([lo, hi]), ``shift`` (max pixels);
             applied to training samples only, image and rectangles together.
@@ -71,6 +77,7 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
         batch_size: int = 8,
         num_workers: int = 1,
         seed: int = 0,
+        test_seed: int | None = None,
         n_train: int = 2000,
         n_val: int = 200,
         n_test: int = 200,
@@ -98,7 +105,12 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
             check(int(n) >= 1, f"data.{key}", f"must be >= 1, got {n}")
         check(crop in CROPS, "data.crop", f"must be one of {list(CROPS)}, got {crop!r}")
         check_settings(split, folds, fold, val_fraction, test_fraction)
+        check(test_seed is None or (isinstance(test_seed, int) and not isinstance(test_seed, bool)), "data.test_seed",
+              f"must be an integer or null, got {test_seed!r}")
         if source != "synthetic":
+            check(test_seed is None or int(test_seed) == int(seed), "data.test_seed",
+                  f"is for the synthetic source (its own generator for the test scenes); {source} draws the test part "
+                  f"with the split's seed ({seed}): leave test_seed null")
             check(root is not None and str(root) != "", "data.root",
                   f"is required for source={source}: the folder of your {source.capitalize()} copy (data.root=/path)")
             check(Path(root).is_dir(), "data.root", f"not a directory: {root}")
@@ -118,6 +130,7 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
         check(aug["shift"] >= 0, "data.augment.shift", f"must be >= 0 pixels, got {aug['shift']}")
         self.source, self.input, self.image_size = source, input, int(image_size)
         self.batch_size, self.num_workers, self.seed = int(batch_size), int(num_workers), int(seed)
+        self.test_seed = self.seed if test_seed is None else int(test_seed)
         self.sizes = {"train": int(n_train), "val": int(n_val), "test": int(n_test)}
         self.augment = aug
         self.generator_kwargs = dict(generator or {})
@@ -155,12 +168,15 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
             gen = self.generator_factory(**kwargs)
         except (TypeError, ValueError) as exc:
             raise ConfigError("data.generator", str(exc)) from None
+        test_gen = gen
+        if self.test_seed != self.seed:
+            test_gen = self.generator_factory(**{**kwargs, "seed": self.test_seed})
         out, start = {}, 0
         for split in ("train", "val", "test"):
             idx = range(start, start + self.sizes[split])
             start += self.sizes[split]
             out[split] = SyntheticPlanarDataset(
-                gen, idx, image_size=self.image_size, input=self.input, augment=self.augment, train=split == "train",
+                test_gen if split == "test" else gen, idx, image_size=self.image_size, input=self.input, augment=self.augment, train=split == "train",
                 crop=self.crop,
             )
         return out

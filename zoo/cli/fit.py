@@ -65,7 +65,12 @@ def fit_run(cfg, choices: dict, extra_callbacks: list | None = None, resumed: di
             record_resume(run_dir, cfg.ckpt_path, resumed["changed"])
     else:
         write_run_config(cfg, "fit")
-    trainer = build_trainer(cfg, extra_callbacks)
+    extra = list(extra_callbacks or [])
+    if cfg.get("test_best"):
+        from zoo.callbacks import TestItems
+
+        extra.append(TestItems(str(run_dir / TEST_ITEMS)))
+    trainer = build_trainer(cfg, extra)
     try:
         trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
     except SystemExit:
@@ -73,16 +78,62 @@ def fit_run(cfg, choices: dict, extra_callbacks: list | None = None, resumed: di
             raise
         raise Interrupted(_interrupted_line(trainer, run_dir)) from None
     metrics = scalar_metrics(trainer, "val/")
-    ckpt_cb = trainer.checkpoint_callback
+    ckpt_cb = _best_checkpointer(trainer, cfg)
     summary = {
         "run_dir": str(run_dir),
         "best_checkpoint": getattr(ckpt_cb, "best_model_path", "") or None,
         "last_checkpoint": str(run_dir / "checkpoints" / "last.ckpt") if (run_dir / "checkpoints" / "last.ckpt").is_file() else None,
         "epochs": trainer.current_epoch,
         "val": metrics,
+        "logged": scalar_metrics(trainer, ""),
     }
+    plateau = _plateau(trainer)
+    if plateau is not None:
+        summary["converged"] = plateau.converged
+        summary["stopped_epoch"] = plateau.stopped_epoch
+    if cfg.get("test_best"):
+        summary.update(_test_best(trainer, model, datamodule, cfg, summary["best_checkpoint"], run_dir))
     (run_dir / "fit_summary.json").write_text(json.dumps(summary, indent=2))
     return trainer, summary
+
+
+TEST_ITEMS = "test_items.csv"
+
+
+def _best_checkpointer(trainer, cfg):
+    """The ``ModelCheckpoint`` that keeps the best checkpoint by ``monitor.metric`` (else Lightning's first one)."""
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    want = str((cfg.get("monitor") or {}).get("metric") or "")
+    for cb in trainer.callbacks:
+        if isinstance(cb, ModelCheckpoint) and cb.monitor == want:
+            return cb
+    return trainer.checkpoint_callback
+
+
+def _plateau(trainer):
+    from zoo.callbacks import Plateau
+
+    return next((cb for cb in trainer.callbacks if isinstance(cb, Plateau)), None)
+
+
+def _test_best(trainer, model, datamodule, cfg, best: str | None, run_dir: Path) -> dict:
+    """``test_best=true``: test the best checkpoint (chosen on validation by ``monitor.metric``, never on
+    test); writes ``test_metrics.json`` and (the :class:`~zoo.callbacks.TestItems` callback)
+    ``test_items.csv``; returns the summary's ``test``, ``test_checkpoint``, ``test_items`` and ``test_set``."""
+    metric = (cfg.get("monitor") or {}).get("metric")
+    if not best or not Path(best).is_file():
+        raise ConfigError("test_best", f"no best checkpoint by monitor.metric={metric!r} was written in {run_dir} "
+                                       "(is the metric logged at validation?)")
+    trainer.test(model, datamodule=datamodule, ckpt_path=best, verbose=False)
+    test = scalar_metrics(trainer, "test/")
+    dm = datamodule
+    test_set = {"source": getattr(dm, "source", None), "seed": getattr(dm, "test_seed", getattr(dm, "seed", None)),
+                "n": len(dm.datasets["test"]) if getattr(dm, "datasets", None) and "test" in dm.datasets else None,
+                "image_size": getattr(dm, "image_size", None)}
+    out = {"test": test, "test_checkpoint": str(best), "test_items": str(run_dir / TEST_ITEMS), "test_set": test_set}
+    (run_dir / "test_metrics.json").write_text(json.dumps({"ckpt": str(best), "test": test, "test_set": test_set}, indent=2))
+    return out
 
 
 def _key(override: str) -> str:
@@ -206,9 +257,14 @@ def _trial(cfg, choices: dict, trial, metric: str) -> tuple[float, dict]:
     from optuna_integration import PyTorchLightningPruningCallback
 
     trainer, summary = fit_run(cfg, choices, [PyTorchLightningPruningCallback(trial, monitor=metric)])
-    value = trainer.callback_metrics.get(metric)
+    logged = summary["logged"]          # at the end of fit (before any test of the best checkpoint)
+    value = logged.get(metric)
     if value is None:
-        raise ConfigError("spec.metric", f"{metric!r} was not logged; logged: {', '.join(sorted(trainer.callback_metrics))}")
+        raise ConfigError("spec.metric", f"{metric!r} was not logged; logged: {', '.join(sorted(logged))}")
+    for key in ("converged", "stopped_epoch", "test", "test_items", "test_checkpoint", "test_set"):
+        if key in summary:
+            trial.set_user_attr(key, summary[key])
+    trial.set_user_attr("epochs", summary["epochs"])
     return float(value), summary["val"]
 
 

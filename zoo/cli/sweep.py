@@ -14,7 +14,7 @@ from zoo.cli.common import UsageError, Verb, quiet_libraries
 from zoo.errors import ConfigError
 from zoo.sweep import default_storage, find_spec, load_spec, load_study, open_storage, open_study, override_value, \
     run_worker, run_workers, write_report
-from zoo.sweep.spec import first_value
+from zoo.sweep.spec import config_overrides, first_value
 from zoo.sweep.storage import counts
 
 __all__ = ["VERB", "run", "parse", "compose_for", "trial_runner", "sweepable_verbs", "report_command"]
@@ -97,7 +97,7 @@ def run(argv: list[str]) -> int:
         runner.compose(spec.overrides() + [f"{key}={override_value(first_value(spec, key))}"])
     if spec.sampler["type"] == "repeat":    # and so is a repeat configuration's key
         for cfg in spec.sampler["configs"]:
-            runner.compose(spec.overrides() + [f"{k}={override_value(v)}" for k, v in cfg.items()])
+            runner.compose(spec.overrides() + config_overrides(cfg))
     if opts["worker"] is not None:
         res = run_worker(spec, storage_url, runner, opts["worker"])
         print(json.dumps(res))

@@ -66,6 +66,13 @@ class RectangleAccuracy(Metric):
 
     def update(self, preds: torch.Tensor, gts: torch.Tensor) -> None:
         """Count one batch: ``preds (B, 5)`` or ``(B, N, 5)``, ``gts (B, G, 5)`` NaN-padded."""
+        hit = self.hits(preds, gts)
+        self.correct += hit.sum().to(self.correct.device)
+        self.total += hit.shape[0]
+
+    def hits(self, preds: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
+        """Per image of the batch, whether its top-1 grasp is correct: a ``(B,)`` bool tensor
+        (what :meth:`update` counts; the metric's state is not changed)."""
         preds = torch.as_tensor(preds)
         gts = torch.as_tensor(gts)
         if preds.ndim == 3:
@@ -77,10 +84,7 @@ class RectangleAccuracy(Metric):
         if gts.ndim != 3 or gts.shape[-1] != 5 or gts.shape[0] != preds.shape[0]:
             raise ValueError(
                 f"gts must have shape (B, G, 5) with B={preds.shape[0]}, got {tuple(gts.shape)}")
-        hit = rect_match_batch(preds, gts.to(preds.device), iou=self.iou_threshold,
-                               angle=self.angle_threshold)
-        self.correct += hit.sum().to(self.correct.device)
-        self.total += preds.shape[0]
+        return rect_match_batch(preds, gts.to(preds.device), iou=self.iou_threshold, angle=self.angle_threshold)
 
     def compute(self) -> torch.Tensor:
         """Accuracy as a float tensor; 0 when nothing has been counted."""

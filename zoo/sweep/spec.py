@@ -8,9 +8,10 @@ from pathlib import Path
 from zoo.errors import ConfigError
 
 __all__ = ["Spec", "load_spec", "find_spec", "trial_overrides", "override_value", "hydra_quote", "first_value",
-           "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
+           "config_overrides", "test_column", "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
 
-FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb")
+FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb",
+          "test", "claims")
 PARAM_TYPES = ("float", "int", "categorical")
 PARAM_FIELDS = {"type", "low", "high", "log", "step", "choices"}
 SAMPLERS = ("tpe", "grid", "repeat", "random")
@@ -36,13 +37,26 @@ class Spec:
     size: str = "smoke"
     extra: list[str] = field(default_factory=list)
     verb: str = "fit"
+    test: bool = False
+    claims: list[dict] = field(default_factory=list)
 
     @property
     def root(self) -> Path:
         return self.path.parent
 
     def overrides(self) -> list[str]:
-        return list(self.base) + list(self.sizes.get(self.size, [])) + list(self.extra)
+        return list(self.base) + list(self.sizes.get(self.size, [])) + list(self.extra) + self.test_overrides()
+
+    def test_overrides(self) -> list[str]:
+        """``test: true``: every trial then tests its best checkpoint, chosen on validation by the
+        spec's metric and direction (``zoo fit test_best=true``: ``test_items.csv`` per run)."""
+        if not self.test:
+            return []
+        return ["test_best=true", f"monitor.metric={self.metric}", f"monitor.mode={'max' if self.direction == 'maximize' else 'min'}"]
+
+    def config_names(self) -> list[str]:
+        """The name of each configuration of a repeat sampler (its ``name`` key, else ``config I``)."""
+        return [str(c.get("name", f"config {i}")) for i, c in enumerate(self.sampler.get("configs") or [])]
 
     def grid(self) -> dict | None:
         """The search space of a grid/repeat sampler (param -> list of values); ``None`` for TPE."""
@@ -170,6 +184,12 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
             raise _err("sampler.seeds", "expected a non-empty list of integer seeds")
         if len(set(seeds)) != len(seeds):
             raise _err("sampler.seeds", f"has repeated seeds: {seeds}")
+        names = [c["name"] for c in configs if "name" in c]
+        for i, c in enumerate(configs):
+            if "name" in c and (not isinstance(c["name"], str) or not c["name"]):
+                raise _err(f"sampler.configs[{i}].name", f"expected a non-empty string, got {c['name']!r}")
+        if len(set(names)) != len(names):
+            raise _err("sampler.configs", f"has repeated names: {sorted(n for n in names if names.count(n) > 1)[0]!r}")
     metric = raw.get("metric", "val/acc")
     if not isinstance(metric, str) or not metric:
         raise _err("metric", f"expected a logged metric name such as val/acc, got {metric!r}")
@@ -195,9 +215,73 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
     verb = raw.get("verb", "fit")
     if not isinstance(verb, str) or (verbs is not None and verb not in verbs):
         raise _err("verb", f"expected one of {', '.join(verbs or ('a verb name',))}, got {verb!r}")
+    test = raw.get("test", False)
+    if not isinstance(test, bool):
+        raise _err("test", f"expected true or false, got {test!r}")
+    if test and verb != "fit":
+        raise _err("test", f"testing each trial's best checkpoint is for verb fit, the spec's verb is {verb!r}")
+    claims = _check_claims(raw.get("claims"), sampler)
     return Spec(path=path, study=name, base=_overrides(raw.get("base"), "base"), space=space, metric=metric,
                 direction=direction, sampler=dict(sampler), pruner=pruner, trials=trials, sizes=sizes, size=size,
-                extra=list(extra or []), verb=verb)
+                extra=list(extra or []), verb=verb, test=test, claims=claims)
+
+
+CLAIM_FIELDS = ("name", "a", "b", "metric")
+
+
+def _check_claims(raw, sampler: dict) -> list[dict]:
+    """``claims: [{name, a, b, metric}]``: configuration ``a`` beats ``b`` on a test metric (``iou_0.25``
+    or a test_items column such as ``acc_iou25`` / ``acc_iou25_ang15``); ``a`` and ``b`` are names of
+    the repeat sampler's configurations. The report tests each on the same test images."""
+    if raw is None:
+        return []
+    if not isinstance(raw, list) or not all(isinstance(c, dict) for c in raw):
+        raise _err("claims", "expected a list of {name, a, b, metric} mappings")
+    if sampler["type"] != "repeat":
+        raise _err("claims", "compare named configurations, which a repeat sampler's configs give (name: ...)")
+    names = {c.get("name") for c in sampler["configs"]}
+    out = []
+    for i, c in enumerate(raw):
+        unknown = set(c) - set(CLAIM_FIELDS)
+        if unknown:
+            raise _err(f"claims[{i}].{sorted(unknown)[0]}", f"unknown field; expected one of {', '.join(CLAIM_FIELDS)}")
+        for k in ("a", "b"):
+            if c.get(k) not in names or c.get(k) is None:
+                raise _err(f"claims[{i}].{k}", f"expected the name of a configuration ({', '.join(sorted(n for n in names if n))}), "
+                                               f"got {c.get(k)!r}")
+        if c["a"] == c["b"]:
+            raise _err(f"claims[{i}]", f"compares {c['a']!r} with itself")
+        metric = c.get("metric", "iou_0.25")
+        if not isinstance(metric, str) or test_column(metric) is None:
+            raise _err(f"claims[{i}].metric", f"expected a test metric such as iou_0.25, iou_0.45, angle_15 or "
+                                              f"acc_iou25_ang15, got {metric!r}")
+        out.append({"name": str(c.get("name") or f"{c['a']} vs {c['b']}"), "a": c["a"], "b": c["b"], "metric": metric})
+    return out
+
+
+def test_column(metric: str) -> str | None:
+    """A claim's metric -> the column of ``test_items.csv`` (``None`` if it names none).
+
+    ``iou_0.25`` .. (IoU threshold, angle 30°) -> ``acc_iou25``; ``angle_15`` (IoU 0.25) ->
+    ``acc_iou25_ang15``; ``iou_0.30_angle_15`` -> ``acc_iou30_ang15``; a column name is itself."""
+    import re
+
+    m = re.fullmatch(r"acc_iou(\d{2})(?:_ang(\d{1,2}))?", metric)
+    if m:
+        return metric
+    m = re.fullmatch(r"(?:iou_(0?\.\d+))?(?:_?angle_(\d{1,2}))?", metric)
+    if not m or not (m.group(1) or m.group(2)):
+        return None
+    iou = round(float(m.group(1)) * 100) if m.group(1) else 25
+    deg = int(m.group(2)) if m.group(2) else 30
+    if not 0 < iou < 100 or not 0 < deg <= 90:
+        return None
+    return f"acc_iou{iou}" + ("" if deg == 30 else f"_ang{deg}")
+
+
+def config_overrides(config: dict) -> list[str]:
+    """A repeat configuration as overrides (its ``name`` is a label, not a config key)."""
+    return [f"{k}={override_value(v)}" for k, v in config.items() if k != "name"]
 
 
 def override_value(v) -> str:
@@ -230,7 +314,7 @@ def trial_overrides(spec: Spec, trial) -> tuple[list[str], dict]:
         i = trial.suggest_categorical("config", grid["config"])
         seed = trial.suggest_categorical("seed", grid["seed"])
         params = dict(spec.sampler["configs"][i])
-        return [f"{k}={override_value(v)}" for k, v in params.items()] + [f"seed={seed}"], {**params, "seed": seed}
+        return config_overrides(params) + [f"seed={seed}"], {**params, "seed": seed}
     params = {}
     for key, p in spec.space.items():
         if grid is not None:

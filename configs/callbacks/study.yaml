@@ -1,0 +1,12 @@
+# Study runs: checkpoints, no progress bar, and stop on a plateau of the validation metric
+# (zoo.callbacks.Plateau: the last `patience` validations span less than `min_delta`);
+# the run directory's convergence.json says whether the run converged or hit max_epochs.
+defaults:
+  - minimal
+plateau:
+  _target_: zoo.callbacks.Plateau
+  monitor: ${monitor.metric}
+  min_delta: 0.01       # 1 point of accuracy
+  patience: 3           # validations
+  min_epochs: 3
+  dirpath: ${run_dir}

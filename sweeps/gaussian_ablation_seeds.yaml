@@ -1,0 +1,51 @@
+# The Gaussian-GCNN ablation (issue 18) over seeds, tested on the same images: eight rows (the six
+# Gaussian-GCNN variants, GR-ConvNet, GG-CNN), each over seeds 0, 1, 2. Every trial stops on a
+# plateau of val/acc (callbacks=study), then tests its best checkpoint (chosen on validation;
+# test: true) and writes test_items.csv, per-image correctness for the paired tests of `claims`.
+# The test scenes come from data.test_seed=0 whatever the trial's seed (train/val follow the seed).
+#   python -m zoo sweep sweeps/gaussian_ablation_seeds.yaml size=smoke
+#   python -m zoo sweep report sweeps/gaussian_ablation_seeds.yaml size=smoke
+study: gaussian_ablation_seeds
+base: [callbacks=study, logger=csv, data.test_seed=0]
+metric: val/acc
+direction: maximize
+test: true
+sampler:
+  type: repeat
+  seeds: [0, 1, 2]
+  configs:
+    - {name: baseline, model: gaussian_gcnn, model.glff: false, model.ggt: false, model.dcn: false}
+    - {name: glff, model: gaussian_gcnn, model.glff: true, model.ggt: false, model.dcn: false}
+    - {name: ggt, model: gaussian_gcnn, model.glff: false, model.ggt: true, model.dcn: false}
+    - {name: dcn, model: gaussian_gcnn, model.glff: false, model.ggt: false, model.dcn: true}
+    - {name: glff_ggt, model: gaussian_gcnn, model.glff: true, model.ggt: true, model.dcn: false}
+    - {name: full, model: gaussian_gcnn, model.glff: true, model.ggt: true, model.dcn: true}
+    - {name: grconvnet, model: grconvnet}
+    - {name: ggcnn, model: ggcnn}
+pruner: {type: none}
+trials: 24
+claims:
+  # (a) GLFF alone gives the larger gain at the standard threshold
+  - {name: "(a) GLFF helps at IoU 0.25", a: glff, b: baseline, metric: iou_0.25}
+  - {name: "(a) GLFF gains more than GGT at IoU 0.25", a: glff, b: ggt, metric: iou_0.25}
+  # (b) GGT alone degrades more slowly as IoU tightens
+  - {name: "(b) GGT helps at IoU 0.45", a: ggt, b: baseline, metric: iou_0.45}
+  # (c) GLFF+GGT+DCN is best at every threshold
+  - {name: "(c) full > baseline, IoU 0.25", a: full, b: baseline, metric: iou_0.25}
+  - {name: "(c) full > baseline, IoU 0.45", a: full, b: baseline, metric: iou_0.45}
+  - {name: "(c) full > glff, IoU 0.25", a: full, b: glff, metric: iou_0.25}
+  - {name: "(c) full > glff, IoU 0.45", a: full, b: glff, metric: iou_0.45}
+  - {name: "(c) full > ggt, IoU 0.25", a: full, b: ggt, metric: iou_0.25}
+  - {name: "(c) full > ggt, IoU 0.45", a: full, b: ggt, metric: iou_0.45}
+  - {name: "(c) full > dcn, IoU 0.25", a: full, b: dcn, metric: iou_0.25}
+  - {name: "(c) full > dcn, IoU 0.45", a: full, b: dcn, metric: iou_0.45}
+  - {name: "(c) full > glff_ggt, IoU 0.25", a: full, b: glff_ggt, metric: iou_0.25}
+  - {name: "(c) full > glff_ggt, IoU 0.45", a: full, b: glff_ggt, metric: iou_0.45}
+  - {name: "(c) full > grconvnet, IoU 0.25", a: full, b: grconvnet, metric: iou_0.25}
+  - {name: "(c) full > grconvnet, IoU 0.45", a: full, b: grconvnet, metric: iou_0.45}
+  - {name: "(c) full > ggcnn, IoU 0.25", a: full, b: ggcnn, metric: iou_0.25}
+  - {name: "(c) full > ggcnn, IoU 0.45", a: full, b: ggcnn, metric: iou_0.45}
+sizes:
+  smoke: [trainer=debug, trainer.max_epochs=2, callbacks.plateau.min_epochs=1, callbacks.plateau.patience=2, data.n_train=8, data.n_val=4, data.n_test=4, data.batch_size=4, data.num_workers=0, data.image_size=64]
+  # cpu: the converging 2-core protocol of issue 18 item 2 (data preset, image size, scene counts,
+  #      schedule, plateau rule, n_test >= 500), chosen by the integrator

@@ -1,0 +1,229 @@
+"""Study runs (issue 18): the plateau early-stopping rule, per-image test results of a trial's best
+checkpoint (test_best / spec ``test: true``), the fixed test split of a seed study, and named repeat
+configurations that switch the model group."""
+import csv
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
+import torch
+import yaml
+
+from zoo.callbacks import Plateau
+from zoo.errors import ConfigError
+
+
+def _feed(cb: Plateau, values, sanity: bool = False):
+    """Run ``cb`` over validations that log ``values`` (one per epoch); the epoch index it stopped after, or None."""
+    trainer = SimpleNamespace(sanity_checking=sanity, callback_metrics={}, current_epoch=0, should_stop=False,
+                              is_global_zero=True)
+    for epoch, v in enumerate(values):
+        trainer.current_epoch = epoch
+        trainer.callback_metrics = {"val/acc": torch.tensor(v)}
+        cb.on_validation_end(trainer, None)
+        if trainer.should_stop:
+            return epoch
+    return None
+
+
+def test_plateau_stops_when_the_last_three_span_less_than_one_point():
+    cb = Plateau(monitor="val/acc", min_delta=0.01, patience=3, min_epochs=1)
+    #            rising ....................  then within 0.009 for 3 validations
+    stopped = _feed(cb, [0.10, 0.30, 0.50, 0.600, 0.605, 0.609, 0.70])
+    assert stopped == 5 and cb.converged and cb.stopped_epoch == 5
+    assert [v for _, v in cb.history] == pytest.approx([0.10, 0.30, 0.50, 0.600, 0.605, 0.609])
+
+
+def test_plateau_needs_a_span_below_min_delta_not_equal_to_it():
+    cb = Plateau(min_delta=0.01, patience=3)
+    assert _feed(cb, [0.5, 0.51, 0.5, 0.51, 0.5]) is None         # span exactly 0.01 each time
+    assert not cb.converged and cb.stopped_epoch is None
+    assert cb.plateaued([0.5, 0.505, 0.509]) and not cb.plateaued([0.5, 0.505])
+
+
+def test_plateau_waits_for_min_epochs_and_ignores_the_sanity_check():
+    cb = Plateau(min_delta=0.01, patience=3, min_epochs=5)
+    assert _feed(cb, [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]) == 4           # flat from the start: stops after epoch 5 (index 4)
+    cb = Plateau(patience=2)
+    assert _feed(cb, [0.0], sanity=True) is None and cb.history == []
+
+
+def test_plateau_history_survives_a_resume(tmp_path):
+    cb = Plateau(patience=3, dirpath=str(tmp_path))
+    assert _feed(cb, [0.1, 0.4, 0.60]) is None
+    resumed = Plateau(patience=3, dirpath=str(tmp_path))
+    resumed.load_state_dict(cb.state_dict())
+    trainer = SimpleNamespace(sanity_checking=False, callback_metrics={"val/acc": torch.tensor(0.601)}, current_epoch=3,
+                              should_stop=False, is_global_zero=True)
+    resumed.on_validation_end(trainer, None)
+    assert not trainer.should_stop                                  # 0.4, 0.60, 0.601 span 0.2
+    trainer.current_epoch, trainer.callback_metrics = 4, {"val/acc": torch.tensor(0.604)}
+    resumed.on_validation_end(trainer, None)
+    assert trainer.should_stop and resumed.converged               # 0.60, 0.601, 0.604
+    resumed.on_fit_end(trainer, None)
+    rec = json.loads((tmp_path / "convergence.json").read_text())
+    assert rec["converged"] is True and rec["stopped_epoch"] == 4 and len(rec["history"]) == 5
+    assert rec["rule"] == {"monitor": "val/acc", "min_delta": 0.01, "patience": 3, "min_epochs": 1}
+
+
+def test_plateau_refuses_bad_settings_and_a_metric_not_logged():
+    with pytest.raises(ConfigError, match="callbacks.plateau.patience"):
+        Plateau(patience=1)
+    with pytest.raises(ConfigError, match="callbacks.plateau.min_delta"):
+        Plateau(min_delta=0)
+    cb = Plateau(monitor="val/nope")
+    trainer = SimpleNamespace(sanity_checking=False, callback_metrics={"val/acc": torch.tensor(0.1)}, current_epoch=0,
+                              should_stop=False)
+    with pytest.raises(ConfigError, match="val/nope"):
+        cb.on_validation_end(trainer, None)
+
+
+def test_plateau_stops_a_lightning_run(tmp_path):
+    """A real Trainer: a module whose val/acc follows a script; the run stops on the plateau."""
+    import lightning as L
+
+    script = [0.1, 0.5, 0.700, 0.702, 0.705, 0.9, 0.9, 0.9]
+
+    class Scripted(L.LightningModule):
+        def __init__(self):
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+
+        def training_step(self, batch, i):
+            return (self.w - 1.0).pow(2).sum()
+
+        def validation_step(self, batch, i):
+            self.log("val/acc", script[self.current_epoch])
+
+        def configure_optimizers(self):
+            return torch.optim.SGD(self.parameters(), lr=0.1)
+
+    data = torch.utils.data.DataLoader(torch.zeros(2, 1), batch_size=1)
+    cb = Plateau(patience=3, min_epochs=1, dirpath=str(tmp_path))
+    trainer = L.Trainer(max_epochs=len(script), callbacks=[cb], logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0)
+    trainer.fit(Scripted(), data, data)
+    assert trainer.current_epoch == 5 and cb.converged              # stopped after epoch index 4
+    assert json.loads((tmp_path / "convergence.json").read_text())["converged"] is True
+    cb2 = Plateau(patience=3)
+    trainer = L.Trainer(max_epochs=3, callbacks=[cb2], logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0)
+    trainer.fit(Scripted(), data, data)
+    assert trainer.current_epoch == 3 and not cb2.converged         # hit max_epochs before a plateau
+
+
+def test_test_seed_fixes_the_test_scenes_whatever_the_seed():
+    from datamodules.planar import PlanarGraspDataModule
+
+    def ids(seed, test_seed):
+        dm = PlanarGraspDataModule(image_size=64, n_train=3, n_val=2, n_test=3, num_workers=0, seed=seed, test_seed=test_seed)
+        dm.setup()
+        return {k: [dm.datasets[k].load(i)["id"] for i in range(len(dm.datasets[k]))] for k in ("train", "test")}, dm
+
+    a, dm_a = ids(0, 7)
+    b, dm_b = ids(1, 7)
+    assert a["test"] == b["test"] == [f"synthetic-7-{i:06d}" for i in (5, 6, 7)] and a["train"] != b["train"]
+    assert torch.equal(dm_a.datasets["test"][1]["image"], dm_b.datasets["test"][1]["image"])
+    plain, _ = ids(3, None)                                          # null: the test scenes follow seed, as before
+    same, dm_s = ids(3, 3)
+    assert plain == same and plain["test"] == [f"synthetic-3-{i:06d}" for i in (5, 6, 7)]
+    with pytest.raises(ConfigError, match="data.test_seed"):
+        PlanarGraspDataModule(image_size=64, test_seed="a")
+
+
+def test_rectangle_hits_are_what_update_counts():
+    from zoo.metrics import RectangleAccuracy
+
+    gts = torch.tensor([[[10.0, 10.0, 0.0, 20.0, 10.0]], [[30.0, 30.0, 0.0, 20.0, 10.0]], [[5.0, 5.0, 0.0, 8.0, 4.0]]])
+    preds = torch.tensor([[10.0, 10.0, 0.1, 20.0, 10.0], [30.0, 30.0, 1.2, 20.0, 10.0], [float("nan")] * 5])
+    m = RectangleAccuracy()
+    assert m.hits(preds, gts).tolist() == [True, False, False]
+    m.update(preds, gts)
+    assert float(m.compute()) == pytest.approx(1 / 3)
+
+
+TINY = ["trainer=debug", "trainer.max_epochs=2", "trainer.limit_val_batches=2", "trainer.limit_test_batches=2",
+        "logger=csv", "data.n_train=4", "data.n_val=4", "data.n_test=6", "data.batch_size=4", "data.num_workers=0",
+        "data.image_size=64", "data.test_seed=5"]
+
+
+@pytest.mark.timeout(300)
+def test_sweep_trials_test_their_best_checkpoint_on_the_same_images(tmp_path):
+    """A repeat study with ``test: true``: named configurations switch the model group; each trial
+    tests its best checkpoint (by the spec's metric on validation) and writes test_items.csv, whose
+    column means are its test metrics; every trial's items are the same test images."""
+    import optuna
+
+    from zoo.cli import main
+    from zoo.sweep import default_storage, load_spec, open_storage
+
+    spec = {"base": ["callbacks=study", "callbacks.plateau.min_epochs=1", "callbacks.plateau.patience=2"],
+            "metric": "val/loss", "direction": "minimize", "pruner": {"type": "none"}, "test": True, "trials": 4,
+            "sampler": {"type": "repeat", "seeds": [0, 1],
+                        "configs": [{"name": "small", "model": "ggcnn"}, {"name": "gr", "model": "grconvnet", "model.channels": 4}]},
+            "claims": [{"a": "gr", "b": "small", "metric": "iou_0.30"}],
+            "sizes": {"smoke": TINY}}
+    path = tmp_path / "rep.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    loaded = load_spec(path)
+    assert loaded.claims == [{"name": "gr vs small", "a": "gr", "b": "small", "metric": "iou_0.30"}]
+    assert loaded.overrides()[-3:] == ["test_best=true", "monitor.metric=val/loss", "monitor.mode=min"]
+    assert main(["sweep", str(path)]) == 0
+    trials = optuna.load_study(study_name="rep", storage=open_storage(default_storage(tmp_path, "rep"))).get_trials()
+    assert len(trials) == 4 and all(t.state.name == "COMPLETE" for t in trials)
+    ids = set()
+    for t in trials:
+        run = Path(t.user_attrs["run_dir"])
+        cfg = yaml.safe_load((run / "config.yaml").read_text())
+        want = {0: "GGCNN", 1: "GRConvNet"}[t.params["config"]]
+        assert cfg["model"]["_target_"].endswith(want) and "name" not in cfg.get("model", {})
+        assert cfg["seed"] == t.params["seed"] and cfg["data"]["test_seed"] == 5
+        with open(run / "test_items.csv") as f:
+            rows = list(csv.DictReader(f))
+        assert [r["item"] for r in rows] == [str(i) for i in range(6)]
+        ids.add(tuple(r["id"] for r in rows))
+        test = t.user_attrs["test"]
+        for key in ("acc_iou25", "acc_iou45", "acc_iou25_ang15"):
+            assert test[f"test/{key}"] == pytest.approx(sum(int(r[key]) for r in rows) / 6)
+        summary = json.loads((run / "fit_summary.json").read_text())
+        best = summary["best_checkpoint"]
+        assert t.user_attrs["test_checkpoint"] == best and Path(best).parent == run / "checkpoints"
+        # the best checkpoint is the epoch of the lowest val/loss (the spec's metric and direction)
+        with open(run / "logs" / "metrics.csv") as f:
+            val = [(int(r["epoch"]), float(r["val/loss"])) for r in csv.DictReader(f) if r.get("val/loss")]
+        assert best.endswith(f"best-epoch{min(val, key=lambda e: e[1])[0]:03d}.ckpt")
+        assert t.user_attrs["converged"] in (True, False) and (run / "convergence.json").is_file()
+        assert t.user_attrs["test_set"] == {"source": "synthetic", "seed": 5, "n": 6, "image_size": 64}
+    assert ids == {tuple(f"synthetic-5-{i:06d}" for i in range(8, 14))}
+
+
+def test_spec_test_and_claims_are_checked(tmp_path):
+    from zoo.sweep import load_spec
+
+    base = {"metric": "val/acc", "sampler": {"type": "repeat", "seeds": [0], "configs": [{"name": "a"}, {"name": "b"}]}}
+
+    def load(**fields):
+        p = tmp_path / "s.yaml"
+        p.write_text(yaml.safe_dump({**base, **fields}))
+        return load_spec(p)
+
+    with pytest.raises(ConfigError, match=r"spec.test"):
+        load(test="yes")
+    with pytest.raises(ConfigError, match=r"spec.claims\[0\].b"):
+        load(claims=[{"a": "a", "b": "c"}])
+    with pytest.raises(ConfigError, match=r"spec.claims\[0\].metric"):
+        load(claims=[{"a": "a", "b": "b", "metric": "iou"}])
+    with pytest.raises(ConfigError, match=r"spec.sampler.configs"):
+        load(sampler={"type": "repeat", "seeds": [0], "configs": [{"name": "a"}, {"name": "a"}]})
+    assert load().test is False and load().config_names() == ["a", "b"]
+
+
+def test_shipped_seed_study_spec(root):
+    from zoo.sweep import load_spec
+
+    spec = load_spec(root / "sweeps" / "gaussian_ablation_seeds.yaml")
+    assert spec.test and spec.n_target() == 24 and spec.sampler["seeds"] == [0, 1, 2]
+    assert spec.config_names() == ["baseline", "glff", "ggt", "dcn", "glff_ggt", "full", "grconvnet", "ggcnn"]
+    assert "data.test_seed=0" in spec.base and "callbacks=study" in spec.base
+    assert {(c["a"], c["b"]) for c in spec.claims} >= {("glff", "baseline"), ("glff", "ggt"), ("ggt", "baseline")}
