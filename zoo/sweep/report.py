@@ -1,7 +1,10 @@
 """``zoo sweep report``: a study -> ``report.md`` (trials table, best configuration, tests) and PNG plots.
 
-Plots are drawn with OpenCV (already a dependency) by :func:`plot_points`: the optimisation
-history (metric per trial and the best so far) and, per parameter, parameter vs metric.
+Plots are drawn with matplotlib (Agg, :mod:`zoo.charts`): the optimisation history (metric per
+trial and the best so far) and, per parameter, parameter vs metric. Repeat and grid studies whose
+trials tested their best checkpoint (spec ``test: true``) also get the seed study of
+:mod:`zoo.sweep.seeds`: test accuracy per configuration over seeds, paired tests on the same test
+images, the spec's claims, learning curves and accuracy-vs-threshold curves.
 """
 from __future__ import annotations
 
@@ -13,9 +16,6 @@ from zoo.stats import compare_groups
 
 __all__ = ["write_report", "plot_points", "grid_table"]
 
-W, H, M = 640, 420, 60          # canvas and margin (px)
-
-
 def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
@@ -25,61 +25,15 @@ def _fmt(v) -> str:
 def plot_points(path: Path, title: str, xlabel: str, ylabel: str, xs: list, ys: list[float],
                 line: list[float] | None = None, labels: list[str] | None = None,
                 means: tuple[list, list[float]] | None = None) -> Path:
-    """Scatter of ``(xs, ys)`` on a white canvas, written as a PNG to ``path``.
+    """Scatter of ``(xs, ys)`` (matplotlib, Agg), written as a PNG to ``path``.
 
     ``line`` (one value per point) is drawn as a step line (e.g. the best value so far);
-    ``means`` ``(mx, my)`` as a polyline with rings (e.g. the mean per value); ``labels`` name
+    ``means`` ``(mx, my)`` as a line with rings (e.g. the mean per value); ``labels`` name
     the integer x positions of a categorical axis. Returns ``path``.
     """
-    import cv2
-    import numpy as np
+    from zoo.charts import scatter
 
-    img = np.full((H, W, 3), 255, np.uint8)
-    pts = [(float(x), float(y)) for x, y in zip(xs, ys) if y is not None and math.isfinite(y)]
-    allx = [p[0] for p in pts] or [0.0, 1.0]
-    ally = [p[1] for p in pts] + [v for v in (line or []) if v is not None and math.isfinite(v)] or [0.0, 1.0]
-    x0, x1 = min(allx), max(allx)
-    y0, y1 = min(ally), max(ally)
-    if x1 == x0:
-        x0, x1 = x0 - 0.5, x1 + 0.5
-    if y1 == y0:
-        y0, y1 = y0 - 0.5, y1 + 0.5
-
-    def px(x, y):
-        return (int(M + (x - x0) / (x1 - x0) * (W - 2 * M)), int(H - M - (y - y0) / (y1 - y0) * (H - 2 * M)))
-
-    cv2.rectangle(img, (M, M), (W - M, H - M), (0, 0, 0), 1)
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(img, title[:70], (M, 30), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, xlabel[:60], (W // 2 - 60, H - 12), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, ylabel[:30], (5, M - 8), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    for frac in (0.0, 0.5, 1.0):
-        yv = y0 + frac * (y1 - y0)
-        cv2.putText(img, f"{yv:.3g}", (2, px(x0, yv)[1] + 4), font, 0.35, (60, 60, 60), 1, cv2.LINE_AA)
-    if labels:
-        for i, lab in enumerate(labels):
-            cv2.putText(img, str(lab)[:10], (px(i, y0)[0] - 12, H - M + 16), font, 0.35, (60, 60, 60), 1, cv2.LINE_AA)
-    else:
-        for frac in (0.0, 0.5, 1.0):
-            xv = x0 + frac * (x1 - x0)
-            cv2.putText(img, f"{xv:.3g}", (px(xv, y0)[0] - 12, H - M + 16), font, 0.35, (60, 60, 60), 1, cv2.LINE_AA)
-    if line:
-        seq = [(x, y) for x, y in zip(xs, line) if y is not None and math.isfinite(y)]
-        for (xa, ya), (xb, yb) in zip(seq, seq[1:]):
-            cv2.line(img, px(xa, ya), px(xb, ya), (40, 40, 200), 1, cv2.LINE_AA)
-            cv2.line(img, px(xb, ya), px(xb, yb), (40, 40, 200), 1, cv2.LINE_AA)
-    for x, y in pts:
-        cv2.circle(img, px(x, y), 4, (200, 90, 30), -1, cv2.LINE_AA)
-    if means is not None:
-        ring = [px(float(x), float(y)) for x, y in zip(*means)]
-        for a, b in zip(ring, ring[1:]):
-            cv2.line(img, a, b, (40, 40, 200), 2, cv2.LINE_AA)
-        for q in ring:
-            cv2.circle(img, q, 5, (40, 40, 200), 1, cv2.LINE_AA)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), img)
-    return path
+    return scatter(path, title, xlabel, ylabel, xs, ys, line=line, labels=labels, means=means)
 
 
 def _safe(name: str) -> str:
@@ -145,7 +99,9 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
     for p in params:
         vals = [t.params.get(p) for t in done]
         numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals if v is not None)
-        if numeric:
+        if p == "config" and spec is not None and spec.sampler["type"] == "repeat":
+            xs, labels = vals, spec.config_names()      # the configurations by name, at their index
+        elif numeric:
             xs, labels = vals, None
         else:
             cats = sorted({str(v) for v in vals})
@@ -159,6 +115,10 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
         lines += grid_table(complete, metric)
     if spec is not None and spec.sampler["type"] == "repeat":
         lines += _repeat_section(spec, complete)
+    if spec is not None and spec.sampler["type"] in ("repeat", "grid"):
+        from zoo.sweep.seeds import seed_study_section
+
+        lines += seed_study_section(spec, complete, out_dir)
     (out_dir / "report.md").write_text("\n".join(lines))
     return out_dir / "report.md"
 
@@ -166,7 +126,7 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
 def _repeat_section(spec, complete) -> list[str]:
     groups: dict[str, list[float]] = {}
     for i, cfg in enumerate(spec.sampler["configs"]):
-        label = " ".join(f"{k}={v}" for k, v in cfg.items()) or f"config {i}"
+        label = cfg.get("name") or " ".join(f"{k}={v}" for k, v in cfg.items()) or f"config {i}"
         vals = [t.value for t in complete if t.params.get("config") == i]
         if vals:
             groups[label] = vals

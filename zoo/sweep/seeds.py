@@ -1,0 +1,274 @@
+"""The seed-study part of ``zoo sweep report``: configurations over seeds, tested on the same images.
+
+For a ``repeat`` study (rows: the sampler's configurations, labelled by their ``name``) or a
+``grid`` study (rows: grid points, seeds pooled) whose trials tested their best checkpoint
+(spec ``test: true``: each trial's ``test`` metrics and ``test_items.csv``), the report gets:
+
+- **Test accuracy**: per row, over its seeds, mean ± standard deviation and the 95% Student-t
+  interval of the test accuracy at IoU 0.25/0.30/0.35/0.40/0.45 (angle 30°) and at angle 15°
+  (IoU 0.25), in percent (:func:`zoo.stats.mean_interval`), with how many seeds converged
+  (:class:`zoo.callbacks.Plateau`).
+- **Claims** (the spec's ``claims``) and **paired comparisons** of every two rows at IoU 0.25:
+  the difference of the seed-mean accuracies with its 95% interval and p from the paired bootstrap
+  over test images (:func:`zoo.stats.paired_bootstrap`, the p a verdict uses), and McNemar's exact
+  p on seed-matched pairs (:func:`zoo.stats.mcnemar_seed_matched`) as a cross-check.
+- ``learning_curves.png``: the spec's metric per epoch (each trial's ``logs/metrics.csv``), the
+  mean over a row's seeds with a ±1 sd band; ``accuracy_vs_iou.png``: test accuracy against the
+  IoU threshold per row, at 30° and 15°, with 95% t-interval error bars.
+
+Paired comparisons need every trial's ``test_items.csv`` to list the same image ids in the same
+order; otherwise the report says so and compares nothing.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from zoo.stats import mcnemar_seed_matched, mean_interval, paired_bootstrap
+from zoo.sweep.spec import test_column
+
+__all__ = ["seed_study_section", "study_rows", "read_items", "learning_curve", "TEST_COLUMNS", "ALPHA", "N_BOOT"]
+
+IOUS = (0.25, 0.30, 0.35, 0.40, 0.45)
+#: (header, test_items column) of the test-accuracy table
+TEST_COLUMNS = tuple((f"IoU {iou:.2f}", f"acc_iou{round(iou * 100)}") for iou in IOUS) + (("IoU 0.25, 15°", "acc_iou25_ang15"),)
+ALPHA = 0.05            # a claim's verdict: bootstrap p below this
+N_BOOT = 10000          # bootstrap resamples (numpy default_rng(0))
+TEST_ITEMS = "test_items.csv"
+
+
+def study_rows(spec, complete) -> list[tuple[str, list]]:
+    """``[(label, trials)]``: a repeat study's configurations (in the spec's order, by ``name``) or a
+    grid study's points (seeds pooled, in sorted order); rows without a completed trial are left out."""
+    if spec.sampler["type"] == "repeat":
+        names = spec.config_names()
+        rows = [(names[i], [t for t in complete if t.params.get("config") == i]) for i in range(len(names))]
+        return [(k, ts) for k, ts in rows if ts]
+    groups: dict[tuple, list] = {}
+    for t in complete:
+        key = tuple(sorted((k, v) for k, v in t.params.items() if k != "seed"))
+        groups.setdefault(key, []).append(t)
+    return [(" ".join(f"{k}={v}" for k, v in key) or "all", ts) for key, ts in sorted(groups.items(), key=lambda kv: str(kv[0]))]
+
+
+def _seed(t):
+    if "seed" in t.params:
+        return t.params["seed"]
+    return (t.user_attrs.get("config") or {}).get("seed", t.number)
+
+
+def read_items(t) -> dict | None:
+    """A trial's ``test_items.csv`` as ``{"ids": [...], column: 0/1 array}`` (``None`` when it has none)."""
+    path = t.user_attrs.get("test_items")
+    candidates = [Path(path)] if path else []
+    if t.user_attrs.get("run_dir"):
+        candidates.append(Path(t.user_attrs["run_dir"]) / TEST_ITEMS)
+    path = next((p for p in candidates if p.is_file()), None)
+    if path is None:
+        return None
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    cols = [c for c in (rows[0] if rows else {}) if c.startswith("acc_")]
+    out: dict = {"ids": [r["id"] for r in rows]}
+    for c in cols:
+        out[c] = np.array([int(r[c]) for r in rows], dtype=np.int8)
+    return out
+
+
+def _test_value(t, items: dict | None, column: str) -> float | None:
+    test = t.user_attrs.get("test") or {}
+    if f"test/{column}" in test:
+        return float(test[f"test/{column}"])
+    if items is not None and column in items and len(items[column]):
+        return float(items[column].mean())
+    return None
+
+
+def learning_curve(t, metric: str) -> list[tuple[int, float]]:
+    """``[(epoch, value)]`` of ``metric`` in the trial's CSV log (``RUN/logs/metrics.csv``), one per epoch (the last)."""
+    run = Path(t.user_attrs.get("run_dir", ""))
+    path = run / "logs" / "metrics.csv"
+    if not path.is_file():
+        found = sorted(run.glob("**/metrics.csv")) if run.is_dir() else []
+        if not found:
+            return []
+        path = found[0]
+    per_epoch: dict[int, float] = {}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            v, e = r.get(metric), r.get("epoch")
+            if v not in (None, "") and e not in (None, ""):
+                per_epoch[int(float(e))] = float(v)
+    return sorted(per_epoch.items())
+
+
+def _pct(v: float) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f}"
+
+
+def _cell(st: dict) -> str:
+    if st["n"] < 2:
+        return _pct(st["mean"])
+    return f"{_pct(st['mean'])} ± {_pct(st['sd'])} [{_pct(st['lo'])}, {_pct(st['hi'])}]"
+
+
+def _p(p: float) -> str:
+    return f"{p:.2g}" if p < 0.001 else f"{p:.3f}"
+
+
+def _converged(ts) -> str:
+    known = [t.user_attrs["converged"] for t in ts if "converged" in t.user_attrs]
+    return "n/a" if not known else f"{sum(bool(v) for v in known)}/{len(known)}"
+
+
+def _compare(rows_items: dict, a: str, b: str, column: str) -> dict | None:
+    """Bootstrap + seed-matched McNemar of rows ``a`` and ``b`` on ``column``; ``None`` without items."""
+    ia, ib = rows_items.get(a) or {}, rows_items.get(b) or {}
+    if not ia or not ib or any(column not in it for it in (*ia.values(), *ib.values())):
+        return None
+    A = np.stack([ia[s][column] for s in sorted(ia)])
+    B = np.stack([ib[s][column] for s in sorted(ib)])
+    boot = paired_bootstrap(A, B, n_boot=N_BOOT, seed=0)
+    res = {"acc_a": float(A.mean()), "acc_b": float(B.mean()), **boot}
+    try:
+        mc = mcnemar_seed_matched({s: ia[s][column] for s in ia}, {s: ib[s][column] for s in ib})
+        res.update(mcnemar_p=mc["p"], a_only=mc["a_only"], b_only=mc["b_only"], seeds=mc["seeds"])
+    except Exception:                   # no seed in common: the bootstrap (seed means) still compares them
+        res.update(mcnemar_p=math.nan, a_only=None, b_only=None, seeds=[])
+    return res
+
+
+def _verdict(r: dict) -> str:
+    if r["p"] < ALPHA:
+        return "supported (a > b)" if r["diff"] > 0 else "contradicted (b > a)"
+    return f"not shown (p ≥ {ALPHA})"
+
+
+def _mcnemar_cell(r: dict) -> str:
+    if not r["seeds"]:
+        return "n/a (no common seed)"
+    return f"{_p(r['mcnemar_p'])} ({r['a_only']}/{r['b_only']})"
+
+
+def seed_study_section(spec, complete, out_dir: Path) -> list[str]:
+    """The report's seed-study sections (see the module docstring); ``[]`` when no trial was tested."""
+    rows = study_rows(spec, complete)
+    tested = [(k, ts) for k, ts in rows if any(t.user_attrs.get("test") or read_items(t) for t in ts)]
+    if not tested and not spec.test:
+        return []
+    out_dir = Path(out_dir)
+    lines = ["## Test accuracy over seeds", ""]
+    if not tested:
+        return lines + ["No completed trial has test results yet.", ""]
+    items = {k: {} for k, _ in rows}
+    for k, ts in rows:
+        for t in ts:
+            it = read_items(t)
+            if it is not None:
+                items[k][_seed(t)] = it
+    lines += [f"Test accuracy (%) of each trial's best checkpoint (chosen by `{spec.metric}` on validation), over "
+              "seeds: mean ± sd [95% t interval of the mean]; `converged`: trials whose validation metric reached "
+              "the plateau rule (`callbacks=study`) before max_epochs.", "",
+              "| configuration | seeds | converged | " + " | ".join(h for h, _ in TEST_COLUMNS) + " |",
+              "|---|---:|---:|" + "---:|" * len(TEST_COLUMNS)]
+    for k, ts in rows:
+        cells = []
+        for _, col in TEST_COLUMNS:
+            vals = [v for v in (_test_value(t, items[k].get(_seed(t)), col) for t in ts) if v is not None]
+            st = mean_interval(vals) if vals else None
+            cells.append(_cell(st) if st else "n/a")
+        lines.append(f"| {k} | {len(ts)} | {_converged(ts)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    unconverged = [t for _, ts in rows for t in ts if t.user_attrs.get("converged") is False]
+    if unconverged:
+        lines += ["Not converged (stopped at max_epochs): " + ", ".join(
+            f"trial {t.number} ({k}, seed {_seed(t)})" for k, ts in rows for t in ts if t in unconverged) + ".", ""]
+
+    # the same images everywhere?
+    id_lists = {tuple(it["ids"]) for per in items.values() for it in per.values()}
+    same = len(id_lists) == 1
+    n_items = len(next(iter(id_lists))) if same else 0
+    if not same:
+        lines += ["## Paired comparisons", "",
+                  "Not compared: the trials' test_items.csv list different test images "
+                  f"({len(id_lists)} different id lists; pin data.test_seed so every seed is tested on the same scenes)."
+                  if id_lists else "Not compared: no trial wrote test_items.csv.", ""]
+    else:
+        method = (f"Paired on the same {n_items} test images. `a − b`: difference of the seed-mean accuracies (points), "
+                  f"95% percentile interval and two-sided p of a paired bootstrap over images ({N_BOOT} resamples, "
+                  "seed 0; each image's correctness averaged over a row's seeds). McNemar: exact p on the seed-matched "
+                  "pairs pooled (a only / b only right), a cross-check that counts an image once per seed.")
+        if spec.claims:
+            lines += ["## Claims", "", method, "",
+                      "| claim | a | b | metric | a (%) | b (%) | a − b [95% CI] | p (bootstrap) | McNemar p | verdict |",
+                      "|---|---|---|---|---:|---:|---:|---:|---:|---|"]
+            for c in spec.claims:
+                col = test_column(c["metric"])
+                r = _compare(items, c["a"], c["b"], col)
+                if r is None:
+                    lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | | | | | | not compared: a row has no tested trial |")
+                    continue
+                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | {_pct(r['acc_a'])} | {_pct(r['acc_b'])} | "
+                             f"{100 * r['diff']:+.1f} [{100 * r['lo']:+.1f}, {100 * r['hi']:+.1f}] | {_p(r['p'])} | "
+                             f"{_mcnemar_cell(r)} | {_verdict(r)} |")
+            lines.append("")
+        names = [k for k, _ in rows if items.get(k)]
+        if len(names) >= 2:
+            lines += ["## Paired comparisons at IoU 0.25", "", method if not spec.claims else "As for the claims.", "",
+                      "| a | b | a − b [95% CI] | p (bootstrap) | McNemar p |", "|---|---|---:|---:|---:|"]
+            for i, a in enumerate(names):
+                for b in names[i + 1:]:
+                    r = _compare(items, a, b, "acc_iou25")
+                    if r is not None:
+                        lines.append(f"| {a} | {b} | {100 * r['diff']:+.1f} [{100 * r['lo']:+.1f}, {100 * r['hi']:+.1f}] | "
+                                     f"{_p(r['p'])} | {_mcnemar_cell(r)} |")
+            lines.append("")
+
+    lines += _charts(spec, rows, out_dir)
+    return lines
+
+
+def _charts(spec, rows, out_dir: Path) -> list[str]:
+    from zoo.charts import curves
+
+    pngs = []
+    series = {}
+    for k, ts in rows:
+        per_epoch: dict[int, list[float]] = {}
+        for t in ts:
+            for e, v in learning_curve(t, spec.metric):
+                per_epoch.setdefault(e, []).append(v)
+        if per_epoch:
+            es = sorted(per_epoch)
+            m = np.array([np.mean(per_epoch[e]) for e in es])
+            sd = np.array([np.std(per_epoch[e], ddof=1) if len(per_epoch[e]) > 1 else 0.0 for e in es])
+            series[f"{k} (n={len(ts)})"] = ([e + 1 for e in es], m, m - sd, m + sd)
+    if series:
+        curves(out_dir / "learning_curves.png", f"{spec.study}: {spec.metric} per epoch (mean over seeds ± 1 sd)",
+               "epoch", spec.metric, {"": series}, band=True, integer_x=True)
+        pngs.append("learning_curves.png")
+    panels: dict[str, dict] = {}
+    for angle, suffix in ((30, ""), (15, "_ang15")):
+        panel = {}
+        for k, ts in rows:
+            pts = []
+            for iou in IOUS:
+                col = f"acc_iou{round(iou * 100)}{suffix}"
+                vals = [v for v in (_test_value(t, None, col) for t in ts) if v is not None]
+                if not vals:
+                    vals = [float(it[col].mean()) for it in (read_items(t) for t in ts) if it and col in it]
+                pts.append(mean_interval(vals) if vals else None)
+            if all(p is not None for p in pts):
+                panel[k] = (list(IOUS), [p["mean"] for p in pts], [p["lo"] for p in pts], [p["hi"] for p in pts])
+        if panel:
+            panels[f"angle {angle}°"] = panel
+    if panels:
+        curves(out_dir / "accuracy_vs_iou.png", f"{spec.study}: test accuracy vs IoU threshold (mean, 95% t interval)",
+               "IoU threshold", "test accuracy", panels, xticks=IOUS)
+        pngs.append("accuracy_vs_iou.png")
+    if not pngs:
+        return []
+    return ["## Curves", ""] + [f"![{n}]({n})" for n in pngs] + [""]
