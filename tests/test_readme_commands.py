@@ -184,6 +184,14 @@ TABLE: dict[str, Case] = {
         data=("ModelNet10",), smoke="objects.n_points=256"),
     "python -m zoo classify objects=restaurant objects.root=/data/restaurant eval.protocol=cv": Case(
         data=("restaurant",), smoke="objects.n_points=256 eval.folds=2"),
+    "python -m zoo sweep sweeps/gaussian_ablation_seeds.yaml": Case(
+        thread="seeds", copy=("sweeps",), smoke="--trials 2",
+        files=("sweeps/runs/gaussian_ablation_seeds/trial-0000/test_items.csv",
+               "sweeps/runs/gaussian_ablation_seeds/trial-0001/convergence.json")),
+    "python -m zoo sweep report sweeps/gaussian_ablation_seeds.yaml": Case(
+        thread="seeds", copy=("sweeps",), after=("python -m zoo sweep sweeps/gaussian_ablation_seeds.yaml",),
+        prints=("report:",), files=("sweeps/reports/gaussian_ablation_seeds/learning_curves.png",
+                                     "sweeps/reports/gaussian_ablation_seeds/accuracy_vs_iou.png")),
     "python -m zoo sweep sweeps/good_k.yaml": Case(thread="good_k", copy=("sweeps",), smoke="--trials 4"),
     "python -m zoo sweep report sweeps/good_k.yaml": Case(thread="good_k", copy=("sweeps",),
                                                           after=("python -m zoo sweep sweeps/good_k.yaml",),

@@ -157,8 +157,15 @@ class TestItems(L.Callback):
             from zoo.errors import ConfigError
 
             raise ConfigError("test_best", f"per-image test results need one process, the trainer has {trainer.world_size}")
+        metrics = getattr(pl_module, "test_metrics", None)
+        keys = list(metrics.keys(keep_base=True)) if metrics is not None and hasattr(metrics, "keys") else []
+        if not keys or not all(hasattr(metrics[k], "hits") for k in keys):
+            from zoo.errors import ConfigError
+
+            raise ConfigError("test_best", f"per-image test results need rectangle-accuracy test metrics (the planar "
+                                           f"models'); {type(pl_module).__name__} has none")
         self.rows = []
-        self.keys = list(pl_module.test_metrics.keys(keep_base=True))
+        self.keys = keys
 
     def on_test_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0) -> None:
         top = outputs["grasps"][:, 0]
