@@ -53,7 +53,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
@@ -318,52 +317,37 @@ def bench_training(device: str, b: int, g: int, steps: int) -> list[dict]:
 
 def draw_chart(results: dict, path: Path) -> None:
     """Per device: time vs N (log-log) of both models, current path and reference (thin); dashed where extrapolated."""
-    colours = {"tog_v1": (40, 39, 214), "tog_v2": (180, 119, 31), "tog_v1_reference": (150, 150, 235),
-               "tog_v2_reference": (230, 200, 160)}
+    from matplotlib.figure import Figure
+
+    colours = {"tog_v1": "tab:red", "tog_v2": "tab:blue", "tog_v1_reference": "lightcoral", "tog_v2_reference": "lightsteelblue"}
     series = [m + p for m in MODELS for p in PATHS]
     labels = {"tog_v1": "TOG-v1", "tog_v2": "TOG-v2", "tog_v1_reference": "v1 ref.", "tog_v2_reference": "v2 ref."}
-    panel_w, h, left, top, bottom = 560, 420, 80, 50, 60
-    img = np.full((h, panel_w * len(results), 3), 255, np.uint8)
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    for p, (device, res) in enumerate(results.items()):
-        x0 = p * panel_w
-        rows = [r for m in series for r in res.get(m, [])]
-        ns = sorted({r["n"] for r in rows})
-        tmin, tmax = min(r["time_ms"] for r in rows), max(r["time_ms"] for r in rows)
-        lx0, lx1 = np.log10(ns[0]), np.log10(ns[-1]) if ns[-1] > ns[0] else np.log10(ns[0]) + 1
-        ly0, ly1 = np.floor(np.log10(tmin)), np.ceil(np.log10(tmax)) + (1 if tmin == tmax else 0)
-        pw, ph = panel_w - left - 30, h - top - bottom
-
-        def xy(n, t):
-            return (int(x0 + left + (np.log10(n) - lx0) / (lx1 - lx0) * pw), int(top + ph - (np.log10(t) - ly0) / (ly1 - ly0) * ph))
-
-        cv2.putText(img, f"{device}: score() wall time vs grasps (log-log)", (x0 + left - 40, 25), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.rectangle(img, (x0 + left, top), (x0 + left + pw, top + ph), (0, 0, 0), 1)
-        for e in range(int(ly0), int(ly1) + 1):
-            y = xy(ns[0], 10.0 ** e)[1]
-            cv2.line(img, (x0 + left, y), (x0 + left + pw, y), (225, 225, 225), 1)
-            cv2.putText(img, f"{10.0 ** e:g} ms", (x0 + 5, y + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-        for n in ns:
-            x = xy(n, 10.0 ** ly0)[0]
-            cv2.putText(img, f"{n:,}", (x - 12, top + ph + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-        for k, m in enumerate(series):
-            thick = 1 if m.endswith("_reference") else 2
-            pts = [(xy(r["n"], r["time_ms"]), r["extrapolated"]) for r in res.get(m, [])]
-            for (a, _), (b, ext) in zip(pts[:-1], pts[1:]):
-                if ext:  # dashed
-                    for s in np.linspace(0, 1, 12)[::2]:
-                        pa = (int(a[0] + (b[0] - a[0]) * s), int(a[1] + (b[1] - a[1]) * s))
-                        pb = (int(a[0] + (b[0] - a[0]) * (s + 1 / 11)), int(a[1] + (b[1] - a[1]) * (s + 1 / 11)))
-                        cv2.line(img, pa, pb, colours[m], thick, cv2.LINE_AA)
-                else:
-                    cv2.line(img, a, b, colours[m], thick, cv2.LINE_AA)
-            for c, ext in pts:
-                cv2.circle(img, c, 4, colours[m], 1 if ext else -1, cv2.LINE_AA)
-            cv2.putText(img, labels[m], (x0 + left + 10 + 110 * k, h - 15), font, 0.45, colours[m], 1, cv2.LINE_AA)
-        cv2.putText(img, "open marker, dashed line = extrapolated", (x0 + left + 5, top + 15), font, 0.4, (90, 90, 90), 1, cv2.LINE_AA)
+    fig = Figure(figsize=(5.6 * len(results), 4.2), dpi=100, layout="constrained")
+    axes = fig.subplots(1, len(results), squeeze=False)[0]
+    for ax, (device, res) in zip(axes, results.items()):
+        for m in series:
+            rows = res.get(m, [])
+            if not rows:
+                continue
+            width = 1.0 if m.endswith("_reference") else 2.0
+            measured = [r for r in rows if not r["extrapolated"]]
+            ax.plot([r["n"] for r in measured], [r["time_ms"] for r in measured], "-o", color=colours[m], lw=width,
+                    ms=4, label=labels[m])
+            # the extrapolated points, dashed from the last measured one, open markers
+            tail = [r for r in rows if r["extrapolated"]]
+            if tail:
+                ext = ([measured[-1]] if measured else []) + tail
+                ax.plot([r["n"] for r in ext], [r["time_ms"] for r in ext], "--", color=colours[m], lw=width)
+                ax.plot([r["n"] for r in tail], [r["time_ms"] for r in tail], "o", mfc="none", color=colours[m], ms=5)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("grasps scored (N)")
+        ax.set_ylabel("score() wall time (ms)")
+        ax.set_title(f"{device}: score() wall time vs grasps (dashed, open markers: extrapolated)", fontsize="small")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="upper left", fontsize="small")
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), img):
-        raise OSError(f"could not write {path}")
+    fig.savefig(path, format="png")
 
 
 def main() -> None:
