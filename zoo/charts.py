@@ -68,12 +68,16 @@ def scatter(path, title: str, xlabel: str, ylabel: str, xs: Sequence, ys: Sequen
 def curves(path, title: str, xlabel: str, ylabel: str,
            panels: Mapping[str, Mapping[str, tuple[Sequence[float], Sequence[float], Sequence[float] | None,
                                                    Sequence[float] | None]]],
-           band: bool = False, xticks: Sequence[float] | None = None, integer_x: bool = False) -> Path:
+           band: bool = False, xticks: Sequence[float] | None = None, integer_x: bool = False,
+           dodge: float = 0.0, ylim: tuple[float, float] | None = None) -> Path:
     """One line per series, in one or more side-by-side panels.
 
     ``panels`` maps a panel title to ``{series label: (xs, ys, lo, hi)}``; ``lo``/``hi`` (or
     ``None``) are drawn as error bars, or with ``band`` as a shaded band around the line. NaN
-    bounds draw no bar at that point (e.g. one seed). ``integer_x``: ticks at whole numbers only (epochs).
+    bounds draw no bar at that point (e.g. one seed). ``integer_x``: ticks at whole numbers only (epochs). ``dodge``: series
+    ``k`` of ``K`` is shifted by ``(k - (K - 1) / 2) · dodge`` along x, so that error bars at the same
+    x do not hide each other. ``ylim``: the y range shown (e.g. ``(0, 1)`` for accuracies: bars and
+    bands beyond it are cut at the frame).
     """
     import numpy as np
 
@@ -83,7 +87,7 @@ def curves(path, title: str, xlabel: str, ylabel: str,
         if len(panels) > 1:
             ax.set_title(name)
         for k, (label, (xs, ys, lo, hi)) in enumerate(series.items()):
-            x, y = np.asarray(xs, float), np.asarray(ys, float)
+            x, y = np.asarray(xs, float) + (k - (len(series) - 1) / 2) * dodge, np.asarray(ys, float)
             c = colours[k]
             if band:
                 ax.plot(x, y, "-", color=c, label=label)
@@ -101,6 +105,8 @@ def curves(path, title: str, xlabel: str, ylabel: str,
             from matplotlib.ticker import MaxNLocator
 
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        if ylim is not None:
+            ax.set_ylim(*ylim)
         if series:
             ax.legend(loc="best", fontsize="small")
     return _save(fig, path)

@@ -13,7 +13,8 @@ For a ``repeat`` study (rows: the sampler's configurations, labelled by their ``
   over test images (:func:`zoo.stats.paired_bootstrap`, the p a verdict uses), and McNemar's exact
   p on seed-matched pairs (:func:`zoo.stats.mcnemar_seed_matched`) as a cross-check.
 - ``learning_curves.png``: the spec's metric per epoch (each trial's ``logs/metrics.csv``), the
-  mean over a row's seeds with a ±1 sd band; ``accuracy_vs_iou.png``: test accuracy against the
+  mean over a row's seeds with a ±1 sd band (a run stopped on the plateau is held at its last
+  value up to the row's longest run); ``accuracy_vs_iou.png``: test accuracy against the
   IoU threshold per row, at 30° and 15°, with 95% t-interval error bars.
 
 Paired comparisons need every trial's ``test_items.csv`` to list the same image ids in the same
@@ -238,8 +239,13 @@ def _charts(spec, rows, out_dir: Path) -> list[str]:
     series = {}
     for k, ts in rows:
         per_epoch: dict[int, list[float]] = {}
-        for t in ts:
-            for e, v in learning_curve(t, spec.metric):
+        trial_curves = [(t, learning_curve(t, spec.metric)) for t in ts]
+        last = max((c[-1][0] for _, c in trial_curves if c), default=-1)
+        for t, c in trial_curves:
+            if c and t.user_attrs.get("converged") and c[-1][0] < last:
+                # a run stopped on the plateau keeps its last value, so the row's mean is over all its seeds
+                c = c + [(e, c[-1][1]) for e in range(c[-1][0] + 1, last + 1)]
+            for e, v in c:
                 per_epoch.setdefault(e, []).append(v)
         if per_epoch:
             es = sorted(per_epoch)
@@ -247,8 +253,9 @@ def _charts(spec, rows, out_dir: Path) -> list[str]:
             sd = np.array([np.std(per_epoch[e], ddof=1) if len(per_epoch[e]) > 1 else 0.0 for e in es])
             series[f"{k} (n={len(ts)})"] = ([e + 1 for e in es], m, m - sd, m + sd)
     if series:
-        curves(out_dir / "learning_curves.png", f"{spec.study}: {spec.metric} per epoch (mean over seeds ± 1 sd)",
-               "epoch", spec.metric, {"": series}, band=True, integer_x=True)
+        unit = all(0 <= v <= 1 for _, m, _, _ in series.values() for v in m)
+        curves(out_dir / "learning_curves.png", f"{spec.study}: {spec.metric} per epoch (mean ± 1 sd over seeds)",
+               "epoch", spec.metric, {"": series}, band=True, integer_x=True, ylim=(-0.02, 1.02) if unit else None)
         pngs.append("learning_curves.png")
     panels: dict[str, dict] = {}
     for angle, suffix in ((30, ""), (15, "_ang15")):
@@ -267,8 +274,14 @@ def _charts(spec, rows, out_dir: Path) -> list[str]:
             panels[f"angle {angle}°"] = panel
     if panels:
         curves(out_dir / "accuracy_vs_iou.png", f"{spec.study}: test accuracy vs IoU threshold (mean, 95% t interval)",
-               "IoU threshold", "test accuracy", panels, xticks=IOUS)
+               "IoU threshold", "test accuracy", panels, xticks=IOUS, dodge=0.003, ylim=(-0.02, 1.02))
         pngs.append("accuracy_vs_iou.png")
     if not pngs:
         return []
-    return ["## Curves", ""] + [f"![{n}]({n})" for n in pngs] + [""]
+    notes = []
+    if "learning_curves.png" in pngs:
+        notes.append("Learning curves: a run stopped on the plateau is held at its last value up to its row's longest "
+                     "run, so each row's mean is over all its seeds.")
+    if "accuracy_vs_iou.png" in pngs:
+        notes.append("Accuracy vs IoU: error bars are 95% t intervals over seeds, cut at 0 and 1.")
+    return ["## Curves", "", *notes, ""] + [f"![{n}]({n})" for n in pngs] + [""]
