@@ -132,6 +132,16 @@ def test_test_seed_fixes_the_test_scenes_whatever_the_seed():
         PlanarGraspDataModule(image_size=64, test_seed="a")
 
 
+def test_test_items_refuses_a_module_without_rectangle_test_metrics(tmp_path):
+    from zoo.callbacks import TestItems
+
+    trainer = SimpleNamespace(world_size=1)
+    with pytest.raises(ConfigError, match="test_best.*rectangle-accuracy"):
+        TestItems(str(tmp_path / "t.csv")).on_test_start(trainer, torch.nn.Linear(1, 1))
+    with pytest.raises(ConfigError, match="test_best.*one process"):
+        TestItems(str(tmp_path / "t.csv")).on_test_start(SimpleNamespace(world_size=2), torch.nn.Linear(1, 1))
+
+
 def test_rectangle_hits_are_what_update_counts():
     from zoo.metrics import RectangleAccuracy
 

@@ -55,7 +55,9 @@ class Plateau(L.Callback):
     values, training stops when the last ``patience`` values span less than ``min_delta``
     (``max - min < min_delta``; with the defaults: the accuracy moved by less than 1 point over
     the last 3 validations). The history is kept in checkpoints, so a resumed run applies the
-    rule to the whole run. Values are recorded to 6 decimals, so a float32 metric that moved by
+    rule to the whole run. A run that has not started to learn (e.g. flat at 0 for ``patience``
+    validations) meets the rule too: set ``min_epochs`` past the epoch where every compared
+    configuration has started to learn (the report's learning curves show it). Values are recorded to 6 decimals, so a float32 metric that moved by
     exactly ``min_delta`` (e.g. 0.50 -> 0.51) is not taken for a plateau by rounding.
 
     At the end of fit ``dirpath/convergence.json`` (when ``dirpath`` is given) records

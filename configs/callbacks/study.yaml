@@ -8,5 +8,5 @@ plateau:
   monitor: ${monitor.metric}
   min_delta: 0.01       # 1 point of accuracy
   patience: 3           # validations
-  min_epochs: 3
+  min_epochs: 3         # a run flat at 0 before it starts to learn meets the rule too: set this past that point
   dirpath: ${run_dir}
