@@ -16,6 +16,7 @@ data:
   num_workers: 0
   seed: ${seed}
   max_cloud_points: 16384 # clouds subsampled on load
+  stage2: auto            # ROOT/task1_results.txt -> val|test/*_map_stage2 beside *_map_all (auto | required | off)
   augment:
     rotate_z: 180.0
     jitter: 0.002

@@ -15,7 +15,7 @@ least ``instance_id``, ``class_name``, ``task``) and ``record(i)``, a dict with
 - ``points (P, 3)`` float32, object-centred metres; ``part_labels (P,)`` int64 (-1 = unknown);
 - ``grasps (Gi, 4, 4)`` poses in the gripper frame of :mod:`zoo.geometry.poses`, same frame;
 - ``labels (Gi,)`` float32 in {0, 1}; ``task``, ``class_name``, ``instance_id``, ``view`` (-1 =
-  complete cloud) and ``camera_pose`` (4x4 or None).
+  complete cloud) and ``camera_pose`` (4x4 or None); optionally ``stage2`` (TaskGrasp).
 
 :class:`~datamodules.tog.datamodule.TOGSamples` turns records into contract samples
 (``num_points`` points drawn without replacement, or with replacement from a smaller cloud;
@@ -29,7 +29,8 @@ them into
   ``control_points`` float32 ``(B, G, 6, 3)``: the six gripper control points of
   :func:`zoo.geometry.poses.control_points` in the object frame, metres;
 - ``labels`` float32 ``(B, G)`` in {1, 0, -1}; ``meta``: list of ``B`` dicts (``instance_id``,
-  ``class_name``, ``task_name``, ``view``, ``camera_pose`` as a nested list or None).
+  ``class_name``, ``task_name``, ``view``, ``camera_pose`` as a nested list or None, ``stage2``:
+  TaskGrasp's Stage-2 flag of the sample's object-task pair, None for other sources).
 
 Every source is brought to that one gripper frame before it reaches a batch (TaskGrasp's own
 frame is mapped by :data:`~datamodules.tog.taskgrasp.TASKGRASP_TO_GRIPPER`).

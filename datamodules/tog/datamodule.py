@@ -15,7 +15,7 @@ from torch.utils.data import Dataset
 
 from datamodules.loaders import SplitLoaders, sample_rng_seed
 from datamodules.tog.synthetic import CLASSES, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator, tog_split
-from datamodules.tog.taskgrasp import TaskGraspDataset, taskgrasp_vocab
+from datamodules.tog.taskgrasp import STAGE2_MODES, TaskGraspDataset, taskgrasp_vocab
 from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, rotation_z
 
@@ -90,7 +90,8 @@ class TOGSamples(Dataset):
                 pts = pts + noise.astype(np.float32)
         cam = rec.get("camera_pose")
         meta = {"instance_id": str(rec["instance_id"]), "class_name": rec["class_name"], "task_name": rec["task"],
-                "view": int(rec["view"]), "camera_pose": None if cam is None else np.asarray(cam, float).tolist()}
+                "view": int(rec["view"]), "camera_pose": None if cam is None else np.asarray(cam, float).tolist(),
+                "stage2": rec.get("stage2")}
         grasps_t = torch.from_numpy(grasps.astype(np.float32))
         return {
             "points": torch.from_numpy(np.ascontiguousarray(pts, np.float32)),
@@ -138,6 +139,9 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
             :class:`~datamodules.tog.synthetic.SyntheticTOGGenerator` (``render``, ``cameras``,
             ``grasping``, ``classes``).
         max_cloud_points: TaskGrasp clouds are subsampled to this many points on load (16384).
+        stage2: TaskGrasp's Stage-1 file ``task1_results.txt`` for the Stage-2 filtered mAPs
+            (:class:`~datamodules.tog.taskgrasp.TaskGraspDataset`): ``auto`` (read when present),
+            ``required`` or ``off``; read for the val and test parts (training uses every annotation).
     """
 
     collate = staticmethod(collate_tog)
@@ -147,7 +151,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
                  batch_size: int = 8, num_workers: int = 0, seed: int = 0, n_instances_per_class: int = 8,
                  n_views: int = 2, n_surface_points: int = 2048, n_incompatible_tasks: int = 1,
                  val_fraction: float = 0.1, augment: dict | None = None, generator: dict | None = None,
-                 max_cloud_points: int = 16384, pin_memory: bool = False):
+                 max_cloud_points: int = 16384, pin_memory: bool = False, stage2: str = "auto"):
         super().__init__()
         check(source in SOURCES, "data.source", f"unknown source {source!r}; expected one of: {', '.join(SOURCES)}")
         check(split in SPLITS, "data.split", f"must be one of {list(SPLITS)}, got {split!r}")
@@ -164,6 +168,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         check(not unknown, "data.augment", f"unknown keys {sorted(unknown)}; expected {sorted(AUGMENT_DEFAULTS)}")
         for k, v in aug.items():
             check(float(v) >= 0, f"data.augment.{k}", f"must be >= 0, got {v}")
+        check(stage2 in STAGE2_MODES, "data.stage2", f"must be one of {', '.join(STAGE2_MODES)}, got {stage2!r}")
         if source == "taskgrasp":
             check(root is not None and str(root) != "", "data.root",
                   "is required for source=taskgrasp: the TaskGrasp folder (data.root=/path)")
@@ -179,6 +184,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         self.augment = aug
         self.generator_kwargs = dict(generator or {})
         self.max_cloud_points = int(max_cloud_points)
+        self.stage2 = stage2
         self.pin_memory = pin_memory
         self.tasks: list[str] = []
         self.classes: list[str] = []
@@ -210,7 +216,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         for part in ("train", "val", "test"):
             ds = TaskGraspDataset(self.root, split=self.split, fold=self.fold, part=part,
                                   grasps_per_sample=self.grasps_per_sample, max_cloud_points=self.max_cloud_points,
-                                  seed=self.seed)
+                                  seed=self.seed, stage2="off" if part == "train" else self.stage2)
             for k, v in ds.skipped.items():
                 self.skipped[k] = self.skipped.get(k, 0) + v
             out[part] = (ds, list(range(len(ds))))

@@ -4,6 +4,7 @@ On-disk layout (as released)::
 
     ROOT/scans/<obj>/fused_pc_clean.npy           (N, 6) float: xyz (metres) + rgb
     ROOT/scans/<obj>/grasps/<id>/grasp.npy        (4, 4) grasp pose in the cloud's frame
+    ROOT/task1_results.txt                        lines  <obj>-<task>-<label>   (Stage 1: object-task pairs)
     ROOT/task2_results.txt                        lines  <obj>-<grasp id>-<task>:<label>
     ROOT/splits_final/<i|o|t>/<fold>/{train,val,test}_split.txt
 
@@ -19,6 +20,17 @@ on the whole line: the (object, grasp id, task) triple *and* the label are taken
 file's line as given; ``task2_results.txt`` is read when no split is asked for (``split=None``).
 The split folders are ``i`` = held-out instances, ``o`` = held-out object classes, ``t`` =
 held-out tasks.
+
+Stage 1 and Stage 2. TaskGrasp was annotated in two stages: Stage 1 judged object-task pairs
+(``task1_results.txt``, one ``<obj>-<task>-<label>`` line per pair, ``<label>`` one of ``True``,
+``Weak True``, ``Weak False``, ``False``: the release's own README and its ``get_ot_pairs_taskgrasp``,
+which splits each line on ``-``), Stage 2 annotated grasps of the pairs judged ``True`` or ``Weak
+True``. TaskGrasp's evaluation reports its headline instance / class / task mAP over those
+Stage-2 pairs only, and an "unfiltered" variant over every annotated grasp (the split files also
+hold stage-1 negatives of rejected pairs). :func:`read_task1_results` reads the file and every
+item carries ``stage2`` (True / False; None when the file was not read), which the TOG models use
+to log both (``*_map_stage2`` and ``*_map_all``). A pair absent from ``task1_results.txt`` is not a
+Stage-2 pair (as in the release's ``APMetrics``, which keeps only the listed True / Weak True pairs).
 
 Frames. Clouds are centred (the mean of the finite points moved to the origin) and the grasps
 moved with them. TaskGrasp grasps use the release's gripper frame — approach ``+x``, closing
@@ -45,7 +57,7 @@ from zoo.errors import ConfigError, DataError
 from zoo.geometry.poses import GRASP_DEPTH_RATIO, GRIPPER_DEPTH
 
 __all__ = ["LABELS", "SPLIT_DIRS", "TASKGRASP_TO_GRIPPER", "parse_annotation", "object_class", "TaskGraspDataset",
-           "taskgrasp_vocab"]
+           "taskgrasp_vocab", "TASK1_LABELS", "STAGE2_LABELS", "STAGE2_MODES", "read_task1_results", "stage2_pairs"]
 
 #: TaskGrasp label -> meaning; only 1 counts as positive
 LABELS = {1: "True", 0: "Weak True", -1: "Weak False", -2: "False"}
@@ -59,6 +71,48 @@ TASKGRASP_TO_GRIPPER = np.array([[0.0, 0.0, 1.0, -GRASP_DEPTH_RATIO * GRIPPER_DE
                                  [0.0, 0.0, 0.0, 1.0]])
 
 _LINE = re.compile(r"^(?P<obj>[^-\s:]+)-(?P<gid>\d+)-(?P<task>[^-\s:]+):(?P<label>-?\d+)$")
+
+#: Stage-1 labels of ``task1_results.txt``; the pairs of the first two went on to Stage 2
+TASK1_LABELS = ("True", "Weak True", "Weak False", "False")
+STAGE2_LABELS = ("True", "Weak True")
+#: ``stage2``: ``auto`` reads ROOT/task1_results.txt when present (a warning when not: only the
+#: unfiltered mAPs are then logged), ``required`` fails without it, ``off`` never reads it
+STAGE2_MODES = ("auto", "required", "off")
+_TASK1_LINE = re.compile(r"^(?P<obj>[^-\s:]+)-(?P<task>[^-\s:]+)-(?P<label>True|Weak True|Weak False|False)$")
+
+
+def read_task1_results(path) -> dict[tuple[str, str], str]:
+    """``task1_results.txt`` -> ``{(object, task): label}``, label one of :data:`TASK1_LABELS`.
+
+    Lines are ``<object>-<task>-<label>`` (blank lines and ``#`` comments skipped). A missing file,
+    a malformed line, an object name that is not ``<number>_<class>`` or a pair given two labels is
+    a one-line :class:`DataError` naming ``file:line``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: Stage-1 file task1_results.txt not found (needed for the Stage-2 filtered mAPs; "
+                        "data.stage2=off computes only the unfiltered ones)")
+    out: dict[tuple[str, str], str] = {}
+    where_of: dict[tuple[str, str], int] = {}
+    for n, line in _read_lines(path):
+        m = _TASK1_LINE.match(line.strip())
+        if m is None:
+            raise DataError(f"{path}:{n}: expected '<object>-<task>-<label>' with label one of "
+                            f"{', '.join(TASK1_LABELS)}, got {line.strip()!r}")
+        try:
+            object_class(m["obj"])
+        except ValueError as exc:
+            raise DataError(f"{path}:{n}: {exc}") from None
+        key = (m["obj"], m["task"])
+        if key in out and out[key] != m["label"]:
+            raise DataError(f"{path}:{n}: {key[0]}-{key[1]} labelled {m['label']!r} here and {out[key]!r} on line {where_of[key]}")
+        out[key], where_of[key] = m["label"], n
+    return out
+
+
+def stage2_pairs(path) -> set[tuple[str, str]]:
+    """The ``(object, task)`` pairs of ``task1_results.txt`` judged True or Weak True (TaskGrasp's Stage 2)."""
+    return {k for k, v in read_task1_results(path).items() if v in STAGE2_LABELS}
 
 
 def object_class(obj: str) -> str:
@@ -142,13 +196,26 @@ class TaskGraspDataset:
         max_cloud_points: clouds are subsampled (seeded) to at most this many points on load
             (16384: far above the 1024 drawn per sample, and 191 objects stay under 40 MB).
         seed: seeds that subsampling.
+        stage2: ``auto`` (read ``ROOT/task1_results.txt`` when it exists, else warn), ``required``
+            (a :class:`DataError` when it is missing) or ``off``: every item then has ``stage2``
+            True / False (its pair judged True or Weak True in Stage 1 or not), or None when the
+            file was not read (``self.stage2_pairs`` is then None too).
     """
 
     def __init__(self, root, split: str | None = None, fold: int = 0, part: str | None = "train",
-                 grasps_per_sample: int = 32, max_cloud_points: int = 16384, seed: int = 0):
+                 grasps_per_sample: int = 32, max_cloud_points: int = 16384, seed: int = 0, stage2: str = "auto"):
         self.root = Path(root)
         if not self.root.is_dir():
             raise ConfigError("data.root", f"not a directory: {root}")
+        if stage2 not in STAGE2_MODES:
+            raise ConfigError("data.stage2", f"must be one of {', '.join(STAGE2_MODES)}, got {stage2!r}")
+        task1 = self.root / "task1_results.txt"
+        self.stage2_pairs: set[tuple[str, str]] | None = None
+        if stage2 == "required" or (stage2 == "auto" and task1.is_file()):
+            self.stage2_pairs = stage2_pairs(task1)
+        elif stage2 == "auto":
+            warnings.warn(f"TaskGraspDataset: no {task1}; the Stage-2 filtered mAPs (*_map_stage2) are skipped and only "
+                          "the unfiltered ones over every annotated grasp are computed", stacklevel=2)
         self.split, self.fold, self.part = split, int(fold), part
         self.grasps_per_sample = int(grasps_per_sample)
         self.max_cloud_points = int(max_cloud_points)
@@ -243,7 +310,8 @@ class TaskGraspDataset:
             for start in range(0, len(annotated), self.grasps_per_sample):
                 chunk = annotated[start:start + self.grasps_per_sample]
                 self.items.append({"instance_id": obj, "class_name": object_class(obj), "task": task,
-                                   "grasp_ids": [g for g, _ in chunk], "raw_labels": [lb for _, lb in chunk]})
+                                   "grasp_ids": [g for g, _ in chunk], "raw_labels": [lb for _, lb in chunk],
+                                   "stage2": None if self.stage2_pairs is None else (obj, task) in self.stage2_pairs})
         if self.skipped:
             listed = ", ".join(f"{k} ({v})" for k, v in sorted(self.skipped.items())[:5])
             more = f" and {len(self.skipped) - 5} more" if len(self.skipped) > 5 else ""
@@ -267,7 +335,8 @@ class TaskGraspDataset:
         return {"points": pts, "part_labels": np.full(len(pts), -1, np.int64),
                 "grasps": np.stack([self.grasps[(obj, g)] for g in it["grasp_ids"]]).astype(np.float32),
                 "labels": (np.asarray(it["raw_labels"]) == 1).astype(np.float32),
-                "task": it["task"], "class_name": it["class_name"], "instance_id": obj, "view": -1, "camera_pose": None}
+                "task": it["task"], "class_name": it["class_name"], "instance_id": obj, "view": -1, "camera_pose": None,
+                "stage2": it["stage2"]}
 
     def __getitem__(self, i: int) -> dict:
         return self.record(i)

@@ -175,7 +175,9 @@ class TOGModule(L.LightningModule):
         self.num_points = hp.num_points
         self.embed = TaskClassEmbedding(hp.num_tasks, hp.num_classes, hp.embed_dim, graph=hp.graph,
                                         graph_layers=hp.graph_layers, task_blind=hp.task_blind)
-        self.maps = nn.ModuleDict({f"{stage}_{g}": GroupedMAP() for stage in ("val", "test") for g in MAP_GROUPS})
+        self.maps = nn.ModuleDict({f"{stage}_{g}{f}": GroupedMAP() for stage in ("val", "test") for g in MAP_GROUPS
+                                   for f in ("", "_stage2")})
+        self._stage2_seen: set[str] = set()
 
     # -- to be provided by subclasses --------------------------------------------------------
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
@@ -268,8 +270,18 @@ class TOGModule(L.LightningModule):
         scores = torch.sigmoid(outputs["logits"].detach())
         labels = batch["labels"]
         g = labels.shape[1]
+        # TaskGrasp's Stage-2 filter: samples whose object-task pair was judged True / Weak True in
+        # Stage 1 (meta "stage2"; None = not known, e.g. synthetic data)
+        flags = [m.get("stage2") for m in batch.get("meta") or []]
+        known = any(f is not None for f in flags)
+        if known:
+            self._stage2_seen.add(stage)
+            keep = torch.tensor([bool(f) for f in flags], dtype=torch.bool, device=labels.device)
         for name, ids in self._group_ids(batch).items():
             self.maps[f"{stage}_{name}"].update(scores.reshape(-1), labels.reshape(-1), ids[:, None].expand(-1, g).reshape(-1))
+            if known and keep.any():
+                self.maps[f"{stage}_{name}_stage2"].update(scores[keep].reshape(-1), labels[keep].reshape(-1),
+                                                           ids[keep][:, None].expand(-1, g).reshape(-1))
         return {"scores": scores}
 
     def validation_step(self, batch: dict, batch_idx: int) -> dict:
@@ -280,14 +292,28 @@ class TOGModule(L.LightningModule):
         return self._eval_step(batch, "test")
 
     def _log_maps(self, stage: str) -> None:
+        """``{stage}/{group}_map`` over every annotated grasp; with TaskGrasp's Stage-1 flags also the
+        same figure as ``{stage}/{group}_map_all`` beside ``{stage}/{group}_map_stage2`` (the Stage-2
+        object-task pairs only: TaskGrasp's headline numbers)."""
+        stage2 = stage in self._stage2_seen
+        self._stage2_seen.discard(stage)
         for name in MAP_GROUPS:
             metric = self.maps[f"{stage}_{name}"]
+            filtered = self.maps[f"{stage}_{name}_stage2"]
             if not metric.update_called:
                 continue
             value = metric.compute()
             self.log(f"{stage}/{name}_map", value, prog_bar=name == "instance")
             self.log(f"{stage}/{name}_groups_skipped", float(metric.skipped))
             metric.reset()
+            if stage2:
+                self.log(f"{stage}/{name}_map_all", value)
+                if filtered.update_called:
+                    self.log(f"{stage}/{name}_map_stage2", filtered.compute())
+                    self.log(f"{stage}/{name}_groups_skipped_stage2", float(filtered.skipped))
+                else:
+                    self.log(f"{stage}/{name}_map_stage2", torch.tensor(float("nan")))
+            filtered.reset()
 
     def on_validation_epoch_end(self) -> None:
         self._log_maps("val")
