@@ -16,13 +16,22 @@ progress: true
 name: null              # run name; default plan (or plan-report)
 runs_root: checkpoints  # results go to <runs_root>/<name>/<timestamp>/
 run_dir: null           # set to pin the run directory
+differ_deg: 45.0        # two planners "choose different views" when their cameras are this far apart (seen from the object)
 
 scenes:                 # zoo/tog/scenes.py SceneGenerator
   seed: 0
+  family: default       # default | grazing | two_regions | self_occlusion | all (zoo/tog/scenes.py docstring)
+  split: eval           # eval: instances first_instance.. | tune: instances tune_first_instance.. (choose planner.* there)
   classes: null         # null = all nine synthetic classes
   tasks: null           # null = every task a class affords
+  pairs: null           # ["class-task", ...] instead of classes x tasks, e.g. [pan-pour,watering_can-dispense,brush-brush,cup-drink]
   instances: 2          # per class; ids from first_instance on
   first_instance: 100   # beyond the default training DataModule's 8 instances per class
+  tune_first_instance: 200   # tuning scenes' instances (may not overlap the evaluation ones)
+  ring: 24              # azimuths searched for the grazing / self_occlusion initial camera
+  grazing_min_visibility: 0.05   # share of the task part a grazing camera still sees
+  decoy_width: [0.16, 0.22]      # the large task-irrelevant box of grazing / two_regions (metres)
+  decoy_margin: [0.03, 0.06]     # its top above the object's top (metres)
   hide_prob: 0.8        # probability of a box on the line of sight to the task part
   n_distractors: 2      # further boxes around the object
   camera_distance: 0.55

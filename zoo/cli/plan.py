@@ -10,7 +10,10 @@ every planner of ``pipeline.planners`` and writes to the run directory
 ``plan_report.md`` (success per object-task pair and planner after 0, 1, 2 extra views, an
 overall row, latency), ``plan_report.json`` (the same numbers), ``plan_results.json`` (every
 scene, planner and view) and ``images/<scene>.png`` for the first ``images`` scenes (the
-affordance field, the target region and the candidate / chosen cameras). ``zoo plan report
+affordance field, the target region and the candidate / chosen cameras), and per scene family
+(``scenes.family``) ``plan_table.csv`` (success per family, object-task pair, planner and extra
+views, with how often the uncertainty baseline and Affordance-VP chose different views) and
+``plan_sign_tests.csv`` (sign tests between every two planners). ``zoo plan report
 results=RUN/plan_results.json`` rebuilds a run's report files from its per-scene results. A bad
 value is a one-line error naming the key, exit status 2.
 """
@@ -76,6 +79,8 @@ def run(argv: list[str]) -> int:
     report = report_verb or bool(cfg.report)
     if cfg.get("results"):
         return _rebuild(Path(str(cfg.results)))
+    if not 0.0 < float(cfg.differ_deg) < 180.0:
+        raise ConfigError("differ_deg", f"must be in (0, 180) degrees, got {cfg.differ_deg!r}")
     for key in ("images", "threads"):
         if not isinstance(cfg[key], int) or cfg[key] < 0:
             raise ConfigError(key, f"must be an int >= 0, got {cfg[key]!r}")
@@ -131,16 +136,19 @@ def run(argv: list[str]) -> int:
                 results.append(res)
                 bar.update(task, advance=1)
     wall = time.perf_counter() - t0
-    summary = summarise(results, int(popts.get("extra_views", 2)))
-    summary.update(wall_s=wall, ckpt=str(cfg.ckpt) if cfg.ckpt else None, affordance=popts.get("affordance"),
-                   scorer=popts.get("scorer"), fusion=popts.get("fusion"), planner=planner.config())
+    summary = summarise(results, int(popts.get("extra_views", 2)), float(cfg.differ_deg))
+    summary.update(differ_deg=float(cfg.differ_deg), wall_s=wall, ckpt=str(cfg.ckpt) if cfg.ckpt else None, affordance=popts.get("affordance"),
+                   scorer=popts.get("scorer"), fusion=popts.get("fusion"), planner=planner.config(),
+                   scene_family=str(cfg.scenes.get("family", "default")), scene_split=str(cfg.scenes.get("split", "eval")))
     (run_dir / "plan_results.json").write_text(json.dumps(results, indent=1))
-    header = (f"# Affordance-VP view planning: {len(results)} scenes, affordance={summary['affordance']}, "
+    header = (f"# Affordance-VP view planning: {len(results)} scenes ({summary['scene_split']} split, family "
+              f"{summary['scene_family']}), affordance={summary['affordance']}, "
               f"scorer={summary['scorer']}, fusion={summary['fusion']}" + (f", ckpt={cfg.ckpt}" if cfg.ckpt else ""))
     md = markdown_report(summary, header)
     if report:
         (run_dir / "plan_report.json").write_text(json.dumps(summary, indent=1))
         (run_dir / "plan_report.md").write_text(md)
+        write_csvs(run_dir, summary)
     _print(summary, results, report, console)
     print(f"run directory: {run_dir}")
     return 0
@@ -163,14 +171,31 @@ def _rebuild(path: Path) -> int:
     check_output_path(path.parent / "plan_report.md", "results")
     old_path = path.parent / "plan_report.json"
     old = json.loads(old_path.read_text()) if old_path.is_file() else {}
-    summary = {**old, **summarise(results, extra)}
+    summary = {**old, **summarise(results, extra, float(old.get("differ_deg", 45.0)))}
     header = (f"# Affordance-VP view planning: {len(results)} scenes, affordance={summary.get('affordance')}, "
               f"scorer={summary.get('scorer')}, fusion={summary.get('fusion')}" + (f", ckpt={summary['ckpt']}" if summary.get("ckpt") else ""))
     old_path.write_text(json.dumps(summary, indent=1))
     (path.parent / "plan_report.md").write_text(markdown_report(summary, header))
+    write_csvs(path.parent, summary)
     _print(summary, results, True, Console(stderr=True))
     print(f"report rebuilt in {path.parent}")
     return 0
+
+
+def write_csvs(run_dir: Path, summary: dict) -> None:
+    """``plan_table.csv`` and ``plan_sign_tests.csv`` (:func:`zoo.tog.plan_pipeline.summary_rows`) in ``run_dir``."""
+    import csv
+
+    from zoo.tog.plan_pipeline import summary_rows
+
+    for name, rows in zip(("plan_table.csv", "plan_sign_tests.csv"), summary_rows(summary)):
+        if not rows:
+            continue
+        with open(run_dir / name, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else ("" if v is None else v)) for k, v in r.items()})
 
 
 def _print(summary: dict, results: list[dict], report: bool, console) -> None:

@@ -57,7 +57,12 @@ from zoo.tog.scenes import OccludedScene, SceneView, grasp_collides
 from zoo.tog.viewplan import AffordanceVP, hemisphere_positions
 
 __all__ = ["PIPELINE_DEFAULTS", "UNCERTAINTY_DEFAULTS", "PLANNERS", "Observation", "oracle_affordance", "candidate_grasps",
-           "voxel_centres", "voxel_states", "unknown_voxels_seen", "check_options", "PlanPipeline", "summarise", "markdown_report"]
+           "voxel_centres", "voxel_states", "unknown_voxels_seen", "check_options", "PlanPipeline", "summarise", "markdown_report",
+           "paired_outcomes", "sign_test_p", "view_angle_deg", "views_differ", "summary_rows", "DIFFER_DEG"]
+
+#: two planners "choose different views" when their cameras, seen from the object's centroid, are
+#: more than this many degrees apart (the cap's 256 candidates are about 7° apart)
+DIFFER_DEG = 45.0
 
 PLANNERS = ("none", "random", "uncertainty", "affordance_vp", "oracle")
 #: defaults of the ``pipeline`` block of ``configs/plan.yaml``
@@ -322,6 +327,7 @@ class PlanPipeline:
         view0 = scene.view(scene.initial_camera, np.random.default_rng([self.seed, scene_index, 0]))
         out: dict[str, Any] = {"scene": {"id": scene.scene_id, "class": scene.class_name, "task": scene.task,
                                          "instance": scene.instance_id, "blocking": scene.blocking,
+                                         "family": getattr(scene, "family", "default"),
                                          "n_grasps": int(len(scene.grasps)), "n_positive": int(scene.labels.sum())},
                                "planners": {}, "extras": {}}
         obs0 = Observation(o["fusion"], [view0])
@@ -369,21 +375,93 @@ def _public(state: dict, pose, planning: float, info: dict | None = None) -> dic
 
 
 # -- report ---------------------------------------------------------------------------------------
-def summarise(results: list[dict], extra_views: int) -> dict:
-    """Success rates per (class, task) pair, planner and number of extra views, plus overall and latency."""
-    planners = [p for p in PLANNERS if any(p in r["planners"] for r in results)]
+def sign_test_p(wins: int, losses: int) -> float:
+    """Two-sided exact sign test (``scipy.stats.binomtest``, p = 1/2) of ``wins`` against ``losses``
+    (ties left out); 1.0 when there is no untied pair."""
+    n = int(wins) + int(losses)
+    if n == 0:
+        return 1.0
+    from scipy.stats import binomtest
+
+    return float(binomtest(int(wins), n, 0.5, alternative="two-sided").pvalue)
+
+
+def _step(r: dict, name: str, k: int) -> dict:
+    steps = r["planners"][name]
+    return steps[min(k, len(steps) - 1)]
+
+
+def view_angle_deg(a, b, centre=(0.0, 0.0, 0.0)) -> float:
+    """Angle (degrees) between two camera positions seen from ``centre`` (the scene frame's origin is
+    the object's centroid)."""
+    u, v = np.asarray(a, np.float64) - centre, np.asarray(b, np.float64) - centre
+    return float(np.degrees(np.arccos(np.clip(u @ v / max(np.linalg.norm(u) * np.linalg.norm(v), 1e-12), -1.0, 1.0))))
+
+
+def views_differ(results: list[dict], a: str = "uncertainty", b: str = "affordance_vp", k: int = 1,
+                 differ_deg: float = DIFFER_DEG) -> dict:
+    """How often planners ``a`` and ``b`` choose different views at extra view ``k``: the share of
+    scenes whose two cameras are more than ``differ_deg`` apart (as seen from the object), the mean
+    angle, and each planner's mean share of the task part seen in that view's fused observation."""
+    angles, vis_a, vis_b = [], [], []
+    for r in results:
+        if a not in r["planners"] or b not in r["planners"] or len(r["planners"][a]) <= k or len(r["planners"][b]) <= k:
+            continue
+        sa, sb = r["planners"][a][k], r["planners"][b][k]
+        if sa.get("camera") is None or sb.get("camera") is None:
+            continue
+        angles.append(view_angle_deg(sa["camera"], sb["camera"]))
+        vis_a.append(sa.get("part_visibility", float("nan")))
+        vis_b.append(sb.get("part_visibility", float("nan")))
+    n = len(angles)
+    return {"n": n, "differ": float(np.mean(np.asarray(angles) > differ_deg)) if n else None,
+            "mean_angle_deg": float(np.mean(angles)) if n else None,
+            f"part_visibility_{a}": float(np.mean(vis_a)) if n else None,
+            f"part_visibility_{b}": float(np.mean(vis_b)) if n else None, "differ_deg": float(differ_deg)}
+
+
+def _pairs_table(results: list[dict], planners: list[str], extra_views: int) -> dict:
     pairs = sorted({(r["scene"]["class"], r["scene"]["task"]) for r in results})
 
     def rate(rows, name, k):
-        vals = [r["planners"][name][min(k, len(r["planners"][name]) - 1)]["success"] for r in rows if name in r["planners"]]
-        return (float(np.mean(vals)) if vals else None), len(vals)
+        vals = [_step(r, name, k)["success"] for r in rows if name in r["planners"]]
+        return float(np.mean(vals)) if vals else None
 
     table: dict[str, Any] = {}
     for cls, task in pairs + [("overall", "")]:
         rows = [r for r in results if cls == "overall" or (r["scene"]["class"], r["scene"]["task"]) == (cls, task)]
         key = "overall" if cls == "overall" else f"{cls}-{task}"
-        table[key] = {"n": len(rows), **{f"{p}@{k}": rate(rows, p, k)[0] for p in planners
+        table[key] = {"n": len(rows), **{f"{p}@{k}": rate(rows, p, k) for p in planners
                                          for k in range(0, (0 if p == "none" else extra_views) + 1)}}
+    return table
+
+
+def _family_summary(results: list[dict], planners: list[str], extra_views: int, differ_deg: float) -> dict:
+    """Per object-task pair (and overall): success table, how often uncertainty and Affordance-VP
+    differ, and the sign tests of every pair of planners after each number of extra views."""
+    pairs = sorted({f"{r['scene']['class']}-{r['scene']['task']}" for r in results})
+    groups = {key: [r for r in results if f"{r['scene']['class']}-{r['scene']['task']}" == key] for key in pairs}
+    groups["overall"] = results
+    differ, tests = {}, {}
+    for key, rows in groups.items():
+        if "uncertainty" in planners and "affordance_vp" in planners:
+            differ[key] = {f"@{k}": views_differ(rows, "uncertainty", "affordance_vp", k, differ_deg)
+                           for k in range(1, extra_views + 1)}
+        tests[key] = {}
+        for i, a in enumerate(planners):
+            for b in planners[i + 1:]:
+                for k in range(1, extra_views + 1):
+                    tests[key][f"{a}|{b}@{k}"] = paired_outcomes(rows, a, b, k)
+    return {"pairs": _pairs_table(results, planners, extra_views), "views_differ": differ, "sign_tests": tests,
+            "scenes": len(results), "blocked_scenes": sum(bool(r["scene"].get("blocking")) for r in results)}
+
+
+def summarise(results: list[dict], extra_views: int, differ_deg: float = DIFFER_DEG) -> dict:
+    """Success rates per (class, task) pair, planner and number of extra views, plus overall and latency;
+    ``families``: the same per scene family with how often uncertainty and Affordance-VP choose
+    different views (:func:`views_differ`) and sign tests between every two planners."""
+    planners = [p for p in PLANNERS if any(p in r["planners"] for r in results)]
+    table = _pairs_table(results, planners, extra_views)
     latency = {}
     for p in planners:
         steps = [s for r in results if p in r["planners"] for s in r["planners"][p][1:]]
@@ -399,24 +477,62 @@ def summarise(results: list[dict], extra_views: int) -> dict:
             if p not in ("none", "affordance_vp"):
                 for k in range(1, extra_views + 1):
                     paired[f"{p}@{k}"] = paired_outcomes(results, "affordance_vp", p, k)
+    families = {}
+    for fam in sorted({r["scene"].get("family", "default") for r in results}, key=_family_order):
+        rows = [r for r in results if r["scene"].get("family", "default") == fam]
+        families[fam] = _family_summary(rows, planners, extra_views, differ_deg)
     return {"planners": planners, "extra_views": extra_views, "pairs": table, "latency_ms": latency, "paired_vs_affordance_vp": paired,
             "scenes": len(results), "affordance_vp_fallbacks": fallbacks,
-            "blocked_scenes": sum(r["scene"]["blocking"] for r in results)}
+            "blocked_scenes": sum(bool(r["scene"]["blocking"]) for r in results), "families": families}
+
+
+def _family_order(name: str):
+    from zoo.tog.scenes import FAMILIES
+
+    return (FAMILIES.index(name) if name in FAMILIES else len(FAMILIES), name)
 
 
 def paired_outcomes(results: list[dict], a: str, b: str, k: int) -> dict:
     """Scenes where only planner ``a`` or only ``b`` succeeds after ``k`` extra views, and the two-sided
-    sign-test p-value (exact binomial, ties left out) of ``a`` and ``b`` being equally good."""
+    sign-test p-value (exact binomial, ties left out: :func:`sign_test_p`) of ``a`` and ``b`` being equally good."""
     only_a = only_b = 0
     for r in results:
         if a in r["planners"] and b in r["planners"]:
-            sa = r["planners"][a][min(k, len(r["planners"][a]) - 1)]["success"]
-            sb = r["planners"][b][min(k, len(r["planners"][b]) - 1)]["success"]
+            sa = _step(r, a, k)["success"]
+            sb = _step(r, b, k)["success"]
             only_a += int(sa and not sb)
             only_b += int(sb and not sa)
-    n = only_a + only_b
-    tail = sum(math.comb(n, i) for i in range(0, min(only_a, only_b) + 1)) / 2 ** n if n else 1.0
-    return {"only_" + a: only_a, "only_" + b: only_b, "sign_test_p": min(1.0, 2 * tail)}
+    return {"only_" + a: only_a, "only_" + b: only_b, "sign_test_p": sign_test_p(only_a, only_b)}
+
+
+def summary_rows(summary: dict) -> tuple[list[dict], list[dict]]:
+    """Flat rows for CSV files: ``(success rows, sign-test rows)``.
+
+    Success rows: family, pair, n, planner, extra_views, success, and for Affordance-VP and the
+    uncertainty baseline at k >= 1 the share of scenes where the two chose different views, the
+    mean angle between them and the task-part share each one's observation holds. Sign-test rows:
+    family, pair, planner_a, planner_b, extra_views, only_a, only_b, p.
+    """
+    succ, tests = [], []
+    for fam, fs in summary.get("families", {}).items():
+        for pair, row in fs["pairs"].items():
+            for col, val in row.items():
+                if col == "n":
+                    continue
+                planner, k = col.rsplit("@", 1)
+                d = fs["views_differ"].get(pair, {}).get(f"@{k}") if planner in ("uncertainty", "affordance_vp") else None
+                succ.append({"family": fam, "pair": pair, "n": row["n"], "planner": planner, "extra_views": int(k),
+                             "success": val,
+                             "views_differ_uncertainty_vs_affordance_vp": None if d is None else d["differ"],
+                             "mean_angle_deg": None if d is None else d["mean_angle_deg"],
+                             "part_visibility": None if d is None else d.get(f"part_visibility_{planner}")})
+        for pair, row in fs["sign_tests"].items():
+            for key, t in row.items():
+                ab, k = key.rsplit("@", 1)
+                a, b = ab.split("|")
+                tests.append({"family": fam, "pair": pair, "planner_a": a, "planner_b": b, "extra_views": int(k),
+                              "only_a": t["only_" + a], "only_b": t["only_" + b], "sign_test_p": t["sign_test_p"]})
+    return succ, tests
 
 
 def markdown_report(summary: dict, header: str = "") -> str:
@@ -442,4 +558,50 @@ def markdown_report(summary: dict, header: str = "") -> str:
             lines.append(f"| {key} | {row['only_affordance_vp']} | {other} | {row['sign_test_p']:.3f} |")
     lines += ["", f"Scenes: {summary['scenes']} ({summary['blocked_scenes']} with a blocking occluder); "
               f"Affordance-VP fallbacks (DBSCAN noise only): {summary['affordance_vp_fallbacks']}."]
+    fams = summary.get("families") or {}
+    if len(fams) > 1 or (fams and next(iter(fams)) != "default"):
+        lines += family_markdown(summary)
     return "\n".join(lines) + "\n"
+
+
+def family_markdown(summary: dict) -> list[str]:
+    """Per scene family: the success table per object-task pair, how often the uncertainty baseline
+    and Affordance-VP choose different views, and sign tests of Affordance-VP against the others."""
+    lines: list[str] = []
+    for fam, fs in summary["families"].items():
+        cols = [c for c in next(iter(fs["pairs"].values())) if c != "n" and (c == "none@0" or not c.endswith("@0"))]
+        lines += ["", f"## Scene family `{fam}` ({fs['scenes']} scenes)", "",
+                  "| object-task | n | " + " | ".join(cols) + " |", "|---|---:|" + "---:|" * len(cols)]
+        for key, row in fs["pairs"].items():
+            cells = ["" if row[c] is None else f"{row[c]:.2f}" for c in cols]
+            lines.append(f"| {'**overall**' if key == 'overall' else key} | {row['n']} | " + " | ".join(cells) + " |")
+        if fs["views_differ"]:
+            ks = list(next(iter(fs["views_differ"].values())))
+            deg = next(iter(next(iter(fs["views_differ"].values())).values()))["differ_deg"]
+            lines += ["", f"Uncertainty vs Affordance-VP: share of scenes whose cameras are more than {deg:g}° apart "
+                          "(mean angle), and the share of the task part each observation holds after that view:", "",
+                      "| object-task | " + " | ".join(f"differ{k} | angle{k} | task seen{k} unc / avp" for k in ks) + " |",
+                      "|---|" + "---:|---:|---:|" * len(ks)]
+            for key, row in fs["views_differ"].items():
+                cells = []
+                for k in ks:
+                    d = row[k]
+                    if d["n"] == 0:
+                        cells += ["", "", ""]
+                        continue
+                    cells += [f"{d['differ']:.2f}", f"{d['mean_angle_deg']:.0f}°",
+                              f"{d['part_visibility_uncertainty']:.2f} / {d['part_visibility_affordance_vp']:.2f}"]
+                lines.append(f"| {key} | " + " | ".join(cells) + " |")
+        avp = [key for key in next(iter(fs["sign_tests"].values())) if "affordance_vp" in key.split("@")[0].split("|")]
+        if avp:
+            lines += ["", "Sign tests, Affordance-VP against each planner (wins / losses of Affordance-VP, two-sided p):", "",
+                      "| object-task | " + " | ".join("vs " + [n for n in k.split("@")[0].split("|") if n != "affordance_vp"][0]
+                                                      + "@" + k.split("@")[1] for k in avp) + " |", "|---|" + "---:|" * len(avp)]
+            for key, row in fs["sign_tests"].items():
+                cells = []
+                for k in avp:
+                    t = row[k]
+                    other = [n for n in t if n.startswith("only_") and n != "only_affordance_vp"][0]
+                    cells.append(f"{t['only_affordance_vp']}/{t[other]} p={t['sign_test_p']:.3f}")
+                lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return lines
