@@ -35,7 +35,7 @@ where the task part hides, so the two planners are expected to agree; the other 
   until no camera ray to a task point passes through it.
 * ``two_regions``: the camera looks across the object (its azimuth 45-75° from the direction of
   the task part, so the two regions lie side by side in the image), a blocking box hides the task part as in ``default``, and a wider
-  and taller decoy hides the rest of the object (or, where the task part is the whole object,
+  and taller decoy (its top above the blocking box's) hides the rest of the object (or, where the task part is the whole object,
   empty space beside it): two occluded regions, of which only the smaller holds the task part
   (no camera ray to a task point passes through the decoy).
 * ``self_occlusion``: no box near the line of sight; the initial camera is the one of ``ring``
@@ -338,14 +338,14 @@ class SceneGenerator:
         height = max(top - floor, 0.02)
         return {"centre": [float(at[0]), float(at[1]), floor + height / 2], "size": [depth, width, height], "yaw": heading}
 
-    def _decoy(self, eye, pts, task_mask, floor, rng) -> dict:
+    def _decoy(self, eye, pts, task_mask, floor, rng, min_top: float = -math.inf) -> dict:
         """The large task-irrelevant box: on the line of sight to the non-task points (or beside the
         object when the task part is all of it), standing just clear of the nearest object point (so
         the region it hides is next to the object), narrowed and moved aside until no camera ray to a
         task point passes through it."""
         width = float(rng.uniform(*self.decoy_width))
         depth = float(rng.uniform(*self.box_depth))
-        top = float(pts[:, 2].max()) + float(rng.uniform(*self.decoy_margin))
+        top = max(float(pts[:, 2].max()), min_top) + float(rng.uniform(*self.decoy_margin))
         flat = np.array([eye[0], eye[1], 0.0])
         side = np.cross([0.0, 0.0, 1.0], flat / max(np.linalg.norm(flat), 1e-12))     # image-right, horizontal
         task_pts = pts[task_mask]
@@ -456,7 +456,9 @@ class SceneGenerator:
             boxes.append({"centre": [float(at[0]), float(at[1]), floor + height / 2], "size": [depth, width, height],
                           "yaw": heading, "role": "blocking"})
         if family in ("grazing", "two_regions"):
-            boxes.append(self._decoy(eye, pts, task_mask, floor, rng))
+            # in two_regions the decoy rises above the blocking box too: the larger of the two regions
+            tops = [b["centre"][2] + b["size"][2] / 2 for b in boxes if b["role"] == "blocking"]
+            boxes.append(self._decoy(eye, pts, task_mask, floor, rng, max(tops, default=-math.inf)))
         cam_az = math.atan2(eye[1], eye[0])
         for _ in range(self.n_distractors):
             width, depth = rng.uniform(*self.box_width), rng.uniform(*self.box_depth)
