@@ -241,8 +241,6 @@ TABLE: dict[str, Case] = {
         thread="plan", smoke="scenes.instances=1 images=1 pipeline.oracle_candidates=2",
         after=("python -m zoo fit model=tog_v2 data=synthetic_tog data.views=partial trainer.max_epochs=30 "
                "+trainer.max_time=00:00:14:00",), files=("checkpoints/plan-report/*/plan_table.csv", "checkpoints/plan-report/*/plan_sign_tests.csv")),
-    "bash studies/tog_viewplan/run_all.sh": Case(skip="the study's full run (about 15 minutes on 2 cores); "
-                                                   "studies/tog_viewplan/report.md holds its output"),
     # -- synopses in the prose
     "python -m zoo fit | test | predict | export | models | data | sweep | classify | plan | simulate": Case(skip=SKIP_SYNOPSIS),
     "zoo VERB ...": Case(skip=SKIP_SYNOPSIS),
