@@ -45,7 +45,7 @@ def write_jacquard_sample(root, object_id: str, index: int, depth: np.ndarray, r
 
 def write_taskgrasp_fixture(root, classes: Sequence[str] = ("mug", "knife", "spatula", "bottle"), per_class: int = 2,
                             grasps_per_object: int = 8, n_points: int = 512, folds: int = 2, seed: int = 0,
-                            offset=(0.3, -0.2, 0.7), weak_fraction: float = 0.3) -> dict:
+                            offset=(0.3, -0.2, 0.7), weak_fraction: float = 0.3, task1: bool = False) -> dict:
     """Write a small dataset in the TaskGrasp layout under ``root`` (objects from the synthetic generator).
 
     Objects are synthetic instances (``<k>_<class>``), their clouds shifted by ``offset`` (so a
@@ -55,6 +55,10 @@ def write_taskgrasp_fixture(root, classes: Sequence[str] = ("mug", "knife", "spa
     negatives ``-2`` or (a ``weak_fraction`` of them) ``-1`` / ``0`` (weak labels, which the reader
     must treat as negatives). Split files for ``i``, ``o`` and ``t`` with ``folds`` folds are
     written with :func:`~datamodules.tog.synthetic.tog_split`, each line an annotation line.
+
+    With ``task1`` a Stage-1 file ``task1_results.txt`` is written too (``<obj>-<task>-<label>``):
+    each annotated object-task pair labelled ``True``, ``Weak True``, ``False`` or ``Weak False`` in
+    turn, as TaskGrasp's release writes it.
 
     Returns a summary: ``objects`` (id -> class), ``lines`` (all annotation lines),
     ``grasps`` ((obj, id) -> pose in the GraspZoo frame, centred), ``centres``.
@@ -95,6 +99,10 @@ def write_taskgrasp_fixture(root, classes: Sequence[str] = ("mug", "knife", "spa
     root.mkdir(parents=True, exist_ok=True)
     (root / "task2_results.txt").write_text("\n".join(lines) + "\n")
     parsed = [parse_annotation(ln) for ln in lines]
+    if task1:
+        pairs = sorted({(p[0], p[2]) for p in parsed})
+        stage1 = ("True", "Weak True", "False", "Weak False")
+        (root / "task1_results.txt").write_text("".join(f"{o}-{t}-{stage1[i % 4]}\n" for i, (o, t) in enumerate(pairs)))
     keys = {"i": [p[0] for p in parsed], "o": [object_class(p[0]) for p in parsed], "t": [p[2] for p in parsed]}
     for mode, key in keys.items():
         for f in range(folds):

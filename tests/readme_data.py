@@ -63,8 +63,9 @@ def write_jacquard(root: Path, objects: int = 10) -> Path:
 
 
 def write_taskgrasp(root: Path) -> Path:
-    """TaskGrasp's layout (``scans/``, ``task2_results.txt``, ``splits_final/{i,o,t}/<fold>/``), 4 folds."""
-    find_function("write_taskgrasp_fixture")(root, per_class=2, grasps_per_object=8, n_points=512, folds=4)
+    """TaskGrasp's layout (``scans/``, ``task1_results.txt``, ``task2_results.txt``,
+    ``splits_final/{i,o,t}/<fold>/``), 4 folds."""
+    find_function("write_taskgrasp_fixture")(root, per_class=2, grasps_per_object=8, n_points=512, folds=4, task1=True)
     return root
 
 

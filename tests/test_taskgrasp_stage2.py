@@ -142,3 +142,12 @@ def test_synthetic_data_logs_no_stage2_maps(tmp_path):
                         default_root_dir=tmp_path, limit_test_batches=2)
     got = trainer.test(model, datamodule=dm, verbose=False)[0]
     assert "test/instance_map" in got and not any(k.endswith(("_stage2", "_all")) for k in got)
+
+
+def test_fixture_writes_task1_in_the_release_format(tmp_path):
+    info = write_taskgrasp_fixture(tmp_path, per_class=2, grasps_per_object=4, n_points=256, folds=2, seed=0, task1=True)
+    lines = (tmp_path / "task1_results.txt").read_text().splitlines()
+    pairs = {(o, t) for o, _, t, _ in map(parse_annotation, info["lines"])}
+    assert len(lines) == len(pairs) and all(ln.count("-") == 2 for ln in lines)
+    got = read_task1_results(tmp_path / "task1_results.txt")
+    assert set(got) == pairs and set(got.values()) <= {"True", "Weak True", "Weak False", "False"}

@@ -29,8 +29,9 @@ them into
   ``control_points`` float32 ``(B, G, 6, 3)``: the six gripper control points of
   :func:`zoo.geometry.poses.control_points` in the object frame, metres;
 - ``labels`` float32 ``(B, G)`` in {1, 0, -1}; ``meta``: list of ``B`` dicts (``instance_id``,
-  ``class_name``, ``task_name``, ``view``, ``camera_pose`` as a nested list or None, ``stage2``:
-  TaskGrasp's Stage-2 flag of the sample's object-task pair, None for other sources).
+  ``class_name``, ``task_name``, ``view``, ``camera_pose`` as a nested list or None; TaskGrasp
+  samples read with ``task1_results.txt`` also ``stage2``: whether the sample's object-task pair
+  is a Stage-2 pair).
 
 Every source is brought to that one gripper frame before it reaches a batch (TaskGrasp's own
 frame is mapped by :data:`~datamodules.tog.taskgrasp.TASKGRASP_TO_GRIPPER`).

@@ -90,8 +90,9 @@ class TOGSamples(Dataset):
                 pts = pts + noise.astype(np.float32)
         cam = rec.get("camera_pose")
         meta = {"instance_id": str(rec["instance_id"]), "class_name": rec["class_name"], "task_name": rec["task"],
-                "view": int(rec["view"]), "camera_pose": None if cam is None else np.asarray(cam, float).tolist(),
-                "stage2": rec.get("stage2")}
+                "view": int(rec["view"]), "camera_pose": None if cam is None else np.asarray(cam, float).tolist()}
+        if rec.get("stage2") is not None:        # TaskGrasp with its Stage-1 file: the pair's Stage-2 flag
+            meta["stage2"] = bool(rec["stage2"])
         grasps_t = torch.from_numpy(grasps.astype(np.float32))
         return {
             "points": torch.from_numpy(np.ascontiguousarray(pts, np.float32)),
