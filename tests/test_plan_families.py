@@ -157,3 +157,30 @@ def test_sign_test_matches_scipy_binomtest():
     assert sign_test_p(7, 1) == pytest.approx(2 * (1 + 8) / 2 ** 8)
     assert sign_test_p(3, 12) == pytest.approx(binomtest(3, 15).pvalue)
     assert sign_test_p(0, 0) == 1.0
+
+
+def test_zoo_plan_report_per_family_csvs_and_bad_values(tmp_path, capsys):
+    import csv
+
+    from zoo.cli import main
+
+    common = ["pipeline.affordance=oracle", "pipeline.scorer=oracle", "scenes.pairs=[brush-brush]", "scenes.instances=1",
+              "scenes.n_points=1024", "scenes.grasps_per_instance=16", "planner.n_candidates=32", "pipeline.extra_views=1",
+              "pipeline.oracle_candidates=2", "images=0", "progress=false"]
+    assert main(["plan", "report", "scenes.family=all", *common, f"run_dir={tmp_path / 'run'}"]) == 0
+    with open(tmp_path / "run" / "plan_table.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["family"] for r in rows} == set(FAMILIES) and {r["pair"] for r in rows} == {"brush-brush", "overall"}
+    avp = [r for r in rows if r["planner"] == "affordance_vp" and r["extra_views"] == "1"]
+    assert len(avp) == 2 * len(FAMILIES) and all(r["views_differ_uncertainty_vs_affordance_vp"] in ("0", "1") for r in avp)
+    with open(tmp_path / "run" / "plan_sign_tests.csv") as fh:
+        tests = list(csv.DictReader(fh))
+    assert {(t["planner_a"], t["planner_b"]) for t in tests} >= {("uncertainty", "affordance_vp"), ("random", "affordance_vp")}
+    assert "## Scene family `self_occlusion`" in (tmp_path / "run" / "plan_report.md").read_text()
+    capsys.readouterr()
+    for bad, key in (("scenes.family=sideways", "scenes.family"), ("scenes.split=test", "scenes.split"),
+                     ("differ_deg=0", "differ_deg"), ("scenes.pairs=[pan-cut]", "scenes.pairs"),
+                     ("scenes.tune_first_instance=100", "scenes.tune_first_instance")):
+        assert main(["plan", "report", *common, bad, f"run_dir={tmp_path / 'bad'}"]) == 2, bad
+        assert key in capsys.readouterr().err, bad
+    assert not (tmp_path / "bad").exists()
