@@ -1,5 +1,5 @@
-# The Gaussian-GCNN ablation (issue 18) over seeds, tested on the same images: eight rows (the six
-# Gaussian-GCNN variants, GR-ConvNet, GG-CNN), each over seeds 0, 1, 2. Every trial stops on a
+# The Gaussian-GCNN ablation (issue 18) over seeds, tested on the same images: nine rows (the six
+# Gaussian-GCNN variants, GR-ConvNet, GG-CNN, and GGT as first read), each over seeds 0, 1, 2. Every trial stops on a
 # plateau of val/acc (callbacks=study), then tests its best checkpoint (chosen on validation;
 # test: true) and writes test_items.csv, per-image correctness for the paired tests of `claims`.
 # The test scenes come from data.test_seed=0 whatever the trial's seed (train/val follow the seed).
@@ -22,14 +22,21 @@ sampler:
     - {name: full, model: gaussian_gcnn, model.glff: true, model.ggt: true, model.dcn: true}
     - {name: grconvnet, model: grconvnet}
     - {name: ggcnn, model: ggcnn}
+    # GGT as first read (Smooth-L1 regression of the K bins over every pixel, the best rectangle's
+    # label where bands overlap), the reading whose lag the cross-entropy default fixes
+    - {name: ggt_smoothl1, model: gaussian_gcnn, model.glff: false, model.ggt: true, model.dcn: false, model.loss.angle_loss: smooth_l1, model.loss.angle_pixels: all, model.targets.angle_overlap: best}
 pruner: {type: none}
-trials: 24
+trials: 27
 claims:
   # (a) GLFF alone gives the larger gain at the standard threshold
   - {name: "(a) GLFF helps at IoU 0.25", a: glff, b: baseline, metric: iou_0.25}
   - {name: "(a) GLFF gains more than GGT at IoU 0.25", a: glff, b: ggt, metric: iou_0.25}
   # (b) GGT alone degrades more slowly as IoU tightens
   - {name: "(b) GGT helps at IoU 0.45", a: ggt, b: baseline, metric: iou_0.45}
+  - {name: "(b) GGT helps at IoU 0.25", a: ggt, b: baseline, metric: iou_0.25}
+  # the fix of GGT's lag (chosen on validation data) on the test split
+  - {name: "GGT cross-entropy > GGT Smooth-L1, IoU 0.25", a: ggt, b: ggt_smoothl1, metric: iou_0.25}
+  - {name: "GGT cross-entropy > GGT Smooth-L1, IoU 0.45", a: ggt, b: ggt_smoothl1, metric: iou_0.45}
   # (c) GLFF+GGT+DCN is best at every threshold
   - {name: "(c) full > baseline, IoU 0.25", a: full, b: baseline, metric: iou_0.25}
   - {name: "(c) full > baseline, IoU 0.45", a: full, b: baseline, metric: iou_0.45}
@@ -47,5 +54,7 @@ claims:
   - {name: "(c) full > ggcnn, IoU 0.45", a: full, b: ggcnn, metric: iou_0.45}
 sizes:
   smoke: [trainer=debug, trainer.max_epochs=2, callbacks.plateau.min_epochs=1, callbacks.plateau.patience=2, data.n_train=8, data.n_val=4, data.n_test=4, data.batch_size=4, data.num_workers=0, data.image_size=64]
-  # cpu: the converging 2-core protocol of issue 18 item 2 (data preset, image size, scene counts,
-  #      schedule, plateau rule, n_test >= 500), chosen by the integrator
+  # the 2-core protocol (configs/experiment/study_cpu.yaml: hard preset, 96 px, 800/200 scenes,
+  # 500 test scenes of test_seed 0, up to 15 epochs with a cosine schedule, plateau rule after
+  # epoch 8); run with OMP_NUM_THREADS=1 and --workers 2
+  cpu: [experiment=study_cpu]

@@ -7,6 +7,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from omegaconf import OmegaConf
 import torch
 import yaml
 
@@ -233,7 +234,29 @@ def test_shipped_seed_study_spec(root):
     from zoo.sweep import load_spec
 
     spec = load_spec(root / "sweeps" / "gaussian_ablation_seeds.yaml")
-    assert spec.test and spec.n_target() == 24 and spec.sampler["seeds"] == [0, 1, 2]
-    assert spec.config_names() == ["baseline", "glff", "ggt", "dcn", "glff_ggt", "full", "grconvnet", "ggcnn"]
+    assert spec.test and spec.n_target() == 27 and spec.sampler["seeds"] == [0, 1, 2]
+    assert spec.config_names() == ["baseline", "glff", "ggt", "dcn", "glff_ggt", "full", "grconvnet", "ggcnn", "ggt_smoothl1"]
     assert "data.test_seed=0" in spec.base and "callbacks=study" in spec.base
     assert {(c["a"], c["b"]) for c in spec.claims} >= {("glff", "baseline"), ("glff", "ggt"), ("ggt", "baseline")}
+
+
+@pytest.mark.parametrize("name", ["gaussian_ablation_seeds", "gaussian_sigma_seeds", "angle_bins_seeds"])
+def test_every_configuration_of_the_planar_seed_studies_composes_at_the_cpu_size(root, name):
+    """Each named configuration of a shipped seed study, at ``size=cpu``, composes to the model it
+    names with the study protocol (configs/experiment/study_cpu.yaml) and the same test scenes."""
+    from zoo.cli.fit import TRIAL
+    from zoo.sweep import load_spec
+
+    spec = load_spec(root / "sweeps" / f"{name}.yaml", size="cpu")
+    assert spec.sampler["seeds"] == [0, 1, 2] and spec.test
+    for config in spec.sampler["configs"]:
+        overrides = [f"{k}={v}" for k, v in config.items() if k != "name"]
+        cfg, _ = TRIAL.compose(spec.overrides() + overrides + ["seed=2"])
+        assert cfg.data.test_seed == 0 and cfg.data.n_test >= 500 and cfg.data.image_size == 96
+        assert cfg.model.optim.scheduler == "cosine" and cfg.callbacks.plateau.min_epochs == 8
+        want = config.get("model", "gaussian_gcnn")
+        assert cfg.model._target_.rsplit(".", 1)[1] == {"gaussian_gcnn": "GaussianGCNN", "grconvnet": "GRConvNet",
+                                                         "ggcnn": "GGCNN"}[want]
+        for key, value in config.items():
+            if key.startswith("model."):
+                assert OmegaConf.select(cfg, key) == value, (config["name"], key)
