@@ -5,6 +5,7 @@
 _target_: zoo.planar.GaussianGCNN
 _convert_: all            # lists arrive as plain Python lists (checkpoints hold plain values)
 input_mode: ${data.input}
+fast_train: true          # fast training path (zoo/planar/fast_train.py): same function, gradients and parameters; false = the plain modules
 dcn: true                 # deformable convolutions in the last stage of the feature extractor
 glff: true                # GLFF modules (global aggregation + local enhancement) while reconstructing
 ggt: true                 # Gaussian-guided targets; false = GG-CNN targets (binary band, cos/sin 2θ)

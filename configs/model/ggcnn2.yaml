@@ -4,6 +4,7 @@
 _target_: zoo.planar.GGCNN2
 _convert_: all            # groups arrive as plain dicts (checkpoints hold plain values)
 input_mode: ${data.input}
+fast_train: true          # fast training path (zoo/planar/fast_train.py): same function, gradients and parameters; false = the plain modules
 targets:                  # target encoding
   max_width: 150.0        # opening (px) that width 1.0 stands for
   band: 0.3333333333333333  # graspable fraction of each rectangle's opening (1/3)

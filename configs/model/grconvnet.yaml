@@ -4,6 +4,7 @@
 _target_: zoo.planar.GRConvNet
 _convert_: all            # groups arrive as plain dicts (checkpoints hold plain values)
 input_mode: ${data.input}
+fast_train: true          # fast training path (zoo/planar/fast_train.py): same function, gradients and parameters; false = the plain modules
 channels: 32              # channel width C of the first layer (widens to 2C, 4C); 32 in the paper
 dropout: 0.1              # before the heads
 targets:                  # target encoding

@@ -5,6 +5,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from zoo.planar import fast_train as ft
+
 __all__ = ["conv_bn_relu", "ResidualBlock", "pad_to_multiple"]
 
 
@@ -30,6 +32,10 @@ class ResidualBlock(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return x + self.bn2(self.conv2(F.relu(self.bn1(self.conv1(x)))))
+
+    def forward_fast(self, x: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` on the fast training path (channels-last, :mod:`zoo.planar.fast_train`)."""
+        return x + self.bn2(ft.conv(F.relu(self.bn1(ft.conv(x, self.conv1))), self.conv2))
 
 
 def pad_to_multiple(x: torch.Tensor, multiple: int) -> torch.Tensor:

@@ -54,7 +54,8 @@ from zoo.runtime import retain_freed_memory
 
 # retain_freed_memory lives in zoo.runtime; it is re-exported here for code that imported it from this module.
 __all__ = ["FastPlanarNet", "FastBody", "to_inference", "fold_bn", "PhaseConvTranspose", "FusedConv", "FusedDeformConv",
-           "FastResidual", "fast_layers", "merged_heads", "retain_freed_memory", "deform_conv2d_sampled"]
+           "FastResidual", "fast_layers", "merged_heads", "retain_freed_memory", "deform_conv2d_sampled",
+           "phase_geometry", "phase_weight"]
 
 CL = torch.channels_last
 
@@ -102,6 +103,41 @@ class FusedConv(nn.Module):
         return y.relu_() if self.relu else y
 
 
+def phase_geometry(convt: nn.ConvTranspose2d) -> Tuple[int, int, int, int]:
+    """``(lpad, rpad, start, gap)`` of a square ``ConvTranspose2d`` as a phase convolution
+    (:class:`PhaseConvTranspose`): the phase convolution pads its input by ``lpad`` / ``rpad``
+    and the pixel-shuffled map ``y`` equals the transposed convolution's output as
+    ``y[..., start:len - gap, start:len - gap]`` (``gap = 0``: to the end). Independent of the
+    input size."""
+    s, k, p, op = convt.stride[0], convt.kernel_size[0], convt.padding[0], convt.output_padding[0]
+    kk = -(-k // s)
+    a = p // s                                                         # whole phase rows cropped at the start
+    lpad = max(kk - 1 - a, 0)
+    d = kk - 1 - lpad                                                  # phase rows skipped at the start
+    start = p - s * d
+    extent = k - 2 * p + op                                            # output length = (n-1) s + extent
+    rows_minus_n = -(-(start + extent - s) // s)                       # phase rows needed - n
+    rpad = max(rows_minus_n + kk - 1 - lpad, 0)
+    # shuffled length s (n + lpad + rpad - K + 1); the output [start, start + (n-1) s + extent)
+    gap = s * (lpad + rpad - kk + 2) - start - extent
+    return lpad, rpad, start, gap
+
+
+def phase_weight(weight: torch.Tensor, bias: torch.Tensor | None, stride: int) -> Tuple[torch.Tensor, torch.Tensor | None]:
+    """A ``ConvTranspose2d``'s ``(Cin, Cout, k, k)`` weight and ``(Cout,)`` bias as the
+    ``(Cout·s², Cin, K, K)`` weight and bias of its phase convolution (``K = ceil(k/s)``, phase
+    channels ordered ``(o, r, c)`` for ``pixel_shuffle``; :class:`PhaseConvTranspose`).
+    Differentiable: the training path computes it from the module's own parameters every step."""
+    s = stride
+    cin, cout, k = weight.shape[0], weight.shape[1], weight.shape[2]
+    kk = -(-k // s)
+    w = F.pad(weight, (0, kk * s - k, 0, kk * s - k))                  # taps k .. K*s-1 are zero
+    # phase (r, c), tap (m, n) -> w[:, :, r + s (K-1-m), c + s (K-1-n)]
+    w = w.view(cin, cout, kk, s, kk, s).flip(2).flip(4)               # (Cin, Cout, m, r, n, c)
+    w = w.permute(1, 3, 5, 0, 2, 4).reshape(cout * s * s, cin, kk, kk)  # channel o*s*s + r*s + c
+    return w, (bias.repeat_interleave(s * s) if bias is not None else None)
+
+
 class PhaseConvTranspose(nn.Module):
     """A stride-``s`` ``ConvTranspose2d`` (+ folded BN, + ReLU) as ``s²`` phase convolutions.
 
@@ -120,24 +156,11 @@ class PhaseConvTranspose(nn.Module):
                 or convt.kernel_size[0] != convt.kernel_size[1] or convt.padding[0] != convt.padding[1] \
                 or convt.output_padding[0] != convt.output_padding[1]:
             raise NotImplementedError(f"fast path: unsupported transposed convolution {convt}")
-        s, k, p, op = convt.stride[0], convt.kernel_size[0], convt.padding[0], convt.output_padding[0]
+        s = convt.stride[0]
         w, b = fold_bn(convt.weight, convt.bias, bn, out_dim=1)          # (Cin, Cout, k, k)
-        cin, cout = w.shape[:2]
-        kk = -(-k // s)
-        w = F.pad(w, (0, kk * s - k, 0, kk * s - k))                       # taps k .. K*s-1 are zero
-        # phase (r, c), tap (m, n) -> w[:, :, r + s (K-1-m), c + s (K-1-n)]
-        w = w.view(cin, cout, kk, s, kk, s).flip(2).flip(4)               # (Cin, Cout, m, r, n, c)
-        w = w.permute(1, 3, 5, 0, 2, 4).reshape(cout * s * s, cin, kk, kk)  # channel o*s*s + r*s + c
-        b = b.repeat_interleave(s * s)
-        a = p // s                                                         # whole phase rows cropped at the start
-        lpad = max(kk - 1 - a, 0)
-        d = kk - 1 - lpad                                                  # phase rows skipped at the start
-        start = p - s * d
-        extent = k - 2 * p + op                                            # output length = (n-1) s + extent
-        rows_minus_n = -(-(start + extent - s) // s)                       # phase rows needed - n
-        rpad = max(rows_minus_n + kk - 1 - lpad, 0)
-        # shuffled length s (n + lpad + rpad - K + 1); the output [start, start + (n-1) s + extent)
-        gap = s * (lpad + rpad - kk + 2) - start - extent
+        cout = w.shape[1]
+        w, b = phase_weight(w, b, s)
+        lpad, rpad, start, gap = phase_geometry(convt)
         self.weight = nn.Parameter(w.contiguous(memory_format=CL), requires_grad=False)
         self.bias = nn.Parameter(b.contiguous(), requires_grad=False)
         # the same channels ordered (r, c, o) for the one-pass ReLU + shuffle of eager mode

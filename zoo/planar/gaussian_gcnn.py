@@ -63,6 +63,7 @@ import torch.nn.functional as F
 from torch import nn
 from torchvision.ops import DeformConv2d
 
+from zoo.planar import fast_train as ft
 from zoo.planar.blocks import ResidualBlock, conv_bn_relu, pad_to_multiple
 from zoo.planar.decode import angle_from_bins, bin_centres, gaussian_blur, gaussian_blur_at, peak_rows, smoothed_peaks
 from zoo.planar.fast import FastBody, FastResidual, FusedConv, FusedDeformConv, fast_layers
@@ -99,6 +100,10 @@ class DeformConvBNReLU(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return F.relu(self.bn(self.conv(x, self.offset(x))))
+
+    def forward_fast(self, x: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` on the fast training path (:func:`zoo.planar.fast_train.deform_conv_bn_relu`)."""
+        return ft.deform_conv_bn_relu(x, self)
 
     def to_fast(self) -> FusedDeformConv:
         """This block on the inference path (BN folded; :func:`zoo.planar.fast.fast_layers`)."""
@@ -145,6 +150,23 @@ class GLFF(nn.Sequential):
 
     def __init__(self, channels: int):
         super().__init__(GlobalFeatureAggregation(channels), LocalFeatureEnhancement(channels))
+
+    def forward_fast(self, x: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` on the fast training path: channels-last, the global aggregation's two
+        3×3 convolutions of the same input as one (their weights concatenated), from the same
+        parameters."""
+        gfab, lfeb = self[0], self[1]
+        c = gfab.local_conv.out_channels
+        g, loc = gfab.global_conv, gfab.local_conv
+        if g.kernel_size != loc.kernel_size or g.padding != loc.padding or g.stride != loc.stride:
+            raise NotImplementedError("fast training path: GLFF convolutions of different geometry")
+        both = F.relu(F.conv2d(x, torch.cat([g.weight, loc.weight]), torch.cat([g.bias, loc.bias]), g.stride, g.padding))
+        weights = torch.sigmoid(gfab.fc(both[:, :c].mean(dim=(2, 3))))
+        x = x + both[:, c:] * weights[..., None, None]
+        feats = [x]
+        for conv in lfeb.convs:
+            feats.append(ft.sequential(torch.cat(feats, 1), conv))
+        return x + ft.conv(torch.cat(feats, 1), lfeb.fuse)
 
     def to_fast(self) -> "FastGLFF":
         return FastGLFF(self)
@@ -248,7 +270,12 @@ class GaussianGCNNNet(nn.Module):
                 harmonic_init_(heads["angle"])
         self.dropout = nn.Dropout(p=dropout)
 
+    # True: forward runs the fast training path (zoo.planar.fast_train); set from model.fast_train
+    fast_train: bool = False
+
     def forward(self, x: torch.Tensor, all_scales: bool = True) -> dict[str, torch.Tensor]:
+        if self.fast_train:
+            return self.forward_fast(x, all_scales)
         h, w = x.shape[-2:]
         x = pad_to_multiple(x, 16)
         e0 = self.stem(x)
@@ -268,6 +295,32 @@ class GaussianGCNNNet(nn.Module):
             prefix = "" if s == 1 else f"s{s}/"
             for k, head in self.heads[str(s)].items():
                 out[prefix + k] = head(f)[..., :hs, :ws]
+        return out
+
+    def forward_fast(self, x: torch.Tensor, all_scales: bool = True) -> dict[str, torch.Tensor]:
+        """:meth:`forward` through :mod:`zoo.planar.fast_train` (phase convolutions, deformable
+        convolutions by ``grid_sample``, merged heads per scale, channels-last; batch norm as the
+        modules), from the same parameters."""
+        h, w = x.shape[-2:]
+        x = ft.channels_last(pad_to_multiple(x, 16))
+        e0 = ft.sequential(x, self.stem)
+        e1 = ft.sequential(e0, self.down1)
+        e2 = ft.sequential(e1, self.down2)
+        e3 = ft.sequential(e2, self.down3)
+        y = ft.sequential(e3, self.down4)
+        y = ft.sequential(y, self.residual)
+        y = ft.sequential(ft.sequential(y, self.up4) + e3, self.glff4)
+        d4 = ft.sequential(ft.sequential(y, self.up3) + e2, self.glff3)
+        d2 = ft.sequential(d4, self.up2) + e1
+        d1 = ft.sequential(d2, self.up1) + e0
+        feats = {1: d1, 2: d2, 4: d4}
+        out = {}
+        for s in (self.strides if all_scales else (1,)):
+            f = ft.dropout(feats[s], self.dropout)
+            hs, ws = -(-h // s), -(-w // s)
+            prefix = "" if s == 1 else f"s{s}/"
+            for k, m in ft.heads(f, self.heads[str(s)]).items():
+                out[prefix + k] = m[..., :hs, :ws]
         return out
 
     def fast_body(self) -> FastBody:

@@ -13,7 +13,8 @@ from typing import Tuple
 import torch
 from torch import nn
 
-from zoo.planar.fast import FastBody, PhaseConvTranspose, fast_layers
+from zoo.planar import fast_train as ft
+from zoo.planar.fast import FastBody, PhaseConvTranspose, fast_layers, phase_geometry
 from zoo.planar.module import PlanarGraspModule
 
 __all__ = ["MAP_NAMES", "DenseMapNet", "FastDenseMapBody", "GGCNNNet", "GGCNN"]
@@ -29,6 +30,9 @@ class DenseMapNet(nn.Module):
 
     encoder: nn.Module
     decoder: nn.Module
+    # True: forward runs the fast training path (zoo.planar.fast_train; same function and
+    # gradients, same parameters); set from model.fast_train by the zoo entry
+    fast_train: bool = False
 
     def _add_heads(self, channels: int, kernel_size: int) -> None:
         self.heads = nn.ModuleDict({name: nn.Conv2d(channels, 1, kernel_size=kernel_size) for name in MAP_NAMES})
@@ -41,8 +45,27 @@ class DenseMapNet(nn.Module):
         return self.encoder(x)
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        if self.fast_train:
+            return self.forward_fast(x)
         y = self.decoder(self.encoder(x))
         return {name: head(y) for name, head in self.heads.items()}
+
+    def forward_fast(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """:meth:`forward` through :mod:`zoo.planar.fast_train` (phase convolutions, merged heads,
+        channels-last), from the same parameters."""
+        layers = [*self.encoder, *self.decoder]
+        head = next(iter(self.heads.values()))
+        crop = (0, 0)
+        if len(layers) >= 2 and isinstance(layers[-2], nn.ConvTranspose2d) and isinstance(layers[-1], nn.ReLU) \
+                and list(head.padding) == [0, 0] and list(head.stride) == [1, 1]:
+            # GG-CNN: the last transposed convolution's crop moved behind the unpadded heads
+            # (they commute): the heads read the uncropped map, no copy of its cropped view
+            y = ft.sequential(ft.channels_last(x), layers[:-2])
+            y = ft.conv_transpose(y, layers[-2], relu=True, crop=False)
+            crop = phase_geometry(layers[-2])[2:]
+        else:
+            y = ft.sequential(ft.channels_last(x), layers)
+        return ft.heads(y, self.heads, crop)
 
     def fast_body(self) -> FastBody:
         """The inference path of :meth:`forward` (:func:`zoo.planar.fast.to_inference`): the

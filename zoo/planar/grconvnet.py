@@ -18,6 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from zoo.planar import fast_train as ft
 from zoo.planar.blocks import ResidualBlock, pad_to_multiple
 from zoo.planar.fast import FastBody, FastResidual, FusedConv, PhaseConvTranspose
 from zoo.planar.hparams import GRConvNetHParams
@@ -30,6 +31,9 @@ HEADS = ("quality", "cos", "sin", "width")
 
 class GRConvNetNet(nn.Module):
     """The GR-ConvNet network: ``(B, C, H, W)`` -> dict of four ``(B, 1, H, W)`` maps."""
+
+    # True: forward runs the fast training path (zoo.planar.fast_train); set from model.fast_train
+    fast_train: bool = False
 
     def __init__(self, input_channels: int = 4, channels: int = 32, dropout: float = 0.1, residual_blocks: int = 5):
         super().__init__()
@@ -53,6 +57,8 @@ class GRConvNetNet(nn.Module):
                 nn.init.xavier_uniform_(m.weight, gain=1)
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        if self.fast_train:
+            return self.forward_fast(x)
         h, w = x.shape[-2:]
         x = pad_to_multiple(x, 4)
         y = F.relu(self.bn1(self.conv1(x)))
@@ -63,6 +69,20 @@ class GRConvNetNet(nn.Module):
         y = F.relu(self.bn5(self.conv5(y)))
         y = self.dropout(self.conv6(y))
         return {name: head(y)[..., :h, :w] for name, head in self.heads.items()}
+
+    def forward_fast(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """:meth:`forward` through :mod:`zoo.planar.fast_train` (phase convolutions, merged heads,
+        channels-last; batch norm as the modules), from the same parameters."""
+        h, w = x.shape[-2:]
+        x = ft.channels_last(pad_to_multiple(x, 4))
+        y = F.relu(self.bn1(ft.conv(x, self.conv1)))
+        y = F.relu(self.bn2(ft.conv(y, self.conv2)))
+        y = F.relu(self.bn3(ft.conv(y, self.conv3)))
+        y = ft.sequential(y, self.residual)
+        y = F.relu(self.bn4(ft.conv_transpose(y, self.conv4)))
+        y = F.relu(self.bn5(ft.conv_transpose(y, self.conv5)))
+        y = ft.dropout(ft.conv_transpose(y, self.conv6), self.dropout)
+        return {name: m[..., :h, :w] for name, m in ft.heads(y, self.heads).items()}
 
     def fast_body(self) -> FastBody:
         """The inference path of :meth:`forward` (:func:`zoo.planar.fast.to_inference`); the

@@ -3,8 +3,9 @@
 =============  ==========================================================================  ==========
 group          options                                                                     models
 =============  ==========================================================================  ==========
-(top level)    ``input_mode``; the network: ``channels``, ``dropout``; Gaussian-GCNN's      all
-               ``dcn``, ``glff``, ``ggt``, ``scales``, ``angle_bins``, ``angle_init``
+(top level)    ``input_mode``, ``fast_train``; the network: ``channels``, ``dropout``;      all
+               Gaussian-GCNN's ``dcn``, ``glff``, ``ggt``, ``scales``, ``angle_bins``,
+               ``angle_init``
 ``targets``    target encoding: ``max_width``, ``band``; ``sigma_q``, ``sigma_a``,          all
                ``sigma_jaw``, ``angle_overlap`` (GGT)
 ``loss``       ``scale_weights``, ``head_weights``; ``angle_loss``, ``angle_reduction``,    Gaussian-GCNN
@@ -189,9 +190,16 @@ class Optim(HParams):
 @dataclass(frozen=True)
 class PlanarHParams(HParams):
     """GG-CNN and GG-CNN2: ``input_mode`` ``depth`` (1 channel), ``rgb`` (3) or ``rgbd`` (4,
-    depth first), and the groups."""
+    depth first), and the groups.
+
+    ``fast_train`` (every planar model): the network's forward pass runs the fast training path
+    (:mod:`zoo.planar.fast_train`: transposed convolutions as phase convolutions, merged heads,
+    channels-last, deformable convolutions by ``grid_sample``), the same function with the same
+    gradients and the same parameters (checkpoints are unchanged either way); ``False`` runs the
+    plain modules."""
 
     input_mode: str = "depth"
+    fast_train: bool = True
     targets: Targets = field(default_factory=Targets)
     decoding: Decoding = field(default_factory=Decoding)
     optim: Optim = field(default_factory=Optim)

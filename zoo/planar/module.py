@@ -55,6 +55,9 @@ class PlanarGraspModule(L.LightningModule):
         self.save_hyperparameters(self.hp.as_dict())
         self.input_channels = INPUT_CHANNELS[self.hp.input_mode]
         self.net = self.build_network()
+        # the fast training path (zoo.planar.fast_train) of a network that has one
+        if hasattr(self.net, "fast_train"):
+            self.net.fast_train = self.hp.fast_train
         self.val_metrics = rectangle_accuracy_collection(VAL_IOUS, prefix="val/")
         self.test_metrics = rectangle_accuracy_collection(
             VAL_IOUS, angles=tuple(math.radians(a) for a in TEST_ANGLES), prefix="test/"
