@@ -33,6 +33,8 @@ BENCHMARKS: dict[str, tuple[str, list[str], list[str]]] = {
     "spine": ("DataLoader throughput per worker count, GG-CNN/GG-CNN2 forward and training step", ["--samples", "100", "--repeats", "3"], []),
     "planar_readers": ("Cornell / Jacquard reading + augmentation, samples/s", ["--n", "12", "--reps", "2"], []),
     "planar_latency": ("planar models: forward and full-pipeline latency, fast vs training path, GFLOP/s", ["--quick"], []),
+    "planar_train": ("planar training steps (forward, loss, backward, Adam), fast vs plain path, GFLOP, fraction of the matmul ceiling",
+                     ["--sizes", "96", "128", "--variants", "ablations", "--repeats", "3"], ["--sizes", "96", "128", "192"]),
     "planar_loop": ("GG-CNN predict_grasps in a closed loop, glibc's allocator vs retain_freed_memory()", ["--calls", "60"], []),
     "tog_scaling": ("TOG-v1 vs TOG-v2: time and memory of scoring N grasps, current vs original ops, training steps",
                     ["--repeats", "2", "--v1-budget", "20", "--threads", "2"], []),
@@ -149,6 +151,23 @@ def _planar_latency(rec: dict) -> list[str]:
     return lines + ["Every figure (medians, GFLOP/s, FLOP counts) is in `benchmarks/out/planar_latency.json`.", ""]
 
 
+def _planar_train(rec: dict) -> list[str]:
+    """One row per planar model, flag combination and image size: ms per training step on both paths."""
+    m = rec.get("machine", {})
+    lines = [f"Batch {rec['rows'][0]['batch'] if rec.get('rows') else '?'}, {m.get('threads')} thread(s), median of "
+             f"{rec.get('repeats')} steps per path, the two paths of a model timed one after the other; matrix-product "
+             f"ceiling {_fmt(rec.get('ceiling_gflops'))} GFLOP/s; load average at the start {_fmt(m.get('load_average'))} "
+             f"on {m.get('cpus')} CPUs.", "",
+             "| model | px | plain ms | fast ms | speed-up | speed-up (paired) | GFLOP plain / fast | % of ceiling plain / fast | targets ms |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rec.get("rows", []):
+        lines.append(f"| {r['model']} | {r['size']} | {_fmt(r['plain_ms'])} | {_fmt(r['fast_ms'])} | {_fmt(r['ratio'])}× | "
+                     f"{_fmt(r['ratio_paired'])}× | {_fmt(r['gflop_plain'])} / {_fmt(r['gflop_fast'])} | "
+                     f"{100 * r['fraction_of_ceiling_plain']:.1f}% / {100 * r['fraction_of_ceiling_fast']:.1f}% | "
+                     f"{_fmt(r['targets_ms'])} |")
+    return lines + ["", "Every figure is in `benchmarks/out/planar_train.json`.", ""]
+
+
 def _tog_scaling(rec: dict) -> list[str]:
     lines = []
     names = {"tog_v1": "TOG-v1", "tog_v2": "TOG-v2"}
@@ -200,7 +219,7 @@ def _tog_scaling(rec: dict) -> list[str]:
 
 
 # benchmarks whose records read better as one purpose-made table (the generic rendering otherwise)
-SUMMARIES = {"planar_latency": _planar_latency, "tog_scaling": _tog_scaling}
+SUMMARIES = {"planar_latency": _planar_latency, "planar_train": _planar_train, "tog_scaling": _tog_scaling}
 
 
 def run(names: list[str], full: bool) -> list[dict]:
