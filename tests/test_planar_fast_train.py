@@ -164,3 +164,38 @@ def test_unsupported_layers_are_an_explicit_error():
         ft.sequential(torch.zeros(1, 2, 4, 4), nn.Sequential(nn.Conv2d(2, 2, 1), nn.GELU()))
     with pytest.raises(NotImplementedError, match="unsupported transposed convolution"):
         ft.conv_transpose(torch.zeros(1, 2, 4, 4), nn.ConvTranspose2d(2, 2, 3, stride=(1, 2)))
+
+
+def test_gaussian_angle_targets_are_the_best_rectangles_labels_per_pixel():
+    """ggt_targets gathers each rectangle's K labels per pixel: equal to labelling every pixel
+    with the angle of the rectangle that gives its quality (one rectangle at a time here)."""
+    import math
+
+    from zoo.planar.targets import angle_bin_labels, ggt_targets, pixel_grid, rect_local_coords
+
+    g = torch.Generator().manual_seed(3)
+    h = w = 40
+    rects = torch.stack([10 + 20 * torch.rand(2, 6, generator=g), 10 + 20 * torch.rand(2, 6, generator=g),
+                         math.pi * (torch.rand(2, 6, generator=g) - 0.5), 8 + 10 * torch.rand(2, 6, generator=g),
+                         3 + 5 * torch.rand(2, 6, generator=g)], -1)
+    rects[1, 4:] = float("nan")
+    t = ggt_targets(rects, (h, w), angle_bins=9, sigma_a=1.0)
+    grid = pixel_grid(h, w)
+    for b in range(2):
+        best = torch.zeros(h * w)
+        angle = torch.zeros(9, h * w)
+        for j in range(6):
+            r = rects[b:b + 1, j:j + 1]
+            if not torch.isfinite(r).all():
+                continue
+            u, v = rect_local_coords(r, grid)
+            u, v = u[0, 0], v[0, 0]
+            wid, jaw = r[0, 0, 3], r[0, 0, 4]
+            inside = (u.abs() <= wid / 3 / 2) & (v.abs() <= jaw / 2)
+            q = torch.exp(-0.5 * (u / (wid / 12)) ** 2 - 0.5 * (v / jaw) ** 2)
+            better = inside & (q > best)
+            best = torch.where(better, q, best)
+            angle[:, better] = angle_bin_labels(r[0, 0, 2:3], 9, 1.0)[0][:, None]
+        assert torch.allclose(t["quality"][b, 0].reshape(-1), best, atol=1e-6)
+        assert torch.allclose(t["angle"][b].reshape(9, -1), angle, atol=1e-6)
+        assert (angle.sum(0) > 0).sum() > 50          # the rectangles do cover pixels

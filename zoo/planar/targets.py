@@ -207,13 +207,16 @@ def ggt_targets(
             u, v = rect_local_coords(r, grid)
             inside = (u.abs() <= r[..., 3:4] * band / 2) & (v.abs() <= r[..., 4:5] / 2) & valid[:, j : j + 1, None]
             angle = torch.maximum(angle, inside[:, 0, :, None] * labels[:, j, None, :])
+        angle = angle.permute(0, 2, 1)                                                     # (B, K, P)
     elif angle_overlap == "best":
-        angle = angle_bin_labels(gathered[..., 2], angle_bins, sigma_a) * hit[..., None]   # (B, P, K)
+        # each rectangle's K labels once, then gathered per pixel straight into (B, K, P)
+        labels = angle_bin_labels(safe[..., 2], angle_bins, sigma_a).transpose(1, 2)       # (B, K, G)
+        angle = torch.gather(labels, 2, owner.clamp(min=0)[:, None, :].expand(-1, angle_bins, -1)) * hit[:, None, :]
     else:
         raise ValueError(f"angle_overlap must be 'best' or 'max', got {angle_overlap!r}")
     width = torch.where(hit, (gathered[..., 3] / max_width).clamp(0, 1), torch.zeros_like(best))
     return {
         "quality": best.reshape(b, 1, h, w),
-        "angle": angle.permute(0, 2, 1).reshape(b, angle_bins, h, w).contiguous(),
+        "angle": angle.reshape(b, angle_bins, h, w).contiguous(),
         "width": width.reshape(b, 1, h, w),
     }
