@@ -4,7 +4,8 @@
                                                 [--repeats 3] [--variants all|ablations] [--models ...]
 
 One training step = forward + loss (targets rendered from the rectangles, as in training) +
-backward + Adam step, on a batch of ``--batch`` random depth images with 8 rectangles each.
+backward + Adam step (the model's ``configure_optimizers()``: Adam's fused kernel on the fast
+path), on a batch of ``--batch`` random depth images with 8 rectangles each.
 Models: GG-CNN, GG-CNN2, GR-ConvNet and Gaussian-GCNN with every combination of ``dcn``,
 ``glff``, ``ggt`` and ``scales`` (``--variants ablations``: the six ablation rows, at 3 scales,
 and the full model at 1 scale). Paths: ``fast`` (``model.fast_train: true``, the default;
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import itertools
 import json
 import os
@@ -104,8 +106,9 @@ class Stepper:
     def __init__(self, model, fast: bool, img, grasps):
         self.model = copy.deepcopy(model)
         self.model.net.fast_train = fast
+        self.model.hp = dataclasses.replace(self.model.hp, fast_train=fast)
         self.model.train()
-        self.opt = torch.optim.Adam(self.model.parameters(), lr=1e-3)
+        self.opt = self.model.configure_optimizers()      # Adam; fused on the fast path
         self.img, self.grasps = img, grasps
 
     def step(self) -> None:

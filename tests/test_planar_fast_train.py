@@ -2,6 +2,7 @@
 gradient of every parameter and the same Adam steps as the plain modules, for every model and
 Gaussian-GCNN flag combination; parameters, state_dict and checkpoints unchanged."""
 import copy
+import dataclasses
 import itertools
 
 import pytest
@@ -75,8 +76,10 @@ def check_parity(model, size, steps=3):
     for (n, a), (_, b) in zip(plain.named_buffers(), fast.named_buffers()):
         assert torch.allclose(a.float(), b.float(), rtol=1e-6, atol=1e-9), n
     # a short Adam run gives the same parameters
+    plain.hp = dataclasses.replace(plain.hp, fast_train=False)
     for m in (plain, fast):
-        opt = torch.optim.Adam(m.parameters(), lr=1e-3)
+        opt = m.configure_optimizers()           # the fast path's is Adam's fused kernel
+        assert bool(opt.defaults.get("fused")) is m.hp.fast_train
         for k in range(steps):
             opt.zero_grad()
             torch.manual_seed(10 + k)

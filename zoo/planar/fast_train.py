@@ -36,7 +36,8 @@ from torch import nn
 
 from zoo.planar.fast import deform_conv2d_sampled, phase_geometry, phase_weight
 
-__all__ = ["channels_last", "conv", "conv_transpose", "heads", "dropout", "sequential", "deform_conv_bn_relu"]
+__all__ = ["channels_last", "conv", "conv_transpose", "heads", "split_channels", "dropout", "sequential",
+           "deform_conv_bn_relu"]
 
 CL = torch.channels_last
 
@@ -48,10 +49,48 @@ def channels_last(x: torch.Tensor) -> torch.Tensor:
 
 def conv(x: torch.Tensor, m: nn.Conv2d) -> torch.Tensor:
     """``m(x)`` from ``m``'s parameters, the result channels-last (a one-channel input is
-    NCHW- and channels-last-contiguous alike, and oneDNN may answer NCHW)."""
+    NCHW- and channels-last-contiguous alike, and oneDNN may answer NCHW). An unpadded 1×1
+    convolution of a channels-last map is a matrix product of its pixels (``F.linear``; PyTorch
+    would run it as its slow im2col convolution)."""
     if m.padding_mode != "zeros" or isinstance(m.padding, str):
         raise NotImplementedError(f"fast training path: unsupported convolution {m}")
+    if tuple(m.kernel_size) == (1, 1) and tuple(m.stride) == (1, 1) and tuple(m.padding) == (0, 0) \
+            and m.groups == 1 and x.dim() == 4:
+        y = F.linear(channels_last(x).permute(0, 2, 3, 1), m.weight.view(m.out_channels, m.in_channels), m.bias)
+        return y.permute(0, 3, 1, 2)
     return channels_last(F.conv2d(x, m.weight, m.bias, m.stride, m.padding, m.dilation, m.groups))
+
+
+class _SplitChannels(torch.autograd.Function):
+    """``y`` split into channel blocks whose gradients are gathered back into one channels-last
+    tensor (slicing's own backward would add zero-filled NCHW maps, and the layer before would
+    then mix layouts)."""
+
+    @staticmethod
+    def forward(ctx, y: torch.Tensor, sizes: Tuple[int, ...]):
+        ctx.shape, ctx.sizes, ctx.dtype, ctx.device = y.shape, sizes, y.dtype, y.device
+        out, i = [], 0
+        for n in sizes:
+            out.append(y[:, i:i + n])
+            i += n
+        return tuple(out)
+
+    @staticmethod
+    def backward(ctx, *grads):
+        g = torch.empty(ctx.shape, dtype=ctx.dtype, device=ctx.device, memory_format=CL)
+        i = 0
+        for n, gi in zip(ctx.sizes, grads):
+            if gi is None:
+                g[:, i:i + n].zero_()
+            else:
+                g[:, i:i + n].copy_(gi)
+            i += n
+        return g, None
+
+
+def split_channels(y: torch.Tensor, sizes) -> Tuple[torch.Tensor, ...]:
+    """``y[:, 0:n0], y[:, n0:n0+n1], ...`` (views) with a channels-last gradient."""
+    return _SplitChannels.apply(y, tuple(int(n) for n in sizes))
 
 
 class _ShuffleCrop(torch.autograd.Function):
@@ -153,11 +192,7 @@ def heads(x: torch.Tensor, convs: nn.ModuleDict, crop: Tuple[int, int] = (0, 0))
     start, gap = crop
     if start or gap:
         y = y[:, :, start:y.shape[-2] - gap, start:y.shape[-1] - gap]
-    out, i = {}, 0
-    for name, c in convs.items():
-        out[name] = y[:, i:i + c.out_channels]
-        i += c.out_channels
-    return out
+    return dict(zip(convs.keys(), split_channels(y, [c.out_channels for c in mods])))
 
 
 def dropout(x: torch.Tensor, m: nn.Dropout) -> torch.Tensor:

@@ -161,8 +161,9 @@ class GLFF(nn.Sequential):
         if g.kernel_size != loc.kernel_size or g.padding != loc.padding or g.stride != loc.stride:
             raise NotImplementedError("fast training path: GLFF convolutions of different geometry")
         both = F.relu(F.conv2d(x, torch.cat([g.weight, loc.weight]), torch.cat([g.bias, loc.bias]), g.stride, g.padding))
-        weights = torch.sigmoid(gfab.fc(both[:, :c].mean(dim=(2, 3))))
-        x = x + both[:, c:] * weights[..., None, None]
+        glob, local = ft.split_channels(both, (c, c))
+        weights = torch.sigmoid(gfab.fc(glob.mean(dim=(2, 3))))
+        x = x + local * weights[..., None, None]
         feats = [x]
         for conv in lfeb.convs:
             feats.append(ft.sequential(torch.cat(feats, 1), conv))

@@ -149,7 +149,11 @@ class PlanarGraspModule(L.LightningModule):
         return self._eval_step(batch, "test", self.test_metrics)
 
     def configure_optimizers(self):
-        return torch.optim.Adam(self.parameters(), lr=self.hp.optim.lr, weight_decay=self.hp.optim.weight_decay)
+        # the fast training path also takes Adam's fused kernel (one pass over all parameters
+        # instead of a loop of small tensor operations per parameter; the same update to rounding)
+        fused = bool(self.hp.fast_train) and all(p.is_floating_point() for p in self.parameters())
+        return torch.optim.Adam(self.parameters(), lr=self.hp.optim.lr, weight_decay=self.hp.optim.weight_decay,
+                                fused=fused or None)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["zoo_model"] = self.zoo_name
