@@ -202,3 +202,15 @@ def test_gaussian_angle_targets_are_the_best_rectangles_labels_per_pixel():
         assert torch.allclose(t["quality"][b, 0].reshape(-1), best, atol=1e-6)
         assert torch.allclose(t["angle"][b].reshape(9, -1), angle, atol=1e-6)
         assert (angle.sum(0) > 0).sum() > 50          # the rectangles do cover pixels
+
+
+def test_separable_rectangle_coordinates_equal_the_per_pixel_ones_bit_for_bit():
+    from zoo.planar.targets import pixel_grid, rect_local_coords, rect_local_coords_grid
+
+    g = torch.Generator().manual_seed(4)
+    rects = torch.stack([40 * torch.rand(3, 5, generator=g), 30 * torch.rand(3, 5, generator=g),
+                         3 * torch.rand(3, 5, generator=g) - 1.5, 10 * torch.rand(3, 5, generator=g),
+                         5 * torch.rand(3, 5, generator=g)], -1)
+    u, v = rect_local_coords(rects, pixel_grid(31, 43))
+    us, vs = rect_local_coords_grid(rects, 31, 43)
+    assert torch.equal(u, us) and torch.equal(v, vs)

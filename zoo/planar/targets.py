@@ -30,7 +30,8 @@ import torch
 
 from zoo.planar.hparams import GaussianGCNNHParams, GaussianTargets, Targets
 
-__all__ = ["pixel_grid", "rect_local_coords", "ggcnn_targets", "scale_rects", "angle_bin_labels", "ggt_targets"]
+__all__ = ["pixel_grid", "rect_local_coords", "rect_local_coords_grid", "ggcnn_targets", "scale_rects",
+           "angle_bin_labels", "ggt_targets"]
 
 
 def pixel_grid(height: int, width: int, device=None, dtype=torch.float32) -> torch.Tensor:
@@ -58,6 +59,21 @@ def rect_local_coords(rects: torch.Tensor, grid: torch.Tensor) -> tuple[torch.Te
     return u, v
 
 
+def rect_local_coords_grid(rects: torch.Tensor, height: int, width: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`rect_local_coords` of the ``height × width`` pixel grid (:func:`pixel_grid`), the
+    same values bit for bit: each of ``u = dx·ax + dy·ay`` and ``v = -dx·ay + dy·ax`` is a sum
+    of a per-column and a per-row product, so the products are taken once per column and row
+    and only the sums per pixel. ``(B, G, 5)`` -> ``(u, v)`` each ``(B, G, H*W)``."""
+    cx, cy, a = rects[..., 0:1], rects[..., 1:2], rects[..., 2:3]
+    ax, ay = torch.cos(a), -torch.sin(a)
+    dx = torch.arange(width, device=rects.device, dtype=torch.float32) - cx      # (B, G, W)
+    dy = torch.arange(height, device=rects.device, dtype=torch.float32) - cy     # (B, G, H)
+    shape = rects.shape[:-1] + (height * width,)
+    u = ((dx * ax)[..., None, :] + (dy * ay)[..., :, None]).reshape(shape)
+    v = ((-dx * ay)[..., None, :] + (dy * ax)[..., :, None]).reshape(shape)
+    return u, v
+
+
 def ggcnn_targets(
     grasps: torch.Tensor,
     size: tuple[int, int],
@@ -80,13 +96,12 @@ def ggcnn_targets(
     b, g, _ = grasps.shape
     h, w = size
     device = grasps.device
-    grid = pixel_grid(h, w, device=device)
     owner = torch.full((b, h * w), -1, dtype=torch.long, device=device)
     valid = torch.isfinite(grasps).all(-1)                                   # (B, G)
     safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps))
     for s in range(0, g, chunk):
         r = safe[:, s : s + chunk].float()
-        u, v = rect_local_coords(r, grid)
+        u, v = rect_local_coords_grid(r, h, w)
         inside = (u.abs() <= r[..., 3:4] * band / 2) & (v.abs() <= r[..., 4:5] / 2)
         inside &= valid[:, s : s + chunk, None]
         idx = torch.arange(s, s + r.shape[1], device=device)[None, :, None]
@@ -185,7 +200,7 @@ def ggt_targets(
     safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps)).float()
     for s in range(0, g, chunk):
         r = safe[:, s : s + chunk]
-        u, v = rect_local_coords(r, grid)
+        u, v = rect_local_coords_grid(r, h, w)
         wid, jaw = r[..., 3:4], r[..., 4:5]
         inside = (u.abs() <= wid * band / 2) & (v.abs() <= jaw / 2) & valid[:, s : s + chunk, None]
         su = (sigma_q * wid).clamp(min=1e-6)
