@@ -335,8 +335,10 @@ def check_types(cfg) -> None:
 
 #: Keys a resume may change: ``trainer.max_epochs`` / ``trainer.max_steps`` extend training;
 #: ``data.num_workers`` does not change what is trained (the sampler draws every random number in
-#: the main process, see ``datamodules/loaders.py``); ``runs_root`` has no effect on a resume.
-RESUME_ALLOWED: tuple[str, ...] = ("trainer.max_epochs", "trainer.max_steps", "data.num_workers", "runs_root")
+#: the main process, see ``datamodules/loaders.py``); ``runs_root`` has no effect on a resume;
+#: ``model.fast_train`` picks how the same function and gradients are computed (``zoo/planar/fast_train.py``).
+RESUME_ALLOWED: tuple[str, ...] = ("trainer.max_epochs", "trainer.max_steps", "data.num_workers", "runs_root",
+                                   "model.fast_train")
 RESUME_LOG = "resume_overrides.yaml"
 #: keys that name the run and the checkpoint rather than what is trained
 _OWN_KEYS = ("run_dir", "ckpt_path", "resume", "ckpt", "name")
@@ -545,7 +547,8 @@ def take_from_run(cfg, ckpt, overrides: list[str], verb: str = "test") -> str:
         if key.startswith("model."):
             sub = key[len("model."):]
             new = OmegaConf.select(cfg, key, default=None, throw_on_resolution_failure=False)
-            if sub.startswith("decoding."):       # how maps become grasps: an evaluation setting, not a trained one
+            # how maps become grasps, and which path computes the same network: not trained settings
+            if sub.startswith("decoding.") or sub == "fast_train":
                 decoding[sub] = new
                 continue
             old = _nested(trained, sub)
