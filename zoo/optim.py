@@ -23,11 +23,11 @@ def check_schedule(scheduler: str, min_lr_ratio: float, prefix: str) -> None:
     check(0 <= min_lr_ratio <= 1, f"{prefix}.min_lr_ratio", f"must be in [0, 1], got {min_lr_ratio}")
 
 
-def configure(module, optimizer_class: type[torch.optim.Optimizer], hp):
-    """``optimizer_class(module.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)`` with the
+def configure(module, optimizer_class: type[torch.optim.Optimizer], hp, **options):
+    """``optimizer_class(module.parameters(), lr=hp.lr, weight_decay=hp.weight_decay, **options)`` with the
     schedule of ``hp.scheduler`` (``constant`` or ``cosine`` to ``hp.lr * hp.min_lr_ratio``), as
     ``configure_optimizers`` returns it."""
-    opt = optimizer_class(module.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
+    opt = optimizer_class(module.parameters(), lr=hp.lr, weight_decay=hp.weight_decay, **options)
     if hp.scheduler == "constant":
         return opt
     trainer = getattr(module, "_trainer", None)

@@ -59,6 +59,9 @@ class PlanarGraspModule(L.LightningModule):
         self.save_hyperparameters(self.hp.as_dict())
         self.input_channels = INPUT_CHANNELS[self.hp.input_mode]
         self.net = self.build_network()
+        # the fast training path (zoo.planar.fast_train) of a network that has one
+        if hasattr(self.net, "fast_train"):
+            self.net.fast_train = self.hp.fast_train
         self.val_metrics = rectangle_accuracy_collection(VAL_IOUS, prefix="val/")
         self.test_metrics = rectangle_accuracy_collection(
             VAL_IOUS, angles=tuple(math.radians(a) for a in TEST_ANGLES), prefix="test/"
@@ -150,7 +153,10 @@ class PlanarGraspModule(L.LightningModule):
         return self._eval_step(batch, "test", self.test_metrics)
 
     def configure_optimizers(self):
-        return configure_optim(self, torch.optim.Adam, self.hp.optim)
+        # the fast training path also takes Adam's fused kernel (one pass over all parameters
+        # instead of a loop of small tensor operations per parameter; the same update to rounding)
+        fused = bool(self.hp.fast_train) and all(p.is_floating_point() for p in self.parameters())
+        return configure_optim(self, torch.optim.Adam, self.hp.optim, fused=fused or None)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         """A checkpoint that stores no value for an option whose default has since changed
