@@ -37,7 +37,7 @@ false_positives:        # mode=false_positives (zoo/sim/false_positives.py): on 
                         # false_positives_scenes.csv; the ground truth uses the checkpoint's training generator (camera.match_ckpt).
   ckpts: null           # a list of checkpoints [P1,P2,...] measured in turn, one CSV row each (e.g. one per study row and seed); null: ckpt
   runs_dir: null        # or every run folder under this one with checkpoints/<checkpoint> (a sweep's runs/<study>/trial-NNNN), labelled by folder
-  checkpoint: last.ckpt # the checkpoint file taken from each run of runs_dir
+  checkpoint: last.ckpt # the checkpoint file taken from each run of runs_dir; tested: the one its test_metrics.json names (test_best=true)
   scenes: 30            # shapes in turn, instances synthetic/SHAPE/0, /1, ...; poses from `seed`
   shapes: null          # null: the generator's SHAPES (box cylinder ellipse l_shape t_shape stick ring_handle); arc, wire may be named
   iou: 0.25             # rectangle metric: IoU above this ...

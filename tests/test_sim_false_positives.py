@@ -305,6 +305,18 @@ def test_simulate_cli_false_positives_over_a_study_runs_folder(grasping_ggcnn, t
     assert main(["simulate", "mode=false_positives", f"false_positives.runs_dir={tmp_path / 'nowhere'}",
                  f"runs_root={tmp_path}"]) == 2
     assert "false_positives.runs_dir" in capsys.readouterr().err
+    # checkpoint=tested: the checkpoint each run's test_metrics.json names, found in the run's own folder
+    shutil.move(runs / "trial-0001" / "checkpoints" / "last.ckpt", runs / "trial-0001" / "checkpoints" / "best-epoch003.ckpt")
+    (runs / "trial-0001" / "test_metrics.json").write_text(json.dumps({"ckpt": "/moved/away/checkpoints/best-epoch003.ckpt"}))
+    out2 = tmp_path / "tested"
+    assert main(["simulate", "mode=false_positives", f"false_positives.runs_dir={runs}", "false_positives.checkpoint=tested",
+                 "false_positives.scenes=1", f"run_dir={out2}"]) == 0, capsys.readouterr().err
+    with open(out2 / "false_positives.csv") as f:
+        assert [r["ckpt"] for r in csv.DictReader(f)] == [str(runs / "trial-0001" / "checkpoints" / "best-epoch003.ckpt")]
+    (runs / "trial-0001" / "checkpoints" / "best-epoch003.ckpt").unlink()
+    assert main(["simulate", "mode=false_positives", f"false_positives.runs_dir={runs}", "false_positives.checkpoint=tested",
+                 f"run_dir={tmp_path / 'x'}"]) == 2
+    assert "best-epoch003.ckpt is missing" in capsys.readouterr().err
 
 
 def test_bad_arguments_of_the_library_call():

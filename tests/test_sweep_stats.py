@@ -215,3 +215,40 @@ def test_plot_points_writes_a_png_with_the_old_signature(tmp_path):
                       labels=["a", "b", "c"], means=([0, 2], [0.1, 0.3]))
     data = out.read_bytes()
     assert out == tmp_path / "p.png" and data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+
+
+def test_report_puts_simulated_success_beside_each_row_joined_by_run_folder(tmp_path):
+    from zoo.sweep import load_spec, write_report
+
+    study, spec_path = _study(tmp_path)
+    spec = load_spec(spec_path)
+    sim = tmp_path / "report" / "sim"
+    sim.mkdir(parents=True)
+    fields = ["label", "run_dir", "evaluated", "rect_correct", "rect_accuracy", "sim_rate", "geometric_rate",
+              "rect_correct_sim_fail", "fp_sim_rate", "fp_geo_rate"]
+    rows = [  # base: seeds 0 and 1 measured (seed 2 not); plus: seed 0; one run of another study
+        ["base-0", tmp_path / "runs" / "base-0", 30, 20, 20 / 30, 0.6, 0.5, 2, 0.1, 0.15],
+        ["base-1", tmp_path / "runs" / "base-1", 30, 10, 10 / 30, 0.4, 0.3, 4, 0.4, ""],
+        ["plus-0", tmp_path / "runs" / "plus-0", 30, 24, 0.8, 0.9, 0.8, 0, 0.0, 0.0],
+        ["other", tmp_path / "elsewhere", 30, 1, 1 / 30, 0.1, 0.1, 0, 0.0, 0.0],
+    ]
+    with open(sim / "false_positives.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(fields)
+        w.writerows(rows)
+    md = write_report(study, tmp_path / "report", spec).read_text()
+    table = {r[0]: r for r in _table(md, "## Simulated grasp success")[1:]}
+    assert set(table) == {"base", "plus"}
+    assert table["base"][1:3] == ["2", "60"]
+    assert table["base"][3] == f"50.0 ± {100 * np.std([20 / 30, 10 / 30], ddof=1):.1f}"
+    assert table["base"][4] == f"50.0 ± {100 * np.std([0.6, 0.4], ddof=1):.1f}"
+    assert table["base"][7] == "15.0"                        # one seed has no geometric FP rate
+    assert table["base"][-1] == "6/30" and table["plus"][-1] == "0/24"
+    assert table["plus"][1:5] == ["1", "30", "80.0", "90.0"]
+
+
+def test_report_without_a_simulation_file_has_no_simulation_table(tmp_path):
+    from zoo.sweep import load_spec, write_report
+
+    study, spec_path = _study(tmp_path)
+    assert "## Simulated grasp success" not in write_report(study, tmp_path / "report", load_spec(spec_path)).read_text()

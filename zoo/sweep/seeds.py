@@ -17,6 +17,15 @@ For a ``repeat`` study (rows: the sampler's configurations, labelled by their ``
   value up to the row's longest run); ``accuracy_vs_iou.png``: test accuracy against the
   IoU threshold per row, at 30° and 15°, with 95% t-interval error bars.
 
+- **Simulated grasp success** beside the rectangle accuracy, when ``sim/false_positives.csv`` is in
+  the report's folder (written by ``zoo simulate mode=false_positives
+  false_positives.runs_dir=<the study's runs> false_positives.checkpoint=tested
+  run_dir=<report folder>/sim``: each trial's tested checkpoint on the synthetic shapes in
+  PyBullet, :mod:`zoo.sim.false_positives`): per row, over its seeds, mean ± sd of the rectangle
+  accuracy there, the simulated success, the geometric pass rate and the false-positive rates
+  (rectangle-correct grasps that fail in simulation / the geometric check), rows joined to
+  trials by run folder (:func:`sim_section`).
+
 Paired comparisons need every trial's ``test_items.csv`` to list the same image ids in the same
 order; otherwise the report says so and compares nothing.
 """
@@ -31,7 +40,7 @@ import numpy as np
 from zoo.stats import mcnemar_seed_matched, mean_interval, paired_bootstrap
 from zoo.sweep.spec import test_column
 
-__all__ = ["seed_study_section", "study_rows", "read_items", "learning_curve", "TEST_COLUMNS", "ALPHA", "N_BOOT"]
+__all__ = ["seed_study_section", "sim_section", "study_rows", "read_items", "learning_curve", "TEST_COLUMNS", "ALPHA", "N_BOOT"]
 
 IOUS = (0.25, 0.30, 0.35, 0.40, 0.45)
 #: (header, test_items column) of the test-accuracy table
@@ -39,6 +48,10 @@ TEST_COLUMNS = tuple((f"IoU {iou:.2f}", f"acc_iou{round(iou * 100)}") for iou in
 ALPHA = 0.05            # a claim's verdict: bootstrap p below this
 N_BOOT = 10000          # bootstrap resamples (numpy default_rng(0))
 TEST_ITEMS = "test_items.csv"
+SIM_CSV = Path("sim") / "false_positives.csv"
+#: (header, false_positives.csv column) of the simulated-success table
+SIM_COLUMNS = (("rectangle acc.", "rect_accuracy"), ("sim. success", "sim_rate"), ("geometric pass", "geometric_rate"),
+               ("FP: sim. fail", "fp_sim_rate"), ("FP: geometry fail", "fp_geo_rate"))
 
 
 def study_rows(spec, complete) -> list[tuple[str, list]]:
@@ -228,8 +241,50 @@ def seed_study_section(spec, complete, out_dir: Path) -> list[str]:
                                      f"{_p(r['p'])} | {_mcnemar_cell(r)} |")
             lines.append("")
 
+    lines += sim_section(rows, out_dir / SIM_CSV)
     lines += _charts(spec, rows, out_dir)
     return lines
+
+
+def sim_section(rows, path: Path) -> list[str]:
+    """The simulated-success table of the rows (``[(name, trials)]``) from a ``false_positives.csv``
+    of their checkpoints (see the module docstring); ``[]`` when the file is missing."""
+    path = Path(path)
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        measured = {str(Path(r["run_dir"]).resolve()): r for r in csv.DictReader(f) if r.get("run_dir")}
+    lines = ["## Simulated grasp success", "",
+             f"Each trial's tested checkpoint on single synthetic shapes in PyBullet (`{path.name}`; "
+             "`zoo simulate mode=false_positives`): top-1 grasp judged by the rectangle metric against the object's "
+             "projected ground truth, executed, and checked against the analytic shape. Mean ± sd over seeds, in %; "
+             "FP = rectangle-correct grasps that fail (in simulation / the geometric check) over rectangle-correct "
+             "grasps; counts summed over seeds.", "",
+             "| configuration | seeds | scenes | " + " | ".join(h for h, _ in SIM_COLUMNS) + " | rect. correct → sim. fail |",
+             "|---|---:|---:|" + "---:|" * len(SIM_COLUMNS) + "---:|"]
+    found = 0
+    for k, ts in rows:
+        got = [measured[str(Path(t.user_attrs["run_dir"]).resolve())] for t in ts
+               if t.user_attrs.get("run_dir") and str(Path(t.user_attrs["run_dir"]).resolve()) in measured]
+        if not got:
+            continue
+        found += len(got)
+        cells = []
+        for _, col in SIM_COLUMNS:
+            vals = [float(r[col]) for r in got if r.get(col) not in (None, "", "nan")]
+            vals = [v for v in vals if math.isfinite(v)]
+            if not vals:
+                cells.append("n/a")
+                continue
+            sd = f" ± {100 * float(np.std(vals, ddof=1)):.1f}" if len(vals) > 1 else ""
+            cells.append(f"{100 * float(np.mean(vals)):.1f}{sd}")
+        scenes = sum(int(float(r.get("evaluated") or 0)) for r in got)
+        fails = sum(int(float(r.get("rect_correct_sim_fail") or 0)) for r in got)
+        correct = sum(int(float(r.get("rect_correct") or 0)) for r in got)
+        lines.append(f"| {k} | {len(got)} | {scenes} | " + " | ".join(cells) + f" | {fails}/{correct} |")
+    if not found:
+        return lines[:2] + [f"`{path}` holds none of this study's trials (joined by run folder).", ""]
+    return lines + [""]
 
 
 def _charts(spec, rows, out_dir: Path) -> list[str]:
