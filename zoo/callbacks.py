@@ -7,7 +7,7 @@ import lightning as L
 import numpy as np
 import torch
 
-__all__ = ["RNGState", "Plateau", "TestItems"]
+__all__ = ["RNGState", "Plateau", "TestItems", "TOGTestItems", "test_items_callback"]
 
 
 class RNGState(L.Callback):
@@ -192,3 +192,63 @@ class TestItems(L.Callback):
             w = csv.DictWriter(f, fieldnames=fields)
             w.writeheader()
             w.writerows(self.rows)
+
+
+class TOGTestItems(L.Callback):
+    """Per-grasp test results of a task-oriented grasping model: ``path`` gets one CSV row per
+    labelled grasp of every test sample.
+
+    Columns: ``item`` (the sample's position in the test split), ``id`` (``instance/view/task``),
+    ``instance_id``, ``class_name``, ``task_name``, ``view`` (−1: complete cloud), ``grasp`` (index
+    in the sample), ``score`` (the model's probability), ``label`` (0/1; grasps labelled −1 are left
+    out) and ``stage2`` (TaskGrasp's Stage-2 flag of the pair: 1/0, empty when not known). Enough to
+    recompute the instance / class / task mAP (:mod:`zoo.metrics.grouped_map`) on any subset of
+    the test samples, e.g. the paired bootstrap over instances of :mod:`zoo.sweep.seeds`. The
+    module's ``test_step`` must return ``{"scores": (B, G)}``. One process only.
+    """
+
+    FIELDS = ("item", "id", "instance_id", "class_name", "task_name", "view", "grasp", "score", "label", "stage2")
+
+    def __init__(self, path: str):
+        self.path = path
+        self.rows: list[dict] = []
+        self.samples = 0
+
+    def on_test_start(self, trainer, pl_module) -> None:
+        if trainer.world_size > 1:
+            from zoo.errors import ConfigError
+
+            raise ConfigError("test_best", f"per-grasp test results need one process, the trainer has {trainer.world_size}")
+        self.rows, self.samples = [], 0
+
+    def on_test_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0) -> None:
+        scores = outputs["scores"].detach().cpu().double().numpy()
+        labels = batch["labels"].detach().cpu().numpy()
+        metas = batch.get("meta") or [{}] * len(scores)
+        for b in range(scores.shape[0]):
+            m = metas[b]
+            inst, task, view = str(m.get("instance_id", "")), str(m.get("task_name", "")), int(m.get("view", -1))
+            stage2 = m.get("stage2")
+            for j in np.flatnonzero(labels[b] >= 0):
+                self.rows.append({"item": self.samples, "id": f"{inst}/{view}/{task}", "instance_id": inst,
+                                  "class_name": str(m.get("class_name", "")), "task_name": task, "view": view,
+                                  "grasp": int(j), "score": f"{scores[b, j]:.6g}", "label": int(labels[b, j]),
+                                  "stage2": "" if stage2 is None else int(bool(stage2))})
+            self.samples += 1
+
+    def on_test_end(self, trainer, pl_module) -> None:
+        import csv
+        from pathlib import Path
+
+        out = Path(self.path)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(self.FIELDS))
+            w.writeheader()
+            w.writerows(self.rows)
+
+
+def test_items_callback(module, path: str) -> L.Callback:
+    """The per-item test-results callback for ``module``: :class:`TOGTestItems` for the task-oriented
+    grasping models (``thread == "tog"``), else :class:`TestItems` (rectangle metrics)."""
+    return TOGTestItems(path) if getattr(module, "thread", "") == "tog" else TestItems(path)

@@ -15,6 +15,7 @@ data:
   batch_size: 8
   num_workers: 0
   seed: ${seed}
+  test_seed: null          # seed of the benchmark and test fold (null: seed); pin it to test every seed on the same samples
   max_cloud_points: 16384 # clouds subsampled on load
   stage2: auto            # ROOT/task1_results.txt -> val|test/*_map_stage2 beside *_map_all (auto | required | off)
   augment:

@@ -94,9 +94,14 @@ class TOGSamples(Dataset):
         if rec.get("stage2") is not None:        # TaskGrasp with its Stage-1 file: the pair's Stage-2 flag
             meta["stage2"] = bool(rec["stage2"])
         grasps_t = torch.from_numpy(grasps.astype(np.float32))
+        # per point: 1 on the part the task's grasps must hold, 0 elsewhere (all 0 for an incompatible
+        # pair); -1 everywhere when the source does not know parts (TaskGrasp)
+        tp = rec.get("task_part")
+        task_part = np.full(len(parts), -1, np.int8) if tp is None else (parts == int(tp)).astype(np.int8)
         return {
             "points": torch.from_numpy(np.ascontiguousarray(pts, np.float32)),
             "part_labels": torch.from_numpy(parts),
+            "task_part": torch.from_numpy(task_part),
             "task": torch.tensor(self.tasks.index(rec["task"]), dtype=torch.int64),
             "object_class": torch.tensor(self.classes.index(rec["class_name"]), dtype=torch.int64),
             "grasps": grasps_t,
@@ -109,7 +114,8 @@ class TOGSamples(Dataset):
 def collate_tog(items: list[dict]) -> dict:
     """Stack TOG samples into the contract's batch (``meta`` stays a list of dicts)."""
     out: dict[str, Any] = {k: torch.stack([it[k] for it in items]) for k in
-                           ("points", "part_labels", "task", "object_class", "grasps", "control_points", "labels")}
+                           ("points", "part_labels", "task_part", "task", "object_class", "grasps", "control_points", "labels")
+                           if all(k in it for it in items)}
     out["meta"] = [it["meta"] for it in items]
     return out
 
@@ -129,6 +135,14 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         num_points: points per sample (1024); grasps_per_sample: ``G`` (32).
         batch_size, num_workers (0: generation runs once in the main process and is cached),
         seed: seeds the generator, the synthetic split and evaluation-sample resampling.
+        test_seed: seed of the benchmark a study tests on (``null``: ``seed``). Set, it seeds the
+            synthetic generator (the objects, their grasps and views), the group order that makes
+            the test fold and the test samples' point draws, so that trials of every ``seed`` are
+            tested on the same samples; ``seed`` still draws which of the other groups validate,
+            the validation samples' point draws and, through the training loader, the training
+            order and augmentation (and the network's initialisation). ``test_seed == seed`` is
+            exactly ``test_seed=null``. For TaskGrasp (whose folds are fixed files) it seeds the
+            test part's grasp and point subsampling.
         n_instances_per_class: synthetic instances per class (8: an epoch of a few hundred
             samples, sized for a small PointNet++ on a CPU).
         n_views: partial views per synthetic instance (2); n_surface_points: points of a complete
@@ -152,7 +166,8 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
                  batch_size: int = 8, num_workers: int = 0, seed: int = 0, n_instances_per_class: int = 8,
                  n_views: int = 2, n_surface_points: int = 2048, n_incompatible_tasks: int = 1,
                  val_fraction: float = 0.1, augment: dict | None = None, generator: dict | None = None,
-                 max_cloud_points: int = 16384, pin_memory: bool = False, stage2: str = "auto"):
+                 max_cloud_points: int = 16384, pin_memory: bool = False, stage2: str = "auto",
+                 test_seed: int | None = None):
         super().__init__()
         check(source in SOURCES, "data.source", f"unknown source {source!r}; expected one of: {', '.join(SOURCES)}")
         check(split in SPLITS, "data.split", f"must be one of {list(SPLITS)}, got {split!r}")
@@ -170,6 +185,8 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         for k, v in aug.items():
             check(float(v) >= 0, f"data.augment.{k}", f"must be >= 0, got {v}")
         check(stage2 in STAGE2_MODES, "data.stage2", f"must be one of {', '.join(STAGE2_MODES)}, got {stage2!r}")
+        check(test_seed is None or (isinstance(test_seed, (int, np.integer)) and not isinstance(test_seed, bool)),
+              "data.test_seed", f"must be an integer or null, got {test_seed!r}")
         if source == "taskgrasp":
             check(root is not None and str(root) != "", "data.root",
                   "is required for source=taskgrasp: the TaskGrasp folder (data.root=/path)")
@@ -179,6 +196,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         self.fold, self.folds, self.views = int(fold), int(folds), views
         self.num_points, self.grasps_per_sample = int(num_points), int(grasps_per_sample)
         self.batch_size, self.num_workers, self.seed = int(batch_size), int(num_workers), int(seed)
+        self.test_seed = self.seed if test_seed is None else int(test_seed)
         self.n_instances_per_class, self.n_views = int(n_instances_per_class), int(n_views)
         self.n_surface_points, self.n_incompatible_tasks = int(n_surface_points), int(n_incompatible_tasks)
         self.val_fraction = float(val_fraction)
@@ -197,7 +215,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         kwargs = {"n_instances_per_class": self.n_instances_per_class, "n_points": self.n_surface_points,
                   "grasps_per_instance": self.grasps_per_sample,
                   "n_views": self.n_views if self.views == "partial" else 0,   # complete clouds need no rendering
-                  "n_incompatible_tasks": self.n_incompatible_tasks, **self.generator_kwargs, "seed": self.seed}
+                  "n_incompatible_tasks": self.n_incompatible_tasks, **self.generator_kwargs, "seed": self.test_seed}
         try:
             gen = SyntheticTOGGenerator(**kwargs)
         except TypeError as exc:
@@ -208,7 +226,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
                 gen.instance(cls, k)
         key = {"instance": "instance_id", "task": "task", "class": "class_name"}[self.split]
         parts = tog_split([it[key] for it in raw.items], folds=self.folds, fold=self.fold,
-                          val_fraction=self.val_fraction, seed=self.seed, what=self.split)
+                          val_fraction=self.val_fraction, seed=self.test_seed, what=self.split, val_seed=self.seed)
         self.tasks, self.classes = list(TASKS), list(CLASSES)
         return {k: (raw, v) for k, v in parts.items()}
 
@@ -217,7 +235,8 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         for part in ("train", "val", "test"):
             ds = TaskGraspDataset(self.root, split=self.split, fold=self.fold, part=part,
                                   grasps_per_sample=self.grasps_per_sample, max_cloud_points=self.max_cloud_points,
-                                  seed=self.seed, stage2="off" if part == "train" else self.stage2)
+                                  seed=self.test_seed if part == "test" else self.seed,
+                                  stage2="off" if part == "train" else self.stage2)
             for k, v in ds.skipped.items():
                 self.skipped[k] = self.skipped.get(k, 0) + v
             out[part] = (ds, list(range(len(ds))))
@@ -233,7 +252,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
                 raise ConfigError("data.split", f"split={self.split} fold={self.fold}: the {k} part is empty")
             self.datasets[k] = TOGSamples(raw, idx, self.tasks, self.classes, num_points=self.num_points,
                                           grasps_per_sample=self.grasps_per_sample, train=k == "train",
-                                          augment=self.augment, seed=self.seed)
+                                          augment=self.augment, seed=self.test_seed if k == "test" else self.seed)
 
     def summary(self) -> dict[str, dict[str, int]]:
         """Per part: samples, labelled grasps and positives (reads every record once)."""

@@ -50,7 +50,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from datamodules.splits import make_split
+from datamodules.splits import _natural_key, make_split
 from zoo.errors import ConfigError
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, grasp_pose, look_at
 
@@ -682,24 +682,40 @@ class SyntheticTOGDataset:
         else:
             cam, idx, pts = inst.views[it["view"]]
             parts = inst.part_labels[idx]
+        part = TASK_PARTS[it["class_name"]].get(it["task"])
         return {"points": pts, "part_labels": parts, "grasps": inst.grasps, "labels": inst.labels(it["task"]),
                 "task": it["task"], "class_name": it["class_name"], "instance_id": it["instance_id"],
-                "view": int(it["view"]), "camera_pose": cam}
+                "view": int(it["view"]), "camera_pose": cam, "task_part": -1 if part is None else PARTS.index(part)}
 
 
 # -- splits -----------------------------------------------------------------------------------------
 def tog_split(keys: Sequence[str], folds: int = 4, fold: int = 0, val_fraction: float = 0.1, seed: int = 0,
-              what: str = "instance") -> dict[str, list[int]]:
+              what: str = "instance", val_seed: int | None = None) -> dict[str, list[int]]:
     """Indices of ``train``/``val``/``test`` for samples grouped by ``keys`` (instance id, task or class).
 
     The groups are cut into ``folds`` folds after a seeded shuffle; fold ``fold`` is the test
     part and ``val_fraction`` of the other groups the validation part, so no group is in two
     parts and the test parts of all folds cover every group once (TaskGrasp's held-out
     instance / task / class cross-validation). ``folds = 1`` holds out 10 % for test.
+
+    ``val_seed`` (``None``: ``seed``) redraws which of the non-test groups are validation ones,
+    leaving the test part, a function of ``seed`` alone, as it is; ``val_seed == seed`` gives
+    exactly the split of ``val_seed=None``.
     """
+    keys = [str(k) for k in keys]
     try:
-        return make_split(list(keys), objects=list(keys), mode="object", folds=int(folds), fold=int(fold),
-                          val_fraction=val_fraction, test_fraction=0.1, seed=int(seed))
+        parts = make_split(keys, objects=keys, mode="object", folds=int(folds), fold=int(fold),
+                           val_fraction=val_fraction, test_fraction=0.1, seed=int(seed))
     except ConfigError as exc:
         msg = str(exc).split(": ", 1)[-1].replace("objects", f"{what} groups").replace("split=object", f"split={what}")
         raise ConfigError(exc.key, msg) from None
+    if val_seed is None or int(val_seed) == int(seed):
+        return parts
+    # the same number of validation groups as the split above, drawn from the non-test groups by val_seed
+    rest = sorted({keys[i] for i in parts["train"] + parts["val"]}, key=_natural_key)
+    n_val = len({keys[i] for i in parts["val"]})
+    order = np.random.default_rng([int(val_seed), int(fold)]).permutation(len(rest))
+    val = {rest[k] for k in order[:n_val]}
+    train_val = sorted(parts["train"] + parts["val"])
+    return {"train": [i for i in train_val if keys[i] not in val], "val": [i for i in train_val if keys[i] in val],
+            "test": parts["test"]}

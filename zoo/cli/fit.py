@@ -67,9 +67,9 @@ def fit_run(cfg, choices: dict, extra_callbacks: list | None = None, resumed: di
         write_run_config(cfg, "fit")
     extra = list(extra_callbacks or [])
     if cfg.get("test_best"):
-        from zoo.callbacks import TestItems
+        from zoo.callbacks import test_items_callback
 
-        extra.append(TestItems(str(run_dir / TEST_ITEMS)))
+        extra.append(test_items_callback(model, str(run_dir / TEST_ITEMS)))
     trainer = build_trainer(cfg, extra)
     try:
         trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))

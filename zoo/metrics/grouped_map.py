@@ -15,7 +15,7 @@ import torch
 from torchmetrics import Metric
 from torchmetrics.utilities import dim_zero_cat
 
-__all__ = ["GroupedMAP", "grouped_average_precision"]
+__all__ = ["GroupedMAP", "grouped_average_precision", "resampled_grouped_map"]
 
 
 def grouped_average_precision(scores: torch.Tensor, labels: torch.Tensor, groups: torch.Tensor):
@@ -103,3 +103,59 @@ class GroupedMAP(Metric):
         if not has.any():
             return torch.tensor(float("nan"), device=scores.device)
         return ap[has].mean().float()
+
+
+def resampled_grouped_map(scores, labels, groups, weights, chunk_elements: int = 4_000_000):
+    """Grouped mAP of flat ``scores``, 0/1 ``labels`` and integer ``groups`` (numpy, ``(n,)`` each)
+    under each row of ``weights`` ``(R, n)`` (non-negative integers): entry ``i`` counted
+    ``weights[r, i]`` times (0: left out), as a bootstrap resample of whole items counts their
+    entries. Returns ``(R,)``.
+
+    Per row, each group's average precision is that of the entries repeated by their weights
+    (ties counted together, as :func:`grouped_average_precision`); the mAP is the mean over the
+    groups with a weighted positive (NaN when none has one): exactly
+    :func:`grouped_average_precision` of the repeated entries (up to float32 rounding of the
+    precisions; the counts are exact).
+    """
+    import numpy as np
+
+    s = np.asarray(scores, np.float64).reshape(-1)
+    y = np.asarray(labels).reshape(-1) == 1
+    g = np.asarray(groups).reshape(-1)
+    w = np.atleast_2d(np.asarray(weights))
+    if not s.shape == y.shape == g.shape or w.ndim != 2 or w.shape[1] != s.size:
+        raise ValueError(f"scores, labels, groups must be (n,) and weights (R, n), got {s.shape}, {y.shape}, {g.shape}, {w.shape}")
+    if s.size == 0 or not y.any():
+        return np.full(w.shape[0], np.nan)
+    order = np.lexsort((-s, g))                                  # by group, then score descending
+    s, y, g = s[order], y[order], g[order]
+    n = s.size
+    first = np.r_[True, g[1:] != g[:-1]]
+    group_of = np.cumsum(first) - 1
+    new_block = first | np.r_[True, s[1:] != s[:-1]]
+    last = np.r_[np.flatnonzero(new_block)[1:] - 1, n - 1][np.cumsum(new_block) - 1]   # end of each tie block
+    pos = np.flatnonzero(y)                       # precision is read at the positives only
+    at, pg = last[pos], group_of[pos]
+    before = np.flatnonzero(first) - 1            # the entry before each group's first (-1: none)
+    pstarts = np.flatnonzero(np.r_[True, pg[1:] != pg[:-1]])
+    out = np.empty(w.shape[0])
+    rows = max(1, int(chunk_elements) // n)
+    for a in range(0, w.shape[0], rows):
+        wc = w[a:a + rows][:, order].astype(np.float32)
+        cn = np.cumsum(wc, 1)
+        wy = np.zeros_like(wc)
+        wy[:, pos] = wc[:, pos]
+        ctp = np.cumsum(wy, 1)
+        pad = np.zeros((wc.shape[0], 1), np.float32)
+        base_n, base_tp = np.c_[cn, pad][:, before], np.c_[ctp, pad][:, before]      # index -1: the zero column
+        num = ctp[:, at] - base_tp[:, pg]
+        den = cn[:, at] - base_n[:, pg]
+        prec = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+        wp = wc[:, pos]
+        ap_num = np.add.reduceat(wp * prec, pstarts, axis=1, dtype=np.float64)
+        npos = np.add.reduceat(wp, pstarts, axis=1, dtype=np.float64)
+        ap = np.divide(ap_num, npos, out=np.zeros_like(ap_num), where=npos > 0)
+        has = npos > 0
+        cnt = has.sum(1)
+        out[a:a + rows] = np.where(cnt > 0, ap.sum(1) / np.maximum(cnt, 1), np.nan)
+    return out

@@ -19,6 +19,9 @@ For a ``repeat`` study (rows: the sampler's configurations, labelled by their ``
 
 Paired comparisons need every trial's ``test_items.csv`` to list the same image ids in the same
 order; otherwise the report says so and compares nothing.
+
+Task-oriented grasping trials (grouped mAPs, per-grasp test items) get the sections of
+:mod:`zoo.sweep.tog_seeds` instead: test mAPs over seeds and a paired bootstrap over test instances.
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ import numpy as np
 
 from zoo.stats import mcnemar_seed_matched, mean_interval, paired_bootstrap
 from zoo.sweep.spec import test_column
+from zoo.sweep.tog_seeds import claim_verdict
 
 __all__ = ["seed_study_section", "study_rows", "read_items", "learning_curve", "TEST_COLUMNS", "ALPHA", "N_BOOT"]
 
@@ -53,6 +57,17 @@ def study_rows(spec, complete) -> list[tuple[str, list]]:
         key = tuple(sorted((k, v) for k, v in t.params.items() if k != "seed"))
         groups.setdefault(key, []).append(t)
     return [(" ".join(f"{k}={v}" for k, v in key) or "all", ts) for key, ts in sorted(groups.items(), key=lambda kv: str(kv[0]))]
+
+
+def _tog_trial(t) -> bool:
+    """Whether a trial is a task-oriented grasping one: its test logged grouped mAPs or its
+    test_items.csv is per grasp (:class:`zoo.callbacks.TOGTestItems`)."""
+    from zoo.sweep.tog_seeds import is_tog_items
+
+    if "test/instance_map" in (t.user_attrs.get("test") or {}):
+        return True
+    path = t.user_attrs.get("test_items")
+    return bool(path) and Path(path).is_file() and is_tog_items(path)
 
 
 def _seed(t):
@@ -142,12 +157,6 @@ def _compare(rows_items: dict, a: str, b: str, column: str) -> dict | None:
     return res
 
 
-def _verdict(r: dict) -> str:
-    if r["p"] < ALPHA:
-        return "supported (a > b)" if r["diff"] > 0 else "contradicted (b > a)"
-    return f"not shown (p ≥ {ALPHA})"
-
-
 def _mcnemar_cell(r: dict) -> str:
     if not r["seeds"]:
         return "n/a (no common seed)"
@@ -157,10 +166,14 @@ def _mcnemar_cell(r: dict) -> str:
 def seed_study_section(spec, complete, out_dir: Path) -> list[str]:
     """The report's seed-study sections (see the module docstring); ``[]`` when no trial was tested."""
     rows = study_rows(spec, complete)
+    out_dir = Path(out_dir)
+    if any(_tog_trial(t) for _, ts in rows for t in ts):
+        from zoo.sweep.tog_seeds import tog_section
+
+        return tog_section(spec, rows, _seed, _converged, lambda rs: _charts(spec, rs, out_dir))
     tested = [(k, ts) for k, ts in rows if any(t.user_attrs.get("test") or read_items(t) for t in ts)]
     if not tested and not spec.test:
         return []
-    out_dir = Path(out_dir)
     lines = ["## Test accuracy over seeds", ""]
     if not tested:
         return lines + ["No completed trial has test results yet.", ""]
@@ -214,7 +227,7 @@ def seed_study_section(spec, complete, out_dir: Path) -> list[str]:
                     continue
                 lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | {_pct(r['acc_a'])} | {_pct(r['acc_b'])} | "
                              f"{100 * r['diff']:+.1f} [{100 * r['lo']:+.1f}, {100 * r['hi']:+.1f}] | {_p(r['p'])} | "
-                             f"{_mcnemar_cell(r)} | {_verdict(r)} |")
+                             f"{_mcnemar_cell(r)} | {claim_verdict(r, c.get('margin'))} |")
             lines.append("")
         names = [k for k, _ in rows if items.get(k)]
         if len(names) >= 2:

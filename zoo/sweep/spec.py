@@ -226,13 +226,18 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
                 extra=list(extra or []), verb=verb, test=test, claims=claims)
 
 
-CLAIM_FIELDS = ("name", "a", "b", "metric")
+CLAIM_FIELDS = ("name", "a", "b", "metric", "margin")
+#: test metrics of task-oriented grasping a claim can name (the grouped mAPs of zoo.sweep.tog_seeds)
+TOG_CLAIM_METRICS = tuple(f"{g}_map{v}" for v in ("", "_stage2", "_all") for g in ("instance", "class", "task"))
 
 
 def _check_claims(raw, sampler: dict) -> list[dict]:
     """``claims: [{name, a, b, metric}]``: configuration ``a`` beats ``b`` on a test metric (``iou_0.25``
-    or a test_items column such as ``acc_iou25`` / ``acc_iou25_ang15``); ``a`` and ``b`` are names of
-    the repeat sampler's configurations. The report tests each on the same test images."""
+    or a test_items column such as ``acc_iou25`` / ``acc_iou25_ang15``; for task-oriented grasping
+    ``instance_map``, ``class_map``, ``task_map`` or their ``_stage2`` / ``_all`` variants); ``a`` and
+    ``b`` are names of the repeat sampler's configurations. The report tests each on the same test
+    images (instances). ``margin`` (optional, >= 0, in the metric's units) turns the claim into
+    ``a >= b - margin`` (``a`` at most ``margin`` worse than ``b``)."""
     if raw is None:
         return []
     if not isinstance(raw, list) or not all(isinstance(c, dict) for c in raw):
@@ -252,10 +257,14 @@ def _check_claims(raw, sampler: dict) -> list[dict]:
         if c["a"] == c["b"]:
             raise _err(f"claims[{i}]", f"compares {c['a']!r} with itself")
         metric = c.get("metric", "iou_0.25")
-        if not isinstance(metric, str) or test_column(metric) is None:
-            raise _err(f"claims[{i}].metric", f"expected a test metric such as iou_0.25, iou_0.45, angle_15 or "
-                                              f"acc_iou25_ang15, got {metric!r}")
-        out.append({"name": str(c.get("name") or f"{c['a']} vs {c['b']}"), "a": c["a"], "b": c["b"], "metric": metric})
+        if not isinstance(metric, str) or (test_column(metric) is None and metric not in TOG_CLAIM_METRICS):
+            raise _err(f"claims[{i}].metric", f"expected a test metric such as iou_0.25, iou_0.45, angle_15, "
+                                              f"acc_iou25_ang15 or instance_map, got {metric!r}")
+        margin = c.get("margin")
+        if margin is not None and (isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < math.inf):
+            raise _err(f"claims[{i}].margin", f"expected a number >= 0 (a ≥ b − margin), got {margin!r}")
+        out.append({"name": str(c.get("name") or f"{c['a']} vs {c['b']}"), "a": c["a"], "b": c["b"], "metric": metric,
+                    "margin": None if margin is None else float(margin)})
     return out
 
 

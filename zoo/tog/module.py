@@ -26,9 +26,10 @@ from torch import nn
 
 from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points
+from zoo.metrics.affordance import AffordanceQuality
 from zoo.metrics.grouped_map import GroupedMAP
 from zoo.tog.hparams import TOGHParams, check_grouping  # noqa: F401  (check_grouping: its old home)
-from zoo.tog.pointops import farthest_point_sample
+from zoo.tog.pointops import farthest_point_sample, three_interpolate
 from zoo.optim import configure as configure_optim
 
 __all__ = ["TOGModule", "TaskClassEmbedding", "control_points_from_poses", "grasp_centres", "instance_group_id",
@@ -179,6 +180,7 @@ class TOGModule(L.LightningModule):
         self.maps = nn.ModuleDict({f"{stage}_{g}{f}": GroupedMAP() for stage in ("val", "test") for g in MAP_GROUPS
                                    for f in ("", "_stage2")})
         self._stage2_seen: set[str] = set()
+        self.affordance_quality = nn.ModuleDict({stage: AffordanceQuality() for stage in ("val", "test")})
 
     # -- to be provided by subclasses --------------------------------------------------------
     def forward(self, batch: dict) -> dict[str, torch.Tensor]:
@@ -283,7 +285,17 @@ class TOGModule(L.LightningModule):
             if known and keep.any():
                 self.maps[f"{stage}_{name}_stage2"].update(scores[keep].reshape(-1), labels[keep].reshape(-1),
                                                            ids[keep][:, None].expand(-1, g).reshape(-1))
+        if "affordance_logits" in outputs and "task_part" in batch:
+            self.affordance_quality[stage].update(batch["points"], self.point_affordance(outputs, batch["points"]),
+                                                  batch["task_part"])
         return {"scores": scores}
+
+    @staticmethod
+    def point_affordance(outputs: dict, points: torch.Tensor) -> torch.Tensor:
+        """The affordance head's probabilities ``(B, N)`` at every input point: ``affordance_logits``
+        at ``affordance_xyz`` (metres) interpolated by 3-NN inverse distance, as :meth:`affordance` does."""
+        prob = torch.sigmoid(outputs["affordance_logits"].detach())[..., None]
+        return three_interpolate(points, outputs["affordance_xyz"].detach(), prob)[..., 0].clamp(0.0, 1.0)
 
     def validation_step(self, batch: dict, batch_idx: int) -> dict:
         """Logs ``val/loss``; accumulates the grouped mAPs (logged at the epoch's end). Returns ``{"scores": (B, G)}``."""
@@ -316,11 +328,25 @@ class TOGModule(L.LightningModule):
                     self.log(f"{stage}/{name}_map_stage2", torch.tensor(float("nan")))
             filtered.reset()
 
+    def _log_affordance(self, stage: str) -> None:
+        """``{stage}/affordance_ap``, ``_peak_dist`` (metres) and ``_peak_hit``: the affordance head
+        against the task-part labels (:mod:`zoo.metrics.affordance`); only where samples knew them."""
+        metric = self.affordance_quality[stage]
+        if not metric.update_called:
+            return
+        q = metric.compute()
+        if q["samples"] > 0:
+            for k in ("ap", "peak_dist", "peak_hit"):
+                self.log(f"{stage}/affordance_{k}", q[k])
+        metric.reset()
+
     def on_validation_epoch_end(self) -> None:
         self._log_maps("val")
+        self._log_affordance("val")
 
     def on_test_epoch_end(self) -> None:
         self._log_maps("test")
+        self._log_affordance("test")
 
     def configure_optimizers(self):
         return configure_optim(self, torch.optim.AdamW, self.hp.optim)

@@ -1,0 +1,329 @@
+"""The seed-study report of task-oriented grasping (TOG) studies: grouped mAPs over seeds, paired over test instances.
+
+For a ``repeat`` (or ``grid``) study of TOG trials that tested their best checkpoint (spec
+``test: true``: each trial's ``test`` metrics and the per-grasp ``test_items.csv`` of
+:class:`zoo.callbacks.TOGTestItems`), :func:`tog_section` writes:
+
+- **Test mAP over seeds**: per row, mean ± sd and the 95% Student-t interval over its seeds of
+  the test instance / class / task mAP (Murali et al., 2020), with TaskGrasp's Stage-2 variants
+  (``*_map_stage2``, ``*_map_all``) and the affordance quality of :mod:`zoo.metrics.affordance`
+  (``affordance_ap``, ``affordance_peak_dist``, ``affordance_peak_hit``) when the trials logged them.
+- **Claims** (the spec's ``claims``; metric ``instance_map`` ... or a Stage-2 variant) and the
+  **paired comparisons** of every two rows on instance mAP: a paired bootstrap over the test
+  *instances* (:func:`instance_bootstrap`): each resample draws the instances with replacement,
+  the same draw for every trial, and recomputes each trial's mAP on the drawn instances (an
+  instance drawn twice counts twice: its AP twice in the instance mAP, its grasps twice in its
+  class's and task's AP, :func:`zoo.metrics.grouped_map.resampled_grouped_map`); the statistic is
+  the difference of the two rows' seed means. Rows are compared only when their trials were
+  tested on the same instances (``data.test_seed`` pins the benchmark and the test fold; rows
+  on complete and partial views of the same instances compare).
+
+A claim may carry ``margin`` (an mAP difference): it then claims ``a ≥ b − margin`` ("``a`` at
+most ``margin`` worse than ``b``"), supported when the interval's lower end is above ``−margin``.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from zoo.metrics.grouped_map import resampled_grouped_map
+from zoo.stats import mean_interval
+
+__all__ = ["TOG_FIELDS", "MAP_METRICS", "N_BOOT", "is_tog_items", "read_tog_items", "trial_maps", "instance_bootstrap",
+           "bootstrap_draws", "claim_verdict", "tog_section", "tog_metric"]
+
+#: the columns of a TOG test_items.csv that this module reads
+TOG_FIELDS = ("instance_id", "class_name", "task_name", "score", "label")
+MAP_METRICS = tuple(f"{g}_map{v}" for v in ("", "_stage2", "_all") for g in ("instance", "class", "task"))
+AFFORDANCE = (("affordance AP", "affordance_ap", 1.0, "{:.3f}"), ("peak dist (mm)", "affordance_peak_dist", 1000.0, "{:.1f}"),
+              ("peak on part", "affordance_peak_hit", 1.0, "{:.3f}"))
+N_BOOT = 2000           # resamples of the instances (numpy default_rng(0))
+ALPHA = 0.05
+
+
+def tog_metric(metric: str) -> bool:
+    """Whether ``metric`` names a TOG test mAP a claim can test: ``instance_map``, ``class_map``,
+    ``task_map`` or one of their ``_stage2`` / ``_all`` variants."""
+    return metric in MAP_METRICS
+
+
+def is_tog_items(path) -> bool:
+    """Whether the CSV at ``path`` is a TOG per-grasp ``test_items.csv`` (has :data:`TOG_FIELDS`)."""
+    try:
+        with open(path, newline="") as f:
+            header = next(csv.reader(f), [])
+    except OSError:
+        return False
+    return all(k in header for k in TOG_FIELDS)
+
+
+def read_tog_items(path) -> dict:
+    """A TOG ``test_items.csv`` -> numpy columns ``instance``, ``class_name``, ``task_name`` (str),
+    ``score`` (float), ``label`` (0/1), ``stage2`` (1/0, −1 unknown) and ``instances`` (the sorted
+    distinct instance ids)."""
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if rows and not all(k in rows[0] for k in TOG_FIELDS):
+        from zoo.errors import DataError
+
+        raise DataError(str(path), f"not a TOG test_items.csv: needs columns {', '.join(TOG_FIELDS)}")
+    out = {"instance": np.array([r["instance_id"] for r in rows], dtype=object),
+           "class_name": np.array([r["class_name"] for r in rows], dtype=object),
+           "task_name": np.array([r["task_name"] for r in rows], dtype=object),
+           "score": np.array([float(r["score"]) for r in rows], dtype=np.float64),
+           "label": np.array([int(r["label"]) for r in rows], dtype=np.int64),
+           "stage2": np.array([int(r["stage2"]) if r.get("stage2") not in (None, "") else -1 for r in rows], dtype=np.int64)}
+    out["instances"] = sorted(set(out["instance"].tolist()))
+    return out
+
+
+def _codes(values: np.ndarray) -> np.ndarray:
+    return np.unique(values, return_inverse=True)[1]
+
+
+def _subset(items: dict, metric: str) -> tuple[dict, str]:
+    """Entries a metric is computed over and its group: ``*_stage2`` keeps the Stage-2 pairs."""
+    group = metric.split("_map")[0]
+    if metric.endswith("_stage2"):
+        keep = items["stage2"] == 1
+        return {k: (v[keep] if isinstance(v, np.ndarray) else v) for k, v in items.items()}, group
+    return items, group
+
+
+def bootstrap_draws(instances: list[str], n_boot: int = N_BOOT, seed: int = 0) -> np.ndarray:
+    """``(n_boot, len(instances))`` counts: how often each instance is drawn in each resample of the
+    instances with replacement (``numpy.random.default_rng(seed)``)."""
+    n = len(instances)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, n, size=(int(n_boot), n))
+    counts = np.zeros((int(n_boot), n), dtype=np.int32)
+    np.add.at(counts, (np.arange(int(n_boot))[:, None], idx), 1)
+    return counts
+
+
+def trial_maps(items: dict, metric: str, counts: np.ndarray | None = None, instances: list[str] | None = None) -> np.ndarray:
+    """``metric`` (``instance_map`` ...) of one trial's items, ``(R,)`` under instance ``counts``
+    ``(R, len(instances))`` (default: every instance once, ``R = 1``).
+
+    Instance mAP: the count-weighted mean of the per-instance APs (instances with a positive);
+    class / task mAP: the mean over groups of the AP of the entries repeated by their instance's
+    count. ``_all`` is the unfiltered figure (the same as the plain name); ``_stage2`` keeps the
+    Stage-2 object-task pairs. NaN where no group has a positive.
+    """
+    instances = list(items["instances"] if instances is None else instances)
+    if counts is None:
+        counts = np.ones((1, len(instances)), dtype=np.int32)
+    sub, group = _subset(items, metric.replace("_all", ""))
+    if len(sub["score"]) == 0:
+        return np.full(counts.shape[0], np.nan)
+    pos_of = {k: i for i, k in enumerate(instances)}
+    missing = sorted(set(sub["instance"].tolist()) - set(pos_of))
+    if missing:
+        from zoo.errors import DataError
+
+        raise DataError("test_items.csv", f"instance {missing[0]!r} is not among the compared test instances")
+    inst = np.array([pos_of[k] for k in sub["instance"]], dtype=np.int64)
+    if group == "instance":
+        ap = np.full(len(instances), np.nan)
+        for i in np.unique(inst):
+            m = inst == i
+            ap[i] = resampled_grouped_map(sub["score"][m], sub["label"][m], np.zeros(int(m.sum()), np.int64),
+                                          np.ones((1, int(m.sum())), np.int32))[0]
+        has = np.isfinite(ap)
+        c = counts[:, has].astype(np.float64)
+        tot = c.sum(1)
+        return np.divide(c @ ap[has], tot, out=np.full(len(tot), np.nan), where=tot > 0)
+    key = "class_name" if group == "class" else "task_name"
+    return resampled_grouped_map(sub["score"], sub["label"], _codes(sub[key]), counts[:, inst])
+
+
+def instance_bootstrap(a: list[np.ndarray], b: list[np.ndarray], point_a: list[float], point_b: list[float],
+                       level: float = 0.95) -> dict:
+    """Paired bootstrap over instances of the difference of two rows' seed-mean mAPs.
+
+    ``a`` / ``b``: per trial of each row, its mAP under the same ``R`` instance resamples
+    (:func:`trial_maps` with :func:`bootstrap_draws`); ``point_a`` / ``point_b``: each trial's mAP on
+    the test instances themselves. Returns ``{"a", "b", "diff", "lo", "hi", "p", "n_boot"}``: the
+    seed means, ``diff = a − b``, the percentile interval at ``level`` of the resampled
+    differences and the two-sided p ``(1 + #{|d* − diff| ≥ |diff|}) / (1 + R)`` (the shifted null;
+    1 when ``diff`` is 0). Resamples in which a row's mAP is undefined (NaN) are left out.
+    """
+    from zoo.errors import ConfigError
+
+    if not a or not b:
+        raise ConfigError("claims", "a row has no tested trial")
+    da, db = np.nanmean(np.stack(a), 0), np.nanmean(np.stack(b), 0)
+    if da.shape != db.shape:
+        raise ConfigError("claims", f"the rows were resampled differently ({da.shape} against {db.shape})")
+    d = da - db
+    d = d[np.isfinite(d)]
+    pa, pb = float(np.nanmean(point_a)), float(np.nanmean(point_b))
+    diff = pa - pb
+    if d.size == 0 or not math.isfinite(diff):
+        return {"a": pa, "b": pb, "diff": diff, "lo": math.nan, "hi": math.nan, "p": math.nan, "n_boot": 0}
+    alpha = (1 - level) / 2
+    lo, hi = (float(v) for v in np.quantile(d, [alpha, 1 - alpha]))
+    extreme = int(np.sum(np.abs(d - diff) >= abs(diff) - 1e-12)) if diff != 0 else int(d.size)
+    p = min(1.0, (1 + extreme) / (1 + int(d.size)))
+    return {"a": pa, "b": pb, "diff": diff, "lo": lo, "hi": hi, "p": p, "n_boot": int(d.size)}
+
+
+def claim_verdict(r: dict, margin: float | None = None, alpha: float = ALPHA) -> str:
+    """A claim's verdict from :func:`instance_bootstrap`'s result: ``a > b`` (no ``margin``) by the
+    two-sided p; ``a ≥ b − margin`` by the interval (its lower end above ``−margin``: supported; its
+    upper end below: contradicted)."""
+    if not math.isfinite(r.get("p", math.nan)):
+        return "not compared: undefined mAP"
+    if margin is not None:
+        if r["lo"] > -margin:
+            return f"supported (a − b > −{margin:g})"
+        if r["hi"] < -margin:
+            return f"contradicted (a − b < −{margin:g})"
+        return f"not shown (interval reaches −{margin:g})"
+    if r["p"] < alpha:
+        return "supported (a > b)" if r["diff"] > 0 else "contradicted (b > a)"
+    return f"not shown (p ≥ {alpha})"
+
+
+# -- the report section ---------------------------------------------------------------------------
+def _items_path(t) -> Path | None:
+    cands = [Path(t.user_attrs["test_items"])] if t.user_attrs.get("test_items") else []
+    if t.user_attrs.get("run_dir"):
+        cands.append(Path(t.user_attrs["run_dir"]) / "test_items.csv")
+    return next((p for p in cands if p.is_file()), None)
+
+
+def _value(t, items: dict | None, metric: str) -> float | None:
+    test = t.user_attrs.get("test") or {}
+    key = f"test/{metric}"
+    if key in test and test[key] is not None and math.isfinite(float(test[key])):
+        return float(test[key])
+    variant = metric.endswith(("_stage2", "_all"))     # Stage-2 figures only where the items know the Stage-1 flags
+    if items is not None and metric in MAP_METRICS and not (variant and not (items["stage2"] >= 0).any()):
+        v = float(trial_maps(items, metric)[0])
+        return v if math.isfinite(v) else None
+    return None
+
+
+def _cell(vals: list[float], scale: float = 1.0, fmt: str = "{:.3f}") -> str:
+    if not vals:
+        return "n/a"
+    st = mean_interval([v * scale for v in vals])
+    if st["n"] < 2:
+        return fmt.format(st["mean"])
+    return f"{fmt.format(st['mean'])} ± {fmt.format(st['sd'])} [{fmt.format(st['lo'])}, {fmt.format(st['hi'])}]"
+
+
+def _p(p: float) -> str:
+    return "n/a" if not math.isfinite(p) else (f"{p:.2g}" if p < 0.001 else f"{p:.3f}")
+
+
+def tog_section(spec, rows: list[tuple[str, list]], seed_of, converged, charts) -> list[str]:
+    """The report's TOG seed-study sections (see the module docstring).
+
+    ``rows``: ``[(label, trials)]`` (:func:`zoo.sweep.seeds.study_rows`); ``seed_of(trial)``,
+    ``converged(trials)`` and ``charts(rows)`` (the learning curves' lines) come from
+    :mod:`zoo.sweep.seeds`.
+    """
+    items = {}
+    for _, ts in rows:
+        for t in ts:
+            p = _items_path(t)
+            if p is not None and is_tog_items(p):
+                items[t.number] = read_tog_items(p)
+    metrics = [m for m in MAP_METRICS if any(_value(t, items.get(t.number), m) is not None for _, ts in rows for t in ts)]
+    if "instance_map_all" in metrics:        # TaskGrasp: *_all is the plain figure, named so beside *_stage2
+        metrics = [m for m in metrics if not m.endswith("_map") or m + "_all" not in metrics]
+    aff = [a for a in AFFORDANCE if any((t.user_attrs.get("test") or {}).get(f"test/{a[1]}") is not None for _, ts in rows for t in ts)]
+    lines = ["## Test mAP over seeds", "",
+             f"Test mAP of each trial's best checkpoint (chosen by `{spec.metric}` on validation), over seeds: mean ± sd "
+             "[95% t interval of the mean]; `converged`: trials whose validation metric reached the plateau rule "
+             "(`callbacks=study`) before max_epochs." + (" `_stage2`: TaskGrasp's Stage-2 object-task pairs only; "
+                                                        "`_all`: every annotated grasp." if any("_stage2" in m for m in metrics) else "")
+             + (" Affordance: the head's per-point prediction against the task-part labels of the synthetic benchmark "
+                "(AP per sample, distance from its peak to the task part, share of peaks on the part; "
+                "`zoo.metrics.affordance`)." if aff else ""), "",
+             "| configuration | seeds | converged | " + " | ".join(metrics + [h for h, *_ in aff]) + " |",
+             "|---|---:|---:|" + "---:|" * (len(metrics) + len(aff))]
+    for k, ts in rows:
+        cells = [_cell([v for v in (_value(t, items.get(t.number), m) for t in ts) if v is not None]) for m in metrics]
+        for _, key, scale, fmt in aff:
+            vals = [float((t.user_attrs.get("test") or {})[f"test/{key}"]) for t in ts
+                    if (t.user_attrs.get("test") or {}).get(f"test/{key}") is not None]
+            cells.append(_cell([v for v in vals if math.isfinite(v)], scale, fmt))
+        lines.append(f"| {k} | {len(ts)} | {converged(ts)} | " + " | ".join(cells) + " |")
+    lines.append("")
+    unconverged = [(k, t) for k, ts in rows for t in ts if t.user_attrs.get("converged") is False]
+    if unconverged:
+        lines += ["Not converged (stopped at max_epochs): " + ", ".join(
+            f"trial {t.number} ({k}, seed {seed_of(t)})" for k, t in unconverged) + ".", ""]
+
+    # paired comparisons: rows whose trials all have items on one instance set
+    sets = {}
+    for k, ts in rows:
+        its = [items.get(t.number) for t in ts]
+        if its and all(it is not None for it in its) and len({tuple(it["instances"]) for it in its}) == 1:
+            sets[k] = tuple(its[0]["instances"])
+    draws = {s: bootstrap_draws(list(s)) for s in set(sets.values())}
+    cache: dict[tuple[int, str], tuple[np.ndarray, float]] = {}
+
+    def dist(t, metric):
+        key = (t.number, metric)
+        if key not in cache:
+            s = sets_by_trial[t.number]
+            cache[key] = (trial_maps(items[t.number], metric, draws[s], list(s)), float(trial_maps(items[t.number], metric)[0]))
+        return cache[key]
+
+    sets_by_trial = {t.number: sets[k] for k, ts in rows if k in sets for t in ts}
+    trials_of = dict(rows)
+
+    def compare(a, b, metric):
+        if a not in sets or b not in sets:
+            return None, "not compared: a row has no per-grasp test results of every trial"
+        if sets[a] != sets[b]:
+            return None, "not compared: the rows were tested on different instances"
+        if len(sets[a]) < 2:
+            return None, "not compared: fewer than 2 test instances"
+        da, db = [dist(t, metric) for t in trials_of[a]], [dist(t, metric) for t in trials_of[b]]
+        return instance_bootstrap([d for d, _ in da], [d for d, _ in db], [p for _, p in da], [p for _, p in db]), ""
+
+    method = (f"Paired bootstrap over the test instances ({N_BOOT} resamples, seed 0; the same draw for every trial): "
+              "each resample recomputes every trial's mAP on the drawn instances; `a − b` is the difference of the rows' "
+              "seed means with its 95% percentile interval and two-sided p. A claim with a margin m claims a ≥ b − m: "
+              "supported when the interval's lower end is above −m.")
+    if spec.claims:
+        lines += ["## Claims", "", method, "",
+                  "| claim | a | b | metric | instances | a | b | a − b [95% CI] | p (bootstrap) | verdict |",
+                  "|---|---|---|---|---:|---:|---:|---:|---:|---|"]
+        for c in spec.claims:
+            metric = c["metric"] if tog_metric(c["metric"]) else None
+            if metric is None:
+                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | | | | | | not compared: not a TOG mAP |")
+                continue
+            r, why = compare(c["a"], c["b"], metric)
+            if r is None:
+                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {metric} | | | | | | {why} |")
+                continue
+            margin = "" if c.get("margin") is None else f" (margin {c['margin']:g})"
+            lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {metric}{margin} | {len(sets[c['a']])} | "
+                         f"{r['a']:.3f} | {r['b']:.3f} | {r['diff']:+.3f} [{r['lo']:+.3f}, {r['hi']:+.3f}] | {_p(r['p'])} | "
+                         f"{claim_verdict(r, c.get('margin'))} |")
+        lines.append("")
+    names = [k for k, _ in rows if k in sets]
+    pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:] if sets[a] == sets[b]]
+    if pairs:
+        lines += ["## Paired comparisons on instance mAP", "", method if not spec.claims else "As for the claims.", "",
+                  "| a | b | instances | a − b [95% CI] | p (bootstrap) |", "|---|---|---:|---:|---:|"]
+        for a, b in pairs:
+            r, why = compare(a, b, "instance_map")
+            if r is None:
+                lines.append(f"| {a} | {b} | {len(sets[a])} | | {why} |")
+                continue
+            lines.append(f"| {a} | {b} | {len(sets[a])} | {r['diff']:+.3f} [{r['lo']:+.3f}, {r['hi']:+.3f}] | {_p(r['p'])} |")
+        lines.append("")
+    elif not sets:
+        lines += ["## Paired comparisons", "", "Not compared: no row has per-grasp test results (test_items.csv) of every trial.", ""]
+    return lines + charts(rows)
