@@ -12,7 +12,7 @@
 # complete and partial views of one split are tested on the same instances.
 #
 # size=cpu, the converging CPU protocol (probes on the shared 2-core machine, OMP_NUM_THREADS=1, under
-# a load of about 5; commands in studies/tog_coupling/README.md):
+# a load average of 5-8; commands in studies/tog_coupling/README.md):
 #   data: 24 instances per class (216 objects), val_fraction 0.2 (32 validation instances on the
 #   instance split), 512 points, 1 partial view per instance (so complete and partial rows train on
 #   the same number of samples), batch 8; model width 16 (the default); cosine schedule over 24
@@ -20,13 +20,13 @@
 #   Measured: TOG-v2, complete views, instance split, a 12-epoch cosine: 14.5 s per epoch, 208 s
 #   for the whole trial (27 s generation, test included); val instance mAP over the last three
 #   validations 0.847 / 0.849 / 0.848 (span 0.002: converged by the rule at epoch 12), test instance
-#   / class / task mAP 0.880 / 0.855 / 0.855. TOG-v1, partial views: 31 s per epoch (25 s generation
-#   with rendering). With 24 epochs that is about 6.5 min per TOG-v2 trial and 13 min per TOG-v1
-#   trial on one core (extrapolated, not measured: the last three epochs of a 24-epoch cosine run at
-#   a smaller learning rate than those of the 12-epoch probe). 36 trials, 2 workers: about 2.5 h.
+#   / class / task mAP 0.880 / 0.855 / 0.855. TOG-v1, partial views: 31 and 44 s for its first two
+#   epochs (25 s generation with rendering). With 24 epochs that is about 6.5 min per TOG-v2 trial
+#   and 13-18 min per TOG-v1 trial on one core (extrapolated, not measured: the last three epochs
+#   of a 24-epoch cosine run at a smaller learning rate than those of the 12-epoch probe; TOG-v1's
+#   convergence was not probed). 36 trials, 2 workers: about 2.5-3.5 h.
 #   The convergence column and the learning curves of the report say whether every row did converge.
-#   python -m zoo sweep sweeps/tog_coupling.yaml size=cpu --workers 2
-#   python -m zoo sweep report sweeps/tog_coupling.yaml size=cpu
+#   Launch and report: studies/tog_coupling/README.md (not run yet).
 study: tog_coupling
 base: [model=tog_v2, data=synthetic_tog, callbacks=study, logger=csv, data.test_seed=0]   # model: set per configuration below
 metric: val/instance_map

@@ -13,8 +13,7 @@
 # size=cpu: the protocol of sweeps/tog_coupling.yaml (see the figures there; TOG-v2, complete views:
 # about 6.5 min per trial on one core, extrapolated from a 12-epoch probe); 18 trials, 2 workers:
 # about 1 h.
-#   python -m zoo sweep sweeps/tog_lambda.yaml size=cpu --workers 2
-#   python -m zoo sweep report sweeps/tog_lambda.yaml size=cpu
+# Launch and report: studies/tog_lambda/README.md (not run yet).
 study: tog_lambda
 base: [model=tog_v2, data=synthetic_tog, callbacks=study, logger=csv, data.test_seed=0]
 metric: val/instance_map

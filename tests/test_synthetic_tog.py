@@ -10,7 +10,7 @@ from datamodules.tog.synthetic import (CLASSES, PARTS, TASK_PARTS, TASKS, Primit
 from datamodules.tog import TOGDataModule, TOGSamples, collate_tog
 from zoo.geometry import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, look_at
 
-CONTRACT_KEYS = {"points", "part_labels", "task", "object_class", "grasps", "control_points", "labels", "meta"}
+CONTRACT_KEYS = {"points", "part_labels", "task_part", "task", "object_class", "grasps", "control_points", "labels", "meta"}
 
 
 @pytest.fixture(scope="module")
@@ -214,6 +214,7 @@ def test_datamodule_batch_follows_the_contract():
         assert set(batch) == CONTRACT_KEYS
         b = len(batch["meta"])
         shapes = {"points": ((b, 256, 3), torch.float32), "part_labels": ((b, 256), torch.int64),
+                  "task_part": ((b, 256), torch.int8),
                   "task": ((b,), torch.int64), "object_class": ((b,), torch.int64),
                   "grasps": ((b, 12, 4, 4), torch.float32), "control_points": ((b, 12, 6, 3), torch.float32),
                   "labels": ((b, 12), torch.float32)}

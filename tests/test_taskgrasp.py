@@ -146,7 +146,8 @@ def test_taskgrasp_datamodule_batch(fixture_root):
                        grasps_per_sample=8, batch_size=3)
     dm.setup()
     batch = next(iter(dm.train_dataloader()))
-    assert set(batch) == {"points", "part_labels", "task", "object_class", "grasps", "control_points", "labels", "meta"}
+    assert set(batch) == {"points", "part_labels", "task_part", "task", "object_class", "grasps", "control_points", "labels", "meta"}
+    assert (batch["task_part"] == -1).all()           # TaskGrasp knows no parts
     assert batch["points"].shape == (3, 128, 3) and batch["grasps"].shape == (3, 8, 4, 4)
     assert batch["control_points"].shape == (3, 8, 6, 3) and batch["labels"].shape == (3, 8)
     assert (batch["part_labels"] == -1).all() and batch["part_labels"].dtype == torch.int64

@@ -277,7 +277,7 @@ def test_report_does_not_pair_rows_tested_on_different_instances(tmp_path):
     t = [t for t in study.trials if t.params == {"config": 0, "seed": 1}][0]
     _write_items(Path(t.user_attrs["test_items"]), [("other", "mug", "pour", 0.9, 1)])
     md = write_report(study, tmp_path / "report", load_spec(spec_path)).read_text()
-    assert "not compared: a row has no per-grasp test results of every trial" in md
+    assert "not compared: a row lacks per-grasp test results of some trial, or its trials were tested on different instances" in md
 
 
 # -- the specs ------------------------------------------------------------------------------------------

@@ -15,7 +15,9 @@ least ``instance_id``, ``class_name``, ``task``) and ``record(i)``, a dict with
 - ``points (P, 3)`` float32, object-centred metres; ``part_labels (P,)`` int64 (-1 = unknown);
 - ``grasps (Gi, 4, 4)`` poses in the gripper frame of :mod:`zoo.geometry.poses`, same frame;
 - ``labels (Gi,)`` float32 in {0, 1}; ``task``, ``class_name``, ``instance_id``, ``view`` (-1 =
-  complete cloud) and ``camera_pose`` (4x4 or None); optionally ``stage2`` (TaskGrasp).
+  complete cloud) and ``camera_pose`` (4x4 or None); optionally ``stage2`` (TaskGrasp) and
+  ``task_part`` (synthetic: the id in ``PARTS`` of the part the task's grasps must hold, −1 for
+  none).
 
 :class:`~datamodules.tog.datamodule.TOGSamples` turns records into contract samples
 (``num_points`` points drawn without replacement, or with replacement from a smaller cloud;
@@ -23,7 +25,9 @@ least ``instance_id``, ``class_name``, ``task``) and ``record(i)``, a dict with
 rotation about ``+z`` of points and grasps together, point jitter) and :func:`collate_tog` stacks
 them into
 
-- ``points`` float32 ``(B, N, 3)``; ``part_labels`` int64 ``(B, N)``;
+- ``points`` float32 ``(B, N, 3)``; ``part_labels`` int64 ``(B, N)``; ``task_part`` int8 ``(B, N)``:
+  1 on the points of the part the sample's task must be grasped by, 0 elsewhere (all 0 for an
+  incompatible object-task pair), −1 everywhere when the source knows no parts (TaskGrasp);
 - ``task``, ``object_class`` int64 ``(B,)`` (ids into ``dm.tasks`` / ``dm.classes``);
 - ``grasps`` float32 ``(B, G, 4, 4)``: each the pose of the gripper frame in the object frame;
   ``control_points`` float32 ``(B, G, 6, 3)``: the six gripper control points of

@@ -281,8 +281,10 @@ def tog_section(spec, rows: list[tuple[str, list]], seed_of, converged, charts) 
     trials_of = dict(rows)
 
     def compare(a, b, metric):
+        if a not in trials_of or b not in trials_of:
+            return None, "not compared: a row has no completed trial"
         if a not in sets or b not in sets:
-            return None, "not compared: a row has no per-grasp test results of every trial"
+            return None, "not compared: a row lacks per-grasp test results of some trial, or its trials were tested on different instances"
         if sets[a] != sets[b]:
             return None, "not compared: the rows were tested on different instances"
         if len(sets[a]) < 2:
