@@ -263,8 +263,10 @@ def _check_claims(raw, sampler: dict) -> list[dict]:
         margin = c.get("margin")
         if margin is not None and (isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < math.inf):
             raise _err(f"claims[{i}].margin", f"expected a number >= 0 (a ≥ b − margin), got {margin!r}")
-        out.append({"name": str(c.get("name") or f"{c['a']} vs {c['b']}"), "a": c["a"], "b": c["b"], "metric": metric,
-                    "margin": None if margin is None else float(margin)})
+        claim = {"name": str(c.get("name") or f"{c['a']} vs {c['b']}"), "a": c["a"], "b": c["b"], "metric": metric}
+        if margin is not None:
+            claim["margin"] = float(margin)
+        out.append(claim)
     return out
 
 
