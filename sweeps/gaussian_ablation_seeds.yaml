@@ -56,7 +56,7 @@ claims:
   - {name: "(c) full > ggcnn, IoU 0.45", a: full, b: ggcnn, metric: iou_0.45}
 sizes:
   smoke: [trainer=debug, trainer.max_epochs=2, callbacks.plateau.min_epochs=1, callbacks.plateau.patience=2, data.n_train=8, data.n_val=4, data.n_test=4, data.batch_size=4, data.num_workers=0, data.image_size=64]
-  # the 2-core protocol (configs/experiment/study_cpu.yaml: hard preset, 96 px, 800/200 scenes,
-  # 500 test scenes of test_seed 0, up to 15 epochs with a cosine schedule, plateau rule after
-  # epoch 8); run with OMP_NUM_THREADS=1 and --workers 2
+  # the 2-core protocol (configs/experiment/study_cpu.yaml: hard preset, 96 px, 800/500 scenes,
+  # 500 test scenes of test_seed 0, up to 15 epochs with a cosine schedule, batch-norm statistics
+  # re-estimated before each validation, plateau rule after epoch 8); run with OMP_NUM_THREADS=1 and --workers 2
   cpu: [experiment=study_cpu]

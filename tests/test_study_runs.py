@@ -254,9 +254,66 @@ def test_every_configuration_of_the_planar_seed_studies_composes_at_the_cpu_size
         cfg, _ = TRIAL.compose(spec.overrides() + overrides + ["seed=2"])
         assert cfg.data.test_seed == 0 and cfg.data.n_test >= 500 and cfg.data.image_size == 96
         assert cfg.model.optim.scheduler == "cosine" and cfg.callbacks.plateau.min_epochs == 8
+        assert cfg.callbacks.precise_bn.batches == 100 and cfg.data.n_val == 500
         want = config.get("model", "gaussian_gcnn")
         assert cfg.model._target_.rsplit(".", 1)[1] == {"gaussian_gcnn": "GaussianGCNN", "grconvnet": "GRConvNet",
                                                          "ggcnn": "GGCNN"}[want]
         for key, value in config.items():
             if key.startswith("model."):
                 assert OmegaConf.select(cfg, key) == value, (config["name"], key)
+
+
+def _precise_fit(precise: int, epochs: int = 2):
+    """A tiny Gaussian-GCNN fit; returns (model, per-validation running means of its first batch-norm layer,
+    the per-batch input means that layer saw during the last precise pass)."""
+    import lightning as L
+
+    from datamodules.planar import PlanarGraspDataModule
+    from zoo.callbacks import PreciseBN
+    from zoo.planar import GaussianGCNN
+
+    L.seed_everything(0, verbose=False)
+    dm = PlanarGraspDataModule(image_size=32, n_train=24, n_val=4, n_test=2, batch_size=4, num_workers=0, seed=0)
+    model = GaussianGCNN(channels=4, scales=1, dcn=False, glff=False)
+    bn = next(m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d))
+    seen, stats = [], []
+
+    def hook(mod, inp, out):
+        if mod.training and torch.is_grad_enabled() is False:      # the precise pass: BN in train mode, no grad
+            seen.append(inp[0].detach().double().mean((0, 2, 3)))
+    bn.register_forward_hook(hook)
+
+    class Record(L.Callback):
+        def on_validation_epoch_start(self, trainer, pl_module):
+            stats.append((bn.running_mean.clone(), [s.clone() for s in seen]))
+            seen.clear()
+
+    callbacks = ([PreciseBN(batches=precise)] if precise else []) + [Record()]
+    L.Trainer(max_epochs=epochs, logger=False, enable_checkpointing=False, enable_progress_bar=False,
+              enable_model_summary=False, num_sanity_val_steps=0, accelerator="cpu", callbacks=callbacks,
+              deterministic=True).fit(model, dm)
+    return model, stats
+
+
+def test_precise_bn_averages_the_statistics_of_the_first_training_batches_and_leaves_training_alone():
+    model, stats = _precise_fit(precise=3)
+    for running, batch_means in stats:
+        assert len(batch_means) == 3                                      # 3 of the 6 training batches
+        assert torch.allclose(running.double(), torch.stack(batch_means).mean(0), atol=1e-6)
+    bn = next(m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d))
+    assert bn.momentum == 0.1                                             # restored after each pass
+    plain, plain_stats = _precise_fit(precise=0)
+    # the weights are those of the same run without the callback: training uses batch statistics and
+    # the random streams (the sampler's epoch seed) are left as they were
+    for (k, a), b in zip(model.state_dict().items(), plain.state_dict().values()):
+        if "running" not in k and "num_batches" not in k:
+            assert torch.equal(a, b), k
+    assert not torch.allclose(stats[-1][0], plain_stats[-1][0])          # only the statistics differ
+
+
+def test_precise_bn_refuses_a_bad_batch_count():
+    from zoo.callbacks import PreciseBN
+
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ConfigError, match=r"callbacks\.precise_bn\.batches"):
+            PreciseBN(batches=bad)

@@ -7,7 +7,7 @@ import lightning as L
 import numpy as np
 import torch
 
-__all__ = ["RNGState", "Plateau", "TestItems", "TOGTestItems", "test_items_callback"]
+__all__ = ["RNGState", "PreciseBN", "Plateau", "TestItems", "TOGTestItems", "test_items_callback"]
 
 
 class RNGState(L.Callback):
@@ -45,6 +45,60 @@ class RNGState(L.Callback):
         random.setstate((version, tuple(internal), gauss))
         if "cuda" in state and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(state["cuda"])
+
+
+class PreciseBN(L.Callback):
+    """Before every validation, each batch-norm layer's running statistics are recomputed as the
+    plain average over the first ``batches`` training batches (forward passes with only the
+    batch-norm layers in training mode, no gradient; weights, dropout and the random streams
+    untouched), so the model that is validated, checkpointed and tested is a function of its
+    weights, not of the last few training batches: with PyTorch's running average (momentum 0.1)
+    the statistics follow the last ~10 batches, and on the 2-core study protocol
+    (configs/experiment/study_cpu.yaml) re-estimating them alone moved the validation accuracy of
+    one checkpoint by 4 points. Training itself is unchanged (training uses batch statistics).
+
+    ``batches``: training batches averaged (0: off). The module must have ``statistics_step(batch)``
+    (a forward pass of one batch; :class:`zoo.planar.module.PlanarGraspModule` has it).
+    """
+
+    def __init__(self, batches: int = 100):
+        if not isinstance(batches, int) or isinstance(batches, bool) or batches < 0:
+            from zoo.errors import ConfigError
+
+            raise ConfigError("callbacks.precise_bn.batches", f"must be an integer >= 0, got {batches!r}")
+        self.batches = batches
+
+    def on_validation_epoch_start(self, trainer, pl_module) -> None:
+        if trainer.sanity_checking or self.batches == 0:
+            return
+        layers = [m for m in pl_module.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)
+                  and m.track_running_stats]
+        if not layers:
+            return
+        step = getattr(pl_module, "statistics_step", None)
+        if step is None:
+            from zoo.errors import ConfigError
+
+            raise ConfigError("callbacks.precise_bn", f"{type(pl_module).__name__} has no statistics_step(batch); "
+                                                      "remove callbacks.precise_bn for it")
+        loader = trainer.train_dataloader
+        momenta = [m.momentum for m in layers]
+        rng = torch.get_rng_state()                   # the training sampler draws its epoch seed from it
+        try:
+            for m in layers:
+                m.reset_running_stats()
+                m.momentum = None                     # cumulative average over the batches below
+                m.train()
+            with torch.no_grad():
+                for i, batch in enumerate(loader):
+                    if i >= self.batches:
+                        break
+                    step(batch)
+        finally:
+            torch.set_rng_state(rng)
+            for m, momentum in zip(layers, momenta):
+                m.momentum = momentum
+                m.eval()
 
 
 class Plateau(L.Callback):

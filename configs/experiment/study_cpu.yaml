@@ -5,11 +5,15 @@
 # - the hard synthetic preset (clutter, thin and curved objects, noisy depth), which does not
 #   saturate: GG-CNN-target Gaussian-GCNN reached 0.69-0.79 at IoU 0.25 on validation after
 #   10-14 epochs here at a constant learning rate;
-# - 96-px images, 800 training / 200 validation scenes (scenes follow the trial's seed), 500 test
+# - 96-px images, 800 training / 500 validation scenes (scenes follow the trial's seed), 500 test
 #   scenes drawn from test_seed 0 whatever the seed, so that every trial is tested on the same images;
 # - batch 8, up to 15 epochs (1,500 Adam steps) with a cosine decay of the learning rate to 1% so
-#   that a run ends on a plateau; validation every epoch; the plateau rule of callbacks=study
-#   (the last 3 validations within 1 point) may stop a run after epoch 8.
+#   that a run ends on a plateau; validation every epoch, after the batch-norm statistics are
+#   re-estimated over the whole training split (callbacks.precise_bn); the plateau rule of
+#   callbacks=study (the last 3 validations within 1 point) may stop a run after epoch 8.
+#   A first run with 200 validation scenes and PyTorch's running batch-norm statistics swung by
+#   5 points between the last epochs (0.72, 0.665, 0.735) and missed the rule: re-estimating the
+#   statistics of one checkpoint alone moved it by 4 points, and 200 scenes are 0.5 point each.
 #   python -m zoo fit experiment=study_cpu model=gaussian_gcnn model.dcn=false
 defaults:
   - override /data: synthetic_planar_hard
@@ -18,7 +22,7 @@ defaults:
 data:
   image_size: 96
   n_train: 800
-  n_val: 200
+  n_val: 500
   n_test: 500
   test_seed: 0
   batch_size: 8

@@ -131,6 +131,10 @@ class PlanarGraspModule(L.LightningModule):
                 self.log(f"{stage}/loss_{k}", v, batch_size=bs, sync_dist=stage != "train")
         return outputs, losses
 
+    def statistics_step(self, batch: dict) -> None:
+        """One forward pass of a training batch, for :class:`zoo.callbacks.PreciseBN`."""
+        self(batch["image"].to(self.device))
+
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         _, losses = self._shared_step(batch, "train")
         return losses["loss"]
