@@ -57,8 +57,9 @@ class PreciseBN(L.Callback):
     (configs/experiment/study_cpu.yaml) re-estimating them alone moved the validation accuracy of
     one checkpoint by 4 points. Training itself is unchanged (training uses batch statistics).
 
-    ``batches``: training batches averaged (0: off). The module must have ``statistics_step(batch)``
-    (a forward pass of one batch; :class:`zoo.planar.module.PlanarGraspModule` has it).
+    ``batches``: training batches averaged (0: off). A module with batch-norm layers must have
+    ``statistics_step(batch)`` (a forward pass of one batch on its device; the planar and TOG
+    modules have it).
     """
 
     def __init__(self, batches: int = 100):
@@ -93,7 +94,7 @@ class PreciseBN(L.Callback):
                 for i, batch in enumerate(loader):
                     if i >= self.batches:
                         break
-                    step(batch)
+                    step(pl_module.transfer_batch_to_device(batch, pl_module.device, 0))
         finally:
             torch.set_rng_state(rng)
             for m, momentum in zip(layers, momenta):

@@ -133,7 +133,7 @@ class PlanarGraspModule(L.LightningModule):
 
     def statistics_step(self, batch: dict) -> None:
         """One forward pass of a training batch, for :class:`zoo.callbacks.PreciseBN`."""
-        self(batch["image"].to(self.device))
+        self(batch["image"])
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         _, losses = self._shared_step(batch, "train")

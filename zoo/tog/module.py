@@ -256,6 +256,10 @@ class TOGModule(L.LightningModule):
                 self.log(f"{stage}/loss_{k}" if v.is_floating_point() else f"{stage}/{k}", v.float(), batch_size=bs, sync_dist=sync)
         return outputs, losses
 
+    def statistics_step(self, batch: dict) -> None:
+        """One forward pass of a training batch, for :class:`zoo.callbacks.PreciseBN`."""
+        self(batch)
+
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         if self.hp.graph:
             self.embed.observe(batch["task"], batch["object_class"], (batch["labels"] == 1).any(1))
