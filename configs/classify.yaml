@@ -29,6 +29,10 @@ eval:
   fold: null            # cv: evaluate only this fold (0-based, e.g. ${seed} in a study); null = every fold,
                         #     metrics pooled over all test predictions (each item predicted once)
   split_seed: ${seed}
+  partitions: null      # a named scheme instead of protocol/folds/test_fraction (datamodules/objects/splits.py):
+                        #   cv10 (10-fold CV by instance, the thesis's small/restaurant set) | holdout3x80 (3
+                        #   seeded 80/20 partitions by instance, its ModelNet10 set) | any cvN / holdoutRxP;
+                        #   eval.fold then picks one partition (0-based)
 on_error: skip          # bad files: skip (counted in metrics.json) | raise
 plot: true              # write confusion.png into the run directory
 progress: true          # rich progress bar while loading data and computing features

@@ -120,6 +120,23 @@ def test_classify_end_to_end(run_zoo, tmp_path):
     assert (run_dir / "classify_config.yaml").is_file()
 
 
+def test_classify_named_partition_schemes(run_zoo, tmp_path):
+    base = ("data=synthetic_objects", "data.n_per_class=5", "objects.n_points=200", "model.bins=8", "model.k=1",
+            "progress=false", "plot=false")
+    res = run_zoo("classify", *base, "eval.partitions=holdout3x80", f"run_dir={tmp_path / 'all'}")
+    assert res.returncode == 0, res.stderr
+    m = json.loads((tmp_path / "all" / "metrics.json").read_text())
+    assert m["protocol"] == "holdout3x80" and m["partitions"] == 3 and m["n_test"] == 3 * 10   # 1 of 5 per class
+    res = run_zoo("classify", *base, "eval.partitions=holdout3x80", "eval.fold=2", f"run_dir={tmp_path / 'one'}")
+    assert res.returncode == 0, res.stderr
+    one = json.loads((tmp_path / "one" / "metrics.json").read_text())
+    assert one["partition_instance_accuracy"] == m["partition_instance_accuracy"][2:]
+    for bad, key in ((("eval.partitions=holdout3x80", "eval.fold=3"), "eval.fold"),
+                     (("eval.partitions=holdout3",), "eval.partitions")):
+        res = run_zoo("classify", *base, *bad, f"run_dir={tmp_path / 'bad'}")
+        assert res.returncode == 2 and key in res.stderr, res.stderr
+
+
 def test_classify_bad_keys_exit_2_naming_the_key(run_zoo, tmp_path):
     res = run_zoo("classify", "model.nope=1", f"runs_root={tmp_path}")
     assert res.returncode == 2 and "model.nope" in res.stderr

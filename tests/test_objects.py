@@ -189,6 +189,26 @@ def test_kfold_and_fixed_splits_are_grouped_and_stratified():
         kfold_splits(labels, groups, folds=1)
 
 
+def test_partition_schemes_name_the_thesis_protocols():
+    from datamodules.objects import partition_scheme
+
+    labels = np.repeat(np.arange(4), 20)
+    groups = [f"c{c}_i{i // 2}" for c, i in zip(labels, np.tile(np.arange(20), 4))]   # 10 instances per class
+    g = np.array(groups)
+    cv = partition_scheme("cv5", labels, groups, seed=2)
+    assert [te.tolist() for _, te in cv] == [te.tolist() for _, te in kfold_splits(labels, groups, folds=5, seed=2)]
+    hold = partition_scheme("holdout3x80", labels, groups, seed=0)
+    assert len(hold) == 3 and len({tuple(te) for _, te in hold}) == 3             # three different partitions
+    for r, (tr, te) in enumerate(hold):
+        ref = train_test_split(labels, groups, test_fraction=0.2, seed=r)
+        assert tr.tolist() == ref[0].tolist() and te.tolist() == ref[1].tolist()
+        assert not set(g[tr]) & set(g[te]) and len(tr) + len(te) == 80
+        assert np.bincount(labels[te]).tolist() == [4, 4, 4, 4]                  # 2 of 10 instances, 2 views each
+    for bad in ("cv1", "holdout0x80", "holdout3x100", "kfold", "cv10 "):
+        with pytest.raises(ConfigError, match="eval.partitions"):
+            partition_scheme(bad, labels, groups)
+
+
 def test_object_mesh_is_the_public_draw_of_the_synthetic_classes():
     from datamodules.objects import object_mesh
 

@@ -199,6 +199,11 @@ TABLE: dict[str, Case] = {
         thread=DEMO, after=(DEMO_FIT,), smoke=THESIS_SMOKE),
     "zoo fit experiment=demo data.n_train=600 data.n_val=100 trainer.max_epochs=2": Case(smoke=f"{PLANAR} {SHORT}"),
     "zoo fit data=synthetic_ortho": Case(smoke=f"{PLANAR} {SHORT}"),
+    "python -m zoo fit experiment=ortho_demo run_dir=checkpoints/ortho_demo callbacks=minimal": Case(
+        thread="ortho", smoke=f"{PLANAR} {SHORT}", files=("checkpoints/ortho_demo/checkpoints/best-epoch000.ckpt",)),
+    "python -m zoo simulate ckpt=checkpoints/ortho_demo/checkpoints/best-epoch000.ckpt preset=thesis views=ortho": Case(
+        thread="ortho", after=("python -m zoo fit experiment=ortho_demo run_dir=checkpoints/ortho_demo callbacks=minimal",),
+        smoke=THESIS_SMOKE),
     # -- predict, export, own code
     ".venv/bin/python -m zoo predict ckpt=checkpoints/demo/checkpoints/last.ckpt input=depth.tiff n=5": Case(
         thread=DEMO, after=(DEMO_FIT,), data=("depth.tiff",), prints=('"grasps"',), files=("depth_grasps.png",)),

@@ -18,7 +18,8 @@ Every dataset is a sequence of items, ``dataset[i]`` (or ``dataset.item(i)``) a 
 with ``classes``, ``labels`` (n,), ``instance_ids`` and ``paths`` on the dataset. There is no
 DataModule and no batching: the orthographic thread (``zoo/ortho``, ``zoo classify``) describes
 each cloud on its own. Splits (:mod:`~datamodules.objects.splits`: :func:`kfold_splits`,
-:func:`train_test_split`) are grouped by ``instance_id`` — views of one object never land on both
+:func:`train_test_split`, and :func:`partition_scheme` naming the thesis's two schemes ``cv10`` and
+``holdout3x80``) are grouped by ``instance_id`` — views of one object never land on both
 sides — and stratified by class.
 
 Datasets
@@ -46,8 +47,9 @@ readers raise :class:`~zoo.errors.DataError` naming the file and line.
 from datamodules.objects.datasets import (OBJECT_CLASSES, ModelNet10Dataset, ObjectDataset, RestaurantDataset,
                                           SyntheticObjectDataset, object_mesh, visible_points)
 from datamodules.objects.readers import read_off, read_pcd, sample_surface
-from datamodules.objects.splits import kfold_splits, train_test_split
+from datamodules.objects.splits import PARTITION_SCHEMES, kfold_splits, partition_scheme, train_test_split
 
 __all__ = ["OBJECT_CLASSES", "read_off", "read_pcd", "sample_surface", "ObjectDataset", "ModelNet10Dataset",
            "RestaurantDataset", "SyntheticObjectDataset", "object_mesh", "visible_points", "kfold_splits",
+           "partition_scheme", "PARTITION_SCHEMES",
            "train_test_split"]

@@ -60,7 +60,14 @@ def _validate(cfg) -> None:
         raise ConfigError("model.distance", f"must be one of {', '.join(DISTANCES)}, got {cfg.model.distance!r}")
     if cfg.eval.protocol not in PROTOCOLS:
         raise ConfigError("eval.protocol", f"must be one of {', '.join(PROTOCOLS)}, got {cfg.eval.protocol!r}")
-    if cfg.eval.protocol == "cv":
+    if cfg.eval.get("partitions") is not None:
+        from datamodules.objects.splits import parse_partition_scheme
+
+        n = parse_partition_scheme(cfg.eval.partitions)[1]
+        if cfg.eval.fold is not None and not (isinstance(cfg.eval.fold, int) and 0 <= cfg.eval.fold < n):
+            raise ConfigError("eval.fold", f"must be null or an integer in [0, {n}) for eval.partitions="
+                                           f"{cfg.eval.partitions}, got {cfg.eval.fold!r}")
+    elif cfg.eval.protocol == "cv":
         folds = _int(cfg.eval.folds, "eval.folds", 2)
         if cfg.eval.fold is not None and not (isinstance(cfg.eval.fold, int) and 0 <= cfg.eval.fold < folds):
             raise ConfigError("eval.fold", f"must be null or an integer in [0, {folds}), got {cfg.eval.fold!r}")
@@ -106,9 +113,12 @@ def _features(cfg, data_key: str, items: list[dict], progress: bool) -> np.ndarr
 
 
 def _partitions(cfg, ds, kept: np.ndarray, labels: np.ndarray, groups: list[str]) -> list[tuple[np.ndarray, np.ndarray]]:
-    from datamodules.objects import kfold_splits, train_test_split
+    from datamodules.objects import kfold_splits, partition_scheme, train_test_split
 
     seed = int(cfg.eval.split_seed)
+    if cfg.eval.get("partitions") is not None:
+        parts = partition_scheme(cfg.eval.partitions, labels, groups, seed=seed)
+        return parts if cfg.eval.fold is None else [parts[int(cfg.eval.fold)]]
     if cfg.eval.protocol == "cv":
         parts = kfold_splits(labels, groups, folds=int(cfg.eval.folds), seed=seed)
         return parts if cfg.eval.fold is None else [parts[int(cfg.eval.fold)]]
@@ -147,7 +157,7 @@ def classify_run(cfg, choices: dict | None = None, progress: bool = False) -> di
         "classes": list(ds.classes),
         "items": len(items),
         "skipped": [{"path": p, "error": e} for p, e in ds.skipped],
-        "protocol": cfg.eval.protocol,
+        "protocol": cfg.eval.get("partitions") or cfg.eval.protocol,
         "partitions": len(per),
         "feature": cfg.model.feature, "k": int(cfg.model.k), "bins": int(cfg.model.bins),
         "feature_length": int(feats.shape[1]),

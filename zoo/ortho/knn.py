@@ -37,6 +37,7 @@ __all__ = ["FEATURES", "chi2_distances", "KNNClassifier", "classification_metric
 FEATURES = ("good", "ggcnn")
 DISTANCES = ("chi2",)
 CHUNK_ELEMENTS = 2 ** 22       # values per block of the distance computation (~32 MB in float64)
+SPARSE_DENSITY = 0.2           # below this share of non-zero values in B, the sparse path of chi2_distances
 
 
 def chi2_distances(A, B, chunk_elements: int = CHUNK_ELEMENTS) -> np.ndarray:
@@ -45,7 +46,9 @@ def chi2_distances(A, B, chunk_elements: int = CHUNK_ELEMENTS) -> np.ndarray:
     Uses ``(a − b)² / (a + b) = a + b − 4ab / (a + b)``, so that
     ``d(a, b) = ½ (Σa + Σb) − 2 Σ_{a_i > 0} a_i b_i / (a_i + b_i)``: the last sum runs only over the
     non-zero entries of ``a`` (GOOD descriptors are sparse: at most N of the n² bins of a view are
-    occupied), which is vectorised over blocks of ``B`` of at most ``chunk_elements`` values.
+    occupied), which is vectorised over blocks of ``B`` of at most ``chunk_elements`` values; when
+    fewer than ``SPARSE_DENSITY`` of ``B``'s values are non-zero (GOOD at many bins), ``B`` is held as
+    a sparse matrix and only entries non-zero in both rows are visited.
     Results are rounded to 1e-12 (and clipped at 0) so that distances equal in exact arithmetic
     compare equal whatever the summation order — the tie rules of :class:`KNNClassifier` rely on it.
     """
@@ -57,6 +60,8 @@ def chi2_distances(A, B, chunk_elements: int = CHUNK_ELEMENTS) -> np.ndarray:
         raise DataError("chi2 distance needs non-negative features (GOOD is a distribution; CNN features are post-ReLU)")
     n = len(B)
     out = 0.5 * (A.sum(1)[:, None] + B.sum(1)[None, :])
+    if n and B.size and np.count_nonzero(B) < SPARSE_DENSITY * B.size:
+        return _chi2_sparse(A, B, out)
     for i, a in enumerate(A):                     # one row of A at a time: its support differs per row
         support = np.flatnonzero(a)
         if support.size == 0 or n == 0:
@@ -66,6 +71,31 @@ def chi2_distances(A, B, chunk_elements: int = CHUNK_ELEMENTS) -> np.ndarray:
         for j in range(0, n, step):
             b_s = B[j:j + step][:, support]
             out[i, j:j + step] -= 2.0 * (a_s * b_s / (a_s + b_s)).sum(1)
+    return np.maximum(np.round(out, 12), 0.0)
+
+
+def _chi2_sparse(A: np.ndarray, B: np.ndarray, out: np.ndarray, rows_per_block: int = 4) -> np.ndarray:
+    """:func:`chi2_distances` for a sparse ``B``: only the entries non-zero in both rows enter the sum.
+
+    ``B`` is held column-wise; for a block of rows of ``A`` the columns of their supports are taken
+    from it in one slice and every ``a_i b_i / (a_i + b_i)`` is summed into its ``(row, j)`` cell."""
+    from scipy.sparse import csc_matrix, csr_matrix
+
+    Bc = csc_matrix(B)
+    Ar = csr_matrix(A)
+    n = len(B)
+    for r0 in range(0, len(A), rows_per_block):
+        blk = Ar[r0:r0 + rows_per_block]
+        if blk.nnz == 0:
+            continue
+        sub = Bc[:, blk.indices]                                   # one column per non-zero of the block
+        per_col = np.diff(sub.indptr)
+        owner = np.repeat(np.arange(blk.shape[0]), np.diff(blk.indptr))   # block row of each non-zero
+        a_s = np.repeat(blk.data, per_col)
+        b_s = sub.data
+        cell = np.repeat(owner, per_col) * n + sub.indices
+        out[r0:r0 + blk.shape[0]] -= 2.0 * np.bincount(cell, weights=a_s * b_s / (a_s + b_s),
+                                                       minlength=blk.shape[0] * n).reshape(blk.shape[0], n)
     return np.maximum(np.round(out, 12), 0.0)
 
 

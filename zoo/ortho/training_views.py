@@ -78,12 +78,15 @@ class OrthoViewGenerator:
 
     def sample(self, index: int) -> dict:
         """Scene ``index`` as a view: the base generator's keys, ``depth`` the view (metres) and the
-        rectangles in view pixels; ``view`` holds the view geometry (``R``, ``plane``, ``side``, ...)."""
+        rectangles in view pixels; ``view`` holds the view geometry (``R``, ``plane``, ``side``, ...,
+        all that :func:`zoo.ortho.grasps.view_grasp_to_6dof` needs to map a rectangle back, with the
+        scene's object points in the camera frame as the cloud)."""
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or index < 0:
             raise ValueError(f"index must be a non-negative int, got {index!r}")
         for k in range(RETRIES):
             out = self._view(self.base.sample(int(index) * RETRIES + k))
             if out is not None:
+                out["base_index"] = int(index) * RETRIES + k          # the base scene it was made from
                 return out
         raise RuntimeError(f"no top view among base scenes {index * RETRIES}..{index * RETRIES + RETRIES - 1}")
 
@@ -113,7 +116,8 @@ class OrthoViewGenerator:
         return {"depth": view.astype(np.float32), "rgb": np.zeros((size, size, 3), np.uint8),
                 "grasps": grasps, "negatives": negatives, "mask": vmask, "shapes": list(s["shapes"]),
                 "grasp_object": np.asarray(s["grasp_object"])[keep],
-                "view": {k: info[k] for k in ("R", "origin", "plane", "side", "image_lo", "pixel", "planes")}}
+                "view": {k: info[k] for k in ("R", "origin", "plane", "side", "image_lo", "pixel", "planes",
+                                              "units_per_pixel", "scale", "size")}}
 
     @staticmethod
     def _move(rects, depth, valid, info, cam) -> tuple[np.ndarray, np.ndarray]:
