@@ -184,3 +184,21 @@ def test_classify_sweep_and_report(tmp_path):
     md = (out / "report.md").read_text()
     assert "## Statistical test" in md and "## Accuracy per value" in md and "Reproduce: `zoo classify " in md
     assert md.count("| 3 |") >= 1 and (out / "best_confusion.png").is_file() and (out / "accuracy_per_model_k.png").is_file()
+
+
+def test_chi2_sparse_path_equals_the_definition_and_the_dense_path(monkeypatch):
+    """Below SPARSE_DENSITY non-zeros (GOOD at many bins) the distances come from the sparse path:
+    equal to the definition, and bit-for-bit to the dense path (both rounded to 1e-12)."""
+    from zoo.ortho import knn
+
+    rng = np.random.default_rng(4)
+    A = rng.random((7, 300)) * (rng.random((7, 300)) < 0.05)
+    B = rng.random((9, 300)) * (rng.random((9, 300)) < 0.05)
+    A[3] = 0.0                                                      # an empty row
+    assert np.count_nonzero(B) < knn.SPARSE_DENSITY * B.size
+    sparse = knn.chi2_distances(A, B)
+    num, den = (A[:, None] - B[None]) ** 2, A[:, None] + B[None]
+    ref = 0.5 * np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0).sum(-1)
+    assert np.allclose(sparse, ref, atol=1e-12)
+    monkeypatch.setattr(knn, "SPARSE_DENSITY", 0.0)                # force the dense path
+    assert np.array_equal(knn.chi2_distances(A, B), sparse)
