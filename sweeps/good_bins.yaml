@@ -3,7 +3,9 @@
 # folds of a 10-fold cross-validation, one fold per seed), reported with the ANOVA / Kruskal-Wallis
 # decision of zoo/stats.py, a plot of accuracy per bin count and the best run's confusion matrix.
 #   zoo sweep sweeps/good_bins.yaml [size=full] && zoo sweep report sweeps/good_bins.yaml
-# On the restaurant object dataset (as in the GOOD paper) add: objects=restaurant objects.root=PATH
+# (full: fold `seed` of one cross-validation, split_seed 0). On the restaurant object dataset (as in the
+# GOOD paper) add: objects=restaurant objects.root=PATH. The thesis's ModelNet10 scheme, 3 seeded 80/20
+# partitions by instance, is eval.partitions=holdout3x80 with eval.fold=0..2 (studies/good_knn/run.py --set large).
 study: good_bins
 verb: classify
 base: [objects=synthetic_objects, model.feature=good, model.k=3, plot=true]
@@ -20,4 +22,4 @@ trials: 130
 sizes:
   smoke: [objects.n_per_class=8, objects.n_points=512, objects.partial=true, eval.protocol=split, eval.test_fraction=0.25]
   full: [objects.n_per_class=40, objects.n_points=2048, objects.partial=true, objects.views_per_instance=3,
-         eval.protocol=cv, eval.folds=10, "eval.fold=${seed}"]
+         eval.partitions=cv10, eval.split_seed=0, "eval.fold=${seed}"]

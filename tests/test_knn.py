@@ -157,6 +157,8 @@ def test_shipped_classify_specs_load_and_compose(root):
             assert [c[key] for c in spec.sampler["configs"]] == values
             cfg, _ = compose_for(spec, spec.overrides() + [f"{key}={values[0]}", "seed=3"])
             assert cfg.model.feature == "good" and (cfg.eval.fold == 3) == (size == "full")
+            if size == "full":   # fold `seed` of one 10-fold cross-validation, whatever the trial's seed
+                assert cfg.eval.partitions == "cv10" and cfg.eval.split_seed == 0
 
 
 def test_classify_sweep_and_report(tmp_path):
