@@ -120,6 +120,23 @@ def test_classify_end_to_end(run_zoo, tmp_path):
     assert (run_dir / "classify_config.yaml").is_file()
 
 
+def test_classify_named_partition_schemes(run_zoo, tmp_path):
+    base = ("data=synthetic_objects", "data.n_per_class=5", "objects.n_points=200", "model.bins=8", "model.k=1",
+            "progress=false", "plot=false")
+    res = run_zoo("classify", *base, "eval.partitions=holdout3x80", f"run_dir={tmp_path / 'all'}")
+    assert res.returncode == 0, res.stderr
+    m = json.loads((tmp_path / "all" / "metrics.json").read_text())
+    assert m["protocol"] == "holdout3x80" and m["partitions"] == 3 and m["n_test"] == 3 * 10   # 1 of 5 per class
+    res = run_zoo("classify", *base, "eval.partitions=holdout3x80", "eval.fold=2", f"run_dir={tmp_path / 'one'}")
+    assert res.returncode == 0, res.stderr
+    one = json.loads((tmp_path / "one" / "metrics.json").read_text())
+    assert one["partition_instance_accuracy"] == m["partition_instance_accuracy"][2:]
+    for bad, key in ((("eval.partitions=holdout3x80", "eval.fold=3"), "eval.fold"),
+                     (("eval.partitions=holdout3",), "eval.partitions")):
+        res = run_zoo("classify", *base, *bad, f"run_dir={tmp_path / 'bad'}")
+        assert res.returncode == 2 and key in res.stderr, res.stderr
+
+
 def test_classify_bad_keys_exit_2_naming_the_key(run_zoo, tmp_path):
     res = run_zoo("classify", "model.nope=1", f"runs_root={tmp_path}")
     assert res.returncode == 2 and "model.nope" in res.stderr
@@ -140,6 +157,8 @@ def test_shipped_classify_specs_load_and_compose(root):
             assert [c[key] for c in spec.sampler["configs"]] == values
             cfg, _ = compose_for(spec, spec.overrides() + [f"{key}={values[0]}", "seed=3"])
             assert cfg.model.feature == "good" and (cfg.eval.fold == 3) == (size == "full")
+            if size == "full":   # fold `seed` of one 10-fold cross-validation, whatever the trial's seed
+                assert cfg.eval.partitions == "cv10" and cfg.eval.split_seed == 0
 
 
 def test_classify_sweep_and_report(tmp_path):
@@ -167,3 +186,21 @@ def test_classify_sweep_and_report(tmp_path):
     md = (out / "report.md").read_text()
     assert "## Statistical test" in md and "## Accuracy per value" in md and "Reproduce: `zoo classify " in md
     assert md.count("| 3 |") >= 1 and (out / "best_confusion.png").is_file() and (out / "accuracy_per_model_k.png").is_file()
+
+
+def test_chi2_sparse_path_equals_the_definition_and_the_dense_path(monkeypatch):
+    """Below SPARSE_DENSITY non-zeros (GOOD at many bins) the distances come from the sparse path:
+    equal to the definition, and bit-for-bit to the dense path (both rounded to 1e-12)."""
+    from zoo.ortho import knn
+
+    rng = np.random.default_rng(4)
+    A = rng.random((7, 300)) * (rng.random((7, 300)) < 0.05)
+    B = rng.random((9, 300)) * (rng.random((9, 300)) < 0.05)
+    A[3] = 0.0                                                      # an empty row
+    assert np.count_nonzero(B) < knn.SPARSE_DENSITY * B.size
+    sparse = knn.chi2_distances(A, B)
+    num, den = (A[:, None] - B[None]) ** 2, A[:, None] + B[None]
+    ref = 0.5 * np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0).sum(-1)
+    assert np.allclose(sparse, ref, atol=1e-12)
+    monkeypatch.setattr(knn, "SPARSE_DENSITY", 0.0)                # force the dense path
+    assert np.array_equal(knn.chi2_distances(A, B), sparse)
