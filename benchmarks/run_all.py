@@ -35,7 +35,7 @@ BENCHMARKS: dict[str, tuple[str, list[str], list[str]]] = {
     "planar_latency": ("planar models: forward and full-pipeline latency, fast vs training path, GFLOP/s", ["--quick"], []),
     "planar_loop": ("GG-CNN predict_grasps in a closed loop, glibc's allocator vs retain_freed_memory()", ["--calls", "60"], []),
     "tog_scaling": ("TOG-v1 vs TOG-v2: time and memory of scoring N grasps, current vs original ops, training steps",
-                    ["--repeats", "2", "--v1-budget", "20", "--threads", "2"], []),
+                    ["--repeats", "2", "--v1-budget", "20", "--threads", "1,2"], []),
     "viewplan_speed": ("Affordance-VP planning time per number of candidates", [], []),
     "good_descriptor": ("GOOD descriptor time per cloud", ["--reps", "5"], []),
     "sim_speed": ("PyBullet grasp execution, attempts per minute", ["--attempts", "2"], []),

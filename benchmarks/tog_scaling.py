@@ -2,7 +2,7 @@
 each on its current path and on the original torch ops, and a training step of each.
 
     .venv/bin/python benchmarks/tog_scaling.py [--ns 1,10,100,1000,10000] [--repeats 3]
-        [--devices cpu,cuda] [--threads 2] [--v1-budget 60] [--train-steps 3]
+        [--devices cpu,cuda] [--threads 1,2] [--v1-budget 60] [--train-steps 3]
 
 For each device and N, the wall time and the peak memory of ``model.score(points, task, grasps)``
 on one 1,024-point cloud with N random grasps, for both models with their default constructors
@@ -33,6 +33,14 @@ extrapolated linearly from the largest measured N (time per grasp × N; memory s
 largest measured N, since v1 encodes ``grasp_chunk`` grasps at a time) and flagged
 ``"extrapolated": true``. Targets for TOG-v2's current path: N = 10,000 in <= 100 ms, <= 10 µs
 per extra grasp, peak memory <= 500 MB; its growth t(10,000) / t(1) is reported.
+
+``--threads`` is a comma-separated list of torch intra-op thread counts (the compiled kernels
+split their work over as many): every figure is measured at each, one after the other in the same
+process, and reported under ``"cpu, 1 thread"``, ``"cpu, 2 threads"`` (or plain ``"cpu"`` for a
+single count). Each figure carries wall time and the process CPU time of the same call. On a
+shared machine the CPU time is the steadier reading: wall time there includes the time the
+process waits for a core (and, with OpenMP's default active wait, torch's idle threads spin
+against the busy ones; ``OMP_WAIT_POLICY=passive`` in the environment turns that off).
 
 Writes ``benchmarks/out/tog_scaling.json`` and a log-log chart ``benchmarks/out/tog_scaling.png``
 (OpenCV; matplotlib is not a dependency).
@@ -228,7 +236,7 @@ def bench_device(device: str, ns: list[int], repeats: int, threads: int, v1_budg
     if v2.get("ratio_max_n_to_1") is not None:
         print(f"{device:4s} tog_v2 time(N={v2['max_n']}) / time(N=1) = {v2['ratio_max_n_to_1']:.2f}; "
               f"{v2['marginal_us_per_grasp']:.2f} us per extra grasp", flush=True)
-    res["targets"] = targets(res["tog_v2"], v2)
+    res["targets"] = targets(res["tog_v2"], v2, threads if device == "cpu" else None)
     return res
 
 
@@ -247,13 +255,21 @@ def summarise(rows: list[dict]) -> dict:
     return out
 
 
-def targets(rows: list[dict], summary: dict) -> dict:
-    """TOG-v2's targets (current path): N = 10,000 in <= 100 ms, <= 10 µs per extra grasp, <= 500 MB."""
+def targets(rows: list[dict], summary: dict, threads: int | None = None) -> dict:
+    """TOG-v2's targets (current path): N = 10,000 in <= 100 ms, <= 10 µs per extra grasp, <= 500 MB.
+
+    On the CPU also the process CPU time at N = 10,000 divided by the thread count against the
+    time target: the wall time the call would take with each of its threads on a core of its own
+    (a reading for a shared machine, where the wall time includes waiting for a core)."""
     at = {r["n"]: r for r in rows if not r["extrapolated"]}
     out = {}
     if 10_000 in at:
         out["time_ms_at_10000"] = {"value": at[10_000]["time_ms"], "target": TARGETS["time_ms_at_10000"],
                                    "met": at[10_000]["time_ms"] <= TARGETS["time_ms_at_10000"]}
+        if threads and at[10_000].get("cpu_ms") is not None:
+            v = at[10_000]["cpu_ms"] / threads
+            out["cpu_ms_per_thread_at_10000"] = {"value": v, "target": TARGETS["time_ms_at_10000"],
+                                                 "met": v <= TARGETS["time_ms_at_10000"]}
     if summary.get("marginal_us_per_grasp") is not None:
         v = summary["marginal_us_per_grasp"]
         out["marginal_us_per_grasp"] = {"value": v, "target": TARGETS["marginal_us_per_grasp"], "met": v <= TARGETS["marginal_us_per_grasp"]}
@@ -355,7 +371,7 @@ def main() -> None:
     ap.add_argument("--ns", default="1,10,100,1000,10000", help="comma-separated numbers of grasps")
     ap.add_argument("--repeats", type=int, default=3, help="timed calls per measurement (1 when a call takes > 10 s)")
     ap.add_argument("--devices", default="cpu,cuda", help="comma-separated; cuda is skipped when absent")
-    ap.add_argument("--threads", type=int, default=2, help="torch intra-op threads on the CPU (the compiled kernels use as many)")
+    ap.add_argument("--threads", default="2", help="comma-separated torch intra-op thread counts on the CPU (the compiled kernels use as many)")
     ap.add_argument("--v1-budget", type=float, default=60.0, help="seconds; TOG-v1 beyond this is extrapolated")
     ap.add_argument("--isolate", action="store_true", help="CPU: one fresh process per figure (getrusage peak RSS)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "out" / "tog_scaling.json")
@@ -365,7 +381,13 @@ def main() -> None:
     ap.add_argument("--worker", nargs=4, metavar=("MODEL", "N", "DEVICE", "REPEATS"), help=argparse.SUPPRESS)
     ap.add_argument("--worker-reference", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
+    try:
+        thread_counts = [int(v) for v in str(args.threads).split(",")]
+    except ValueError:
+        ap.error(f"--threads must be comma-separated integers, got {args.threads!r}")
+    if not thread_counts or min(thread_counts) < 1:
+        ap.error(f"--threads must be >= 1, got {args.threads!r}")
+    torch.set_num_threads(thread_counts[0])
     if args.worker:
         name, n, device, repeats = args.worker
         with torch.no_grad():
@@ -377,7 +399,8 @@ def main() -> None:
 
     record = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "torch": torch.__version__,
-                    "threads": args.threads, "load_average": os.getloadavg(),
+                    "threads": thread_counts, "load_average": os.getloadavg(),
+                    "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY", "(default)"),
                     "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None},
         "command": " ".join(["python benchmarks/tog_scaling.py", *sys.argv[1:]]),
         "setup": "one 1,024-point cloud, N random grasps, default constructors, random weights, eval mode",
@@ -391,9 +414,13 @@ def main() -> None:
         "training": {},
     }
     for device in devices:
-        record["results"][device] = bench_device(device, ns, args.repeats, args.threads, args.v1_budget, args.isolate)
-        if args.train_batch > 0:
-            record["training"][device] = bench_training(device, args.train_batch, args.train_grasps, args.train_steps)
+        for threads in thread_counts if device == "cpu" else thread_counts[:1]:
+            torch.set_num_threads(threads)
+            label = device if device != "cpu" or len(thread_counts) == 1 else f"cpu, {threads} thread{'s' * (threads > 1)}"
+            print(f"-- {label}: {threads} intra-op thread(s)", flush=True)
+            record["results"][label] = bench_device(device, ns, args.repeats, threads, args.v1_budget, args.isolate)
+            if args.train_batch > 0:
+                record["training"][label] = bench_training(device, args.train_batch, args.train_grasps, args.train_steps)
     record["machine"]["load_average_after"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=2) + "\n")

@@ -87,8 +87,8 @@ def perturbed_v2(seed=0, **kwargs):
     return model
 
 
-@pytest.mark.parametrize("case", ["default", "resampled", "near"])
-def test_fast_grasp_logits_match_the_torch_path(case):
+@pytest.mark.parametrize("case,threads", [("default", 1), ("resampled", 1), ("near", 1), ("default", 2)])
+def test_fast_grasp_logits_match_the_torch_path(case, threads):
     gen = torch.Generator().manual_seed(1)
     model = perturbed_v2()
     n_pts = 300 if case == "resampled" else 1024  # resampled: the cloud holds repeated points
@@ -99,7 +99,9 @@ def test_fast_grasp_logits_match_the_torch_path(case):
     with torch.no_grad():
         enc = model.encode(model.resample(pts)[None], torch.tensor([0]), torch.tensor([-1]))
         ref = model.grasp_logits(enc, cps, reference=True)
+        torch.set_num_threads(threads)  # two: the kernels split the queries over two threads
         fast = model.grasp_logits(enc, cps)
+        torch.set_num_threads(1)
     assert fast.shape == ref.shape == (1, 1500)
     assert (torch.sigmoid(fast) - torch.sigmoid(ref)).abs().max() <= 1e-5
     assert (fast - ref).abs().max() <= 1e-4 * max(1.0, ref.abs().max().item())
@@ -239,3 +241,56 @@ def test_kernels_run_in_a_forked_child_after_the_parent_used_its_threads():
 def _child_knn(q, xyz):
     torch.set_num_threads(2)
     return contact.grid_knn(q, xyz, 4)[0]
+
+
+def test_grid_knn_does_not_depend_on_query_order_or_threads():
+    # the search of each query starts from a bound carried over from the previous query (in the
+    # order of query_order), and the queries are split over the threads: neither changes a set
+    rng = np.random.default_rng(5)
+    xyz = rng.normal(size=(900, 3)).astype(np.float32)
+    xyz = xyz / np.linalg.norm(xyz, axis=1, keepdims=True) * [1.6, 1.0, 0.8]
+    query = np.concatenate([rng.normal(size=(1500, 3)) * 2, xyz[:300] + 1e-3, rng.normal(size=(200, 3)) * 30]).astype(np.float32)
+    want = np.sort(brute_knn_sets(query, xyz, 16)[0], 1)
+    d2 = brute_knn_sets(query, xyz, 16)[1]
+    shuffle = rng.permutation(len(query))
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        idx, flag = contact.grid_knn(query, xyz, 16)
+        idx_s, flag_s = contact.grid_knn(query[shuffle], xyz, 16)
+        torch.set_num_threads(1)
+        np.testing.assert_array_equal(np.sort(np.take_along_axis(d2, idx, 1), 1), want)
+        np.testing.assert_array_equal(np.sort(idx_s, 1), np.sort(idx[shuffle], 1))
+        np.testing.assert_array_equal(flag_s, flag[shuffle])
+    perm = contact._kernels().query_order(query.astype(np.float64), 0.5)
+    assert np.array_equal(np.sort(perm), np.arange(len(query)))
+
+
+def _pooled_torch(pre, query, wx, idx, ln1, lin, ln2):
+    h = torch.from_numpy(pre)[torch.from_numpy(idx)] - (torch.from_numpy(query) @ torch.from_numpy(wx).T)[:, None]
+    return torch.relu(ln2(lin(torch.relu(ln1(h))))).amax(1)
+
+
+@pytest.mark.parametrize("threads,chunk", [(1, 1024), (1, 100), (2, 1024), (2, 77)])
+def test_pooled_contacts_match_the_torch_ops(monkeypatch, threads, chunk):
+    # blocks of CHUNK queries (a last one shorter), one or two threads: the torch formula to 1e-5,
+    # and torch's thread count as it was
+    torch.manual_seed(0)
+    ln1, lin, ln2 = torch.nn.LayerNorm(24), torch.nn.Linear(24, 20), torch.nn.LayerNorm(20)
+    with torch.no_grad():
+        for norm in (ln1, ln2):
+            norm.weight.copy_(torch.randn_like(norm.weight))  # negative scales: the max of LN2 flips to a min
+            norm.bias.copy_(torch.randn_like(norm.bias))
+    rng = np.random.default_rng(1)
+    pre = rng.normal(size=(500, 24)).astype(np.float32)
+    query = rng.normal(size=(1111, 3)).astype(np.float32)
+    wx = rng.normal(size=(24, 3)).astype(np.float32)
+    idx = rng.integers(0, 500, size=(1111, 7))
+    monkeypatch.setattr(contact, "CHUNK", chunk)
+    torch.set_num_threads(threads)
+    got = contact.pooled_contacts(pre, query, wx, idx, ln1, lin, ln2)
+    assert torch.get_num_threads() == threads
+    torch.set_num_threads(1)
+    with torch.no_grad():
+        want = _pooled_torch(pre, query, wx, idx, ln1, lin, ln2).numpy()
+    assert got.shape == (1111, 20) and got.dtype == np.float32
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)

@@ -41,7 +41,51 @@ def build_grid(xyz, cell):
     return lo, dims, starts, sxyz, order
 
 @_jit
-def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx_out, flag_out, q0, q1):
+def query_order(query, cell):
+    """A permutation of the queries ``(Q, 3)`` that lists them cell by cell of a grid of side
+    ``cell`` over their bounding box (a counting sort), so that consecutive queries are near."""
+    nq = query.shape[0]
+    lo = np.empty(3, np.float64)
+    dims = np.empty(3, np.int64)
+    side = cell
+    for _ in range(64):  # coarser cells where the queries spread over more than 2**21 of them
+        tot = 1
+        for a in range(3):
+            mn, mx = np.inf, -np.inf
+            for i in range(nq):
+                mn = min(mn, query[i, a])
+                mx = max(mx, query[i, a])
+            lo[a] = mn
+            dims[a] = int((mx - mn) / side) + 1
+            tot *= dims[a]
+        if tot <= 2 ** 21:
+            break
+        side *= 2.0
+    ids = np.empty(nq, np.int64)
+    counts = np.zeros(dims[0] * dims[1] * dims[2] + 1, np.int64)
+    for i in range(nq):
+        cid = 0
+        for a in range(3):
+            cid = cid * dims[a] + min(max(int((query[i, a] - lo[a]) / side), 0), dims[a] - 1)
+        ids[i] = cid
+        counts[cid + 1] += 1
+    for c in range(len(counts) - 1):
+        counts[c + 1] += counts[c]
+    perm = np.empty(nq, np.int64)
+    for i in range(nq):
+        perm[counts[ids[i]]] = i
+        counts[ids[i]] += 1
+    return perm
+
+
+@_jit
+def knn_range(query, perm, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx_out, flag_out, q0, q1):
+    """The queries ``perm[q0 .. q1-1]`` (:func:`query_order`: consecutive queries near each
+    other). Each search starts from an upper bound of its ``k + 2``-th nearest distance, the
+    previous query's plus their separation (the distance to the ``m``-th nearest point is
+    1-Lipschitz in the query), which prunes cells and insertions from the start. The result
+    does not depend on the bound: a bound below the ``k + 2``-th distance leaves fewer than
+    ``k + 2`` points kept, and that search runs again without it."""
     n = sxyz.shape[1]
     sx, sy, sz = sxyz[0], sxyz[1], sxyz[2]
     dbuf = np.empty(n, np.float64)
@@ -50,10 +94,18 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
     bi = np.empty(keep, np.int64)
     c = np.empty(3, np.int64)
     qv = np.empty(3, np.float64)
-    for qi in range(q0, q1):
+    pv = np.zeros(3, np.float64)
+    prev = np.inf  # the previous query's keep-th nearest distance (not squared)
+    pi = q0
+    while pi < q1:
+        qi = perm[pi]
         for a in range(3):
             qv[a] = query[qi, a]
             c[a] = min(max(int(math.floor((qv[a] - lo[a]) / cell)), 0), dims[a] - 1)
+        lim = np.inf
+        if prev < np.inf:
+            sep = math.sqrt((qv[0] - pv[0]) ** 2 + (qv[1] - pv[1]) ** 2 + (qv[2] - pv[2]) ** 2)
+            lim = (prev + sep) ** 2 * (1.0 + 1e-9) + 1e-12
         for s in range(keep):
             bd[s] = np.inf
             bi[s] = -1
@@ -72,7 +124,7 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
                                 tx = max(lo[0] + ix * cell - qv[0], qv[0] - lo[0] - (ix + 1) * cell, 0.0)
                                 ty = max(lo[1] + iy * cell - qv[1], qv[1] - lo[1] - (iy + 1) * cell, 0.0)
                                 tz = max(lo[2] + iz * cell - qv[2], qv[2] - lo[2] - (iz + 1) * cell, 0.0)
-                                if tx * tx + ty * ty + tz * tz > bd[keep - 1]:
+                                if tx * tx + ty * ty + tz * tz > min(bd[keep - 1], lim):
                                     j1 = j0
                             qx, qy, qz = qv[0], qv[1], qv[2]
                             for j in range(j0, j1):  # distances first (vectorised), then the rare insertions
@@ -80,7 +132,7 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
                                 dy = sy[j] - qy
                                 dz = sz[j] - qz
                                 dbuf[j - j0] = dx * dx + dy * dy + dz * dz
-                            worst = bd[keep - 1]
+                            worst = min(bd[keep - 1], lim)
                             for t in range(j1 - j0):
                                 d = dbuf[t]
                                 if d < worst:
@@ -91,7 +143,7 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
                                         s -= 1
                                     bd[s] = d
                                     bi[s] = j0 + t
-                                    worst = bd[keep - 1]
+                                    worst = min(bd[keep - 1], lim)
                             iz += 1
                         else:  # inside the ring: only its two z faces are new
                             iz = c[2] + r if c[2] + r > iz else iz + 1
@@ -113,9 +165,16 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
                         t = max(blo - qv[e], qv[e] - bhi, 0.0)
                         d2 += t * t
                     bound = min(bound, d2)
-            if bound == np.inf or bound > bd[keep - 1] * (1.0 + 1e-9) + 1e-12:
+            if bound == np.inf or bound > min(bd[keep - 1], lim) * (1.0 + 1e-9) + 1e-12:
                 break
             r += 1
+        if bi[keep - 1] < 0:  # the bound was below the keep-th distance: search again without it
+            prev = np.inf
+            continue
+        prev = math.sqrt(bd[keep - 1])
+        for a in range(3):
+            pv[a] = qv[a]
+        pi += 1
         for s in range(k):
             idx_out[qi, s] = order[bi[s]]
         flag = False
@@ -129,140 +188,6 @@ def knn_range(query, lo, cell, dims, starts, sxyz, order, k, tau_rel, r2max, idx
                 if not same or (keep > k + 1 and bd[k + 1] - bd[k - 1] <= tau):
                     flag = True
         flag_out[qi] = flag
-
-@_jit_fast
-def pooled_range(pre, shift, idx, g1, b1, eps1, w2t, b2, g2, b2n, eps2, out, q0, q1):
-    """Queries ``q0 .. q1-1``: ``max_j ReLU(LN2(W2 ReLU(LN1(pre[idx_j] − shift)) + b2))``, four
-    neighbours at a time (four independent chains of reductions in flight; a last group short of
-    four repeats the first neighbour, which leaves the max unchanged). The max is taken on the
-    normalised values before LN2's affine (whose sign decides between max and min: the same
-    result), the ReLU after it (monotone)."""
-    kk = idx.shape[1]
-    ch = pre.shape[1]
-    co = w2t.shape[1]
-    h = np.empty((4, ch), np.float32)
-    v = np.empty((4, co), np.float32)
-    best = np.empty(co, np.float32)
-    inv_ch = np.float32(1.0 / ch)
-    inv_co = np.float32(1.0 / co)
-    for qi in range(q0, q1):
-        for o in range(co):
-            best[o] = -np.inf
-        for s0 in range(0, kk, 4):
-            j0 = idx[qi, s0]
-            j1 = idx[qi, s0 + 1] if s0 + 1 < kk else j0
-            j2 = idx[qi, s0 + 2] if s0 + 2 < kk else j0
-            j3 = idx[qi, s0 + 3] if s0 + 3 < kk else j0
-            m0 = np.float32(0.0)
-            m1 = np.float32(0.0)
-            m2 = np.float32(0.0)
-            m3 = np.float32(0.0)
-            for i in range(ch):
-                sh = shift[qi, i]
-                x0 = pre[j0, i] - sh
-                x1 = pre[j1, i] - sh
-                x2 = pre[j2, i] - sh
-                x3 = pre[j3, i] - sh
-                h[0, i] = x0
-                h[1, i] = x1
-                h[2, i] = x2
-                h[3, i] = x3
-                m0 += x0
-                m1 += x1
-                m2 += x2
-                m3 += x3
-            m0 *= inv_ch
-            m1 *= inv_ch
-            m2 *= inv_ch
-            m3 *= inv_ch
-            u0 = np.float32(0.0)
-            u1 = np.float32(0.0)
-            u2 = np.float32(0.0)
-            u3 = np.float32(0.0)
-            for i in range(ch):
-                x0 = h[0, i] - m0
-                x1 = h[1, i] - m1
-                x2 = h[2, i] - m2
-                x3 = h[3, i] - m3
-                h[0, i] = x0
-                h[1, i] = x1
-                h[2, i] = x2
-                h[3, i] = x3
-                u0 += x0 * x0
-                u1 += x1 * x1
-                u2 += x2 * x2
-                u3 += x3 * x3
-            r0 = np.float32(1.0) / np.sqrt(u0 * inv_ch + eps1)
-            r1 = np.float32(1.0) / np.sqrt(u1 * inv_ch + eps1)
-            r2 = np.float32(1.0) / np.sqrt(u2 * inv_ch + eps1)
-            r3 = np.float32(1.0) / np.sqrt(u3 * inv_ch + eps1)
-            for i in range(ch):
-                gi, bi = g1[i], b1[i]
-                h[0, i] = max(h[0, i] * r0 * gi + bi, np.float32(0.0))
-                h[1, i] = max(h[1, i] * r1 * gi + bi, np.float32(0.0))
-                h[2, i] = max(h[2, i] * r2 * gi + bi, np.float32(0.0))
-                h[3, i] = max(h[3, i] * r3 * gi + bi, np.float32(0.0))
-            for o in range(co):
-                bo = b2[o]
-                v[0, o] = bo
-                v[1, o] = bo
-                v[2, o] = bo
-                v[3, o] = bo
-            for i in range(ch):
-                y0 = h[0, i]
-                y1 = h[1, i]
-                y2 = h[2, i]
-                y3 = h[3, i]
-                for o in range(co):
-                    w = w2t[i, o]
-                    v[0, o] += y0 * w
-                    v[1, o] += y1 * w
-                    v[2, o] += y2 * w
-                    v[3, o] += y3 * w
-            m0 = np.float32(0.0)
-            m1 = np.float32(0.0)
-            m2 = np.float32(0.0)
-            m3 = np.float32(0.0)
-            for o in range(co):
-                m0 += v[0, o]
-                m1 += v[1, o]
-                m2 += v[2, o]
-                m3 += v[3, o]
-            m0 *= inv_co
-            m1 *= inv_co
-            m2 *= inv_co
-            m3 *= inv_co
-            u0 = np.float32(0.0)
-            u1 = np.float32(0.0)
-            u2 = np.float32(0.0)
-            u3 = np.float32(0.0)
-            for o in range(co):
-                x0 = v[0, o] - m0
-                x1 = v[1, o] - m1
-                x2 = v[2, o] - m2
-                x3 = v[3, o] - m3
-                v[0, o] = x0
-                v[1, o] = x1
-                v[2, o] = x2
-                v[3, o] = x3
-                u0 += x0 * x0
-                u1 += x1 * x1
-                u2 += x2 * x2
-                u3 += x3 * x3
-            r0 = np.float32(1.0) / np.sqrt(u0 * inv_co + eps2)
-            r1 = np.float32(1.0) / np.sqrt(u1 * inv_co + eps2)
-            r2 = np.float32(1.0) / np.sqrt(u2 * inv_co + eps2)
-            r3 = np.float32(1.0) / np.sqrt(u3 * inv_co + eps2)
-            for o in range(co):
-                z0 = v[0, o] * r0
-                z1 = v[1, o] * r1
-                z2 = v[2, o] * r2
-                z3 = v[3, o] * r3
-                y = max(z0, z1, z2, z3) if g2[o] >= 0 else min(z0, z1, z2, z3)
-                best[o] = max(best[o], y * g2[o] + b2n[o])
-        for o in range(co):
-            out[qi, o] = max(best[o], np.float32(0.0))
-
 
 @_jit
 def fps_range(xyz, dist0, n, first, idx_out, b0, b1):
@@ -340,3 +265,62 @@ def smallest_range(d, k, val_out, idx_out, r0, r1):
                     s -= 1
                 val_out[r, s] = x
                 idx_out[r, s] = j
+
+
+@_jit_fast
+def contact_in_range(pre, query, wx, idx, g1, b1, eps1, h_out, base, q0, q1):
+    """Queries ``q0 .. q1-1``: row ``(q − base)·k + j`` of ``h_out`` is
+    ``ReLU(LN1(pre[idx[q, j]] − W_x query[q]))`` (the input of the contact MLP's hidden layer;
+    ``wx (3, C)`` the first layer's coordinate columns, transposed)."""
+    kk = idx.shape[1]
+    ch = pre.shape[1]
+    inv_ch = np.float32(1.0 / ch)
+    sh = np.empty(ch, np.float32)
+    for qi in range(q0, q1):
+        qx, qy, qz = query[qi, 0], query[qi, 1], query[qi, 2]
+        for i in range(ch):
+            sh[i] = qx * wx[0, i] + qy * wx[1, i] + qz * wx[2, i]
+        for s in range(kk):
+            row = (qi - base) * kk + s
+            j = idx[qi, s]
+            m = np.float32(0.0)
+            for i in range(ch):
+                x = pre[j, i] - sh[i]
+                h_out[row, i] = x
+                m += x
+            m *= inv_ch
+            u = np.float32(0.0)
+            for i in range(ch):
+                x = h_out[row, i] - m
+                h_out[row, i] = x
+                u += x * x
+            r = np.float32(1.0) / np.sqrt(u * inv_ch + eps1)
+            for i in range(ch):
+                h_out[row, i] = max(h_out[row, i] * r * g1[i] + b1[i], np.float32(0.0))
+
+
+@_jit_fast
+def contact_out_range(v, k, g2, b2n, eps2, out, base, q0, q1):
+    """Queries ``q0 .. q1-1``: ``out[q] = max_j ReLU(LN2(v[(q − base)·k + j]))`` (``v`` the
+    hidden layer's output, bias included)."""
+    co = v.shape[1]
+    inv_co = np.float32(1.0 / co)
+    best = np.empty(co, np.float32)
+    for qi in range(q0, q1):
+        for o in range(co):
+            best[o] = np.float32(0.0)  # ReLU after the max: the max with 0
+        for s in range(k):
+            row = (qi - base) * k + s
+            m = np.float32(0.0)
+            for o in range(co):
+                m += v[row, o]
+            m *= inv_co
+            u = np.float32(0.0)
+            for o in range(co):
+                x = v[row, o] - m
+                u += x * x
+            r = np.float32(1.0) / np.sqrt(u * inv_co + eps2)
+            for o in range(co):
+                best[o] = max(best[o], (v[row, o] - m) * r * g2[o] + b2n[o])
+        for o in range(co):
+            out[qi, o] = best[o]

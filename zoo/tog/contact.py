@@ -13,9 +13,10 @@ per torch intra-op thread):
   distance (closer than the rounding of the torch path's ``‖q‖² + ‖p‖² − 2 q·p``) the query is
   flagged, and :func:`contact_features` hands such queries to the torch kNN
   (:func:`zoo.tog.pointops.knn`) so that the chosen set is the one the torch path chooses.
-- :func:`pooled_contacts` — per query, the gathered, shifted, normalised and projected
-  neighbours reduced to their channel-wise maximum without storing them: ``ReLU`` after the max
-  (it is monotone) and everything else per neighbour in registers.
+- :func:`pooled_contacts` — per block of queries, the gathered, shifted and normalised
+  neighbours (a kernel), the hidden linear layer (one ``addmm`` over the block) and the second
+  normalisation reduced to the channel-wise maximum (a kernel; ``ReLU`` after the max, it is
+  monotone): the ``(Q, k, C)`` tensor exists only a block at a time.
 
 Both are used only where they give the torch path's result (CPU, float32, no autograd, finite
 control points); every other case runs the torch path. :mod:`zoo.tog.pointops` runs its index
@@ -35,10 +36,11 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import torch
 
-__all__ = ["available", "torch_only", "cpu_kernels", "run", "grid_knn", "pooled_contacts", "contact_features", "GRID_POINTS_PER_CELL"]
+__all__ = ["available", "torch_only", "cpu_kernels", "run", "grid_knn", "pooled_contacts", "contact_features", "GRID_POINTS_PER_CELL", "CHUNK"]
 
 GRID_POINTS_PER_CELL = 16.0  # mean points per cell of the bounding box's grid (cell side from it)
 _MIN_PARALLEL = 256  # queries below which one thread does the work
+CHUNK = 1024  # queries per block of the contact MLP (its buffers stay in the cache)
 
 
 _HAVE_NUMBA = importlib.util.find_spec("numba") is not None
@@ -77,8 +79,8 @@ def _kernels():
     return _kernels
 
 
-def _split(n: int, min_parallel: int) -> list[tuple[int, int]]:
-    threads = max(1, torch.get_num_threads())
+def _split(n: int, min_parallel: int, threads: int | None = None) -> list[tuple[int, int]]:
+    threads = max(1, torch.get_num_threads() if threads is None else threads)
     if n < min_parallel or threads == 1:
         return [(0, n)]
     step = -(-n // threads)
@@ -88,10 +90,22 @@ def _split(n: int, min_parallel: int) -> list[tuple[int, int]]:
 _POOL: dict[tuple[int, int], ThreadPoolExecutor] = {}
 
 
-def run(fn, n: int, *args, min_parallel: int = _MIN_PARALLEL) -> None:
-    """``fn(*args, q0, q1)`` over ``[0, n)``, one slice per torch intra-op thread (the kernels
-    release the GIL) when there are at least ``min_parallel`` items."""
-    parts = _split(n, min_parallel)
+@contextlib.contextmanager
+def _intra_op_threads(n: int):
+    """Within the block, torch ops use ``n`` intra-op threads (restored after)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def run(fn, n: int, *args, min_parallel: int = _MIN_PARALLEL, threads: int | None = None) -> None:
+    """``fn(*args, q0, q1)`` over ``[0, n)``, one slice per thread (the kernels release the GIL)
+    when there are at least ``min_parallel`` items; ``threads`` defaults to torch's intra-op
+    thread count."""
+    parts = _split(n, min_parallel, threads)
     if len(parts) == 1:
         fn(*args, 0, n)
         return
@@ -138,43 +152,72 @@ def grid_knn(query: np.ndarray, xyz: np.ndarray, k: int) -> tuple[np.ndarray, np
     idx = np.empty((len(query), k), np.int64)
     flag = np.empty(len(query), np.bool_)
     r2max = float((xyz * xyz).sum(1).max())
-    run(kern.knn_range, len(query), query, lo, cell, dims, starts, sxyz, order, k, _TIE_REL, r2max, idx, flag)
+    perm = kern.query_order(query, cell)
+    run(kern.knn_range, len(query), query, perm, lo, cell, dims, starts, sxyz, order, k, _TIE_REL, r2max, idx, flag)
     return idx, flag
 
 
-def pooled_contacts(pre: np.ndarray, shift: np.ndarray, idx: np.ndarray, ln1, linear, ln2) -> np.ndarray:
-    """``max_j ReLU(LN2(W2 ReLU(LN1(pre[idx_j] − shift)) + b2))`` per query, without the ``(Q, k, C)`` tensor.
+def pooled_contacts(pre: np.ndarray, query: np.ndarray, wx: np.ndarray, idx: np.ndarray, ln1, linear, ln2) -> np.ndarray:
+    """``max_j ReLU(LN2(W2 ReLU(LN1(pre[idx_j] − W_x q)) + b2))`` per query ``q``, without the ``(Q, k, C)`` tensor.
 
-    ``pre (N, C)``, ``shift (Q, C)``, ``idx (Q, k)``; ``ln1``, ``ln2`` :class:`torch.nn.LayerNorm`
-    (over the last dimension, with affine parameters) and ``linear`` the :class:`torch.nn.Linear`
-    between them. Returns ``(Q, C_out)`` float32.
+    ``pre (N, C)``, ``query (Q, 3)``, ``wx (C, 3)`` (the first layer's coordinate columns),
+    ``idx (Q, k)``; ``ln1``, ``ln2`` :class:`torch.nn.LayerNorm` (over the last dimension, with
+    affine parameters) and ``linear`` the :class:`torch.nn.Linear` between them. The queries go
+    in blocks of :data:`CHUNK`: a kernel writes the block's ``(CHUNK·k, C)`` hidden-layer inputs,
+    one ``addmm`` applies the linear layer, a second kernel normalises and max-pools. Returns
+    ``(Q, C_out)`` float32.
     """
     kern = _kernels()
 
     def arr(t):
-        return np.ascontiguousarray(t.detach().cpu().numpy(), np.float32)
+        return np.ascontiguousarray(t.detach().cpu().numpy() if isinstance(t, torch.Tensor) else t, np.float32)
 
-    out = np.empty((len(idx), linear.out_features), np.float32)
-    run(kern.pooled_range, len(idx), np.ascontiguousarray(pre, np.float32), np.ascontiguousarray(shift, np.float32),
-         np.ascontiguousarray(idx, np.int64), arr(ln1.weight), arr(ln1.bias), np.float32(ln1.eps),
-         arr(linear.weight.T), arr(linear.bias), arr(ln2.weight), arr(ln2.bias), np.float32(ln2.eps), out)
+    pre, query, wxt = arr(pre), arr(query), arr(arr(wx).T)
+    idx = np.ascontiguousarray(idx, np.int64)
+    nq, k = idx.shape
+    ch, co = pre.shape[1], linear.out_features
+    g1, b1, g2, b2n = arr(ln1.weight), arr(ln1.bias), arr(ln2.weight), arr(ln2.bias)
+    weight, bias = linear.weight.detach().T, linear.bias.detach()
+    out = np.empty((nq, co), np.float32)
+    eps1, eps2 = np.float32(ln1.eps), np.float32(ln2.eps)
+
+    def blocks(q0: int, q1: int) -> None:  # one thread's queries, block by block, its own buffers
+        block = min(CHUNK, q1 - q0)
+        h = torch.empty(block * k, ch)
+        v = torch.empty(block * k, co)
+        hn, vn = h.numpy(), v.numpy()
+        for a in range(q0, q1, block):
+            b = min(q1, a + block)
+            rows = (b - a) * k
+            kern.contact_in_range(pre, query, wxt, idx, g1, b1, eps1, hn, a, a, b)
+            torch.addmm(bias, h[:rows], weight, out=v[:rows])
+            kern.contact_out_range(vn, k, g2, b2n, eps2, out, a, a, b)
+
+    threads = torch.get_num_threads()
+    if len(_split(nq, _MIN_PARALLEL, threads)) == 1:
+        blocks(0, nq)
+    else:
+        # the threads' torch calls run on one intra-op thread each (the work is already split
+        # over the intra-op thread count): no second level of threads competing for the cores
+        with _intra_op_threads(1):
+            run(blocks, nq, threads=threads)
     return out
 
 
-def contact_features(pre: torch.Tensor, xyz: torch.Tensor, query: torch.Tensor, shift: torch.Tensor, k: int,
+def contact_features(pre: torch.Tensor, xyz: torch.Tensor, query: torch.Tensor, wx: torch.Tensor, k: int,
                      ln1, linear, ln2, knn) -> torch.Tensor:
     """The pooled contact features ``(Q, C_out)`` of TOG-v2's grasp head for one cloud.
 
     ``pre (N, C)`` the per-point first-layer projections, ``xyz (N, 3)`` the encoded points,
-    ``query (Q, 3)`` the control points and ``shift (Q, C)`` their projections (network units).
-    Queries whose ``k``-th neighbour is ambiguous (:func:`grid_knn`) take their neighbours from
-    ``knn`` (:func:`zoo.tog.pointops.knn`, passed in: point ops use this module's kernels) run
-    with its torch ``topk``.
+    ``query (Q, 3)`` the control points and ``wx (C, 3)`` the first layer's coordinate columns
+    (network units). Queries whose ``k``-th neighbour is ambiguous (:func:`grid_knn`) take their
+    neighbours from ``knn`` (:func:`zoo.tog.pointops.knn`, passed in: point ops use this module's
+    kernels) run with its torch ``topk``.
     """
-    pre, xyz, query, shift = (t.detach() for t in (pre, xyz, query, shift))
+    pre, xyz, query, wx = (t.detach() for t in (pre, xyz, query, wx))
     idx, ambiguous = grid_knn(query.numpy(), xyz.numpy(), k)
     if ambiguous.any():
         rows = torch.from_numpy(np.flatnonzero(ambiguous))
         with torch_only():
             idx[rows.numpy()] = knn(query[rows][None], xyz[None], k)[1][0].numpy()
-    return torch.from_numpy(pooled_contacts(pre.numpy(), shift.numpy(), idx, ln1, linear, ln2))
+    return torch.from_numpy(pooled_contacts(pre.numpy(), query.numpy(), wx.numpy(), idx, ln1, linear, ln2))

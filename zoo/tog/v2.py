@@ -180,18 +180,30 @@ class TOGv2(TOGModule):
         k = min(self.hp.knn, xyz.shape[1])
         q = control_points.reshape(b, g * 6, 3)
         pre = self.contact_in(torch.cat([xyz, enc["feat"]], -1))           # W_x p + W_F F + b, per point
-        shift = q @ self.contact_in.weight[:, :3].T                         # W_x c, per control point
+        wx = self.contact_in.weight[:, :3]
         if not reference and self._compiled_contacts(pre, q):
             ln1, _, lin, ln2, _ = self.contact_mlp
-            h = torch.stack([contact.contact_features(pre[i], xyz[i], q[i], shift[i], k, ln1, lin, ln2, knn) for i in range(b)])
-            h = h.reshape(b, g, -1)
+            h = torch.stack([contact.contact_features(pre[i], xyz[i], q[i], wx, k, ln1, lin, ln2, knn) for i in range(b)])
+            return self._head_split(h.reshape(b, g, -1), control_points.reshape(b, g, 18), enc["g"])
         else:
+            shift = q @ wx.T                                                # W_x c, per control point
             with reference_ops() if reference else contextlib.nullcontext():
                 _, idx = knn(q, xyz, k)                                     # (B, 6G, k)
                 h = index_points(pre, idx) - shift.unsqueeze(2)             # = W [p − c; F] + b
             h = self.contact_mlp(h).amax(2).reshape(b, g, -1)               # (B, G, 6·contact_width)
         z = torch.cat([h, control_points.reshape(b, g, 18), enc["g"][:, None].expand(-1, g, -1)], -1)
         return self.grasp_head(z)[..., 0]
+
+    def _head_split(self, h: torch.Tensor, cp: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        """``grasp_head([h, cp, g])`` with its first layer applied part by part: the ``g`` part
+        (and the bias) once per view, not once per grasp, and no concatenated input."""
+        first = self.grasp_head[0]
+        nh, nc = h.shape[-1], cp.shape[-1]
+        w = first.weight
+        y = torch.addmm((g @ w[:, nh + nc:].T + first.bias).repeat_interleave(h.shape[1], 0),
+                        h.reshape(-1, nh), w[:, :nh].T)
+        y = torch.addmm(y, cp.reshape(-1, nc), w[:, nh:nh + nc].T).view(*h.shape[:2], -1)
+        return self.grasp_head[1:](y)[..., 0]
 
     def _compiled_contacts(self, pre: torch.Tensor, q: torch.Tensor) -> bool:
         """Whether :mod:`zoo.tog.contact`'s kernels compute this call's contact features exactly:
