@@ -294,3 +294,20 @@ def test_pooled_contacts_match_the_torch_ops(monkeypatch, threads, chunk):
         want = _pooled_torch(pre, query, wx, idx, ln1, lin, ln2).numpy()
     assert got.shape == (1111, 20) and got.dtype == np.float32
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)
+
+
+def test_score_takes_every_grasp_in_one_call_on_the_kernels(monkeypatch):
+    # score_chunk bounds the torch path's (6G, k, C) tensor; the kernels hold a block of queries
+    # at a time, so score() hands them every grasp at once, with the torch path's scores
+    gen = torch.Generator().manual_seed(6)
+    model = perturbed_v2(seed=4, knn=8, contact_width=16, width=8, score_chunk=64)
+    pts = torch.randn(1024, 3, generator=gen) * 0.04
+    poses = random_poses(300, gen)
+    calls = []
+    real = contact.contact_features
+    monkeypatch.setattr(contact, "contact_features", lambda *a, **kw: calls.append(a[2].shape[0]) or real(*a, **kw))
+    fast = model.score(pts.numpy(), 0, poses.numpy())
+    assert calls == [300 * 6]
+    with contact.torch_only():
+        plain = model.score(pts.numpy(), 0, poses.numpy())
+    np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-5)

@@ -256,6 +256,8 @@ class TOGv2(TOGModule):
     def score_tensor(self, points, task, object_class, control_points):
         enc = self.encode(points, task, object_class)
         chunk = self.hp.score_chunk
+        if self._compiled_contacts(enc["feat"], control_points):
+            chunk = max(chunk, control_points.shape[1])  # the kernels hold a block of queries at a time, whatever G
         return torch.cat([self.grasp_logits(enc, control_points[:, i:i + chunk])[0]
                           for i in range(0, control_points.shape[1], chunk)])
 
