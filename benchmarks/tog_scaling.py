@@ -11,7 +11,7 @@ encoder, every grasp). Times are the minimum over ``--repeats`` calls after a fi
 memory is the figure reported); medians too, and the process CPU time of the fastest call.
 
 Each model is measured twice in the same process, one after the other at every N: its current
-path (on the CPU the compiled kernels of ``zoo.tog.contact``: grid kNN and fused contact MLP,
+path (on the CPU the compiled kernels of ``zoo.tog.contact``: grid kNN and blocked contact MLP,
 compiled FPS and ball query) and ``reference`` — the same call inside
 ``zoo.tog.pointops.reference_ops()``, i.e. the original torch formulations (``topk`` kNN over
 the full distance matrix, the ``(6G, k, C)`` contact tensor, ``gather``, ``amax``). The marginal
@@ -258,9 +258,10 @@ def summarise(rows: list[dict]) -> dict:
 def targets(rows: list[dict], summary: dict, threads: int | None = None) -> dict:
     """TOG-v2's targets (current path): N = 10,000 in <= 100 ms, <= 10 µs per extra grasp, <= 500 MB.
 
-    On the CPU also the process CPU time at N = 10,000 divided by the thread count against the
-    time target: the wall time the call would take with each of its threads on a core of its own
-    (a reading for a shared machine, where the wall time includes waiting for a core)."""
+    On the CPU also the process CPU time at N = 10,000 and the marginal CPU time per grasp, each
+    divided by the thread count, against the same targets: the wall times the call would take with
+    each of its threads busy on a core of its own (a reading for a shared machine, where the wall
+    time includes waiting for a core; it assumes the work splits evenly over the threads)."""
     at = {r["n"]: r for r in rows if not r["extrapolated"]}
     out = {}
     if 10_000 in at:
@@ -273,6 +274,10 @@ def targets(rows: list[dict], summary: dict, threads: int | None = None) -> dict
     if summary.get("marginal_us_per_grasp") is not None:
         v = summary["marginal_us_per_grasp"]
         out["marginal_us_per_grasp"] = {"value": v, "target": TARGETS["marginal_us_per_grasp"], "met": v <= TARGETS["marginal_us_per_grasp"]}
+        if threads and summary.get("marginal_cpu_us_per_grasp") is not None:
+            v = summary["marginal_cpu_us_per_grasp"] / threads
+            out["marginal_cpu_us_per_grasp_per_thread"] = {"value": v, "target": TARGETS["marginal_us_per_grasp"],
+                                                           "met": v <= TARGETS["marginal_us_per_grasp"]}
     if at:
         v = max(r["peak_mem_mb"] for r in at.values())
         out["peak_mem_mb"] = {"value": v, "target": TARGETS["peak_mem_mb"], "met": v <= TARGETS["peak_mem_mb"]}

@@ -1,4 +1,4 @@
-"""CPU kernels of TOG-v2's grasp head at inference: exact grid kNN and a fused contact MLP.
+"""CPU kernels of TOG-v2's grasp head at inference: exact grid kNN and a blocked contact MLP.
 
 TOG-v2 scores a grasp by the ``k`` nearest encoded points of each of its six control points: a
 gather, a subtraction, ``LayerNorm → ReLU → Linear → LayerNorm → ReLU`` per neighbour and a
@@ -9,7 +9,8 @@ per torch intra-op thread):
 
 - :func:`grid_knn` — the exact ``k`` nearest points by a uniform voxel grid over the cloud with
   sorted cell lists, searched in rings of cells around the query's cell until no unvisited cell
-  can hold a nearer point. Where the ``k``-th and the next neighbour are at nearly the same
+  can hold a nearer point; the queries go in the order of a grid over them, each search starting
+  from the bound the previous query gives. Where the ``k``-th and the next neighbour are at nearly the same
   distance (closer than the rounding of the torch path's ``‖q‖² + ‖p‖² − 2 q·p``) the query is
   flagged, and :func:`contact_features` hands such queries to the torch kNN
   (:func:`zoo.tog.pointops.knn`) so that the chosen set is the one the torch path chooses.

@@ -18,8 +18,8 @@ The object cloud is encoded once per view, whatever the number of grasps:
    points before the gather (``W [p − c; F] = (W_x p + W_F F) − W_x c``, exactly the same
    function), so the per-grasp cost is a gather and a subtraction. Scoring on the CPU (no
    autograd) runs this head as compiled kernels (:mod:`zoo.tog.contact`: exact grid kNN, the
-   contact MLP fused per query, no ``(6G, k, C)`` tensor); ``grasp_logits(..., reference=True)``
-   is the torch formulation, which training and CUDA use.
+   contact MLP a block of queries at a time, no ``(6G, k, C)`` tensor);
+   ``grasp_logits(..., reference=True)`` is the torch formulation, which training and CUDA use.
 5. Affordance head: an MLP on the SA1-level (``npoints[0]`` points) propagated features gives a
    per-point logit; :meth:`TOGv2.affordance` upsamples it to all input points (3-NN inverse-
    distance interpolation of the probabilities).
@@ -171,8 +171,9 @@ class TOGv2(TOGModule):
         """Logits ``(B, G)`` of control points ``(B, G, 6, 3)`` (metres) against an :meth:`encode` result.
 
         Without autograd on the CPU the contact features come from the compiled kernels of
-        :mod:`zoo.tog.contact` (grid kNN, fused contact MLP: the same function, no ``(6G, k, C)``
-        tensor); ``reference=True`` (and every other case: training, CUDA) runs the torch path.
+        :mod:`zoo.tog.contact` (grid kNN, the contact MLP by blocks of queries: the same function,
+        no ``(6G, k, C)`` tensor); ``reference=True`` (and every other case: training, CUDA) runs
+        the torch path.
         """
         b, g = control_points.shape[:2]
         control_points = control_points / self.hp.coord_scale
