@@ -271,7 +271,9 @@ def smallest_range(d, k, val_out, idx_out, r0, r1):
 def contact_in_range(pre, query, wx, idx, g1, b1, eps1, h_out, base, q0, q1):
     """Queries ``q0 .. q1-1``: row ``(q − base)·k + j`` of ``h_out`` is
     ``ReLU(LN1(pre[idx[q, j]] − W_x query[q]))`` (the input of the contact MLP's hidden layer;
-    ``wx (3, C)`` the first layer's coordinate columns, transposed)."""
+    ``wx (3, C)`` the first layer's coordinate columns, transposed). ``pre`` and ``wx`` come
+    centred over the channels (each row of ``pre``, each row of ``wx``), so that their difference
+    has mean zero and LN1 needs only its variance."""
     kk = idx.shape[1]
     ch = pre.shape[1]
     inv_ch = np.float32(1.0 / ch)
@@ -283,15 +285,9 @@ def contact_in_range(pre, query, wx, idx, g1, b1, eps1, h_out, base, q0, q1):
         for s in range(kk):
             row = (qi - base) * kk + s
             j = idx[qi, s]
-            m = np.float32(0.0)
-            for i in range(ch):
-                x = pre[j, i] - sh[i]
-                h_out[row, i] = x
-                m += x
-            m *= inv_ch
             u = np.float32(0.0)
             for i in range(ch):
-                x = h_out[row, i] - m
+                x = pre[j, i] - sh[i]
                 h_out[row, i] = x
                 u += x * x
             r = np.float32(1.0) / np.sqrt(u * inv_ch + eps1)
@@ -302,7 +298,8 @@ def contact_in_range(pre, query, wx, idx, g1, b1, eps1, h_out, base, q0, q1):
 @_jit_fast
 def contact_out_range(v, k, g2, b2n, eps2, out, base, q0, q1):
     """Queries ``q0 .. q1-1``: ``out[q] = max_j ReLU(LN2(v[(q − base)·k + j]))`` (``v`` the
-    hidden layer's output, bias included)."""
+    hidden layer's output, bias included, from weights and bias centred over the outputs: each
+    row has mean zero and LN2 needs only its variance)."""
     co = v.shape[1]
     inv_co = np.float32(1.0 / co)
     best = np.empty(co, np.float32)
@@ -311,16 +308,11 @@ def contact_out_range(v, k, g2, b2n, eps2, out, base, q0, q1):
             best[o] = np.float32(0.0)  # ReLU after the max: the max with 0
         for s in range(k):
             row = (qi - base) * k + s
-            m = np.float32(0.0)
-            for o in range(co):
-                m += v[row, o]
-            m *= inv_co
             u = np.float32(0.0)
             for o in range(co):
-                x = v[row, o] - m
-                u += x * x
+                u += v[row, o] * v[row, o]
             r = np.float32(1.0) / np.sqrt(u * inv_co + eps2)
             for o in range(co):
-                best[o] = max(best[o], (v[row, o] - m) * r * g2[o] + b2n[o])
+                best[o] = max(best[o], v[row, o] * r * g2[o] + b2n[o])
         for o in range(co):
             out[qi, o] = best[o]

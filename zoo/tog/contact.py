@@ -173,12 +173,17 @@ def pooled_contacts(pre: np.ndarray, query: np.ndarray, wx: np.ndarray, idx: np.
     def arr(t):
         return np.ascontiguousarray(t.detach().cpu().numpy() if isinstance(t, torch.Tensor) else t, np.float32)
 
-    pre, query, wxt = arr(pre), arr(query), arr(arr(wx).T)
+    # centred over the channels: LN1's input (pre − W_x q) and LN2's (the hidden layer's output)
+    # then have mean zero, and the kernels compute only the variances
+    pre, query, wx = arr(pre), arr(query), arr(wx)
+    pre = pre - pre.mean(1, keepdims=True)
+    wxt = np.ascontiguousarray((wx - wx.mean(0, keepdims=True)).T)
     idx = np.ascontiguousarray(idx, np.int64)
     nq, k = idx.shape
     ch, co = pre.shape[1], linear.out_features
     g1, b1, g2, b2n = arr(ln1.weight), arr(ln1.bias), arr(ln2.weight), arr(ln2.bias)
-    weight, bias = linear.weight.detach().T, linear.bias.detach()
+    weight, bias = linear.weight.detach(), linear.bias.detach()
+    weight, bias = (weight - weight.mean(0, keepdim=True)).T, bias - bias.mean()
     out = np.empty((nq, co), np.float32)
     eps1, eps2 = np.float32(ln1.eps), np.float32(ln2.eps)
 
