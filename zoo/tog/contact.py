@@ -10,9 +10,9 @@ per torch intra-op thread):
 - :func:`grid_knn` — the exact ``k`` nearest points by a uniform voxel grid over the cloud with
   sorted cell lists, searched in rings of cells around the query's cell until no unvisited cell
   can hold a nearer point; the queries go in the order of a grid over them, each search starting
-  from the bound the previous query gives. Where the ``k``-th and the next neighbour are at nearly the same
-  distance (closer than the rounding of the torch path's ``‖q‖² + ‖p‖² − 2 q·p``) the query is
-  flagged, and :func:`contact_features` hands such queries to the torch kNN
+  from the bound the previous query gives. Where the ``k``-th and the next neighbour are at
+  nearly the same distance (closer than the rounding of the torch path's ``‖q‖² + ‖p‖² − 2 q·p``)
+  the query is flagged, and :func:`contact_features` hands such queries to the torch kNN
   (:func:`zoo.tog.pointops.knn`) so that the chosen set is the one the torch path chooses.
 - :func:`pooled_contacts` — per block of queries, the gathered, shifted and normalised
   neighbours (a kernel), the hidden linear layer (one ``addmm`` over the block) and the second
