@@ -18,8 +18,8 @@ The object cloud is encoded once per view, whatever the number of grasps:
    points before the gather (``W [p − c; F] = (W_x p + W_F F) − W_x c``, exactly the same
    function), so the per-grasp cost is a gather and a subtraction. Scoring on the CPU (no
    autograd) runs this head as compiled kernels (:mod:`zoo.tog.contact`: exact grid kNN, the
-   contact MLP fused per query, no ``(6G, k, C)`` tensor); ``grasp_logits(..., reference=True)``
-   is the torch formulation, which training and CUDA use.
+   contact MLP a block of queries at a time, no ``(6G, k, C)`` tensor);
+   ``grasp_logits(..., reference=True)`` is the torch formulation, which training and CUDA use.
 5. Affordance head: an MLP on the SA1-level (``npoints[0]`` points) propagated features gives a
    per-point logit; :meth:`TOGv2.affordance` upsamples it to all input points (3-NN inverse-
    distance interpolation of the probabilities).
@@ -171,8 +171,9 @@ class TOGv2(TOGModule):
         """Logits ``(B, G)`` of control points ``(B, G, 6, 3)`` (metres) against an :meth:`encode` result.
 
         Without autograd on the CPU the contact features come from the compiled kernels of
-        :mod:`zoo.tog.contact` (grid kNN, fused contact MLP: the same function, no ``(6G, k, C)``
-        tensor); ``reference=True`` (and every other case: training, CUDA) runs the torch path.
+        :mod:`zoo.tog.contact` (grid kNN, the contact MLP by blocks of queries: the same function,
+        no ``(6G, k, C)`` tensor); ``reference=True`` (and every other case: training, CUDA) runs
+        the torch path.
         """
         b, g = control_points.shape[:2]
         control_points = control_points / self.hp.coord_scale
@@ -180,18 +181,30 @@ class TOGv2(TOGModule):
         k = min(self.hp.knn, xyz.shape[1])
         q = control_points.reshape(b, g * 6, 3)
         pre = self.contact_in(torch.cat([xyz, enc["feat"]], -1))           # W_x p + W_F F + b, per point
-        shift = q @ self.contact_in.weight[:, :3].T                         # W_x c, per control point
+        wx = self.contact_in.weight[:, :3]
         if not reference and self._compiled_contacts(pre, q):
             ln1, _, lin, ln2, _ = self.contact_mlp
-            h = torch.stack([contact.contact_features(pre[i], xyz[i], q[i], shift[i], k, ln1, lin, ln2, knn) for i in range(b)])
-            h = h.reshape(b, g, -1)
+            h = torch.stack([contact.contact_features(pre[i], xyz[i], q[i], wx, k, ln1, lin, ln2, knn) for i in range(b)])
+            return self._head_split(h.reshape(b, g, -1), control_points.reshape(b, g, 18), enc["g"])
         else:
+            shift = q @ wx.T                                                # W_x c, per control point
             with reference_ops() if reference else contextlib.nullcontext():
                 _, idx = knn(q, xyz, k)                                     # (B, 6G, k)
                 h = index_points(pre, idx) - shift.unsqueeze(2)             # = W [p − c; F] + b
             h = self.contact_mlp(h).amax(2).reshape(b, g, -1)               # (B, G, 6·contact_width)
         z = torch.cat([h, control_points.reshape(b, g, 18), enc["g"][:, None].expand(-1, g, -1)], -1)
         return self.grasp_head(z)[..., 0]
+
+    def _head_split(self, h: torch.Tensor, cp: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+        """``grasp_head([h, cp, g])`` with its first layer applied part by part: the ``g`` part
+        (and the bias) once per view, not once per grasp, and no concatenated input."""
+        first = self.grasp_head[0]
+        nh, nc = h.shape[-1], cp.shape[-1]
+        w = first.weight
+        y = torch.addmm((g @ w[:, nh + nc:].T + first.bias).repeat_interleave(h.shape[1], 0),
+                        h.reshape(-1, nh), w[:, :nh].T)
+        y = torch.addmm(y, cp.reshape(-1, nc), w[:, nh:nh + nc].T).view(*h.shape[:2], -1)
+        return self.grasp_head[1:](y)[..., 0]
 
     def _compiled_contacts(self, pre: torch.Tensor, q: torch.Tensor) -> bool:
         """Whether :mod:`zoo.tog.contact`'s kernels compute this call's contact features exactly:
@@ -244,6 +257,8 @@ class TOGv2(TOGModule):
     def score_tensor(self, points, task, object_class, control_points):
         enc = self.encode(points, task, object_class)
         chunk = self.hp.score_chunk
+        if self._compiled_contacts(enc["feat"], control_points):
+            chunk = max(chunk, control_points.shape[1])  # the kernels hold a block of queries at a time, whatever G
         return torch.cat([self.grasp_logits(enc, control_points[:, i:i + chunk])[0]
                           for i in range(0, control_points.shape[1], chunk)])
 
