@@ -142,13 +142,14 @@ TABLE: dict[str, Case] = {
     "python -m zoo test experiment=ablation_full ckpt=checkpoints/ablation_full/RUN/checkpoints/last.ckpt": Case(
         thread="ablation", after=("python -m zoo fit experiment=ablation_full",), smoke=f"{PLANAR} {SHORT}",
         prints=("test/acc_iou45_ang15",)),
-    "OMP_NUM_THREADS=1 python -m zoo sweep sweeps/gaussian_ablation.yaml size=cpu --study gaussian_ablation_cpu": Case(
-        thread="ablation-cpu", copy=("sweeps",), smoke=f"--trials 1 {PLANAR} {SHORT} {SMALL_CNN}"),
-    "zoo sweep report sweeps/gaussian_ablation.yaml size=cpu --study gaussian_ablation_cpu": Case(
-        thread="ablation-cpu", copy=("sweeps",), files=("sweeps/reports/gaussian_ablation_cpu/report.md",),
-        after=("OMP_NUM_THREADS=1 python -m zoo sweep sweeps/gaussian_ablation.yaml size=cpu --study gaussian_ablation_cpu",)),
-    "python -m zoo fit model=grconvnet data=synthetic_planar_hard data.image_size=96 data.n_train=400 data.n_val=100 "
-    "trainer.max_epochs=3": Case(smoke=f"{PLANAR} {SHORT} {SMALL_CNN}"),
+    "OMP_NUM_THREADS=1 python -m zoo sweep sweeps/gaussian_ablation_seeds.yaml size=cpu --workers 2": Case(
+        thread="ablation-cpu", copy=("sweeps",),
+        smoke=("--trials 2 data.n_train=8 data.n_val=4 data.n_test=4 data.image_size=64 data.batch_size=4 "
+               "trainer.max_epochs=2 callbacks.plateau.min_epochs=1 callbacks.precise_bn.batches=1"),
+        files=("sweeps/runs/gaussian_ablation_seeds/trial-0001/test_items.csv",)),
+    "python -m zoo sweep report sweeps/gaussian_ablation_seeds.yaml size=cpu": Case(
+        thread="ablation-cpu", copy=("sweeps",), files=("sweeps/reports/gaussian_ablation_seeds/report.md",),
+        after=("OMP_NUM_THREADS=1 python -m zoo sweep sweeps/gaussian_ablation_seeds.yaml size=cpu --workers 2",)),
     # -- sweeps
     "python -m zoo sweep sweeps/gaussian_sigma.yaml": Case(thread="sigma", copy=("sweeps",), smoke="--trials 2"),
     "python -m zoo sweep report gaussian_sigma": Case(thread="sigma", copy=("sweeps",),
