@@ -254,7 +254,8 @@ def test_every_configuration_of_the_planar_seed_studies_composes_at_the_cpu_size
         cfg, _ = TRIAL.compose(spec.overrides() + overrides + ["seed=2"])
         assert cfg.data.test_seed == 0 and cfg.data.n_test >= 500 and cfg.data.image_size == 96
         assert cfg.model.optim.scheduler == "cosine" and cfg.callbacks.plateau.min_epochs == 8
-        assert cfg.callbacks.precise_bn.batches == 100 and cfg.data.n_val == 500
+        assert cfg.callbacks.precise_bn.batches == 100 and cfg.data.n_val == 500 and cfg.callbacks.ema.decay == 0.998
+        assert list(cfg.callbacks).index("ema") < list(cfg.callbacks).index("precise_bn")   # swap in, then the statistics
         want = config.get("model", "gaussian_gcnn")
         assert cfg.model._target_.rsplit(".", 1)[1] == {"gaussian_gcnn": "GaussianGCNN", "grconvnet": "GRConvNet",
                                                          "ggcnn": "GGCNN"}[want]
@@ -317,3 +318,40 @@ def test_precise_bn_refuses_a_bad_batch_count():
     for bad in (-1, 2.5, True):
         with pytest.raises(ConfigError, match=r"callbacks\.precise_bn\.batches"):
             PreciseBN(batches=bad)
+
+
+def test_ema_validates_saves_and_tests_the_averaged_weights(tmp_path):
+    import lightning as L
+    from lightning.pytorch.callbacks import ModelCheckpoint
+
+    import zoo
+    from datamodules.planar import PlanarGraspDataModule
+    from zoo.callbacks import EMA, PreciseBN
+    from zoo.planar import GaussianGCNN
+
+    L.seed_everything(0, verbose=False)
+    dm = PlanarGraspDataModule(image_size=32, n_train=16, n_val=4, n_test=4, batch_size=4, num_workers=0, seed=0)
+    model = GaussianGCNN(channels=4, scales=1, dcn=False, glff=False)
+    name = "net.stem.0.weight" if "net.stem.0.weight" in model.state_dict() else next(
+        k for k, v in model.state_dict().items() if v.ndim == 4)
+    seen = {}
+
+    class Look(L.Callback):
+        def on_validation_epoch_start(self, trainer, pl_module):
+            seen.setdefault("val", []).append(pl_module.state_dict()[name].clone())
+
+        def on_test_start(self, trainer, pl_module):
+            seen["test"] = pl_module.state_dict()[name].clone()
+
+    trainer = L.Trainer(max_epochs=2, logger=False, enable_progress_bar=False, enable_model_summary=False,
+                        num_sanity_val_steps=0, accelerator="cpu", default_root_dir=tmp_path,
+                        callbacks=[EMA(decay=0.5), PreciseBN(batches=2), Look(),
+                                   ModelCheckpoint(dirpath=tmp_path, filename="last", monitor=None)])
+    trainer.fit(model, dm)
+    ckpt = torch.load(tmp_path / "last.ckpt", weights_only=False)
+    averaged, current = ckpt["state_dict"][name], ckpt["current_model_state"][name]
+    assert not torch.equal(averaged, current)                      # the averaged weights are what it holds
+    assert torch.equal(seen["val"][-1], averaged)                  # and what the last validation ran
+    trainer.test(model, datamodule=dm, ckpt_path=str(tmp_path / "last.ckpt"), verbose=False)
+    assert torch.equal(seen["test"], averaged)                     # testing from it uses them too
+    assert torch.equal(zoo.load(tmp_path / "last.ckpt").state_dict()[name], averaged)

@@ -7,7 +7,7 @@ import lightning as L
 import numpy as np
 import torch
 
-__all__ = ["RNGState", "PreciseBN", "Plateau", "TestItems", "TOGTestItems", "test_items_callback"]
+__all__ = ["RNGState", "EMA", "PreciseBN", "Plateau", "TestItems", "TOGTestItems", "test_items_callback"]
 
 
 class RNGState(L.Callback):
@@ -45,6 +45,26 @@ class RNGState(L.Callback):
         random.setstate((version, tuple(internal), gauss))
         if "cuda" in state and torch.cuda.is_available():
             torch.cuda.set_rng_state_all(state["cuda"])
+
+
+class EMA(L.pytorch.callbacks.EMAWeightAveraging):
+    """Lightning's exponential moving average of the weights (``decay`` per optimiser step), with
+    which every validation runs and every checkpoint's ``state_dict`` is written (the weights being
+    trained are kept beside them, to resume). Evaluated this way, a run's validation accuracy stops
+    jumping with the last few Adam steps: on the 2-core study protocol the plain weights moved the
+    top-1 accuracy of 500 validation scenes by 5 points between the last two epochs at a learning
+    rate of 2e-5.
+
+    Unlike Lightning's own callback, testing, validating or predicting from a checkpoint uses the
+    averaged weights it holds (Lightning reloads the weights being trained whenever the callback has
+    been set up, which after ``fit`` would test those instead).
+    """
+
+    def on_load_checkpoint(self, trainer, pl_module, checkpoint) -> None:
+        from lightning.pytorch.trainer.states import TrainerFn
+
+        if trainer.state.fn == TrainerFn.FITTING:
+            super().on_load_checkpoint(trainer, pl_module, checkpoint)
 
 
 class PreciseBN(L.Callback):

@@ -1,5 +1,6 @@
-# Study runs: checkpoints, no progress bar, batch-norm statistics re-estimated before each validation
-# (zoo.callbacks.PreciseBN), and stop on a plateau of the validation metric
+# Study runs: checkpoints, no progress bar, validation on the weights' moving average (zoo.callbacks.EMA)
+# with batch-norm statistics re-estimated for them (zoo.callbacks.PreciseBN), and stop on a plateau of
+# the validation metric
 # (zoo.callbacks.Plateau: the last `patience` validations span less than `min_delta`);
 # the run directory's convergence.json says whether the run converged or hit max_epochs.
 defaults:
@@ -11,6 +12,9 @@ plateau:
   patience: 3           # validations
   min_epochs: 3         # a run flat at 0 before it starts to learn meets the rule too: set this past that point
   dirpath: ${run_dir}
+ema:                    # validation, checkpoints and the test on the weights' moving average (zoo.callbacks.EMA); before precise_bn
+  _target_: zoo.callbacks.EMA
+  decay: 0.998          # per optimiser step: about the last 500 steps
 precise_bn:
   _target_: zoo.callbacks.PreciseBN
   batches: 100          # training batches averaged before each validation (0: off)
