@@ -173,7 +173,14 @@ def _check_same_maps(original: nn.Module, ckpt: Path, channels: int, size: int) 
     model = zoo.load(ckpt)
     with torch.no_grad():
         want = original(x)
-        assert _max_diff(want, model.net(x)) < 1e-5
+        net = model.net
+        fast = getattr(net, "fast_train", False)
+        if fast:
+            net.fast_train = False
+        assert _max_diff(want, net(x)) < 1e-5                 # the plain training path: the original function
+        if fast:                                                # the fast training path (model.fast_train, default):
+            net.fast_train = True                               # phase convolutions, rounding of another order
+            assert _max_diff(want, net(x), relative=True) < 1e-5
         # the fast inference path normalises raw input itself
         raw = x + 0.5
         normalised = normalise_image(raw, model.hparams.input_mode)
