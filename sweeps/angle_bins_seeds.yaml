@@ -4,7 +4,7 @@
 #   python -m zoo sweep sweeps/angle_bins_seeds.yaml size=cpu --workers 2
 #   python -m zoo sweep report sweeps/angle_bins_seeds.yaml size=cpu
 study: angle_bins_seeds
-base: [model=gaussian_gcnn, model.glff=false, model.ggt=true, model.dcn=false, callbacks=study, logger=csv, data.test_seed=0]
+base: [model=gaussian_gcnn, model.channels=8, model.glff=false, model.ggt=true, model.dcn=false, callbacks=study, logger=csv, data.test_seed=0]
 metric: val/acc
 direction: maximize
 test: true

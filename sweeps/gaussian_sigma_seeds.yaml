@@ -4,7 +4,7 @@
 #   python -m zoo sweep sweeps/gaussian_sigma_seeds.yaml size=cpu --workers 2
 #   python -m zoo sweep report sweeps/gaussian_sigma_seeds.yaml size=cpu
 study: gaussian_sigma_seeds
-base: [model=gaussian_gcnn, model.glff=false, model.ggt=true, model.dcn=false, callbacks=study, logger=csv, data.test_seed=0]
+base: [model=gaussian_gcnn, model.channels=8, model.glff=false, model.ggt=true, model.dcn=false, callbacks=study, logger=csv, data.test_seed=0]
 metric: val/acc
 direction: maximize
 test: true

@@ -253,8 +253,8 @@ def test_every_configuration_of_the_planar_seed_studies_composes_at_the_cpu_size
         overrides = [f"{k}={v}" for k, v in config.items() if k != "name"]
         cfg, _ = TRIAL.compose(spec.overrides() + overrides + ["seed=2"])
         assert cfg.data.test_seed == 0 and cfg.data.n_test >= 500 and cfg.data.image_size == 96
-        assert cfg.model.optim.scheduler == "cosine" and cfg.callbacks.plateau.min_epochs == 8
-        assert cfg.callbacks.precise_bn.batches == 100 and cfg.data.n_val == 500 and cfg.callbacks.ema.decay == 0.998
+        assert cfg.model.optim.scheduler == "cosine" and cfg.callbacks.plateau.min_epochs == 20
+        assert cfg.callbacks.precise_bn.batches == 100 and cfg.data.n_val == 500 and cfg.callbacks.ema.decay == 0.99
         assert list(cfg.callbacks).index("ema") < list(cfg.callbacks).index("precise_bn")   # swap in, then the statistics
         want = config.get("model", "gaussian_gcnn")
         assert cfg.model._target_.rsplit(".", 1)[1] == {"gaussian_gcnn": "GaussianGCNN", "grconvnet": "GRConvNet",

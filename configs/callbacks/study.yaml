@@ -14,7 +14,7 @@ plateau:
   dirpath: ${run_dir}
 ema:                    # validation, checkpoints and the test on the weights' moving average (zoo.callbacks.EMA); before precise_bn
   _target_: zoo.callbacks.EMA
-  decay: 0.998          # per optimiser step: about the last 500 steps
+  decay: 0.99           # per optimiser step: about the last 100 steps
 precise_bn:
   _target_: zoo.callbacks.PreciseBN
   batches: 100          # training batches averaged before each validation (0: off)

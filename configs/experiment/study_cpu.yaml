@@ -7,17 +7,15 @@
 #   10-14 epochs here at a constant learning rate;
 # - 96-px images, 800 training / 500 validation scenes (scenes follow the trial's seed), 500 test
 #   scenes drawn from test_seed 0 whatever the seed, so that every trial is tested on the same images;
-# - batch 8, up to 15 epochs (1,500 Adam steps) with a cosine decay of the learning rate to 1% so
-#   that a run ends on a plateau; validation every epoch on the moving average of the weights
-#   (callbacks.ema, decay 0.998), after the batch-norm statistics are re-estimated for them over
-#   the whole training split (callbacks.precise_bn); checkpoints and the test hold the averaged
-#   weights; the plateau rule of callbacks=study (the last 3 validations within 1 point) may stop
-#   a run after epoch 8.
-#   Why: a first run with 200 validation scenes and PyTorch's running batch-norm statistics swung by
-#   5 points between its last epochs (0.72, 0.665, 0.735): re-estimating the statistics of one
-#   checkpoint alone moved it by 4 points. With them re-estimated and 500 validation scenes the
-#   plain weights still moved 5 points between the last two epochs (0.688, 0.742) at a learning
-#   rate of 2e-5; re-estimating the statistics from other training batches moved it by 0.0.
+# - batch 8, up to 40 epochs (4,000 Adam steps) with a cosine decay of the learning rate to 1%;
+#   validation every epoch on the moving average of the weights (callbacks.ema, decay 0.99: about
+#   the last 100 steps) after the batch-norm statistics are re-estimated for it over the whole
+#   training split (callbacks.precise_bn); checkpoints and the test hold the averaged weights; the
+#   plateau rule of callbacks=study (the last 3 validations within 1 point) may stop a run after
+#   epoch 20. The Gaussian-GCNN rows of the studies run at C = 8 (sweeps/*_seeds.yaml).
+# NOT YET SHOWN TO CONVERGE: this is the fourth protocol; see studies/gaussian_ablation/README.md
+# for the three before it and why each missed the rule (15 epochs, C = 16: the baseline was still
+# rising and swung 5 points between its last validations; a 0.998 moving average lagged 10 points).
 #   python -m zoo fit experiment=study_cpu model=gaussian_gcnn model.dcn=false
 defaults:
   - override /data: synthetic_planar_hard
@@ -32,10 +30,10 @@ data:
   batch_size: 8
   num_workers: 0
 trainer:
-  max_epochs: 15
+  max_epochs: 40
 model:
   optim:
     scheduler: cosine
 callbacks:
   plateau:
-    min_epochs: 8
+    min_epochs: 20
