@@ -153,6 +153,20 @@ def _params(cfg):
     return grip, exe, phys
 
 
+
+def _seeded_params(cfg):
+    """``_params(cfg)`` after checking the seed and that PyBullet loads (both modes start this way)."""
+    if int(cfg.seed) < 0:
+        raise ConfigError("seed", f"must be >= 0, got {cfg.seed}")
+    grip, exe, phys = _params(cfg)
+    try:
+        from zoo.sim.world import require_pybullet
+
+        require_pybullet()
+    except ImportError as exc:
+        raise UsageError(f"{exc}") from None
+    return grip, exe, phys
+
 def _ortho_available() -> bool:
     try:
         return importlib.util.find_spec("zoo.ortho.grasps") is not None
@@ -215,17 +229,9 @@ def run(argv: list[str]) -> int:
     for key in ("attempts", "grasps_per_object"):
         if int(cfg[key]) < 1:
             raise ConfigError(key, f"must be >= 1, got {cfg[key]}")
-    if int(cfg.seed) < 0:
-        raise ConfigError("seed", f"must be >= 0, got {cfg.seed}")
     if cfg.views not in ("top", "ortho"):
         raise ConfigError("views", f"must be top or ortho, got {cfg.views!r}")
-    grip, exe, phys = _params(cfg)
-    try:
-        from zoo.sim.world import require_pybullet
-
-        require_pybullet()
-    except ImportError as exc:
-        raise UsageError(f"{exc}") from None
+    grip, exe, phys = _seeded_params(cfg)
     if cfg.views == "ortho" and not _ortho_available():
         raise ConfigError("views", "views=ortho needs zoo.ortho's grasps on orthographic views (zoo/ortho/grasps.py), "
                                    "which this installation does not have; use views=top")
@@ -405,15 +411,7 @@ def _run_false_positives(cfg) -> int:
             raise ConfigError(f"false_positives.{key}", f"must be in (0, 90] degrees, got {value}")
     if int(fp.get("scenes", 30)) < 1:
         raise ConfigError("false_positives.scenes", f"must be >= 1, got {fp.get('scenes')}")
-    if int(cfg.seed) < 0:
-        raise ConfigError("seed", f"must be >= 0, got {cfg.seed}")
-    grip, exe, phys = _params(cfg)
-    try:
-        from zoo.sim.world import require_pybullet
-
-        require_pybullet()
-    except ImportError as exc:
-        raise UsageError(f"{exc}") from None
+    grip, exe, phys = _seeded_params(cfg)
     check_output_path(cfg.run_dir or cfg.runs_root, "run_dir" if cfg.run_dir else "runs_root", directory=True)
     import csv
     import tempfile
