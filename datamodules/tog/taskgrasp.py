@@ -99,10 +99,7 @@ def read_task1_results(path) -> dict[tuple[str, str], str]:
         if m is None:
             raise DataError(f"{path}:{n}: expected '<object>-<task>-<label>' with label one of "
                             f"{', '.join(TASK1_LABELS)}, got {line.strip()!r}")
-        try:
-            object_class(m["obj"])
-        except ValueError as exc:
-            raise DataError(f"{path}:{n}: {exc}") from None
+        _check_object(m["obj"], f"{path}:{n}")
         key = (m["obj"], m["task"])
         if key in out and out[key] != m["label"]:
             raise DataError(f"{path}:{n}: {key[0]}-{key[1]} labelled {m['label']!r} here and {out[key]!r} on line {where_of[key]}")
@@ -123,6 +120,14 @@ def object_class(obj: str) -> str:
     return tail
 
 
+def _check_object(obj: str, where: str) -> None:
+    """DataError naming ``where`` unless ``obj`` is ``<number>_<class>``."""
+    try:
+        object_class(obj)
+    except ValueError as exc:
+        raise DataError(f"{where}: {exc}") from None
+
+
 def parse_annotation(line: str, where: str = "") -> tuple[str, int, str, int]:
     """``'<obj>-<id>-<task>:<label>'`` -> ``(obj, grasp id, task, label)``; DataError naming ``where`` otherwise."""
     m = _LINE.match(line.strip())
@@ -132,10 +137,7 @@ def parse_annotation(line: str, where: str = "") -> tuple[str, int, str, int]:
     if label not in LABELS:
         raise DataError(f"{where}: label must be one of {sorted(LABELS)} (True, Weak True, Weak False, False), "
                         f"got {label} in {line.strip()!r}")
-    try:
-        object_class(m["obj"])
-    except ValueError as exc:
-        raise DataError(f"{where}: {exc}") from None
+    _check_object(m["obj"], where)
     return m["obj"], int(m["gid"]), m["task"], label
 
 
