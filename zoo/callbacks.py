@@ -50,10 +50,11 @@ class RNGState(L.Callback):
 class EMA(L.pytorch.callbacks.EMAWeightAveraging):
     """Lightning's exponential moving average of the weights (``decay`` per optimiser step), with
     which every validation runs and every checkpoint's ``state_dict`` is written (the weights being
-    trained are kept beside them, to resume). Evaluated this way, a run's validation accuracy stops
-    jumping with the last few Adam steps: on the 2-core study protocol the plain weights moved the
-    top-1 accuracy of 500 validation scenes by 5 points between the last two epochs at a learning
-    rate of 2e-5.
+    trained are kept beside them, to resume). It is meant to smooth what the last few Adam steps do
+    to the validation accuracy: on the 2-core study protocol the plain weights moved the top-1
+    accuracy of 500 validation scenes by 5 points between the last two epochs at a learning rate of
+    2e-5. The decay must suit the run's length: at 0.998 (about 500 steps) a 1,500-step run ended
+    10 points under its plain weights, still rising (studies/gaussian_ablation/README.md).
 
     Unlike Lightning's own callback, testing, validating or predicting from a checkpoint uses the
     averaged weights it holds (Lightning reloads the weights being trained whenever the callback has
