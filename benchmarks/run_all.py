@@ -2,13 +2,15 @@
 
     .venv/bin/python benchmarks/run_all.py            # 2-CPU-core sizes (under 20 minutes)
     .venv/bin/python benchmarks/run_all.py --full     # the scripts' own (larger) sizes, for a GPU machine
-    .venv/bin/python benchmarks/run_all.py --only planar_latency tog_scaling
+    .venv/bin/python benchmarks/run_all.py --only planar_latency tog_scaling   # refresh two sections
 
 Each script runs in its own process, one after the other (never two at once, so they do not
 disturb each other), writes its JSON (and PNG) into ``benchmarks/out/``; this driver then renders
 every JSON record into Markdown tables under a description of the machine, with the exact command
 that produced it and its wall time, and copies the PNGs next to ``RESULTS.md`` in
 ``benchmarks/results/`` so the report can be committed. Nothing is asserted: benchmarks measure.
+With ``--only``, the sections of the benchmarks run replace theirs in the existing ``RESULTS.md``
+and every other section is kept as it was (its command and date say when it was measured).
 """
 from __future__ import annotations
 
@@ -238,44 +240,93 @@ def run(names: list[str], full: bool) -> list[dict]:
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
         wall = time.time() - start
         made = sorted(p for p in OUT.glob(f"{name}*") if p.stat().st_mtime >= start - 1) if OUT.is_dir() else []
-        runs.append({"name": name, "what": what, "command": shown, "wall_s": wall, "rc": proc.returncode,
+        runs.append({"name": name, "what": what, "command": shown, "wall_s": wall, "rc": proc.returncode, "started": start,
                      "files": made, "log": (proc.stdout + proc.stderr)[-1500:]})
         print(f"[bench] {name}: exit {proc.returncode} in {wall:.0f} s", flush=True)
     return runs
 
 
-def write_results(runs: list[dict], full: bool) -> Path:
-    PICTURES.mkdir(parents=True, exist_ok=True)
-    m = _machine()
-    lines = ["# GraspZoo benchmark results", "",
-             f"Produced by `make bench` (`benchmarks/run_all.py{' --full' if full else ''}`) on "
-             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. Each script ran alone, one after another; "
-             "figures are what the scripts measured (see each script's docstring for the method). "
-             "Nothing is asserted.", "", "## Machine", "", "| | |", "|---|---|"]
-    lines += [f"| {k} | {v} |" for k, v in m.items()] + [""]
+def _summary_row(r: dict) -> str:
+    return (f"| [{r['name']}](#{r['name'].replace('_', '-')}) | {r['what']} | "
+            f"{r.get('rc', 'skipped')} | {r.get('wall_s', 0):.0f} |")
+
+
+def _section(r: dict) -> list[str]:
+    lines = [f"## {r['name']}", "", r["what"] + ".", ""]
+    if "skipped" in r:
+        return lines + [f"Skipped: {r['skipped']}.", ""]
+    lines += [f"Command: `{r['command']}` (exit {r['rc']}, {r['wall_s']:.0f} s, "
+              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime(r.get('started', time.time())))})", ""]
+    if r["rc"] != 0:
+        lines += ["It failed; the end of its output:", "", "```", r["log"].strip(), "```", ""]
+    for f in r["files"]:
+        if f.suffix == ".json":
+            try:
+                rec = json.loads(f.read_text())
+                lines += SUMMARIES[r["name"]](rec) if r["name"] in SUMMARIES else render(rec)
+            except (json.JSONDecodeError, AttributeError) as exc:
+                lines += [f"`{f.name}` is not a JSON record ({exc}).", ""]
+        elif f.suffix == ".png":
+            PICTURES.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(f, PICTURES / f.name)
+            lines += [f"![{f.stem}](results/{f.name})", ""]
+    return lines
+
+
+def _old_sections(text: str) -> tuple[dict[str, list[str]], dict[str, str], list[str]]:
+    """An existing RESULTS.md -> (section lines per benchmark, summary row per benchmark, header
+    lines up to the summary table)."""
+    sections: dict[str, list[str]] = {}
+    rows: dict[str, str] = {}
+    lines = text.splitlines()
+    head = lines[:next((i for i, ln in enumerate(lines) if ln == "## Summary"), len(lines))]
+    current = None
+    for ln in lines:
+        if ln.startswith("## "):
+            current = ln[3:].strip() if ln[3:].strip() in BENCHMARKS else None
+            if current:
+                sections[current] = []
+        if current:
+            sections[current].append(ln)
+        for name in BENCHMARKS:
+            if ln.startswith(f"| [{name}](#"):
+                rows[name] = ln
+    return sections, rows, head
+
+
+def write_results(runs: list[dict], full: bool, merge: bool = False) -> Path:
+    """Write RESULTS.md from ``runs``; with ``merge`` keep the sections of every benchmark not in
+    ``runs`` from the existing file."""
+    now = time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())
+    ran = {r["name"]: r for r in runs}
+    old_sections, old_rows, old_head = _old_sections(RESULTS.read_text()) if merge and RESULTS.is_file() else ({}, {}, [])
+    if old_head:
+        lines = [ln for ln in old_head if not ln.startswith("Refreshed ")]
+        while lines and not lines[-1]:
+            lines.pop()
+        lines += ["", f"Refreshed on {now} with `benchmarks/run_all.py --only {' '.join(ran)}`: "
+                      f"{', '.join(ran)} (the other sections are from the run above).", ""]
+    else:
+        m = _machine()
+        lines = ["# GraspZoo benchmark results", "",
+                 f"Produced by `make bench` (`benchmarks/run_all.py{' --full' if full else ''}`) on {now}. "
+                 "Each script ran alone, one after another; "
+                 "figures are what the scripts measured (see each script's docstring for the method). "
+                 "Nothing is asserted.", "", "## Machine", "", "| | |", "|---|---|"]
+        lines += [f"| {k} | {v} |" for k, v in m.items()] + [""]
+    names = [n for n in BENCHMARKS if n in ran or n in old_sections]
     lines += ["## Summary", "", "| benchmark | measures | exit | wall (s) |", "|---|---|---:|---:|"]
-    for r in runs:
-        lines.append(f"| [{r['name']}](#{r['name'].replace('_', '-')}) | {r['what']} | "
-                     f"{r.get('rc', 'skipped')} | {r.get('wall_s', 0):.0f} |")
+    lines += [_summary_row(ran[n]) if n in ran else old_rows.get(n, f"| [{n}](#{n.replace('_', '-')}) | {BENCHMARKS[n][0]} | | |")
+              for n in names]
     lines.append("")
-    for r in runs:
-        lines += [f"## {r['name']}", "", r["what"] + ".", ""]
-        if "skipped" in r:
-            lines += [f"Skipped: {r['skipped']}.", ""]
-            continue
-        lines += [f"Command: `{r['command']}` (exit {r['rc']}, {r['wall_s']:.0f} s)", ""]
-        if r["rc"] != 0:
-            lines += ["It failed; the end of its output:", "", "```", r["log"].strip(), "```", ""]
-        for f in r["files"]:
-            if f.suffix == ".json":
-                try:
-                    rec = json.loads(f.read_text())
-                    lines += SUMMARIES[r["name"]](rec) if r["name"] in SUMMARIES else render(rec)
-                except (json.JSONDecodeError, AttributeError) as exc:
-                    lines += [f"`{f.name}` is not a JSON record ({exc}).", ""]
-            elif f.suffix == ".png":
-                shutil.copy2(f, PICTURES / f.name)
-                lines += [f"![{f.stem}](results/{f.name})", ""]
+    for n in names:
+        if n in ran:
+            lines += _section(ran[n])
+        else:
+            sec = old_sections[n]
+            while sec and not sec[-1]:
+                sec = sec[:-1]
+            lines += sec + [""]
     RESULTS.write_text("\n".join(lines) + "\n")
     return RESULTS
 
@@ -286,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="+", choices=sorted(BENCHMARKS), help="run only these benchmarks")
     args = ap.parse_args(argv)
     runs = run(args.only or list(BENCHMARKS), args.full)
-    print(f"[bench] wrote {write_results(runs, args.full)}")
+    print(f"[bench] wrote {write_results(runs, args.full, merge=bool(args.only))}")
     return 0 if all(r.get("rc", 0) == 0 for r in runs) else 1
 
 
