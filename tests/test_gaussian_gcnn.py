@@ -540,6 +540,91 @@ def test_softmax_ce_angle_loss_is_the_cross_entropy_to_the_normalised_label_and_
     assert float(angle_difference(best[2], torch.tensor(0.4))) < math.radians(3)
 
 
+def _max_angle_labels_one_rectangle_at_a_time(grasps, size, bins=18, sigma_a=1.0, band=1.0 / 3.0):
+    """The angle label of angle_overlap="max" written out rectangle by rectangle over every pixel."""
+    b, g, _ = grasps.shape
+    h, w = size
+    valid = torch.isfinite(grasps).all(-1)
+    safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps))
+    ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
+    grid = torch.stack([xs.reshape(-1), ys.reshape(-1)], -1)
+    labels = angle_bin_labels(safe[..., 2], bins, sigma_a)
+    out = torch.zeros(b, h * w, bins)
+    for j in range(g):
+        r = safe[:, j : j + 1]
+        u, v = rect_local_coords(r, grid)
+        inside = (u.abs() <= r[..., 3:4] * band / 2) & (v.abs() <= r[..., 4:5] / 2) & valid[:, j : j + 1, None]
+        out = torch.maximum(out, inside[:, 0, :, None] * labels[:, j, None, :])
+    return out.permute(0, 2, 1).reshape(b, bins, h, w)
+
+
+@pytest.mark.parametrize("size,bins", [((96, 96), 18), ((48, 40), 6), ((24, 24), 36)])
+def test_angle_overlap_max_equals_the_per_rectangle_maximum_bit_for_bit(size, bins):
+    gen = torch.Generator().manual_seed(sum(size) + bins)
+    b, g = 3, 23
+    h, w = size
+    grasps = torch.stack([torch.rand(b, g, generator=gen) * w, torch.rand(b, g, generator=gen) * h,
+                          (torch.rand(b, g, generator=gen) - 0.5) * math.pi,
+                          4 + torch.rand(b, g, generator=gen) * w / 2, 2 + torch.rand(b, g, generator=gen) * h / 4], -1)
+    grasps[0, 15:] = float("nan")     # NaN padding
+    grasps[1, 3] = float("nan")       # a hole in the middle
+    grasps[2, :, :2] = grasps[2, :1, :2]   # every rectangle on one centre: many overlaps
+    t = ggt_targets(grasps, size, angle_bins=bins, angle_overlap="max")
+    assert torch.equal(t["angle"], _max_angle_labels_one_rectangle_at_a_time(grasps, size, bins))
+    assert t["angle"].is_contiguous() and t["angle"].shape == (b, bins, h, w)
+    empty = ggt_targets(torch.full((2, 4, 5), float("nan")), size, angle_bins=bins, angle_overlap="max")
+    assert empty["angle"].abs().sum() == 0 and empty["angle"].shape == (2, bins, h, w)
+
+
+def _maps_one_rectangle_at_a_time(grasps, size, band=1.0 / 3.0, sigma_q=1.0 / 12.0, sigma_jaw=1.0, max_width=150.0):
+    """GGT quality / width (the first rectangle of the largest quality wins) and GG-CNN's owner
+    (the last rectangle wins), rectangle by rectangle over every pixel."""
+    b, g, _ = grasps.shape
+    h, w = size
+    valid = torch.isfinite(grasps).all(-1)
+    safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps))
+    ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
+    grid = torch.stack([xs.reshape(-1), ys.reshape(-1)], -1)
+    best = torch.zeros(b, h * w)
+    first = torch.full((b, h * w), -1)
+    last = torch.full((b, h * w), -1)
+    for j in range(g):
+        r = safe[:, j : j + 1]
+        u, v = rect_local_coords(r, grid)
+        inside = ((u.abs() <= r[..., 3:4] * band / 2) & (v.abs() <= r[..., 4:5] / 2) & valid[:, j : j + 1, None])[:, 0]
+        q = torch.exp(-0.5 * (u / (sigma_q * r[..., 3:4])) ** 2 - 0.5 * (v / (sigma_jaw * r[..., 4:5])) ** 2)[:, 0]
+        better = inside & (q > best)
+        best = torch.where(better, q, best)
+        first = torch.where(better, j, first)
+        last = torch.where(inside, j, last)
+    width = torch.gather(safe[..., 3], 1, first.clamp(min=0)) / max_width
+    return best.reshape(b, 1, h, w), torch.where(first >= 0, width.clamp(0, 1), 0).reshape(b, 1, h, w), last.reshape(b, h, w)
+
+
+@pytest.mark.parametrize("huge", [False, True])
+def test_band_windows_render_what_the_whole_grid_renders(huge):
+    """Targets look only at a window around each rectangle (zoo.planar.targets.band_members); a
+    huge rectangle makes the window the whole image. Either way the maps are the per-rectangle ones,
+    bands cut by the image border included."""
+    gen = torch.Generator().manual_seed(7)
+    b, g, h, w = 2, 12, 40, 56
+    grasps = torch.stack([torch.rand(b, g, generator=gen) * (w + 10) - 5, torch.rand(b, g, generator=gen) * (h + 10) - 5,
+                          (torch.rand(b, g, generator=gen) - 0.5) * math.pi,
+                          3 + torch.rand(b, g, generator=gen) * 30, 2 + torch.rand(b, g, generator=gen) * 10], -1)
+    grasps[1, :, :2] = grasps[1, :1, :2] + torch.rand(g, 2, generator=gen)   # overlaps: ties of the owner rules
+    grasps[0, -3:] = float("nan")
+    if huge:
+        grasps[1, 5, 3:5] = torch.tensor([400.0, 300.0])
+    quality, width, last = _maps_one_rectangle_at_a_time(grasps, (h, w))
+    t = ggt_targets(grasps, (h, w), angle_overlap="best")
+    assert torch.allclose(t["quality"], quality, rtol=0, atol=1e-6) and torch.equal(t["quality"] > 0, quality > 0)
+    assert torch.allclose(t["width"], width, rtol=0, atol=1e-6)
+    c = ggcnn_targets(grasps, (h, w))
+    assert torch.equal(c["quality"][:, 0] > 0, last >= 0)
+    ref_angle = torch.gather(torch.nan_to_num(grasps[..., 2]), 1, last.reshape(b, -1).clamp(min=0)).reshape(b, h, w)
+    assert torch.allclose(c["cos"][:, 0], torch.where(last >= 0, torch.cos(2 * ref_angle), 0), atol=1e-6)
+
+
 def test_angle_overlap_max_labels_every_valid_angle_where_bands_overlap():
     a0, a1 = 0.0, 1.2
     g = torch.tensor([[[40.0, 40.0, a0, 30.0, 20.0], [40.0, 40.0, a1, 30.0, 20.0]]])

@@ -11,8 +11,10 @@ rectangles overlap the later one wins, as when they are drawn in order.
 
 The defaults of the encoding parameters are the models' (:mod:`zoo.planar.hparams`).
 
-Rendering is vectorised over pixels, rectangles and the batch; rectangles are processed in
-chunks to bound memory.
+Rendering is vectorised over pixels, rectangles and the batch: :func:`band_members` lists the
+(image, rectangle, pixel) triples of every rectangle's graspable band, looking only at a window
+around each rectangle's centre (the band's half-diagonal), and the maps are scatter reductions over
+those triples; rectangles are processed in chunks to bound memory.
 
 :func:`ggt_targets` implements Gaussian-guided training (Li et al., 2022, "A Novel Generative
 Convolutional Neural Network for Robot Grasp Detection on Gaussian Guidance", Sec. III-C): the
@@ -30,8 +32,11 @@ import torch
 
 from zoo.planar.hparams import GaussianGCNNHParams, GaussianTargets, Targets
 
-__all__ = ["pixel_grid", "rect_local_coords", "rect_local_coords_grid", "ggcnn_targets", "scale_rects",
+__all__ = ["pixel_grid", "rect_local_coords", "rect_local_coords_grid", "band_members", "ggcnn_targets", "scale_rects",
            "angle_bin_labels", "ggt_targets"]
+
+#: entries (image × rectangle × window pixel) computed at once by :func:`band_members`
+_MEMBER_BUDGET = 1 << 22
 
 
 def pixel_grid(height: int, width: int, device=None, dtype=torch.float32) -> torch.Tensor:
@@ -74,12 +79,65 @@ def rect_local_coords_grid(rects: torch.Tensor, height: int, width: int) -> tupl
     return u, v
 
 
+def band_members(rects: torch.Tensor, valid: torch.Tensor, height: int, width: int, band: float):
+    """Every (image, rectangle, pixel) whose pixel lies in the rectangle's graspable band
+    ``|u| <= band * width / 2``, ``|v| <= jaw / 2`` (:func:`rect_local_coords`).
+
+    ``rects (B, G, 5)`` finite (padding rows replaced by anything finite), ``valid (B, G)`` which
+    rows are rectangles. Returns ``(b, g, p, u, v)``: 1-D tensors of image index, rectangle
+    index, pixel index ``y * width + x`` and the pixel's coordinates in the rectangle's frame, the
+    same values bit for bit as :func:`rect_local_coords_grid` gives on the whole grid (``u`` and
+    ``v`` are computed by the same operations from the same pixel centres). Only the pixels of a
+    square window around each centre are looked at: its half-side is the largest band
+    half-diagonal of the batch, so no band pixel is missed; where that window is not smaller
+    than the image the whole grid is used.
+    """
+    b, g, _ = rects.shape
+    device = rects.device
+    rects = rects.float()
+    empty = torch.zeros(0, dtype=torch.long, device=device)
+    if b * g == 0 or not bool(valid.any()):
+        return empty, empty, empty, torch.zeros(0, device=device), torch.zeros(0, device=device)
+    half = torch.sqrt((rects[..., 3] * band / 2) ** 2 + (rects[..., 4] / 2) ** 2)
+    radius = int(math.ceil(float(half[valid].max()))) + 1
+    side = 2 * radius + 1
+    windowed = side * side < height * width
+    per_rect = side * side if windowed else height * width
+    chunk = max(1, _MEMBER_BUDGET // max(1, b * per_rect))
+    out = []
+    for s in range(0, g, chunk):
+        r = rects[:, s : s + chunk]
+        cx, cy, a = r[..., 0:1], r[..., 1:2], r[..., 2:3]
+        ax, ay = torch.cos(a), -torch.sin(a)
+        if windowed:
+            off = torch.arange(-radius, radius + 1, device=device)
+            xs = torch.floor(cx).long() + off                                    # (B, C, S)
+            ys = torch.floor(cy).long() + off
+            dx, dy = xs.float() - cx, ys.float() - cy
+            inimg = ((xs >= 0) & (xs < width))[..., None, :] & ((ys >= 0) & (ys < height))[..., :, None]
+            pix = (ys[..., :, None] * width + xs[..., None, :])                   # (B, C, S, S)
+        else:
+            dx = torch.arange(width, device=device, dtype=torch.float32) - cx     # (B, C, W)
+            dy = torch.arange(height, device=device, dtype=torch.float32) - cy    # (B, C, H)
+            inimg = None
+            pix = torch.arange(height * width, device=device).reshape(height, width)
+        u = (dx * ax)[..., None, :] + (dy * ay)[..., :, None]
+        v = (-dx * ay)[..., None, :] + (dy * ax)[..., :, None]
+        wid, jaw = r[..., 3:4, None], r[..., 4:5, None]
+        inside = (u.abs() <= wid * band / 2) & (v.abs() <= jaw / 2) & valid[:, s : s + chunk, None, None]
+        if inimg is not None:
+            inside &= inimg
+        bi, ji, yi, xi = inside.nonzero(as_tuple=True)
+        pi = pix[bi, ji, yi, xi] if windowed else pix[yi, xi]
+        out.append((bi, ji + s, pi, u[bi, ji, yi, xi], v[bi, ji, yi, xi]))
+    return tuple(torch.cat(t) for t in zip(*out))
+
+
 def ggcnn_targets(
     grasps: torch.Tensor,
     size: tuple[int, int],
     max_width: float = Targets.max_width,
     band: float = Targets.band,
-    chunk: int = 16,
 ) -> dict[str, torch.Tensor]:
     """GG-CNN target maps from NaN-padded rectangles.
 
@@ -88,7 +146,6 @@ def ggcnn_targets(
         size: ``(H, W)`` of the maps (the network input's pixels).
         max_width: opening in pixels that maps to width 1.0.
         band: fraction of the opening, centred, that is labelled graspable (1/3 in GG-CNN).
-        chunk: rectangles rendered at once (memory bound ``B*chunk*H*W`` floats).
 
     Returns:
         dict of ``(B, 1, H, W)`` float maps ``quality``, ``cos``, ``sin``, ``width``.
@@ -96,17 +153,12 @@ def ggcnn_targets(
     b, g, _ = grasps.shape
     h, w = size
     device = grasps.device
-    owner = torch.full((b, h * w), -1, dtype=torch.long, device=device)
     valid = torch.isfinite(grasps).all(-1)                                   # (B, G)
     safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps))
-    for s in range(0, g, chunk):
-        r = safe[:, s : s + chunk].float()
-        u, v = rect_local_coords_grid(r, h, w)
-        inside = (u.abs() <= r[..., 3:4] * band / 2) & (v.abs() <= r[..., 4:5] / 2)
-        inside &= valid[:, s : s + chunk, None]
-        idx = torch.arange(s, s + r.shape[1], device=device)[None, :, None]
-        last = torch.where(inside, idx, torch.full_like(idx, -1)).amax(1)     # (B, P)
-        owner = torch.maximum(owner, last)
+    bi, ji, pi, _, _ = band_members(safe, valid, h, w, band)
+    owner = torch.full((b * h * w,), -1, dtype=torch.long, device=device)
+    owner.scatter_reduce_(0, bi * (h * w) + pi, ji, "amax", include_self=True)   # the last rectangle wins
+    owner = owner.reshape(b, h * w)
     hit = owner >= 0
     gathered = torch.gather(safe, 1, owner.clamp(min=0)[..., None].expand(-1, -1, 5))  # (B, P, 5)
     angle = gathered[..., 2]
@@ -159,7 +211,6 @@ def ggt_targets(
     max_width: float = GaussianTargets.max_width,
     band: float = GaussianTargets.band,
     angle_overlap: str = GaussianTargets.angle_overlap,
-    chunk: int = 16,
 ) -> dict[str, torch.Tensor]:
     """Gaussian-guided target maps from NaN-padded rectangles.
 
@@ -193,42 +244,37 @@ def ggt_targets(
     b, g, _ = grasps.shape
     h, w = size
     device = grasps.device
-    grid = pixel_grid(h, w, device=device)
-    best = torch.zeros((b, h * w), device=device)
-    owner = torch.full((b, h * w), -1, dtype=torch.long, device=device)
     valid = torch.isfinite(grasps).all(-1)
     safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps)).float()
-    for s in range(0, g, chunk):
-        r = safe[:, s : s + chunk]
-        u, v = rect_local_coords_grid(r, h, w)
-        wid, jaw = r[..., 3:4], r[..., 4:5]
-        inside = (u.abs() <= wid * band / 2) & (v.abs() <= jaw / 2) & valid[:, s : s + chunk, None]
-        su = (sigma_q * wid).clamp(min=1e-6)
-        logq = -0.5 * (u / su) ** 2
-        if math.isfinite(sigma_jaw):
-            logq = logq - 0.5 * (v / (sigma_jaw * jaw).clamp(min=1e-6)) ** 2
-        q = torch.where(inside, torch.exp(logq), torch.full_like(u, -1.0))
-        top, arg = q.max(1)                                                    # (B, P)
-        better = top > best
-        best = torch.where(better, top, best)
-        owner = torch.where(better, arg + s, owner)
+    if angle_overlap not in ("best", "max"):
+        raise ValueError(f"angle_overlap must be 'best' or 'max', got {angle_overlap!r}")
+    bi, ji, pi, u, v = band_members(safe, valid, h, w, band)
+    flat = bi * (h * w) + pi
+    wid, jaw = safe[bi, ji, 3], safe[bi, ji, 4]
+    logq = -0.5 * (u / (sigma_q * wid).clamp(min=1e-6)) ** 2
+    if math.isfinite(sigma_jaw):
+        logq = logq - 0.5 * (v / (sigma_jaw * jaw).clamp(min=1e-6)) ** 2
+    q = torch.exp(logq)
+    # the largest quality per pixel (0 where no band holds it) and the first rectangle that gives it
+    best = torch.zeros(b * h * w, device=device).scatter_reduce_(0, flat, q, "amax", include_self=True)
+    first = torch.where((q == best[flat]) & (q > 0), ji, torch.full_like(ji, g))
+    owner = torch.full((b * h * w,), g, dtype=torch.long, device=device).scatter_reduce_(0, flat, first, "amin", include_self=True)
+    owner = torch.where(owner < g, owner, torch.full_like(owner, -1)).reshape(b, h * w)
+    best = best.reshape(b, h * w)
     hit = owner >= 0
     gathered = torch.gather(safe, 1, owner.clamp(min=0)[..., None].expand(-1, -1, 5))  # (B, P, 5)
     if angle_overlap == "max":
-        angle = torch.zeros((b, h * w, angle_bins), device=device)
+        # the bin-wise maximum over the rectangles whose band holds the pixel, taken over the
+        # (pixel, rectangle) pairs of the bands only: a scatter-max of each pair's K labels
         labels = angle_bin_labels(safe[..., 2], angle_bins, sigma_a)                       # (B, G, K)
-        for j in range(g):
-            r = safe[:, j : j + 1]
-            u, v = rect_local_coords(r, grid)
-            inside = (u.abs() <= r[..., 3:4] * band / 2) & (v.abs() <= r[..., 4:5] / 2) & valid[:, j : j + 1, None]
-            angle = torch.maximum(angle, inside[:, 0, :, None] * labels[:, j, None, :])
-        angle = angle.permute(0, 2, 1)                                                     # (B, K, P)
-    elif angle_overlap == "best":
+        angle = torch.zeros((b * h * w, angle_bins), device=device)
+        rows = flat[:, None].expand(-1, angle_bins)
+        angle.scatter_reduce_(0, rows, labels[bi, ji], "amax", include_self=True)
+        angle = angle.reshape(b, h * w, angle_bins).permute(0, 2, 1)                       # (B, K, P)
+    else:
         # each rectangle's K labels once, then gathered per pixel straight into (B, K, P)
         labels = angle_bin_labels(safe[..., 2], angle_bins, sigma_a).transpose(1, 2)       # (B, K, G)
         angle = torch.gather(labels, 2, owner.clamp(min=0)[:, None, :].expand(-1, angle_bins, -1)) * hit[:, None, :]
-    else:
-        raise ValueError(f"angle_overlap must be 'best' or 'max', got {angle_overlap!r}")
     width = torch.where(hit, (gathered[..., 3] / max_width).clamp(0, 1), torch.zeros_like(best))
     return {
         "quality": best.reshape(b, 1, h, w),
