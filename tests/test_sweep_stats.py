@@ -187,6 +187,24 @@ def test_report_tables_of_a_hand_made_seed_study(tmp_path):
         assert (tmp_path / "report" / png).stat().st_size > 5000 and f"![{png}]({png})" in md
 
 
+def test_report_writes_the_trials_table_as_csv(tmp_path):
+    from zoo.sweep import load_spec, write_report
+
+    study, spec_path = _study(tmp_path)
+    spec = load_spec(spec_path)
+    md = write_report(study, tmp_path / "report", spec).read_text()
+    with open(tmp_path / "report" / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["number"]) for r in rows] == [t.number for t in study.trials]
+    for r, t in zip(rows, study.trials):
+        assert r["state"] == t.state.name and r["config"] == spec.config_names()[t.params["config"]]
+        assert r["seed"] == str(t.params["seed"]) and r["run_dir"] == t.user_attrs.get("run_dir", "")
+        assert float(r[spec.metric]) == pytest.approx(t.value, rel=1e-5)
+        assert r["converged"] == str(t.user_attrs.get("converged", ""))
+    trials_block = md.split("## Trials", 1)[1].split("##", 1)[0]
+    assert "| base |" in trials_block and "| plus |" in trials_block    # configurations by name
+
+
 def test_learning_curve_reads_one_value_per_epoch(tmp_path):
     from zoo.sweep.seeds import learning_curve
 

@@ -1,4 +1,6 @@
-"""``zoo sweep report``: a study -> ``report.md`` (trials table, best configuration, tests) and PNG plots.
+"""``zoo sweep report``: a study -> ``report.md`` (trials table, best configuration, tests), PNG plots
+and ``trials.csv`` (one row per trial: number, state, configuration, parameters, the metric,
+convergence, every final validation and test figure, run directory).
 
 Plots are drawn with matplotlib (Agg, :mod:`zoo.charts`): the optimisation history (metric per
 trial and the best so far) and, per parameter, parameter vs metric. Repeat and grid studies whose
@@ -8,6 +10,7 @@ images, the spec's claims, learning curves and accuracy-vs-threshold curves.
 """
 from __future__ import annotations
 
+import csv
 import json
 import math
 from pathlib import Path
@@ -66,9 +69,17 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
     lines += ["States: " + ", ".join(f"{k.lower()} {v}" for k, v in counts.items() if v), ""]
     lines += ["## Trials", "", "| number | " + " | ".join(params) + f" | {metric} | state |",
               "|---:|" + "---|" * len(params) + "---:|---|"]
+    names = spec.config_names() if spec is not None and spec.sampler["type"] == "repeat" else None
+
+    def cell(t, p):
+        v = t.params.get(p, "")
+        if p == "config" and names is not None and isinstance(v, int) and 0 <= v < len(names):
+            return names[v]
+        return _fmt(v)
+
     for t in trials:
         v = value(t)
-        cells = [_fmt(t.params.get(p, "")) for p in params]
+        cells = [cell(t, p) for p in params]
         vtxt = "" if v is None else f"{v:.4f}"
         if t.state == TrialState.FAIL and t.user_attrs.get("error"):
             vtxt = t.user_attrs["error"].replace("|", "/")[:80]
@@ -119,8 +130,35 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
         from zoo.sweep.seeds import seed_study_section
 
         lines += seed_study_section(spec, complete, out_dir)
+    write_trials_csv(out_dir / "trials.csv", trials, params, metric, value, cell)
     (out_dir / "report.md").write_text("\n".join(lines))
     return out_dir / "report.md"
+
+
+def write_trials_csv(path: Path, trials, params: list[str], metric: str, value, cell) -> Path:
+    """One row per trial: number, state, each parameter (a repeat study's configuration by name),
+    the metric, ``converged`` / ``stopped_epoch`` / ``epochs`` where the trial recorded them, every
+    scalar of its final validation and test figures, the run directory and the error of a
+    failed trial."""
+    scalars: list[str] = []
+    for t in trials:
+        for group in ("val", "test"):
+            for k, v in (t.user_attrs.get(group) or {}).items():
+                if isinstance(v, (int, float)) and k not in scalars:
+                    scalars.append(k)
+    fields = ["number", "state", *params, metric, "converged", "stopped_epoch", "epochs", *scalars, "run_dir", "error"]
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        for t in trials:
+            figures = {**(t.user_attrs.get("val") or {}), **(t.user_attrs.get("test") or {})}
+            v = value(t)
+            w.writerow({"number": t.number, "state": t.state.name, **{p: cell(t, p) for p in params},
+                        metric: "" if v is None else f"{v:.6g}",
+                        **{k: t.user_attrs.get(k, "") for k in ("converged", "stopped_epoch", "epochs")},
+                        **{k: (f"{figures[k]:.6g}" if isinstance(figures.get(k), float) else figures.get(k, "")) for k in scalars},
+                        "run_dir": t.user_attrs.get("run_dir", ""), "error": t.user_attrs.get("error", "")})
+    return path
 
 
 def _repeat_section(spec, complete) -> list[str]:
