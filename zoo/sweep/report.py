@@ -144,7 +144,7 @@ def write_trials_csv(path: Path, trials, params: list[str], metric: str, value, 
     for t in trials:
         for group in ("val", "test"):
             for k, v in (t.user_attrs.get(group) or {}).items():
-                if isinstance(v, (int, float)) and k not in scalars:
+                if isinstance(v, (int, float)) and k not in scalars and k != metric:
                     scalars.append(k)
     fields = ["number", "state", *params, metric, "converged", "stopped_epoch", "epochs", *scalars, "run_dir", "error"]
     with open(path, "w", newline="") as fh:
