@@ -540,14 +540,18 @@ def test_softmax_ce_angle_loss_is_the_cross_entropy_to_the_normalised_label_and_
     assert float(angle_difference(best[2], torch.tensor(0.4))) < math.radians(3)
 
 
-def _max_angle_labels_one_rectangle_at_a_time(grasps, size, bins=18, sigma_a=1.0, band=1.0 / 3.0):
-    """The angle label of angle_overlap="max" written out rectangle by rectangle over every pixel."""
-    b, g, _ = grasps.shape
+def _unpadded(grasps, size):
+    """``((B, G, H, W), valid rows, rectangles with padding zeroed, (H*W, 2) pixel centres)``."""
     h, w = size
     valid = torch.isfinite(grasps).all(-1)
     safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps))
     ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
-    grid = torch.stack([xs.reshape(-1), ys.reshape(-1)], -1)
+    return (*grasps.shape[:2], h, w), valid, safe, torch.stack([xs.reshape(-1), ys.reshape(-1)], -1)
+
+
+def _max_angle_labels_one_rectangle_at_a_time(grasps, size, bins=18, sigma_a=1.0, band=1.0 / 3.0):
+    """The angle label of angle_overlap="max" written out rectangle by rectangle over every pixel."""
+    (b, g, h, w), valid, safe, grid = _unpadded(grasps, size)
     labels = angle_bin_labels(safe[..., 2], bins, sigma_a)
     out = torch.zeros(b, h * w, bins)
     for j in range(g):
@@ -579,12 +583,7 @@ def test_angle_overlap_max_equals_the_per_rectangle_maximum_bit_for_bit(size, bi
 def _maps_one_rectangle_at_a_time(grasps, size, band=1.0 / 3.0, sigma_q=1.0 / 12.0, sigma_jaw=1.0, max_width=150.0):
     """GGT quality / width (the first rectangle of the largest quality wins) and GG-CNN's owner
     (the last rectangle wins), rectangle by rectangle over every pixel."""
-    b, g, _ = grasps.shape
-    h, w = size
-    valid = torch.isfinite(grasps).all(-1)
-    safe = torch.where(valid[..., None], grasps, torch.zeros_like(grasps))
-    ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
-    grid = torch.stack([xs.reshape(-1), ys.reshape(-1)], -1)
+    (b, g, h, w), valid, safe, grid = _unpadded(grasps, size)
     best = torch.zeros(b, h * w)
     first = torch.full((b, h * w), -1)
     last = torch.full((b, h * w), -1)
