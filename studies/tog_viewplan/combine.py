@@ -23,7 +23,7 @@ import json
 import sys
 from pathlib import Path
 
-from zoo.tog.plan_pipeline import family_markdown, summarise, summary_rows
+from zoo.tog.plan_pipeline import family_markdown, paired_outcomes, summarise, summary_rows
 
 
 def load(run_dirs: list[str]) -> tuple[list[dict], int]:
@@ -113,6 +113,25 @@ def seeds(out: str, seed_dirs: list[str]) -> None:
                 cells.append(_mean_sd([v for v in vals if v is not None]))
             lines.append(f"| {'**overall**' if pair == 'overall' else pair} | " + " | ".join(cells) + " |")
         lines.append("")
+    # every family together, per object-task pair: success over seeds and Affordance-VP's sign tests
+    lines += ["## Every family together, per object-task pair", "",
+              "| object-task | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
+    for pair in s["pairs"]:
+        cells = [_mean_sd([v for v in (ss["pairs"].get(pair, {}).get(c) for _, ss, _ in per_seed) if v is not None]) for c in cols]
+        lines.append(f"| {'**overall**' if pair == 'overall' else pair} | " + " | ".join(cells) + " |")
+    others = [p for p in s["planners"] if p not in ("none", "affordance_vp")]
+    tests = [(p, k) for p in ["none", *others] for k in range(1, extra + 1)]
+    lines += ["", "Sign tests of Affordance-VP against each planner over every (scene, seed) of the pair "
+              "(scenes only one of the two solves: Affordance-VP's / the other's, two-sided p):", "",
+              "| object-task | " + " | ".join(f"vs {p}@{k}" for p, k in tests) + " |", "|---|" + "---:|" * len(tests)]
+    for pair in s["pairs"]:
+        rows = [r for r in pooled if pair == "overall" or f"{r['scene']['class']}-{r['scene']['task']}" == pair]
+        cells = []
+        for p, k in tests:
+            t = paired_outcomes(rows, "affordance_vp", p, k)
+            cells.append(f"{t['only_affordance_vp']}/{t['only_' + p]} p={t['sign_test_p']:.3f}")
+        lines.append(f"| {'**overall**' if pair == 'overall' else pair} | " + " | ".join(cells) + " |")
+    lines.append("")
     lines += ["## Every family, per seed", "", "| seed run | scenes | " + " | ".join(cols) + " |", "|---|---:|" + "---:|" * len(cols)]
     for d, ss, _ in per_seed:
         row = ss["pairs"]["overall"]
