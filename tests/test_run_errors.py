@@ -134,18 +134,19 @@ def test_an_allowed_override_on_resume_is_recorded_and_the_run_config_kept(plana
 def test_ctrl_c_stops_a_fit_cleanly_and_prints_the_resume_command(tmp_path):
     run = tmp_path / "run"
     slow = ["+callbacks.slow._target_=crash_callback.SlowSteps", "+callbacks.slow.seconds=0.4"]
-    p = zoo("fit", *TINY, "trainer.max_epochs=3", *slow, f"run_dir={run}", popen=True)
+    p = zoo("fit", *TINY, "trainer.max_epochs=4", *slow, f"run_dir={run}", popen=True)
     last = run / "checkpoints" / "last.ckpt"
     deadline = time.time() + 240
     while not last.is_file() and p.poll() is None and time.time() < deadline:
         time.sleep(0.1)
-    time.sleep(0.9)                                   # into the second epoch (4 steps of 0.4 s each)
+    time.sleep(0.9)                                   # into the second epoch (4 steps of 0.4 s each); two
+                                                      # more epochs after it leave slack on a loaded machine
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 130, err[-3000:]
     assert "Traceback" not in err
     line = err.strip().splitlines()[-1]
-    m = re.fullmatch(r"zoo fit: interrupted in epoch (\d) of 3 at step (\d+); (.+) holds epoch (\d) \(step (\d+)\), "
+    m = re.fullmatch(r"zoo fit: interrupted in epoch (\d) of 4 at step (\d+); (.+) holds epoch (\d) \(step (\d+)\), "
                      r"the last completed one; resume with: (.+)", line)
     assert m, line
     epoch, step, held, held_step = int(m[1]), int(m[2]), int(m[4]), int(m[5])
@@ -158,8 +159,8 @@ def test_ctrl_c_stops_a_fit_cleanly_and_prints_the_resume_command(tmp_path):
     assert cmd[:4] == ["python", "-m", "zoo", "fit"]
     res = zoo(*cmd[3:])                                                 # the printed command, as printed
     assert res.returncode == 0, res.stderr[-3000:]
-    assert json.loads((run / "fit_summary.json").read_text())["epochs"] == 3
-    assert torch.load(last, map_location="cpu", weights_only=True)["global_step"] == 12
+    assert json.loads((run / "fit_summary.json").read_text())["epochs"] == 4
+    assert torch.load(last, map_location="cpu", weights_only=True)["global_step"] == 16
 
 
 # -- one error path -------------------------------------------------------------------------------
