@@ -304,8 +304,8 @@ def write_results(runs: list[dict], full: bool, merge: bool = False) -> Path:
         lines = [ln for ln in old_head if not ln.startswith("Refreshed ")]
         while lines and not lines[-1]:
             lines.pop()
-        lines += ["", f"Refreshed on {now} with `benchmarks/run_all.py --only {' '.join(ran)}`: "
-                      f"{', '.join(ran)} (the other sections are from the run above).", ""]
+        lines += ["", f"Refreshed on {now} with `benchmarks/run_all.py --only {' '.join(ran)}`; each section's "
+                      "command line gives the date it was measured (sections without one are from the run above).", ""]
     else:
         m = _machine()
         lines = ["# GraspZoo benchmark results", "",
