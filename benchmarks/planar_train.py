@@ -21,7 +21,12 @@ convolution, which the counter does not know, counts as the convolution it gener
 (backward twice that), on the fast path its matrix product counts. ``ceiling_gflops``: a 2048²
 float32 matrix product at the same thread count, timed in the same run (best of before and
 after); ``fraction_of_ceiling`` = ``gflop / (ms / 1000) / ceiling``. ``targets_ms``: the target
-rendering alone (what the loss renders per step). Nothing is asserted. Writes
+rendering alone (what the loss renders per step). ``conv_share_fast`` (always measured, from
+``torch.profiler`` over one fast step after the timed ones): the share of that step's CPU time in
+oneDNN's convolution forward and backward (``aten::mkldnn_convolution``,
+``aten::convolution_backward``), the convolutions the fast path keeps after its rewrites;
+``bound_ratio`` = ``plain_ms / (fast_ms × conv_share_fast)``, the plain / fast ratio no path with
+those convolutions could pass even if everything else cost nothing. Nothing is asserted. Writes
 ``benchmarks/out/planar_train.json``.
 """
 from __future__ import annotations
@@ -98,6 +103,21 @@ def make_batch(batch: int, size: int, channels: int, seed: int = 0) -> tuple[tor
         size * (0.05 + 0.08 * torch.rand(batch, n, generator=g)),     # jaw
     ], -1)
     return img, rects
+
+
+CONV_OPS = ("aten::mkldnn_convolution", "aten::convolution_backward")
+
+
+def conv_share(stepper: "Stepper", steps: int = 2) -> float:
+    """Share of ``steps`` training steps' self CPU time spent in :data:`CONV_OPS` (torch.profiler)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(steps):
+            stepper.step()
+    times = {e.key: e.self_cpu_time_total for e in prof.key_averages()}
+    total = sum(times.values())
+    return sum(times.get(k, 0.0) for k in CONV_OPS) / total if total else float("nan")
 
 
 class Stepper:
@@ -195,6 +215,8 @@ def main(argv=None) -> dict:
             for path in ("plain", "fast"):
                 case["ms"][path].append(case["steppers"][path].timed())
     ceiling = max(ceiling_before, matmul_ceiling())
+    for case in cases:
+        case["conv_share"] = conv_share(case["steppers"]["fast"])
     rows = []
     for case in cases:
         plain, fast = statistics.median(case["ms"]["plain"]), statistics.median(case["ms"]["fast"])
@@ -206,10 +228,13 @@ def main(argv=None) -> dict:
             "fraction_of_ceiling_plain": round(case["gflop_plain"] / (plain / 1000) / ceiling, 4),
             "fraction_of_ceiling_fast": round(case["gflop_fast"] / (fast / 1000) / ceiling, 4),
             "targets_ms": round(case["targets_ms"], 2),
+            "conv_share_fast": round(case["conv_share"], 3),
+            "bound_ratio": round(plain / (fast * case["conv_share"]), 2) if case["conv_share"] > 0 else None,
         })
         print(f"{case['model']:32s} {case['size']:4d} px  plain {plain:8.1f} ms  fast {fast:8.1f} ms  "
               f"ratio {plain / fast:5.2f}  GFLOP {case['gflop_fast']:6.2f}  "
-              f"{100 * rows[-1]['fraction_of_ceiling_fast']:4.1f}% of ceiling  targets {case['targets_ms']:.1f} ms",
+              f"{100 * rows[-1]['fraction_of_ceiling_fast']:4.1f}% of ceiling  targets {case['targets_ms']:.1f} ms  "
+              f"convolutions {100 * case['conv_share']:.0f}% of the fast step (bound {rows[-1]['bound_ratio']}x)",
               flush=True)
     record = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "threads": args.threads,

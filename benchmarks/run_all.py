@@ -160,14 +160,18 @@ def _planar_train(rec: dict) -> list[str]:
              f"{rec.get('repeats')} steps per path, the two paths of a model timed one after the other; matrix-product "
              f"ceiling {_fmt(rec.get('ceiling_gflops'))} GFLOP/s; load average at the start {_fmt(m.get('load_average'))} "
              f"on {m.get('cpus')} CPUs.", "",
-             "| model | px | plain ms | fast ms | speed-up | speed-up (paired) | GFLOP plain / fast | % of ceiling plain / fast | targets ms |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| model | px | plain ms | fast ms | speed-up | speed-up (paired) | GFLOP plain / fast | % of ceiling plain / fast | targets ms "
+             "| convolutions, % of fast step | bound on speed-up |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rec.get("rows", []):
         lines.append(f"| {r['model']} | {r['size']} | {_fmt(r['plain_ms'])} | {_fmt(r['fast_ms'])} | {_fmt(r['ratio'])}× | "
                      f"{_fmt(r['ratio_paired'])}× | {_fmt(r['gflop_plain'])} / {_fmt(r['gflop_fast'])} | "
                      f"{100 * r['fraction_of_ceiling_plain']:.1f}% / {100 * r['fraction_of_ceiling_fast']:.1f}% | "
-                     f"{_fmt(r['targets_ms'])} |")
-    return lines + ["", "Every figure is in `benchmarks/out/planar_train.json`.", ""]
+                     f"{_fmt(r['targets_ms'])} | "
+                     + (f"{100 * r['conv_share_fast']:.0f}% | {_fmt(r['bound_ratio'])}× |" if "conv_share_fast" in r else "| |"))
+    return lines + ["", "Convolutions: the share of a fast step's CPU time in oneDNN's convolution forward and backward "
+                    "(torch.profiler); bound: plain ms / that time, the speed-up no path with those convolutions could pass.",
+                    "", "Every figure is in `benchmarks/out/planar_train.json`.", ""]
 
 
 def _tog_scaling(rec: dict) -> list[str]:
