@@ -23,6 +23,7 @@ import json
 import sys
 from pathlib import Path
 
+from zoo.stats import mean_interval
 from zoo.tog.plan_pipeline import family_markdown, paired_outcomes, summarise, summary_rows
 
 
@@ -77,9 +78,8 @@ def report(out: str, run_dirs: list[str], results: list[dict] | None = None, ext
 def _mean_sd(vals: list[float]) -> str:
     if not vals:
         return ""
-    m = sum(vals) / len(vals)
-    sd = (sum((v - m) ** 2 for v in vals) / (len(vals) - 1)) ** 0.5 if len(vals) > 1 else 0.0
-    return f"{m:.2f} ± {sd:.2f}"
+    st = mean_interval(vals)
+    return f"{st['mean']:.2f} ± {st['sd'] if st['n'] > 1 else 0.0:.2f}"
 
 
 def seeds(out: str, seed_dirs: list[str]) -> None:

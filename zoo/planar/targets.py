@@ -107,22 +107,21 @@ def band_members(rects: torch.Tensor, valid: torch.Tensor, height: int, width: i
     out = []
     for s in range(0, g, chunk):
         r = rects[:, s : s + chunk]
-        cx, cy, a = r[..., 0:1], r[..., 1:2], r[..., 2:3]
-        ax, ay = torch.cos(a), -torch.sin(a)
         if windowed:
+            cx, cy, a = r[..., 0:1], r[..., 1:2], r[..., 2:3]
+            ax, ay = torch.cos(a), -torch.sin(a)
             off = torch.arange(-radius, radius + 1, device=device)
             xs = torch.floor(cx).long() + off                                    # (B, C, S)
             ys = torch.floor(cy).long() + off
             dx, dy = xs.float() - cx, ys.float() - cy
             inimg = ((xs >= 0) & (xs < width))[..., None, :] & ((ys >= 0) & (ys < height))[..., :, None]
             pix = (ys[..., :, None] * width + xs[..., None, :])                   # (B, C, S, S)
+            u = (dx * ax)[..., None, :] + (dy * ay)[..., :, None]    # as rect_local_coords_grid, on the window
+            v = (-dx * ay)[..., None, :] + (dy * ax)[..., :, None]
         else:
-            dx = torch.arange(width, device=device, dtype=torch.float32) - cx     # (B, C, W)
-            dy = torch.arange(height, device=device, dtype=torch.float32) - cy    # (B, C, H)
+            u, v = (t.reshape(*t.shape[:-1], height, width) for t in rect_local_coords_grid(r, height, width))
             inimg = None
             pix = torch.arange(height * width, device=device).reshape(height, width)
-        u = (dx * ax)[..., None, :] + (dy * ay)[..., :, None]
-        v = (-dx * ay)[..., None, :] + (dy * ax)[..., :, None]
         wid, jaw = r[..., 3:4, None], r[..., 4:5, None]
         inside = (u.abs() <= wid * band / 2) & (v.abs() <= jaw / 2) & valid[:, s : s + chunk, None, None]
         if inimg is not None:
