@@ -57,6 +57,7 @@ claims:
 sizes:
   smoke: [trainer=debug, trainer.max_epochs=2, callbacks.plateau.min_epochs=1, callbacks.plateau.patience=2, data.n_train=8, data.n_val=4, data.n_test=4, data.batch_size=4, data.num_workers=0, data.image_size=64]
   # the 2-core protocol (configs/experiment/study_cpu.yaml: hard preset, 96 px, 800/500 scenes,
-  # 500 test scenes of test_seed 0, up to 15 epochs with a cosine schedule, batch-norm statistics
-  # re-estimated before each validation, plateau rule after epoch 8); run with OMP_NUM_THREADS=1 and --workers 2
+  # 500 test scenes of test_seed 0, up to 40 epochs with a cosine schedule, validation on a moving
+  # average of the weights with re-estimated batch-norm statistics, plateau rule after epoch 20);
+  # run with OMP_NUM_THREADS=1 and --workers 2
   cpu: [experiment=study_cpu]

@@ -64,6 +64,47 @@ def test_killed_worker_mid_study_then_rerun_completes_with_nothing_lost_or_repea
     assert not [t for t in trials if t.state.name == "RUNNING"]
 
 
+@pytest.mark.timeout(300)
+def test_ctrl_c_mid_grid_study_then_rerun_runs_the_interrupted_point_and_no_other_twice(tmp_path):
+    # a grid sampler counts a failed trial's point as visited: without the re-enqueue on resume the
+    # interrupted point would never run and the last trial would repeat a random finished point
+    space = {"model.optim.lr": {"type": "categorical", "choices": [0.001, 0.002, 0.003]}}
+    path = _spec(tmp_path, "intr", space=space, sampler={"type": "grid"}, trials=3)
+    storage = str(tmp_path / "intr.journal")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    worker = subprocess.Popen([sys.executable, "-m", "zoo", "sweep", str(path), "--storage", storage, "--worker", "0"],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.time() + 200
+        while time.time() < deadline:           # interrupt it while its second (or later) trial runs
+            time.sleep(0.3)
+            if Path(storage).exists():
+                states = _states(path, "intr")
+                if states.count("COMPLETE") >= 1 and "RUNNING" in states:
+                    break
+            assert worker.poll() is None, "the worker ended before it could be interrupted"
+        else:
+            pytest.fail("no trial was running within 200 s")
+        worker.send_signal(signal.SIGINT)
+        worker.wait(timeout=120)
+    finally:
+        if worker.poll() is None:
+            worker.kill()
+    failed = [t for t in _trials(path, "intr") if t.state.name == "FAIL"]
+    assert [t.user_attrs.get("error") for t in failed] == ["interrupted"]
+    lost = failed[0].params["model.optim.lr"]
+
+    assert main(["sweep", str(path), "--storage", storage]) == 0
+    trials = _trials(path, "intr")
+    done = [t for t in trials if t.state.name == "COMPLETE"]
+    assert sorted(t.params["model.optim.lr"] for t in done) == [0.001, 0.002, 0.003]      # every point once
+    retry = [t for t in done if t.user_attrs.get("retry_of") == failed[0].number]
+    assert len(retry) == 1 and retry[0].params["model.optim.lr"] == lost
+    assert main(["sweep", str(path), "--storage", storage]) == 0                         # a second resume adds nothing
+    assert len(_trials(path, "intr")) == len(trials)
+
+
 def _postgres_reachable(url: str) -> str | None:
     try:
         import psycopg

@@ -13,9 +13,10 @@
 #   training split (callbacks.precise_bn); checkpoints and the test hold the averaged weights; the
 #   plateau rule of callbacks=study (the last 3 validations within 1 point) may stop a run after
 #   epoch 20. The Gaussian-GCNN rows of the studies run at C = 8 (sweeps/*_seeds.yaml).
-# NOT YET SHOWN TO CONVERGE: this is the fourth protocol; see studies/gaussian_ablation/README.md
-# for the three before it and why each missed the rule (15 epochs, C = 16: the baseline was still
-# rising and swung 5 points between its last validations; a 0.998 moving average lagged 10 points).
+# The fourth protocol, and the first to meet the rule: every ablation trial stopped on it after
+# 20-27 epochs, 8-12 min each (studies/gaussian_ablation/README.md has the three before it and why
+# each missed: 15 epochs at C = 16 left the baseline rising and swinging 5 points between its last
+# validations; a 0.998 moving average lagged 10 points).
 #   python -m zoo fit experiment=study_cpu model=gaussian_gcnn model.dcn=false
 defaults:
   - override /data: synthetic_planar_hard

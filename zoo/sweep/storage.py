@@ -240,10 +240,14 @@ def _alive(pid: int) -> bool:
 
 
 def reap(study) -> None:
-    """Fail RUNNING trials whose worker is gone and queue them again.
+    """Fail RUNNING trials whose worker is gone and queue them again; queue interrupted trials again.
 
     RDB storages do this by heartbeat (``fail_stale_trials``); for local storages a trial whose
     worker process (on this host) no longer exists is failed at once and its parameters re-enqueued.
+    A trial stopped by Ctrl-C (failed with ``error: interrupted``) is re-enqueued once: a grid or
+    repeat sampler counts a failed trial's point as visited and would never draw it again, so a
+    study interrupted and resumed would otherwise end with that point missing and a random point
+    run twice instead.
     """
     import warnings
 
@@ -265,6 +269,11 @@ def reap(study) -> None:
                 continue
             if t.params:
                 study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
+    trials = study.get_trials(deepcopy=False)
+    retried = {t.user_attrs.get("retry_of") for t in trials}
+    for t in trials:
+        if t.state == TrialState.FAIL and t.user_attrs.get("error") == "interrupted" and t.params and t.number not in retried:
+            study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
 
 
 
