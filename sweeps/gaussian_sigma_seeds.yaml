@@ -5,6 +5,8 @@
 #   python -m zoo sweep report sweeps/gaussian_sigma_seeds.yaml size=cpu
 study: gaussian_sigma_seeds
 base: [model=gaussian_gcnn, model.channels=8, model.glff=false, model.ggt=true, model.dcn=false, callbacks=study, logger=csv, data.test_seed=0]
+# the 1/12 row (K = 18) is the ablation's +GGT row, same composed config and seeds: its trials are reused
+reuse: [gaussian_ablation_seeds]
 metric: val/acc
 direction: maximize
 test: true

@@ -116,6 +116,8 @@ def test_a_metric_no_trial_logs_stops_the_study_with_one_line(tmp_path, capsys):
     ({"space": {"model.optim.lr": {"type": "beta"}}}, "spec.space.model.optim.lr.type"),
     ({"trials": 0}, "spec.trials"),
     ({"sampler": {"type": "repeat", "configs": [], "seeds": [0]}}, "spec.sampler.configs"),
+    ({"reuse": "other"}, "spec.reuse"),
+    ({"reuse": ["bad"]}, "spec.reuse"),
 ])
 def test_bad_spec_is_one_line_error_naming_the_field(tmp_path, capsys, fields, key):
     base = {"space": {"model.optim.lr": {"type": "float", "low": 1e-4, "high": 1e-2}}, "sampler": {"type": "tpe"}}
@@ -141,6 +143,43 @@ def test_repeat_spec_grid_of_configs_and_seeds(tmp_path):
     spec = load_spec(path)
     assert spec.grid() == {"config": [0, 1], "seed": [0, 1, 2]} and spec.n_target() == 6
     assert spec.overrides()[-len(TINY):] == TINY
+
+
+@pytest.mark.timeout(240)
+def test_reuse_records_identical_trials_of_another_study_instead_of_running_them(tmp_path, capsys):
+    import csv
+
+    first = _spec(tmp_path, "first", sampler={"type": "repeat", "seeds": [0, 1],
+                                              "configs": [{"name": "slow", "model.optim.lr": 0.001}, {"name": "fast", "model.optim.lr": 0.01}]})
+    assert main(["sweep", str(first)]) == 0
+    before = {(t.params["config"], t.params["seed"]): t for t in _trials(first, "first")}
+    # the second study writes the shared configuration differently (the default NMS window spelt
+    # out, the learning rate in its base): the composed configs are equal, so those trials are reused
+    second = _spec(tmp_path, "second", base=["model=ggcnn", "model.optim.lr=0.001"], reuse=["first", "absent"],
+                   sampler={"type": "repeat", "seeds": [0, 1],
+                            "configs": [{"name": "same", "model.decoding.nms_window": 21}, {"name": "wider", "model.decoding.nms_window": 31}]})
+    capsys.readouterr()
+    assert main(["sweep", str(second)]) == 0
+    out = capsys.readouterr().out
+    assert "no study 'absent'" in out and "4 complete trials of study first" in out
+    trials = _trials(second, "second")
+    assert [t.state.name for t in trials] == ["COMPLETE"] * 4
+    for t in trials:
+        src = t.user_attrs.get("reused_from")
+        if t.params["config"] == 0:             # = first's "slow" at the same seed, not run again
+            orig = before[(0, t.params["seed"])]
+            assert src == {"study": "first", "trial": orig.number}
+            assert t.value == orig.value and t.user_attrs["run_dir"] == orig.user_attrs["run_dir"]
+            assert t.user_attrs["config"]["name"] == "same"                     # this study's name for it
+            assert not (tmp_path / "runs" / "second" / f"trial-{t.number:04d}").exists()
+        else:                                    # NMS 31 was never run: trained here
+            assert src is None and Path(t.user_attrs["run_dir"]).parent.name == "second"
+    assert main(["sweep", "report", str(second)]) == 0
+    md = (tmp_path / "reports" / "second" / "report.md").read_text()
+    assert "Reused: 2 trials" in md
+    with open(tmp_path / "reports" / "second" / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert sorted(r["reused_from"] for r in rows) == ["", ""] + sorted(f"first#{before[(0, s)].number}" for s in (0, 1))
 
 
 def test_shipped_specs_load(root):

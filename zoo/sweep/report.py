@@ -1,6 +1,7 @@
 """``zoo sweep report``: a study -> ``report.md`` (trials table, best configuration, tests), PNG plots
 and ``trials.csv`` (one row per trial: number, state, configuration, parameters, the metric,
-convergence, every final validation and test figure, run directory).
+convergence, every final validation and test figure, run directory, the trial of another study it
+reuses).
 
 Plots are drawn with matplotlib (Agg, :mod:`zoo.charts`): the optimisation history (metric per
 trial and the best so far) and, per parameter, parameter vs metric. Repeat and grid studies whose
@@ -67,6 +68,11 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
                   f"target {spec.n_target()} trials", ""]
     counts = {s.name: sum(t.state == s for t in trials) for s in TrialState}
     lines += ["States: " + ", ".join(f"{k.lower()} {v}" for k, v in counts.items() if v), ""]
+    reused = [t for t in trials if t.user_attrs.get("reused_from")]
+    if reused:
+        lines += [f"Reused: {len(reused)} trials are complete trials of another study with the same composed configuration "
+                  "(spec `reuse`), recorded here and not run again: " + ", ".join(
+                      f"{t.number} = {t.user_attrs['reused_from']['study']} #{t.user_attrs['reused_from']['trial']}" for t in reused) + ".", ""]
     lines += ["## Trials", "", "| number | " + " | ".join(params) + f" | {metric} | state |",
               "|---:|" + "---|" * len(params) + "---:|---|"]
     names = spec.config_names() if spec is not None and spec.sampler["type"] == "repeat" else None
@@ -146,7 +152,7 @@ def write_trials_csv(path: Path, trials, params: list[str], metric: str, value, 
             for k, v in (t.user_attrs.get(group) or {}).items():
                 if isinstance(v, (int, float)) and k not in scalars and k != metric:
                     scalars.append(k)
-    fields = ["number", "state", *params, metric, "converged", "stopped_epoch", "epochs", *scalars, "run_dir", "error"]
+    fields = ["number", "state", *params, metric, "converged", "stopped_epoch", "epochs", *scalars, "run_dir", "reused_from", "error"]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
@@ -157,7 +163,8 @@ def write_trials_csv(path: Path, trials, params: list[str], metric: str, value, 
                         metric: "" if v is None else f"{v:.6g}",
                         **{k: t.user_attrs.get(k, "") for k in ("converged", "stopped_epoch", "epochs")},
                         **{k: (f"{figures[k]:.6g}" if isinstance(figures.get(k), float) else figures.get(k, "")) for k in scalars},
-                        "run_dir": t.user_attrs.get("run_dir", ""), "error": t.user_attrs.get("error", "")})
+                        "run_dir": t.user_attrs.get("run_dir", ""), "error": t.user_attrs.get("error", ""),
+                        "reused_from": "{study}#{trial}".format(**t.user_attrs["reused_from"]) if t.user_attrs.get("reused_from") else ""})
     return path
 
 

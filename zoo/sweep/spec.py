@@ -11,7 +11,7 @@ __all__ = ["Spec", "load_spec", "find_spec", "trial_overrides", "override_value"
            "config_overrides", "test_column", "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
 
 FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb",
-          "test", "claims")
+          "test", "claims", "reuse")
 PARAM_TYPES = ("float", "int", "categorical")
 PARAM_FIELDS = {"type", "low", "high", "log", "step", "choices"}
 SAMPLERS = ("tpe", "grid", "repeat", "random")
@@ -39,6 +39,7 @@ class Spec:
     verb: str = "fit"
     test: bool = False
     claims: list[dict] = field(default_factory=list)
+    reuse: list[str] = field(default_factory=list)
 
     @property
     def root(self) -> Path:
@@ -221,9 +222,14 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
     if test and verb != "fit":
         raise _err("test", f"testing each trial's best checkpoint is for verb fit, the spec's verb is {verb!r}")
     claims = _check_claims(raw.get("claims"), sampler)
+    reuse = raw.get("reuse") or []
+    if not isinstance(reuse, list) or not all(isinstance(r, str) and r for r in reuse):
+        raise _err("reuse", f"expected a list of study names whose identical complete trials stand for this study's, got {reuse!r}")
+    if name in reuse:
+        raise _err("reuse", f"names the study itself ({name!r})")
     return Spec(path=path, study=name, base=_overrides(raw.get("base"), "base"), space=space, metric=metric,
                 direction=direction, sampler=dict(sampler), pruner=pruner, trials=trials, sizes=sizes, size=size,
-                extra=list(extra or []), verb=verb, test=test, claims=claims)
+                extra=list(extra or []), verb=verb, test=test, claims=claims, reuse=list(reuse))
 
 
 CLAIM_FIELDS = ("name", "a", "b", "metric", "margin")
