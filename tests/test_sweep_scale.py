@@ -27,30 +27,39 @@ def _states(path, study):
         return []
 
 
-@pytest.mark.timeout(300)
-def test_killed_worker_mid_study_then_rerun_completes_with_nothing_lost_or_repeated(tmp_path):
+def _grid_worker_stopped_mid_study(tmp_path, name: str, sig) -> tuple[Path, str]:
+    """A grid study of 3 points run by one worker process, sent ``sig`` while its second (or later)
+    trial runs; returns the spec path and the journal."""
     space = {"model.optim.lr": {"type": "categorical", "choices": [0.001, 0.002, 0.003]}}
-    path = _spec(tmp_path, "crash", space=space, sampler={"type": "grid"}, trials=3)
-    storage = str(tmp_path / "crash.journal")
+    path = _spec(tmp_path, name, space=space, sampler={"type": "grid"}, trials=3)
+    storage = str(tmp_path / f"{name}.journal")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # SIGINT at its default even where the suite runs in the background (nohup ... &), which ignores it
     worker = subprocess.Popen([sys.executable, "-m", "zoo", "sweep", str(path), "--storage", storage, "--worker", "0"],
-                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.time() + 200
-        while time.time() < deadline:           # kill it while its second (or later) trial runs
+        while time.time() < deadline:
             time.sleep(0.3)
             if Path(storage).exists():
-                states = _states(path, "crash")
+                states = _states(path, name)
                 if states.count("COMPLETE") >= 1 and "RUNNING" in states:
                     break
-            assert worker.poll() is None, "the worker ended before it could be killed"
+            assert worker.poll() is None, "the worker ended before the signal"
         else:
             pytest.fail("no trial was running within 200 s")
-        worker.send_signal(signal.SIGKILL)
-        worker.wait()
+        worker.send_signal(sig)
+        worker.wait(timeout=120)
     finally:
         if worker.poll() is None:
             worker.kill()
+    return path, storage
+
+
+@pytest.mark.timeout(300)
+def test_killed_worker_mid_study_then_rerun_completes_with_nothing_lost_or_repeated(tmp_path):
+    path, storage = _grid_worker_stopped_mid_study(tmp_path, "crash", signal.SIGKILL)
     before = {t.number: (t.params["model.optim.lr"], t.datetime_complete) for t in _trials(path, "crash") if t.state.name == "COMPLETE"}
     assert "RUNNING" in _states(path, "crash")                   # the killed trial is left running ...
 
@@ -68,29 +77,7 @@ def test_killed_worker_mid_study_then_rerun_completes_with_nothing_lost_or_repea
 def test_ctrl_c_mid_grid_study_then_rerun_runs_the_interrupted_point_and_no_other_twice(tmp_path):
     # a grid sampler counts a failed trial's point as visited: without the re-enqueue on resume the
     # interrupted point would never run and the last trial would repeat a random finished point
-    space = {"model.optim.lr": {"type": "categorical", "choices": [0.001, 0.002, 0.003]}}
-    path = _spec(tmp_path, "intr", space=space, sampler={"type": "grid"}, trials=3)
-    storage = str(tmp_path / "intr.journal")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    worker = subprocess.Popen([sys.executable, "-m", "zoo", "sweep", str(path), "--storage", storage, "--worker", "0"],
-                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    try:
-        deadline = time.time() + 200
-        while time.time() < deadline:           # interrupt it while its second (or later) trial runs
-            time.sleep(0.3)
-            if Path(storage).exists():
-                states = _states(path, "intr")
-                if states.count("COMPLETE") >= 1 and "RUNNING" in states:
-                    break
-            assert worker.poll() is None, "the worker ended before it could be interrupted"
-        else:
-            pytest.fail("no trial was running within 200 s")
-        worker.send_signal(signal.SIGINT)
-        worker.wait(timeout=120)
-    finally:
-        if worker.poll() is None:
-            worker.kill()
+    path, storage = _grid_worker_stopped_mid_study(tmp_path, "intr", signal.SIGINT)
     failed = [t for t in _trials(path, "intr") if t.state.name == "FAIL"]
     assert [t.user_attrs.get("error") for t in failed] == ["interrupted"]
     lost = failed[0].params["model.optim.lr"]
