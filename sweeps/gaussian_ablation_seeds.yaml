@@ -36,6 +36,9 @@ claims:
   # (b) GGT alone degrades more slowly as IoU tightens
   - {name: "(b) GGT helps at IoU 0.45", a: ggt, b: baseline, metric: iou_0.45}
   - {name: "(b) GGT helps at IoU 0.25", a: ggt, b: baseline, metric: iou_0.25}
+  # ... and directly: the share of images right at IoU 0.25 but wrong at 0.45 is smaller with GGT
+  - {name: "(b) GGT drops less from IoU 0.25 to 0.45", a: ggt, b: baseline, metric: drop_0.25_0.45}
+  - {name: "(b) GLFF+GGT drops less than GLFF", a: glff_ggt, b: glff, metric: drop_0.25_0.45}
   # the fix of GGT's lag (chosen on validation data) on the test split
   - {name: "GGT cross-entropy > GGT Smooth-L1, IoU 0.25", a: ggt, b: ggt_smoothl1, metric: iou_0.25}
   - {name: "GGT cross-entropy > GGT Smooth-L1, IoU 0.45", a: ggt, b: ggt_smoothl1, metric: iou_0.45}

@@ -121,7 +121,8 @@ def _study(tmp_path: Path):
         "sampler": {"type": "repeat", "seeds": [0, 1, 2],
                     "configs": [{"name": "base", "model.glff": False}, {"name": "plus", "model.glff": True}]},
         "claims": [{"name": "plus helps", "a": "plus", "b": "base", "metric": "iou_0.25"},
-                   {"a": "plus", "b": "base", "metric": "iou_0.45"}],
+                   {"a": "plus", "b": "base", "metric": "iou_0.45"},
+                   {"name": "plus drops less", "a": "plus", "b": "base", "metric": "drop_0.25_0.45"}],
         "sizes": {"smoke": []}}))
     study = optuna.create_study(study_name="fake", direction="maximize")
     dists = {"config": CategoricalDistribution([0, 1]), "seed": CategoricalDistribution([0, 1, 2])}
@@ -180,6 +181,15 @@ def test_report_tables_of_a_hand_made_seed_study(tmp_path):
     assert c25[8] == f"{2 * 0.5 ** 9:.3f} (9/0)"
     assert c25[9] == ("supported (a > b)" if boot["p"] < 0.05 else "not shown (p ≥ 0.05)")
     assert claims[2][0] == "plus vs base" and claims[2][3] == "iou_0.45" and claims[2][4:6] == ["30.0", "16.7"]
+    # right at IoU 0.25, wrong at 0.45: base 3 + 4 + 6 of 30 images, plus 5 + 7 + 6: plus drops more
+    drop = claims[3]
+    assert drop[:6] == ["plus drops less", "plus", "base", "drop_0.25_0.45", "60.0", "43.3"]
+    D = {k: np.array([[int(i in RIGHT[k][s][0] and i not in RIGHT[k][s][1]) for i in range(10)] for s in (0, 1, 2)])
+         for k in ("plus", "base")}
+    boot = paired_bootstrap(D["plus"], D["base"], n_boot=10000, seed=0)
+    assert drop[6] == f"{100 * boot['diff']:+.1f} [{100 * boot['lo']:+.1f}, {100 * boot['hi']:+.1f}]" and drop[6].startswith("+16.7")
+    assert drop[9] == ("contradicted (b drops less)" if boot["p"] < 0.05 else "not shown (p ≥ 0.05)")
+    assert "such a claim says that a drops less than b" in md
 
     pairs = _table(md, "## Paired comparisons at IoU 0.25")
     assert pairs[1][:2] == ["base", "plus"] and pairs[1][2].startswith("-30.0")
@@ -270,3 +280,14 @@ def test_report_without_a_simulation_file_has_no_simulation_table(tmp_path):
 
     study, spec_path = _study(tmp_path)
     assert "## Simulated grasp success" not in write_report(study, tmp_path / "report", load_spec(spec_path)).read_text()
+
+
+@pytest.mark.parametrize("metric, column", [
+    ("iou_0.25", "acc_iou25"), ("iou_0.45", "acc_iou45"), ("angle_15", "acc_iou25_ang15"),
+    ("iou_0.30_angle_15", "acc_iou30_ang15"), ("acc_iou35", "acc_iou35"),
+    ("drop_0.25_0.45", "drop:acc_iou25:acc_iou45"), ("drop_0.45_0.25", None), ("drop_0.25", None), ("map", None),
+])
+def test_claim_metrics_name_their_test_items_columns(metric, column):
+    from zoo.sweep.spec import test_column
+
+    assert test_column(metric) == column

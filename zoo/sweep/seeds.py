@@ -153,17 +153,28 @@ def _converged(ts) -> str:
     return "n/a" if not known else f"{sum(bool(v) for v in known)}/{len(known)}"
 
 
+def _column(items: dict, column: str):
+    """A per-image 0/1 column of a trial's items: ``acc_...`` as read, or ``drop:LOW:HIGH`` (right at
+    the looser threshold, wrong at the tighter: ``LOW − HIGH``); ``None`` when a column is absent."""
+    if column.startswith("drop:"):
+        _, lo, hi = column.split(":")
+        return items[lo] - items[hi] if lo in items and hi in items else None
+    return items.get(column)
+
+
 def _compare(rows_items: dict, a: str, b: str, column: str) -> dict | None:
     """Bootstrap + seed-matched McNemar of rows ``a`` and ``b`` on ``column``; ``None`` without items."""
     ia, ib = rows_items.get(a) or {}, rows_items.get(b) or {}
-    if not ia or not ib or any(column not in it for it in (*ia.values(), *ib.values())):
+    ca = {s: _column(it, column) for s, it in ia.items()}
+    cb = {s: _column(it, column) for s, it in ib.items()}
+    if not ca or not cb or any(v is None for v in (*ca.values(), *cb.values())):
         return None
-    A = np.stack([ia[s][column] for s in sorted(ia)])
-    B = np.stack([ib[s][column] for s in sorted(ib)])
+    A = np.stack([ca[s] for s in sorted(ca)])
+    B = np.stack([cb[s] for s in sorted(cb)])
     boot = paired_bootstrap(A, B, n_boot=N_BOOT, seed=0)
     res = {"acc_a": float(A.mean()), "acc_b": float(B.mean()), **boot}
     try:
-        mc = mcnemar_seed_matched({s: ia[s][column] for s in ia}, {s: ib[s][column] for s in ib})
+        mc = mcnemar_seed_matched(ca, cb)
         res.update(mcnemar_p=mc["p"], a_only=mc["a_only"], b_only=mc["b_only"], seeds=mc["seeds"])
     except Exception:                   # no seed in common: the bootstrap (seed means) still compares them
         res.update(mcnemar_p=math.nan, a_only=None, b_only=None, seeds=[])
@@ -238,10 +249,18 @@ def seed_study_section(spec, complete, out_dir: Path) -> list[str]:
                 if r is None:
                     lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | | | | | | not compared: a row has no tested trial |")
                     continue
+                verdict = claim_verdict(r, c.get("margin"))
+                if col.startswith("drop:"):      # lower is better: the verdict of b − a
+                    flipped = {**r, "diff": -r["diff"], "lo": -r["hi"], "hi": -r["lo"]}
+                    verdict = claim_verdict(flipped, c.get("margin")).replace("(a > b)", "(a drops less)") \
+                        .replace("(b > a)", "(b drops less)").replace("a − b", "b − a")
                 lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | {_pct(r['acc_a'])} | {_pct(r['acc_b'])} | "
                              f"{100 * r['diff']:+.1f} [{100 * r['lo']:+.1f}, {100 * r['hi']:+.1f}] | {_p(r['p'])} | "
-                             f"{_mcnemar_cell(r)} | {claim_verdict(r, c.get('margin'))} |")
+                             f"{_mcnemar_cell(r)} | {verdict} |")
             lines.append("")
+            if any(str(test_column(c["metric"])).startswith("drop:") for c in spec.claims):
+                lines += ["`drop_X_Y`: the share of test images whose top-1 grasp is right at IoU X but wrong at IoU Y "
+                          "(%, lower is better); such a claim says that a drops less than b.", ""]
         names = [k for k, _ in rows if items.get(k)]
         if len(names) >= 2:
             lines += ["## Paired comparisons at IoU 0.25", "", method if not spec.claims else "As for the claims.", "",

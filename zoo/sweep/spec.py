@@ -265,7 +265,7 @@ def _check_claims(raw, sampler: dict) -> list[dict]:
         metric = c.get("metric", "iou_0.25")
         if not isinstance(metric, str) or (test_column(metric) is None and metric not in TOG_CLAIM_METRICS):
             raise _err(f"claims[{i}].metric", f"expected a test metric such as iou_0.25, iou_0.45, angle_15, "
-                                              f"acc_iou25_ang15 or instance_map, got {metric!r}")
+                                              f"acc_iou25_ang15, drop_0.25_0.45 or instance_map, got {metric!r}")
         margin = c.get("margin")
         if margin is not None and (isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < math.inf):
             raise _err(f"claims[{i}].margin", f"expected a number >= 0 (a ≥ b − margin), got {margin!r}")
@@ -280,9 +280,16 @@ def test_column(metric: str) -> str | None:
     """A claim's metric -> the column of ``test_items.csv`` (``None`` if it names none).
 
     ``iou_0.25`` .. (IoU threshold, angle 30°) -> ``acc_iou25``; ``angle_15`` (IoU 0.25) ->
-    ``acc_iou25_ang15``; ``iou_0.30_angle_15`` -> ``acc_iou30_ang15``; a column name is itself."""
+    ``acc_iou25_ang15``; ``iou_0.30_angle_15`` -> ``acc_iou30_ang15``; a column name is itself.
+    ``drop_0.25_0.45`` (how a row degrades as the IoU threshold tightens) -> ``drop:acc_iou25:acc_iou45``:
+    per image, right at IoU 0.25 but wrong at 0.45 (lower is better; a claim on it says that ``a``
+    drops less than ``b``)."""
     import re
 
+    m = re.fullmatch(r"drop_(0?\.\d+)_(0?\.\d+)", metric)
+    if m:
+        lo, hi = (test_column(f"iou_{g}") for g in m.groups())
+        return f"drop:{lo}:{hi}" if lo and hi and float(m.group(1)) < float(m.group(2)) else None
     m = re.fullmatch(r"acc_iou(\d{2})(?:_ang(\d{1,2}))?", metric)
     if m:
         return metric
