@@ -37,7 +37,7 @@ whose buffers the previous model's calls have just evicted from the caches. The 
 freed memory for reuse (:func:`zoo.planar.fast.retain_freed_memory`, as ``zoo predict`` and
 ``zoo simulate`` do); ``--allocator glibc`` measures the C library's defaults instead, under which
 every large feature map is mapped afresh per call. Writes ``benchmarks/out/planar_latency.json`` and
-``benchmarks/out/planar_latency.png`` (OpenCV), and prints the issue's targets as met / not met.
+``benchmarks/out/planar_latency.png`` (matplotlib), and prints the issue's targets as met / not met.
 """
 from __future__ import annotations
 
@@ -266,68 +266,24 @@ def evaluate_targets(res: dict, ceiling: float) -> dict:
 
 def draw_chart(record: dict, path: Path) -> None:
     """Per device: ms per image (fast vs train, forward / pipeline, batch 1 / 16) and GFLOP/s at
-    batch 16 against the matmul ceiling."""
-    series = [("batch1", "train", "forward_ms_per_image", "train fwd b1", (200, 200, 200)),
-              ("batch1", "fast", "forward_ms_per_image", "fast fwd b1", (180, 119, 31)),
-              ("batch1", "train", "pipeline_ms_per_image", "train pipe b1", (160, 160, 160)),
-              ("batch1", "fast", "pipeline_ms_per_image", "fast pipe b1", (232, 199, 174)),
-              ("batch16", "train", "forward_ms_per_image", "train fwd b16", (120, 120, 120)),
-              ("batch16", "fast", "forward_ms_per_image", "fast fwd b16", (14, 127, 255))]
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    panel_h, left, right, top, bottom, group_w = 360, 70, 20, 50, 80, 130
+    batch 16 against the matmul ceiling (matplotlib, :func:`zoo.charts.bars`)."""
+    from zoo.charts import bars
+
+    times = [("batch1", "train", "forward_ms_per_image", "train fwd b1"), ("batch1", "fast", "forward_ms_per_image", "fast fwd b1"),
+             ("batch1", "train", "pipeline_ms_per_image", "train pipe b1"), ("batch1", "fast", "pipeline_ms_per_image", "fast pipe b1"),
+             ("batch16", "train", "forward_ms_per_image", "train fwd b16"), ("batch16", "fast", "forward_ms_per_image", "fast fwd b16")]
+    rates = [("batch16", "train", "gflops_per_s", "train b16"), ("batch16", "fast", "gflops_per_s", "fast b16")]
     panels = []
     for device, res in record["results"].items():
         names = list(res)
-        width = left + right + group_w * len(names)
-        for panel in ("ms", "gflops"):
-            img = np.full((panel_h, width, 3), 255, np.uint8)
-            if panel == "ms":
-                vals = {(n, s[3]): res[n][s[0]][s[1]][s[2]] for n in names for s in series}
-                labels = series
-                title = f"{device}: ms per image (min of repeats), lower is better"
-            else:
-                labels = [("batch16", "train", "gflops_per_s", "train b16", (160, 160, 160)),
-                          ("batch16", "fast", "gflops_per_s", "fast b16", (14, 127, 255))]
-                vals = {(n, s[3]): res[n][s[0]][s[1]][s[2]] for n in names for s in labels}
-                title = f"{device}: achieved GFLOP/s at batch 16; line = matmul ceiling {record['ceiling_gflops'][device]:.0f}, dashed = 50%"
-            ceiling = record["ceiling_gflops"][device]
-            vmax = max(max(vals.values()), ceiling if panel == "gflops" else 0) * 1.1
-            plot_h = panel_h - top - bottom
-            base = top + plot_h
-            cv2.putText(img, title, (left, 25), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-            cv2.line(img, (left, base), (width - right, base), (0, 0, 0), 1)
-            cv2.line(img, (left, top), (left, base), (0, 0, 0), 1)
-            mag = 10 ** np.floor(np.log10(vmax / 4))
-            step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= vmax / 5)
-            for t in np.arange(0, vmax, step):
-                y = int(base - t / vmax * plot_h)
-                cv2.line(img, (left - 4, y), (left, y), (0, 0, 0), 1)
-                cv2.putText(img, f"{t:g}", (5, y + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-            if panel == "gflops":
-                for frac, thick in ((1.0, 2), (0.5, 1)):
-                    y = int(base - frac * ceiling / vmax * plot_h)
-                    for x0 in range(left, width - right, 12 if frac < 1 else 10000):
-                        cv2.line(img, (x0, y), (min(x0 + (6 if frac < 1 else 10000), width - right), y), (0, 0, 200), thick)
-            bar_w = (group_w - 20) // len(labels)
-            for i, name in enumerate(names):
-                gx = left + 10 + i * group_w
-                for j, s in enumerate(labels):
-                    v = vals[(name, s[3])]
-                    x = gx + j * bar_w
-                    cv2.rectangle(img, (x, int(base - v / vmax * plot_h)), (x + bar_w - 2, base), s[4], -1)
-                for li, part in enumerate(name.replace("gaussian_gcnn:", "G-GCNN ").split(" ")):
-                    cv2.putText(img, part, (gx, base + 18 + 16 * li), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
-            lx = left
-            for s in labels:
-                cv2.rectangle(img, (lx, panel_h - 22), (lx + 14, panel_h - 8), s[4], -1)
-                cv2.putText(img, s[3], (lx + 18, panel_h - 10), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
-                lx += 40 + 9 * len(s[3])
-            panels.append(img)
-    width = max(p.shape[1] for p in panels)
-    img = np.concatenate([np.pad(p, ((0, 0), (0, width - p.shape[1]), (0, 0)), constant_values=255) for p in panels])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), img):
-        raise OSError(f"could not write {path}")
+        groups = [n.replace("gaussian_gcnn:", "G-GCNN ") for n in names]
+        ceiling = record["ceiling_gflops"][device]
+        panels.append((f"{device}: ms per image (min of repeats), lower is better", groups,
+                       {s[3]: [res[n][s[0]][s[1]][s[2]] for n in names] for s in times}, []))
+        panels.append((f"{device}: achieved GFLOP/s at batch 16", groups,
+                       {s[3]: [res[n][s[0]][s[1]][s[2]] for n in names] for s in rates},
+                       [(ceiling, f"matmul ceiling {ceiling:.0f}", "-"), (ceiling / 2, "50% of it", "--")]))
+    bars(path, "", ["ms per image", "GFLOP/s"] * len(record["results"]), panels)
 
 
 def main() -> None:

@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
-__all__ = ["scatter", "curves"]
+__all__ = ["scatter", "curves", "bars", "matrix"]
 
 SIZE = (6.4, 4.2)       # inches at DPI
 DPI = 100
@@ -109,4 +109,68 @@ def curves(path, title: str, xlabel: str, ylabel: str,
             ax.set_ylim(*ylim)
         if series:
             ax.legend(loc="best", fontsize="small")
+    return _save(fig, path)
+
+
+def bars(path, title: str, ylabel: str | Sequence[str],
+         panels: Sequence[tuple[str, Sequence[str], Mapping[str, Sequence[float]], Sequence[tuple[float, str, str]]]]) -> Path:
+    """Grouped bars in one or more stacked panels ``[(panel title, groups, series, hlines)]``: one
+    group of bars per ``groups`` entry, one bar per ``series`` label (``{label: one value per
+    group}``), and ``hlines`` ``(y, label, linestyle)`` across the panel (e.g. a ceiling); ``ylabel``
+    is one label for every panel or one per panel. Values that are missing or not finite draw no bar."""
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    panels = list(panels)
+    width = max(SIZE[0], 1.1 * max(len(g) for _, g, _, _ in panels) + 2)
+    fig = Figure(figsize=(width, SIZE[1] * len(panels)), dpi=DPI, layout="constrained")
+    axes = fig.subplots(len(panels), 1, squeeze=False)[:, 0]
+    ylabels = [ylabel] * len(panels) if isinstance(ylabel, str) else list(ylabel)
+    for ax, (name, grp, ser, lines), yl in zip(axes, panels, ylabels):
+        k = max(1, len(ser))
+        w = 0.8 / k
+        x = np.arange(len(grp), dtype=float)
+        for i, (label, vals) in enumerate(ser.items()):
+            v = np.array([float(t) if _finite(t) else np.nan for t in vals])
+            ok = np.isfinite(v)
+            ax.bar(x[ok] + (i - (k - 1) / 2) * w, v[ok], w, label=label, color=f"C{i % 10}")
+        for y, label, style in lines:
+            ax.axhline(float(y), color="tab:red", linestyle=style, linewidth=1.2, label=label)
+        ax.set_xticks(x, [str(g) for g in grp], rotation=20 if len(grp) > 4 else 0, ha="right" if len(grp) > 4 else "center")
+        ax.set_ylabel(yl)
+        if name:
+            ax.set_title(name)
+        ax.grid(True, axis="y", alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize="small")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path)
+
+
+def matrix(path, values, row_labels: Sequence[str], col_labels: Sequence[str], title: str = "",
+           xlabel: str = "predicted", ylabel: str = "true") -> Path:
+    """A matrix of counts (e.g. a confusion matrix, rows true, columns predicted): cells shaded by
+    their share of the row, each cell's count written in it."""
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    m = np.asarray(values, float)
+    rows = m.sum(1, keepdims=True)
+    frac = np.where(rows > 0, m / np.maximum(rows, 1), 0.0)
+    n_r, n_c = m.shape
+    fig = Figure(figsize=(max(4.0, 0.55 * n_c + 2.5), max(3.5, 0.5 * n_r + 2)), dpi=DPI, layout="constrained")
+    ax = fig.subplots()
+    im = ax.imshow(frac, cmap="Blues", vmin=0.0, vmax=1.0)
+    for i in range(n_r):
+        for j in range(n_c):
+            ax.text(j, i, f"{int(m[i, j])}" if float(m[i, j]).is_integer() else f"{m[i, j]:.2g}", ha="center", va="center",
+                    fontsize="small", color="white" if frac[i, j] > 0.6 else "black")
+    ax.set_xticks(range(n_c), [str(c) for c in col_labels], rotation=45 if n_c > 4 else 0, ha="right" if n_c > 4 else "center")
+    ax.set_yticks(range(n_r), [str(r) for r in row_labels])
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    fig.colorbar(im, ax=ax, label="share of the row")
+    if title:
+        ax.set_title(title)
     return _save(fig, path)

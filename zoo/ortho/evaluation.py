@@ -42,30 +42,9 @@ def evaluate_knn(features: np.ndarray, labels: np.ndarray, partitions, k: int, n
 
 
 def draw_confusion(conf: np.ndarray, classes, path: str | Path, title: str = "") -> Path:
-    """Confusion matrix (rows true, columns predicted) as a PNG: row-normalised shading, counts in cells."""
-    import cv2
+    """Confusion matrix (rows true, columns predicted) as a PNG (matplotlib, :func:`zoo.charts.matrix`):
+    row-normalised shading, counts in cells."""
+    from zoo.charts import matrix
 
     conf = np.asarray(conf)
-    c = len(conf)
-    cell, left, top = 44, 90, 70
-    img = np.full((top + c * cell + 20, left + c * cell + 20, 3), 255, np.uint8)
-    rows = conf.sum(1, keepdims=True)
-    frac = np.where(rows > 0, conf / np.maximum(rows, 1), 0.0)
-    font = cv2.FONT_HERSHEY_SIMPLEX
-    cv2.putText(img, title[:80], (5, 18), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, "predicted ->", (left, 36), font, 0.4, (60, 60, 60), 1, cv2.LINE_AA)
-    for i in range(c):
-        name = str(classes[i])[:10]
-        cv2.putText(img, name, (4, top + i * cell + cell // 2 + 4), font, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.putText(img, name[:5], (left + i * cell + 3, top - 8), font, 0.33, (0, 0, 0), 1, cv2.LINE_AA)
-        for j in range(c):
-            shade = int(255 * (1 - frac[i, j]))
-            x0, y0 = left + j * cell, top + i * cell
-            cv2.rectangle(img, (x0, y0), (x0 + cell, y0 + cell), (255, shade, shade), -1)
-            cv2.rectangle(img, (x0, y0), (x0 + cell, y0 + cell), (180, 180, 180), 1)
-            colour = (255, 255, 255) if frac[i, j] > 0.6 else (0, 0, 0)
-            cv2.putText(img, str(int(conf[i, j])), (x0 + 8, y0 + cell // 2 + 5), font, 0.42, colour, 1, cv2.LINE_AA)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), img)
-    return path
+    return matrix(path, conf, [str(c) for c in classes], [str(c) for c in classes], title=title[:80])
