@@ -81,8 +81,8 @@ def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 
     storage = open_storage(storage_url)
     study = open_study(spec, storage)
     target = spec.n_target()
-    failures = ran = 0
-    reusable = reuse_index(spec, storage_url, runner, log) if spec.reuse else {}
+    failures = ran = reused = 0
+    quiet = lambda *a, **k: None        # noqa: E731 - the index is logged once, then refreshed quietly
     while failures < STALL_FAILURES:
         with study_lock(spec, storage, storage_url):
             reap(study)
@@ -91,11 +91,14 @@ def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 
                 break
             trial = study.ask()
             trial.set_user_attr("worker", {"host": socket.gethostname(), "pid": os.getpid()})
+        # rebuilt for each trial: trials of the other studies completed since are found too
+        reusable = reuse_index(spec, storage_url, runner, log if ran == 0 and not reused else quiet) if spec.reuse else {}
         if reusable:
             source = reusable.get(config_key(runner, trial_setup(spec, trial, runner)[0]))
             if source is not None:
                 value = reuse_trial(spec, trial, runner, *source)
                 study.tell(trial, value)
+                reused += 1
                 log(f"trial {trial.number}: the same configuration as trial {source[1].number} of study {source[0]}, "
                     f"reused: {spec.metric} = {value:.4f}")
                 continue
