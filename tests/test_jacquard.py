@@ -198,5 +198,7 @@ def test_fit_and_test_on_jacquard_with_object_split_and_jacquard_output(jacquard
         g = read_jacquard_grasps(p)
         assert ((g[:, :2] >= -50) & (g[:, :2] <= 306)).all()      # original (256-pixel) image coordinates
     # the data come from the run (Jacquard) unless told otherwise: on other data the writer is refused
-    assert main(["test", f"ckpt={run / 'checkpoints' / 'last.ckpt'}", "data=synthetic_planar", "+jacquard_output=x"]) == 2
+    refused = tmp_path / "refused"
+    assert main(["test", f"ckpt={run / 'checkpoints' / 'last.ckpt'}", "data=synthetic_planar", f"+jacquard_output={refused}"]) == 2
     assert "jacquard_output: writes Jacquard grasp files, needs data=jacquard" in capsys.readouterr().err
+    assert not refused.exists()
