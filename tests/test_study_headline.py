@@ -1,0 +1,57 @@
+"""studies/gaussian_ablation/headline.py: the README's headline table read from a study's report.md."""
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+REPORT = """# Study x
+
+## Test accuracy over seeds
+
+Test accuracy (%) ...
+
+| configuration | seeds | converged | IoU 0.25 | IoU 0.30 | IoU 0.35 | IoU 0.40 | IoU 0.45 | IoU 0.25, 15° |
+|---|---:|---:|---:|---:|---:|---:|---:|---:|
+| baseline | 3 | 3/3 | 80.1 ± 1.0 [77.6, 82.6] | 1 | 1 | 1 | 60.2 ± 2.0 [55.2, 65.2] | 70.0 ± 0.5 [68.8, 71.2] |
+| glff | 2 | 1/2 | 81.0 ± 0.0 [81.0, 81.0] | 1 | 1 | 1 | 61.0 ± 0.0 [61.0, 61.0] | 71.0 ± 0.0 [71.0, 71.0] |
+
+Not converged: trial 4.
+
+## Simulated grasp success
+
+| configuration | seeds | scenes | rectangle acc. | sim. success | geometric pass | FP: sim. fail | FP: geometry fail | rect. correct → sim. fail |
+|---|---:|---:|---:|---:|---:|---:|---:|---:|
+| glff | 2 | 60 | 50.0 ± 1.0 | 40.0 ± 2.0 | 45.0 | 10.0 | 5.0 | 3/30 |
+
+## Curves
+"""
+
+
+@pytest.fixture(scope="module")
+def headline():
+    spec = importlib.util.spec_from_file_location("ablation_headline", ROOT / "studies" / "gaussian_ablation" / "headline.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_headline_takes_the_reports_numbers_and_renames_rows(headline, tmp_path):
+    p = tmp_path / "report.md"
+    p.write_text(REPORT)
+    lines = headline.headline(p, {"+GLFF": "glff"}).splitlines()
+    assert lines[0] == "| row | seeds (converged) | IoU 0.25 | IoU 0.45 | IoU 0.25, 15° | sim. success | rect. correct → sim. fail |"
+    assert lines[2] == "| baseline | 3 (3/3) | 80.1 ± 1.0 | 60.2 ± 2.0 | 70.0 ± 0.5 | n/a | n/a |"
+    assert lines[3] == "| +GLFF | 2 (1/2) | 81.0 ± 0.0 | 61.0 ± 0.0 | 71.0 ± 0.0 | 40.0 ± 2.0 | 3/30 |"
+    assert len(lines) == 4
+
+
+def test_headline_without_simulation_and_of_a_report_without_the_table(headline, tmp_path):
+    p = tmp_path / "report.md"
+    p.write_text(REPORT.split("## Simulated")[0])
+    lines = headline.headline(p, {}).splitlines()
+    assert "sim. success" not in lines[0] and lines[2].startswith("| baseline | 3 (3/3) | 80.1 ± 1.0 |")
+    p.write_text("# nothing\n")
+    with pytest.raises(SystemExit, match="no 'Test accuracy over seeds' table"):
+        headline.headline(p, {})
