@@ -7,10 +7,13 @@
 # read from its journal next to SPEC (SPEC_DIR/STUDY.journal) and its runs from SPEC_DIR/runs/STUDY.
 #  1. the report (zoo sweep report SPEC size=cpu), into SPEC_DIR/reports/STUDY/;
 #  sim: 2. every trial's tested checkpoint (the best by validation) in the PyBullet false-positive
-#          check (zoo simulate mode=false_positives, 30 single-object scenes each; the checkpoints
-#          split over SIM_JOBS=2 processes), into the report's sim/ folder, and 3. the report again, now with the simulated success beside each row;
-#  breakdown: 4. why each row misses on the validation split (breakdown.py, every row);
-#  (SIM_ARGS: more zoo simulate overrides, e.g. false_positives.scenes=10)
+#          check (zoo simulate mode=false_positives, 30 single-object scenes each; SIM_JOBS=2
+#          processes), into each run's false_positives/ folder (kept: a rerun simulates only the
+#          runs without one), joined into the report's sim/false_positives.csv, and 3. the
+#          report again, now with the simulated success beside each row;
+#          (SIM_ARGS: more zoo simulate overrides, e.g. false_positives.scenes=10)
+#  breakdown: 4. why each row misses on the validation split (breakdown.py, every row; kept in
+#          each run's miss_breakdown.json);
 #  5. report.md, trials.csv, the PNG figures, sim/false_positives.csv and breakdown.csv into studies/DEST/.
 set -euo pipefail
 spec=$1; dest=studies/$2; shift 2
@@ -27,43 +30,45 @@ report=$root/reports/$study
 test -f "$journal" || { echo "publish.sh: no journal $journal (run the study first)" >&2; exit 1; }
 $py -m zoo sweep report "$spec" size=cpu --storage "$journal"
 if [ $sim = yes ]; then
-  # the tested checkpoints split over SIM_JOBS processes (one core each), their CSVs joined into sim/
+  # each run's tested checkpoint, simulated into RUN/false_positives/ unless done before (a rerun
+  # simulates only the runs finished since), over SIM_JOBS processes of one core; then joined
   jobs=${SIM_JOBS:-2}
-  rm -rf "$report"/sim "$report"/sim_part*
-  for i in $(seq 0 $((jobs - 1))); do
-    args=$($py - "$root/runs/$study" "$i" "$jobs" <<'PY'
+  todo=$($py - "$root/runs/$study" <<'PY'
 import sys
 from pathlib import Path
 from zoo.cli.simulate import _tested_checkpoint
-runs, i, n = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-ckpts = [_tested_checkpoint(m) for m in sorted(runs.glob("*/test_metrics.json"))][i::n]
-if ckpts:     # labelled by run folder, as with false_positives.runs_dir
-    print(f"false_positives.ckpts=[{','.join(ckpts)}] false_positives.labels=[{','.join(Path(c).parent.parent.name for c in ckpts)}]")
+for m in sorted(Path(sys.argv[1]).glob("*/test_metrics.json")):
+    if not (m.parent / "false_positives" / "false_positives.csv").is_file():
+        print(m.parent, _tested_checkpoint(m))
 PY
 )
-    if [ -n "$args" ]; then
-      # shellcheck disable=SC2086
-      $py -m zoo simulate mode=false_positives $args ${SIM_ARGS:-} run_dir="$report/sim_part$i" > "$report/sim_part$i.log" 2>&1 &
-    fi
+  pids=()
+  for i in $(seq 0 $((jobs - 1))); do
+    echo "$todo" | awk -v i=$i -v n=$jobs 'NF == 2 && (NR - 1) % n == i' | while read -r run ckpt; do
+      # labelled by run folder, as with false_positives.runs_dir
+      $py -m zoo simulate mode=false_positives "false_positives.ckpts=[$ckpt]" "false_positives.labels=[$(basename "$run")]" \
+          ${SIM_ARGS:-} run_dir="$run/false_positives" > "$run/false_positives.log" 2>&1 \
+        || { echo "publish.sh: simulation of $ckpt failed, see $run/false_positives.log" >&2; exit 1; }
+    done &
+    pids+=($!)
   done
-  wait
+  for p in "${pids[@]}"; do wait "$p"; done      # set -e: a failed simulation stops here
   mkdir -p "$report"/sim
-  $py - "$report" <<'PY'
+  $py - "$root/runs/$study" "$report/sim/false_positives.csv" <<'PY'
 import csv, sys
 from pathlib import Path
-report = Path(sys.argv[1])
 rows, fields = [], None
-for part in sorted(report.glob("sim_part*/false_positives.csv")):
+for part in sorted(Path(sys.argv[1]).glob("*/false_positives/false_positives.csv")):
     with open(part, newline="") as f:
         r = csv.DictReader(f)
         fields = fields or r.fieldnames
         rows += list(r)
 if not rows:
-    sys.exit(f"publish.sh: no simulation results under {report}/sim_part*/ (see {report}/sim_part*.log)")
-with open(report / "sim" / "false_positives.csv", "w", newline="") as f:
+    sys.exit(f"publish.sh: no simulation results under {sys.argv[1]}/*/false_positives/")
+with open(sys.argv[2], "w", newline="") as f:
     w = csv.DictWriter(f, fields)
     w.writeheader()
-    w.writerows(sorted(rows, key=lambda r: r["run_dir"]))
+    w.writerows(rows)
 print(f"publish.sh: {len(rows)} checkpoints simulated")
 PY
   $py -m zoo sweep report "$spec" size=cpu --storage "$journal"
