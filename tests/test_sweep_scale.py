@@ -123,3 +123,40 @@ def test_two_workers_share_a_postgresql_study(tmp_path):
     assert main(["sweep", "report", str(path), "--storage", PG_URL, "--study", study]) == 0
     assert (tmp_path / "reports" / study / "report.md").read_text().count("| COMPLETE |") == 4
     optuna.delete_study(study_name=study, storage=PG_URL)
+
+
+def test_reap_fails_and_requeues_a_trial_started_before_the_machine_booted(tmp_path, monkeypatch):
+    """After a reboot the same launch sequence hands out the same pids: a RUNNING trial whose recorded
+    worker pid is alive again (here pid 1) is still dead if it started before the boot."""
+    import socket
+
+    import optuna
+    from optuna.trial import TrialState
+
+    from zoo.sweep import storage as st
+
+    study = optuna.create_study(storage=st.open_storage(str(tmp_path / "s.journal")), study_name="s")
+    trial = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    trial.set_user_attr("worker", {"host": socket.gethostname(), "pid": 1})
+    started = study.trials[0].datetime_start.timestamp()
+    monkeypatch.setattr(st, "boot_time", lambda: started - 60)     # booted before it started: a live worker
+    st.reap(study)
+    assert [t.state for t in study.get_trials()] == [TrialState.RUNNING]
+    monkeypatch.setattr(st, "boot_time", lambda: started + 60)     # booted after it started: its worker is gone
+    st.reap(study)
+    trials = study.get_trials()
+    assert [t.state for t in trials] == [TrialState.FAIL, TrialState.WAITING]
+    assert trials[0].user_attrs["error"] == "worker 1 died" and trials[1].user_attrs["retry_of"] == 0
+    assert trials[1].system_attrs["fixed_params"] == trials[0].params       # queued with the same point
+    monkeypatch.setattr(st, "boot_time", lambda: None)              # unknown boot time: the pid alone decides
+    st.reap(study)
+    assert len(study.get_trials()) == 2
+
+
+def test_boot_time_is_in_the_past():
+    import time
+
+    from zoo.sweep.storage import boot_time
+
+    b = boot_time()
+    assert b is None or 0 < b < time.time()

@@ -14,7 +14,7 @@ from zoo.errors import ConfigError
 from zoo.sweep.spec import Spec
 
 __all__ = ["HEARTBEAT_S", "trial_seed", "make_sampler", "make_pruner", "default_storage", "open_storage", "open_study", "load_study",
-           "file_lock", "pg_lock", "study_lock", "counts", "reap", "heartbeat"]
+           "file_lock", "pg_lock", "study_lock", "counts", "reap", "boot_time", "heartbeat"]
 
 HEARTBEAT_S = 60
 
@@ -229,6 +229,18 @@ def counts(study) -> dict:
     return out
 
 
+def boot_time() -> float | None:
+    """When this machine booted (seconds since the epoch, Linux ``/proc/stat``); ``None`` where unknown."""
+    try:
+        with open("/proc/stat") as f:
+            for line in f:
+                if line.startswith("btime "):
+                    return float(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 def _alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -244,7 +256,8 @@ def reap(study) -> None:
 
     RDB storages do this by heartbeat (``fail_stale_trials``); for local storages a trial whose
     worker process (on this host) no longer exists is failed at once and its parameters re-enqueued.
-    A trial stopped by Ctrl-C (failed with ``error: interrupted``) is re-enqueued once: a grid or
+    A RUNNING trial that started before the machine last booted (:func:`boot_time`) is dead too,
+    even if some process now has its worker's pid. A trial stopped by Ctrl-C (failed with ``error: interrupted``) is re-enqueued once: a grid or
     repeat sampler counts a failed trial's point as visited and would never draw it again, so a
     study interrupted and resumed would otherwise end with that point missing and a random point
     run twice instead.
@@ -258,10 +271,15 @@ def reap(study) -> None:
         warnings.simplefilter("ignore")
         optuna.storages.fail_stale_trials(study)
     warnings.filterwarnings("ignore", message=r".*Heartbeat of storage is supposed to be used.*")
-    host = socket.gethostname()
+    host, booted = socket.gethostname(), boot_time()
     for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         w = t.user_attrs.get("worker") or {}
-        if w.get("host") == host and isinstance(w.get("pid"), int) and w["pid"] != os.getpid() and not _alive(w["pid"]):
+        if w.get("host") != host or not isinstance(w.get("pid"), int):
+            continue
+        # a worker that started its trial before this machine booted is gone, whatever now runs
+        # under its pid (after a reboot the same launch sequence hands out the same pids)
+        before_boot = booted is not None and t.datetime_start is not None and t.datetime_start.timestamp() < booted
+        if before_boot or (w["pid"] != os.getpid() and not _alive(w["pid"])):
             try:
                 study._storage.set_trial_user_attr(t._trial_id, "error", f"worker {w['pid']} died")
                 study._storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
