@@ -92,3 +92,13 @@ def grasping_ggcnn(tmp_path_factory):
     path = tmp_path_factory.mktemp("ckpt") / "m.ckpt"
     trainer.save_checkpoint(path)
     return path, model.eval()
+
+
+def load_study_script(rel: str, name: str):
+    """A script under studies/ (not a package) loaded as module ``name``."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / rel)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

@@ -1,10 +1,7 @@
 """studies/gaussian_ablation/headline.py: the README's headline table read from a study's report.md."""
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+from conftest import load_study_script
 
 REPORT = """# Study x
 
@@ -31,10 +28,7 @@ Not converged: trial 4.
 
 @pytest.fixture(scope="module")
 def headline():
-    spec = importlib.util.spec_from_file_location("ablation_headline", ROOT / "studies" / "gaussian_ablation" / "headline.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study_script("studies/gaussian_ablation/headline.py", "ablation_headline")
 
 
 def test_headline_takes_the_reports_numbers_and_renames_rows(headline, tmp_path):

@@ -1,19 +1,15 @@
 """studies/tog_viewplan/combine.py: pooling the view-planning runs of several TOG-v2 seeds."""
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+from conftest import load_study_script
+
 
 
 @pytest.fixture(scope="module")
 def combine():
-    spec = importlib.util.spec_from_file_location("viewplan_combine", ROOT / "studies" / "tog_viewplan" / "combine.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study_script("studies/tog_viewplan/combine.py", "viewplan_combine")
 
 
 def _step(success, camera):
