@@ -65,8 +65,9 @@ def main(spec_path: str, storage: str, out: str, rows: list[str]) -> None:
             ckpt = json.loads((run / "test_metrics.json").read_text())["ckpt"]
             ckpt = run / "checkpoints" / Path(ckpt).name
             kept = run / "miss_breakdown.json"
-            if kept.is_file() and json.loads(kept.read_text()).get("checkpoint") == ckpt.name:
-                counts = {k: v for k, v in json.loads(kept.read_text()).items() if k in MISS_CLASSES}
+            record = json.loads(kept.read_text()) if kept.is_file() else {}
+            if record.get("checkpoint") == ckpt.name:
+                counts = {k: v for k, v in record.items() if k in MISS_CLASSES}
             else:
                 counts = trial_breakdown(run, ckpt)
                 kept.write_text(json.dumps({"checkpoint": ckpt.name, **counts}))

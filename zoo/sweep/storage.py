@@ -257,10 +257,10 @@ def reap(study) -> None:
     RDB storages do this by heartbeat (``fail_stale_trials``); for local storages a trial whose
     worker process (on this host) no longer exists is failed at once and its parameters re-enqueued.
     A RUNNING trial that started before the machine last booted (:func:`boot_time`) is dead too,
-    even if some process now has its worker's pid. A trial stopped by Ctrl-C (failed with ``error: interrupted``) is re-enqueued once: a grid or
-    repeat sampler counts a failed trial's point as visited and would never draw it again, so a
-    study interrupted and resumed would otherwise end with that point missing and a random point
-    run twice instead.
+    even if some process now has its worker's pid. A trial stopped by Ctrl-C (failed with
+    ``error: interrupted``) is re-enqueued once: a grid or repeat sampler counts a failed trial's
+    point as visited and would never draw it again, so a study interrupted and resumed would
+    otherwise end with that point missing and a random point run twice instead.
     """
     import warnings
 
