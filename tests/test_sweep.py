@@ -220,3 +220,31 @@ def test_kruskal_when_a_group_is_not_normal_or_too_small():
     assert res["statistic"] == pytest.approx(ref.statistic) and res["p"] == pytest.approx(ref.pvalue)
     small = compare_groups({"a": [1.0, 2.0], "b": [3.0, 4.0, 5.0]})    # n < 3: normality cannot be shown
     assert small["test"] == "kruskal" and small["shapiro"]["a"] is None
+
+
+@pytest.mark.parametrize("given", [["--storage", "old.journal"], ["--storage=old.journal"], []])
+def test_worker_command_lines_name_the_resolved_storage_once(monkeypatch, given):
+    import subprocess
+
+    from zoo.sweep import worker
+
+    seen = []
+
+    class Done:
+        def __init__(self, cmd, env):
+            seen.append(cmd)
+
+        def wait(self, timeout=None):
+            return 0
+
+        def poll(self):
+            return 0
+
+    monkeypatch.setattr(subprocess, "Popen", Done)
+    monkeypatch.setattr(worker.time, "sleep", lambda s: None)
+    argv = ["spec.yaml", "size=cpu", *given, "--workers", "2"]
+    assert worker.run_workers(argv, "/abs/new.journal", 2) == [0, 0]
+    for i, cmd in enumerate(seen):
+        assert cmd.count("--storage") == 1 and not any(a.startswith("--storage=") for a in cmd)
+        assert cmd[cmd.index("--storage") + 1] == "/abs/new.journal"
+        assert cmd[-2:] == ["--worker", str(i)] and "size=cpu" in cmd and "old.journal" not in cmd

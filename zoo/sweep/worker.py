@@ -194,8 +194,18 @@ def reuse_trial(spec: Spec, trial, runner: TrialRunner, name: str, source) -> fl
 
 
 def run_workers(argv: list[str], storage_url: str, n: int, timeout: float | None = None) -> list[int]:
-    """Run ``n`` worker processes (``python -m zoo sweep ... --worker i``) and wait for them."""
-    base = [a for a in argv]
+    """Run ``n`` worker processes (``python -m zoo sweep ... --worker i``) and wait for them.
+
+    ``argv`` is the parent's command line; its own ``--storage`` (if any) is replaced by the resolved
+    ``storage_url`` so that every worker's command line names the storage once."""
+    base, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--storage":
+            skip = True
+        elif not a.startswith("--storage="):
+            base.append(a)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[2]), os.environ.get("PYTHONPATH", "")])}
     procs = []
     for i in range(n):
