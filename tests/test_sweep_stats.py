@@ -291,3 +291,27 @@ def test_claim_metrics_name_their_test_items_columns(metric, column):
     from zoo.sweep.spec import test_column
 
     assert test_column(metric) == column
+
+
+def test_report_reads_run_folders_moved_with_the_spec(tmp_path):
+    """A study's records copied elsewhere (journal's absolute run folders gone): the report reads
+    each trial from <spec dir>/runs/<study>/<folder> and gives the same tables."""
+    import shutil
+
+    from zoo.sweep import load_spec, write_report
+
+    (tmp_path / "old").mkdir()
+    study, spec_path = _study(tmp_path / "old")
+    before = write_report(study, tmp_path / "before", load_spec(spec_path)).read_text()
+    new = tmp_path / "new"
+    (new / "runs").mkdir(parents=True)
+    shutil.copy(spec_path, new / "fake.yaml")
+    shutil.move(str(tmp_path / "old" / "runs"), str(new / "runs" / "fake"))
+    gone = write_report(study, tmp_path / "gone", None).read_text()
+    assert "## Test accuracy over seeds" not in gone          # without the spec, nothing to relocate to
+    after = write_report(study, tmp_path / "after", load_spec(new / "fake.yaml")).read_text()
+    for heading in ("## Test accuracy over seeds", "## Claims", "## Paired comparisons at IoU 0.25"):
+        assert _table(after, heading) == _table(before, heading)
+    with open(tmp_path / "after" / "trials.csv", newline="") as fh:
+        assert all(r["run_dir"].startswith(str(new / "runs" / "fake")) for r in csv.DictReader(fh))
+    assert all(t.user_attrs["run_dir"].startswith(str(tmp_path / "old")) for t in study.get_trials())   # storage unchanged

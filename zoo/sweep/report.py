@@ -8,6 +8,11 @@ trial and the best so far) and, per parameter, parameter vs metric. Repeat and g
 trials tested their best checkpoint (spec ``test: true``) also get the seed study of
 :mod:`zoo.sweep.seeds`: test accuracy per configuration over seeds, paired tests on the same test
 images, the spec's claims, learning curves and accuracy-vs-threshold curves.
+
+A study's run folders may move with its spec (a study's records copied to another machine or
+checkout): a trial whose recorded run folder is gone is read from ``<spec dir>/runs/<study>/trial-NNNN``
+(or the recorded folder's last two parts under ``<spec dir>/runs/``, for a trial reused from
+another study) when that folder exists; the storage itself is not changed (:func:`locate_runs`).
 """
 from __future__ import annotations
 
@@ -18,7 +23,7 @@ from pathlib import Path
 
 from zoo.stats import compare_groups
 
-__all__ = ["write_report", "plot_points", "grid_table"]
+__all__ = ["write_report", "plot_points", "grid_table", "locate_runs"]
 
 def _fmt(v) -> str:
     if isinstance(v, float):
@@ -44,13 +49,38 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
 
+def locate_runs(trials, spec) -> list:
+    """``trials`` with each recorded run folder that no longer exists replaced, in memory, by the one
+    next to ``spec`` (``<spec dir>/runs/<study>/<folder>``, else ``<spec dir>/runs/<recorded parent>/<folder>``)
+    where that exists; a trial's ``test_items`` path moves with it. Trials are copies: the storage is unchanged."""
+    import copy
+
+    if spec is None:
+        return list(trials)
+    out = []
+    for t in trials:
+        old = t.user_attrs.get("run_dir")
+        if old and not Path(old).is_dir():
+            name = Path(old).name
+            found = next((c for c in (spec.root / "runs" / spec.study / name, spec.root / "runs" / Path(old).parent.name / name)
+                          if c.is_dir()), None)
+            if found is not None:
+                t = copy.deepcopy(t)
+                t.user_attrs["run_dir"] = str(found)
+                items = t.user_attrs.get("test_items")
+                if items and not Path(items).is_file():
+                    t.user_attrs["test_items"] = str(found / Path(items).name)
+        out.append(t)
+    return out
+
+
 def write_report(study, out_dir: Path, spec=None) -> Path:
     """Write ``out_dir/report.md`` and the PNGs; returns the path of ``report.md``."""
     from optuna.trial import TrialState
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    trials = study.get_trials(deepcopy=False)
+    trials = locate_runs(study.get_trials(deepcopy=False), spec)
     metric = spec.metric if spec else "value"
     maximize = study.direction.name.lower() == "maximize"
     params = sorted({k for t in trials for k in t.params})
