@@ -245,7 +245,8 @@ def test_plot_points_writes_a_png_with_the_old_signature(tmp_path):
     assert out == tmp_path / "p.png" and data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
 
 
-def test_report_puts_simulated_success_beside_each_row_joined_by_run_folder(tmp_path):
+@pytest.mark.parametrize("written", ["absolute", "relative to another folder"])
+def test_report_puts_simulated_success_beside_each_row_joined_by_run_folder(tmp_path, written):
     from zoo.sweep import load_spec, write_report
 
     study, spec_path = _study(tmp_path)
@@ -254,10 +255,12 @@ def test_report_puts_simulated_success_beside_each_row_joined_by_run_folder(tmp_
     sim.mkdir(parents=True)
     fields = ["label", "run_dir", "evaluated", "rect_correct", "rect_accuracy", "sim_rate", "geometric_rate",
               "rect_correct_sim_fail", "fp_sim_rate", "fp_geo_rate"]
+    # a simulation run from another working directory records the run folder relative to it
+    runs = tmp_path / "runs" if written == "absolute" else Path("state") / "runs"
     rows = [  # base: seeds 0 and 1 measured (seed 2 not); plus: seed 0; one run of another study
-        ["base-0", tmp_path / "runs" / "base-0", 30, 20, 20 / 30, 0.6, 0.5, 2, 0.1, 0.15],
-        ["base-1", tmp_path / "runs" / "base-1", 30, 10, 10 / 30, 0.4, 0.3, 4, 0.4, ""],
-        ["plus-0", tmp_path / "runs" / "plus-0", 30, 24, 0.8, 0.9, 0.8, 0, 0.0, 0.0],
+        ["base-0", runs / "base-0", 30, 20, 20 / 30, 0.6, 0.5, 2, 0.1, 0.15],
+        ["base-1", runs / "base-1", 30, 10, 10 / 30, 0.4, 0.3, 4, 0.4, ""],
+        ["plus-0", runs / "plus-0", 30, 24, 0.8, 0.9, 0.8, 0, 0.0, 0.0],
         ["other", tmp_path / "elsewhere", 30, 1, 1 / 30, 0.1, 0.1, 0, 0.0, 0.0],
     ]
     with open(sim / "false_positives.csv", "w", newline="") as f:

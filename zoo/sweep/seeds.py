@@ -285,7 +285,18 @@ def sim_section(rows, path: Path) -> list[str]:
     if not path.is_file():
         return []
     with open(path, newline="") as f:
-        measured = {str(Path(r["run_dir"]).resolve()): r for r in csv.DictReader(f) if r.get("run_dir")}
+        read = [r for r in csv.DictReader(f) if r.get("run_dir")]
+    # joined by run folder: its resolved path, else its last two parts (<study>/trial-NNNN), so a
+    # file written from another working directory, or a study's records moved elsewhere, still join
+    measured = {str(Path(r["run_dir"]).resolve()): r for r in read}
+    by_tail = {Path(r["run_dir"]).parts[-2:]: r for r in read}
+
+    def lookup(t):
+        run = t.user_attrs.get("run_dir")
+        if not run:
+            return None
+        return measured.get(str(Path(run).resolve())) or by_tail.get(Path(run).parts[-2:])
+
     lines = ["## Simulated grasp success", "",
              f"Each trial's tested checkpoint on single synthetic shapes in PyBullet (`{path.name}`; "
              "`zoo simulate mode=false_positives`): top-1 grasp judged by the rectangle metric against the object's "
@@ -296,8 +307,7 @@ def sim_section(rows, path: Path) -> list[str]:
              "|---|---:|---:|" + "---:|" * len(SIM_COLUMNS) + "---:|"]
     found = 0
     for k, ts in rows:
-        got = [measured[str(Path(t.user_attrs["run_dir"]).resolve())] for t in ts
-               if t.user_attrs.get("run_dir") and str(Path(t.user_attrs["run_dir"]).resolve()) in measured]
+        got = [r for r in map(lookup, ts) if r is not None]
         if not got:
             continue
         found += len(got)
