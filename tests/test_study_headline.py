@@ -49,3 +49,10 @@ def test_headline_without_simulation_and_of_a_report_without_the_table(headline,
     p.write_text("# nothing\n")
     with pytest.raises(SystemExit, match="no 'Test accuracy over seeds' table"):
         headline.headline(p, {})
+
+
+def test_labels_may_hold_an_equals_sign(headline):
+    assert headline.parse_labels(["+GLFF=glff", "GR-ConvNet (C = 16)=grconvnet"]) == {
+        "+GLFF": "glff", "GR-ConvNet (C = 16)": "grconvnet"}
+    with pytest.raises(SystemExit, match="LABEL=ROW"):
+        headline.parse_labels(["glff"])

@@ -4,7 +4,7 @@ IoU 0.25 with 15° (mean ± sd over seeds, %), seeds converged, and the simulate
 when the report has its simulation section.
 
 Usage: python studies/gaussian_ablation/headline.py studies/gaussian_ablation/report.md [LABEL=ROW ...]
-(LABEL=ROW renames a row, e.g. "+GLFF=glff"; rows are printed in the report's order).
+(LABEL=ROW renames a row, e.g. "+GLFF=glff", split at the last "="; rows are printed in the report's order).
 """
 from __future__ import annotations
 
@@ -40,6 +40,18 @@ def mean_sd(cell: str) -> str:
     return cell.split(" [")[0]
 
 
+def parse_labels(args: list[str]) -> dict[str, str]:
+    """``["+GLFF=glff", "GR-ConvNet (C = 16)=grconvnet"]`` -> ``{label: row}``; split at the last
+    ``=`` (a row name has none, a label may)."""
+    out = {}
+    for a in args:
+        label, eq, row = a.rpartition("=")
+        if not eq or not label or not row:
+            raise SystemExit(f"headline.py: expected LABEL=ROW, got {a!r}")
+        out[label] = row
+    return out
+
+
 def headline(report: Path, labels: dict[str, str]) -> str:
     text = report.read_text()
     acc = section_table(text, "Test accuracy over seeds")
@@ -65,4 +77,4 @@ def headline(report: Path, labels: dict[str, str]) -> str:
 if __name__ == "__main__":
     if len(sys.argv) < 2:
         raise SystemExit(__doc__)
-    print(headline(Path(sys.argv[1]), dict(a.split("=", 1) for a in sys.argv[2:])))
+    print(headline(Path(sys.argv[1]), parse_labels(sys.argv[2:])))
