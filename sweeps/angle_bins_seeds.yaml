@@ -4,7 +4,8 @@
 #   python -m zoo sweep sweeps/angle_bins_seeds.yaml size=cpu --workers 2
 #   python -m zoo sweep report sweeps/angle_bins_seeds.yaml size=cpu
 study: angle_bins_seeds
-base: [model=gaussian_gcnn, model.channels=8, model.glff=false, model.ggt=true, model.dcn=false, callbacks=study, logger=csv, data.test_seed=0]
+# at σ_q = 1/12, the default when the study ran (1/3 was chosen on validation data after it)
+base: [model=gaussian_gcnn, model.channels=8, model.glff=false, model.ggt=true, model.dcn=false, model.targets.sigma_q=0.08333333333333333, callbacks=study, logger=csv, data.test_seed=0]
 # the K = 18 row (σ = 1/12) is the ablation's +GGT row, same composed config and seeds: its trials are reused
 reuse: [gaussian_ablation_seeds]
 metric: val/acc

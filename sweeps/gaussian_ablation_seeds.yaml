@@ -13,20 +13,22 @@ test: true
 sampler:
   type: repeat
   seeds: [0, 1, 2]
+  # the GGT rows at σ_q = 1/12 of the opening, the default when this study ran (its records are at
+  # 1/12; the σ_q study then chose 1/3 on validation data, see ggt_wide_sigma_seeds.yaml)
   configs:
     - {name: baseline, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: false, model.dcn: false}
     - {name: glff, model: gaussian_gcnn, model.channels: 8, model.glff: true, model.ggt: false, model.dcn: false}
-    - {name: ggt, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: true, model.dcn: false}
+    - {name: ggt, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: true, model.dcn: false, model.targets.sigma_q: 0.08333333333333333}
     - {name: dcn, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: false, model.dcn: true}
-    - {name: glff_ggt, model: gaussian_gcnn, model.channels: 8, model.glff: true, model.ggt: true, model.dcn: false}
-    - {name: full, model: gaussian_gcnn, model.channels: 8, model.glff: true, model.ggt: true, model.dcn: true}
+    - {name: glff_ggt, model: gaussian_gcnn, model.channels: 8, model.glff: true, model.ggt: true, model.dcn: false, model.targets.sigma_q: 0.08333333333333333}
+    - {name: full, model: gaussian_gcnn, model.channels: 8, model.glff: true, model.ggt: true, model.dcn: true, model.targets.sigma_q: 0.08333333333333333}
     # GR-ConvNet at half its paper width (C = 16): at C = 32 a training step costs 94 GFLOP at 96 px,
     # six times the full Gaussian-GCNN's 15 (benchmarks/planar_train.py), too much for the 2-core protocol
     - {name: grconvnet, model: grconvnet, model.channels: 16}
     - {name: ggcnn, model: ggcnn}
     # GGT as first read (Smooth-L1 regression of the K bins over every pixel, the best rectangle's
     # label where bands overlap), the reading whose lag the cross-entropy default fixes
-    - {name: ggt_smoothl1, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: true, model.dcn: false, model.loss.angle_loss: smooth_l1, model.loss.angle_pixels: all, model.targets.angle_overlap: best}
+    - {name: ggt_smoothl1, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: true, model.dcn: false, model.targets.sigma_q: 0.08333333333333333, model.loss.angle_loss: smooth_l1, model.loss.angle_pixels: all, model.targets.angle_overlap: best}
 pruner: {type: none}
 trials: 27
 claims:

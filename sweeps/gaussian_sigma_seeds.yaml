@@ -1,6 +1,7 @@
 # σ_q, the width of GGT's quality Gaussian across the centre line (a fraction of each rectangle's
-# opening; the paper leaves it open, default 1/12), on the +GGT row of the ablation (Gaussian-GCNN,
-# GGT only), each value over seeds 0, 1, 2, tested on the same images (see gaussian_ablation_seeds.yaml).
+# opening; the paper leaves it open; 1/12 was the default when this study ran, 1/3 since, chosen
+# here on validation data), on the +GGT row of the ablation (Gaussian-GCNN, GGT only), each value
+# over seeds 0, 1, 2, tested on the same images (see gaussian_ablation_seeds.yaml).
 #   python -m zoo sweep sweeps/gaussian_sigma_seeds.yaml size=cpu --workers 2
 #   python -m zoo sweep report sweeps/gaussian_sigma_seeds.yaml size=cpu
 study: gaussian_sigma_seeds

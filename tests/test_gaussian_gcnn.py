@@ -580,7 +580,7 @@ def test_angle_overlap_max_equals_the_per_rectangle_maximum_bit_for_bit(size, bi
     assert empty["angle"].abs().sum() == 0 and empty["angle"].shape == (2, bins, h, w)
 
 
-def _maps_one_rectangle_at_a_time(grasps, size, band=1.0 / 3.0, sigma_q=1.0 / 12.0, sigma_jaw=1.0, max_width=150.0):
+def _maps_one_rectangle_at_a_time(grasps, size, band=1.0 / 3.0, sigma_q=1.0 / 3.0, sigma_jaw=1.0, max_width=150.0):
     """GGT quality / width (the first rectangle of the largest quality wins) and GG-CNN's owner
     (the last rectangle wins), rectangle by rectangle over every pixel."""
     (b, g, h, w), valid, safe, grid = _unpadded(grasps, size)
@@ -614,8 +614,8 @@ def test_band_windows_render_what_the_whole_grid_renders(huge):
     grasps[0, -3:] = float("nan")
     if huge:
         grasps[1, 5, 3:5] = torch.tensor([400.0, 300.0])
-    quality, width, last = _maps_one_rectangle_at_a_time(grasps, (h, w))
-    t = ggt_targets(grasps, (h, w), angle_overlap="best")
+    quality, width, last = _maps_one_rectangle_at_a_time(grasps, (h, w), sigma_q=0.1)
+    t = ggt_targets(grasps, (h, w), sigma_q=0.1, angle_overlap="best")
     assert torch.allclose(t["quality"], quality, rtol=0, atol=1e-6) and torch.equal(t["quality"] > 0, quality > 0)
     assert torch.allclose(t["width"], width, rtol=0, atol=1e-6)
     c = ggcnn_targets(grasps, (h, w))
@@ -658,3 +658,23 @@ def test_checkpoints_written_before_the_cross_entropy_default_load_with_the_loss
     new = GaussianGCNN(scales=1)
     new.on_load_checkpoint({"hyper_parameters": m.hparams})
     assert new.hp == m.hp
+
+
+def test_a_checkpoint_without_sigma_q_loads_with_the_one_it_was_trained_with(tmp_path):
+    """σ_q's default changed from 1/12 to 1/3 (chosen on validation data): a checkpoint that stores
+    no σ_q was trained with 1/12 and gets it back; one that stores a σ_q keeps it."""
+
+    from zoo.planar.hparams import GaussianTargets
+
+    assert GaussianTargets.sigma_q == pytest.approx(1 / 3)
+    model = GaussianGCNN(channels=4, ggt=True, scales=1)
+    ckpt = {"hyper_parameters": {k: v for k, v in model.hp.as_dict().items()}, "state_dict": model.state_dict()}
+    stored = dict(ckpt["hyper_parameters"]["targets"])
+    ckpt["hyper_parameters"]["targets"] = {k: v for k, v in stored.items() if k != "sigma_q"}
+    fresh = GaussianGCNN(channels=4, ggt=True, scales=1)
+    fresh.on_load_checkpoint(ckpt)
+    assert fresh.hp.targets.sigma_q == pytest.approx(1 / 12)
+    ckpt["hyper_parameters"]["targets"] = dict(stored, sigma_q=0.2)
+    kept = GaussianGCNN(channels=4, ggt=True, scales=1, targets={"sigma_q": 0.2})   # as Lightning builds it
+    kept.on_load_checkpoint(ckpt)
+    assert kept.hp.targets.sigma_q == pytest.approx(0.2)

@@ -182,7 +182,7 @@ def test_gaussian_angle_targets_are_the_best_rectangles_labels_per_pixel():
                          math.pi * (torch.rand(2, 6, generator=g) - 0.5), 8 + 10 * torch.rand(2, 6, generator=g),
                          3 + 5 * torch.rand(2, 6, generator=g)], -1)
     rects[1, 4:] = float("nan")
-    t = ggt_targets(rects, (h, w), angle_bins=9, sigma_a=1.0, angle_overlap="best")
+    t = ggt_targets(rects, (h, w), angle_bins=9, sigma_q=1 / 12, sigma_a=1.0, angle_overlap="best")
     grid = pixel_grid(h, w)
     for b in range(2):
         best = torch.zeros(h * w)

@@ -17,7 +17,7 @@ dropout: 0.0              # before the heads
 targets:                  # target encoding
   max_width: 150.0        # opening (px) that width 1.0 stands for
   band: 0.3333333333333333  # graspable fraction of each rectangle's opening (1/3)
-  sigma_q: 0.08333333333333333  # σ of the quality Gaussian across the centre line, fraction of the opening (1/12; ggt)
+  sigma_q: 0.3333333333333333  # σ of the quality Gaussian across the centre line, fraction of the opening (1/3, chosen on validation; ggt)
   sigma_a: 1.0            # σ of the angle-bin label, in bins (ggt)
   sigma_jaw: 1.0          # σ of the shallow decay along the jaw, multiple of the jaw size (ggt; .inf = none)
   angle_overlap: max      # where bands overlap, the angle label: max (bin-wise max of all; ggt) | best (the best-quality rectangle's)

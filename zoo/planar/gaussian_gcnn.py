@@ -392,9 +392,10 @@ class GaussianGCNN(PlanarGraspModule):
 
     hparams_class = GaussianGCNNHParams
     # GGT's angle loss was a Smooth-L1 regression of the K bins over every pixel with the
-    # best-quality rectangle's label where bands overlap, before the cross-entropy became the default
+    # best-quality rectangle's label where bands overlap, before the cross-entropy became the default;
+    # the quality Gaussian's σ_q was 1/12 of the opening before 1/3 was chosen on validation data
     earlier_defaults = {("loss", "angle_loss"): "smooth_l1", ("loss", "angle_pixels"): "all",
-                        ("targets", "angle_overlap"): "best"}
+                        ("targets", "angle_overlap"): "best", ("targets", "sigma_q"): 1.0 / 12.0}
     _finest_only = False        # True inside predict_grasps: run the full-resolution heads only
 
     def build_network(self) -> nn.Module:
