@@ -220,9 +220,10 @@ def ggt_targets(
     - quality ``= exp(-u^2 / (2 (sigma_q width)^2)) * exp(-v^2 / (2 (sigma_jaw jaw)^2))``: 1 on
       the rectangle's centre line (``u = 0``, the line through the centre along the jaw) at its
       centre, decaying as a Gaussian of the perpendicular distance to that line. ``sigma_q`` is a
-      fraction of the rectangle's opening (the default 1/12 puts the band's edge at 2 sigma, where
-      the label is ``e^-2 = 0.14``), so the label has the same shape at every object size and at
-      every output scale. The second factor is a shallow decay along the jaw (``0.88`` at the
+      fraction of the rectangle's opening, so the label has the same shape at every object size
+      and at every output scale (the default 1/3, chosen on validation data, puts the band's edge
+      at sigma / 2, where the label is ``e^-0.125 = 0.88``; 1/12, the default before, put it at
+      2 sigma, ``e^-2 = 0.14``). The second factor is a shallow decay along the jaw (``0.88`` at the
       jaw's end for ``sigma_jaw = 1``) whose only role is to make the rectangle's centre the
       single maximum of the map (along the centre line the label would otherwise be flat);
       ``sigma_jaw = inf`` switches it off;
