@@ -660,15 +660,13 @@ def test_checkpoints_written_before_the_cross_entropy_default_load_with_the_loss
     assert new.hp == m.hp
 
 
-def test_a_checkpoint_without_sigma_q_loads_with_the_one_it_was_trained_with(tmp_path):
+def test_a_checkpoint_without_sigma_q_loads_with_the_one_it_was_trained_with():
     """σ_q's default changed from 1/12 to 1/3 (chosen on validation data): a checkpoint that stores
     no σ_q was trained with 1/12 and gets it back; one that stores a σ_q keeps it."""
-
     from zoo.planar.hparams import GaussianTargets
 
     assert GaussianTargets.sigma_q == pytest.approx(1 / 3)
-    model = GaussianGCNN(channels=4, ggt=True, scales=1)
-    ckpt = {"hyper_parameters": {k: v for k, v in model.hp.as_dict().items()}, "state_dict": model.state_dict()}
+    ckpt = {"hyper_parameters": GaussianGCNN(channels=4, ggt=True, scales=1).hp.as_dict()}
     stored = dict(ckpt["hyper_parameters"]["targets"])
     ckpt["hyper_parameters"]["targets"] = {k: v for k, v in stored.items() if k != "sigma_q"}
     fresh = GaussianGCNN(channels=4, ggt=True, scales=1)

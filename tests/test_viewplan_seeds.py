@@ -6,7 +6,6 @@ import pytest
 from conftest import load_study_script
 
 
-
 @pytest.fixture(scope="module")
 def combine():
     return load_study_script("studies/tog_viewplan/combine.py", "viewplan_combine")
