@@ -10,5 +10,6 @@ sampler: {type: tpe, seed: 0}
 pruner: {type: median, n_warmup_steps: 2}
 trials: 30
 sizes:
-  smoke: [trainer=debug, data.n_train=8, data.n_val=4, data.n_test=2, data.batch_size=4, data.num_workers=0, data.image_size=64, model.channels=4]
+  # smoke: 96 steps, enough to find grasps (trials 0 and 1: val/acc 0.25 of 16 images, ~45 s of CPU each; trainer=debug's 2 steps found none: 0.0)
+  smoke: [trainer=cpu, trainer.max_epochs=8, data.n_train=96, data.n_val=16, data.n_test=2, data.batch_size=8, data.num_workers=0, data.image_size=64, model.channels=8]
   full: [trainer=gpu, trainer.max_epochs=30, data.n_train=2000, data.n_val=200, data.batch_size=16]

@@ -2,7 +2,8 @@
 # (gaussian_sigma_seeds.yaml) chose on validation data: 1/3 of the opening, the best mean validation
 # accuracy over seeds 0, 1, 2 (the ablation's GGT rows used 1/12, the default then; 1/3 is the
 # default now). Every trial here is a complete trial of those two studies (same composed config
-# and seed, `reuse`), so this study trains nothing; it pairs the rows on the same 500 test images. Run it after both studies, next to their
+# and seed, `reuse`), so this study trains nothing (the rows without GGT spell the σ_q they ran with, 1/12, which
+# they do not use: today's default would make their composed configs differ from the ablation's trials); it pairs the rows on the same 500 test images. Run it after both studies, next to their
 # storages:
 #   python -m zoo sweep sweeps/ggt_wide_sigma_seeds.yaml size=cpu
 #   python -m zoo sweep report sweeps/ggt_wide_sigma_seeds.yaml size=cpu
@@ -16,8 +17,8 @@ sampler:
   type: repeat
   seeds: [0, 1, 2]
   configs:
-    - {name: baseline, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: false, model.dcn: false}
-    - {name: glff, model: gaussian_gcnn, model.channels: 8, model.glff: true, model.ggt: false, model.dcn: false}
+    - {name: baseline, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: false, model.dcn: false, model.targets.sigma_q: 0.08333333333333333}
+    - {name: glff, model: gaussian_gcnn, model.channels: 8, model.glff: true, model.ggt: false, model.dcn: false, model.targets.sigma_q: 0.08333333333333333}
     - {name: ggt, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: true, model.dcn: false, model.targets.sigma_q: 0.08333333333333333}
     - {name: ggt_sigma_1_3, model: gaussian_gcnn, model.channels: 8, model.glff: false, model.ggt: true, model.dcn: false, model.targets.sigma_q: 0.3333333333333333}
 pruner: {type: none}

@@ -27,6 +27,8 @@
 #   convergence was not probed). 36 trials, 2 workers: about 2.5-3.5 h.
 #   The convergence column and the learning curves of the report say whether every row did converge.
 #   Launch and report: studies/tog_coupling/README.md (not run yet).
+# model.graph pins the task-class graph each model had when the study was designed (TOG-v1: learnt from
+# the training pairs; TOG-v2: none); the semantic-graph rows are sweeps/tog_graph.yaml.
 study: tog_coupling
 base: [model=tog_v2, data=synthetic_tog, callbacks=study, logger=csv, data.test_seed=0]   # model: set per configuration below
 metric: val/instance_map
@@ -36,18 +38,18 @@ sampler:
   type: repeat
   seeds: [0, 1, 2]
   configs:
-    - {name: v1-complete-instance, model: tog_v1, data.views: complete, data.split: instance}
-    - {name: v2_lambda0-complete-instance, model: tog_v2, model.affordance.weight: 0.0, data.views: complete, data.split: instance}
-    - {name: v2_aff-complete-instance, model: tog_v2, data.views: complete, data.split: instance}
-    - {name: v1-partial-instance, model: tog_v1, data.views: partial, data.split: instance}
-    - {name: v2_lambda0-partial-instance, model: tog_v2, model.affordance.weight: 0.0, data.views: partial, data.split: instance}
-    - {name: v2_aff-partial-instance, model: tog_v2, data.views: partial, data.split: instance}
-    - {name: v1-complete-task, model: tog_v1, data.views: complete, data.split: task}
-    - {name: v2_lambda0-complete-task, model: tog_v2, model.affordance.weight: 0.0, data.views: complete, data.split: task}
-    - {name: v2_aff-complete-task, model: tog_v2, data.views: complete, data.split: task}
-    - {name: v1-partial-task, model: tog_v1, data.views: partial, data.split: task}
-    - {name: v2_lambda0-partial-task, model: tog_v2, model.affordance.weight: 0.0, data.views: partial, data.split: task}
-    - {name: v2_aff-partial-task, model: tog_v2, data.views: partial, data.split: task}
+    - {name: v1-complete-instance, model: tog_v1, model.graph: learnt, data.views: complete, data.split: instance}
+    - {name: v2_lambda0-complete-instance, model: tog_v2, model.graph: none, model.affordance.weight: 0.0, data.views: complete, data.split: instance}
+    - {name: v2_aff-complete-instance, model: tog_v2, model.graph: none, data.views: complete, data.split: instance}
+    - {name: v1-partial-instance, model: tog_v1, model.graph: learnt, data.views: partial, data.split: instance}
+    - {name: v2_lambda0-partial-instance, model: tog_v2, model.graph: none, model.affordance.weight: 0.0, data.views: partial, data.split: instance}
+    - {name: v2_aff-partial-instance, model: tog_v2, model.graph: none, data.views: partial, data.split: instance}
+    - {name: v1-complete-task, model: tog_v1, model.graph: learnt, data.views: complete, data.split: task}
+    - {name: v2_lambda0-complete-task, model: tog_v2, model.graph: none, model.affordance.weight: 0.0, data.views: complete, data.split: task}
+    - {name: v2_aff-complete-task, model: tog_v2, model.graph: none, data.views: complete, data.split: task}
+    - {name: v1-partial-task, model: tog_v1, model.graph: learnt, data.views: partial, data.split: task}
+    - {name: v2_lambda0-partial-task, model: tog_v2, model.graph: none, model.affordance.weight: 0.0, data.views: partial, data.split: task}
+    - {name: v2_aff-partial-task, model: tog_v2, model.graph: none, data.views: partial, data.split: task}
 pruner: {type: none}
 trials: 36
 claims:

@@ -15,7 +15,7 @@
 # about 1 h.
 # Launch and report: studies/tog_lambda/README.md (not run yet).
 study: tog_lambda
-base: [model=tog_v2, data=synthetic_tog, callbacks=study, logger=csv, data.test_seed=0]
+base: [model=tog_v2, model.graph=none, data=synthetic_tog, callbacks=study, logger=csv, data.test_seed=0]
 metric: val/instance_map
 direction: maximize
 test: true

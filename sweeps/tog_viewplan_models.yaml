@@ -7,7 +7,7 @@
 #   python -m zoo sweep sweeps/tog_viewplan_models.yaml size=cpu --workers 2 --study tog_viewplan_models_cpu
 #   bash studies/tog_viewplan/seeds.sh sweeps/runs/tog_viewplan_models_cpu checkpoints/tog_viewplan_seeds
 study: tog_viewplan_models
-base: [model=tog_v2, data=synthetic_tog, callbacks=study, logger=csv, data.test_seed=0]
+base: [model=tog_v2, model.graph=none, data=synthetic_tog, callbacks=study, logger=csv, data.test_seed=0]
 metric: val/instance_map
 direction: maximize
 test: true

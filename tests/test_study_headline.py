@@ -56,3 +56,36 @@ def test_labels_may_hold_an_equals_sign(headline):
         "+GLFF": "glff", "GR-ConvNet (C = 16)": "grconvnet"}
     with pytest.raises(SystemExit, match="LABEL=ROW"):
         headline.parse_labels(["glff"])
+
+
+CLAIMS = """
+## Claims
+
+Two-level paired bootstrap ...
+
+| claim | a | b | metric | a (%) | b (%) | a − b [95% CI] | seed-matched a − b | p (seeds and images) | Holm p | 95% CI (these networks) | p (these networks) | McNemar p | verdict |
+|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|
+| (a) glff helps | glff | baseline | iou_0.25 | 81.0 | 80.1 | +0.9 [-2.0, +3.1] | +1.0, +0.5, +1.2 | 0.400 | 0.800 | [-0.5, +2.1] | 0.030 | 0.040 (9/3) | not shown (Holm p ≥ 0.05) |
+| (b) drops | glff | baseline | drop_0.25_0.45 | 20.0 | 18.0 | +2.0 [+1.0, +3.0] | +2.0, +2.1, +1.9 | 0.002 | 0.004 | [+1.1, +2.9] | 0.001 | 0.002 (9/1) | contradicted (b drops less) |
+
+## Paired comparisons at IoU 0.25
+"""
+
+
+def test_verdicts_are_the_claims_table_word_for_word(headline, tmp_path):
+    p = tmp_path / "report.md"
+    p.write_text(REPORT.split("## Curves")[0] + CLAIMS)
+    assert headline.verdicts(p).splitlines() == [
+        "- *(a) glff helps* (glff vs baseline, iou_0.25): **not shown (Holm p ≥ 0.05)**; a − b = +0.9 [-2.0, +3.1] points, "
+        "p = 0.400 (seeds and test items), Holm p = 0.800; these networks: p = 0.030",
+        "- *(b) drops* (glff vs baseline, drop_0.25_0.45): **contradicted (b drops less)**; a − b = +2.0 [+1.0, +3.0] points, "
+        "p = 0.002 (seeds and test items), Holm p = 0.004; these networks: p = 0.001"]
+    readme = (f"x\n<!-- verdicts from {p} -->\n{headline.verdicts(p)}\n<!-- end -->\n"
+              f"<!-- table from {p}: +GLFF=glff; B (C = 1)=baseline -->\nold\n<!-- end -->\n")
+    (v, t) = headline.blocks(readme)
+    assert v[:2] == ("verdicts", str(p)) and headline.render(*v[:3]) == v[3]
+    assert t[:3] == ("table", str(p), "+GLFF=glff; B (C = 1)=baseline") and t[3] == "old"
+    assert headline.render(*t[:3]).splitlines()[2].startswith("| B (C = 1) | 3 (3/3) |")
+    p.write_text(REPORT)
+    with pytest.raises(SystemExit, match="no 'Claims' table"):
+        headline.verdicts(p)

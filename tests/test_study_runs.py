@@ -3,6 +3,7 @@ checkpoint (test_best / spec ``test: true``), the fixed test split of a seed stu
 configurations that switch the model group."""
 import csv
 import json
+import math
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -30,17 +31,51 @@ def _feed(cb: Plateau, values, sanity: bool = False):
 
 def test_plateau_stops_when_the_last_three_span_less_than_one_point():
     cb = Plateau(monitor="val/acc", min_delta=0.01, patience=3, min_epochs=1)
-    #            rising ....................  then within 0.009 for 3 validations
-    stopped = _feed(cb, [0.10, 0.30, 0.50, 0.600, 0.605, 0.609, 0.70])
-    assert stopped == 5 and cb.converged and cb.stopped_epoch == 5
-    assert [v for _, v in cb.history] == pytest.approx([0.10, 0.30, 0.50, 0.600, 0.605, 0.609])
+    #            rising ....................  then level for 5 validations, the last 3 within 0.009
+    stopped = _feed(cb, [0.10, 0.30, 0.50, 0.600, 0.607, 0.603, 0.605, 0.609, 0.70])
+    assert stopped == 7 and cb.converged and cb.stopped_epoch == 7
+    assert [h[1] for h in cb.history] == pytest.approx([0.10, 0.30, 0.50, 0.600, 0.607, 0.603, 0.605, 0.609])
 
 
 def test_plateau_needs_a_span_below_min_delta_not_equal_to_it():
     cb = Plateau(min_delta=0.01, patience=3)
     assert _feed(cb, [0.5, 0.51, 0.5, 0.51, 0.5]) is None         # span exactly 0.01 each time
     assert not cb.converged and cb.stopped_epoch is None
-    assert cb.plateaued([0.5, 0.505, 0.509]) and not cb.plateaued([0.5, 0.505])
+    assert cb.plateaued([0.504, 0.502, 0.5, 0.505, 0.509]) and not cb.plateaued([0.5, 0.505, 0.509])  # 5 values for the trend
+    assert Plateau(min_delta=0.01, patience=3, trend_window=3).plateaued([0.5, 0.505, 0.509])
+
+
+@pytest.mark.parametrize("lo, hi", [(0.464, 0.474), (0.29, 0.30), (0.57, 0.58), (0.1, 0.11), (0.83, 0.84)])
+def test_plateau_rejects_a_span_of_exactly_one_point_whatever_the_floats(lo, hi):
+    """0.474 - 0.464 < 0.01 in floating point; the rule counts in millionths, so it is no plateau."""
+    cb = Plateau(min_delta=0.01, patience=3, trend_window=3)
+    assert not cb.plateaued([lo, hi, lo]) and not cb.plateaued([hi, lo, hi])
+    assert _feed(Plateau(min_delta=0.01, patience=3, trend_window=3), [lo, hi, lo, hi, lo, hi]) is None
+
+
+def test_plateau_rejects_a_curve_still_rising_below_min_delta_per_step():
+    """0.4 points per validation: every 3 span 0.8 points (the old rule stopped), the trend over 5 rises 1.6."""
+    rising = [0.400 + 0.004 * i for i in range(12)]
+    cb = Plateau(min_delta=0.01, patience=3, trend_window=5)
+    assert _feed(cb, rising) is None and not cb.converged
+    ok, why = cb.check(rising)
+    assert not ok and why.startswith("rising")
+    assert Plateau(min_delta=0.01, patience=3, trend_window=3).plateaued(rising)      # what the span alone passes
+    falling = [0.50 - 0.004 * i for i in range(6)]                  # past its best: stopping is fine
+    assert Plateau(min_delta=0.01, patience=3, trend_window=5).plateaued(falling)
+
+
+def test_plateau_waits_while_the_learning_rate_is_above_its_share_of_the_start():
+    from zoo.callbacks import cosine_lr_ratio
+
+    cb = Plateau(min_delta=0.01, patience=3, lr_fraction=0.25)
+    flat = [0.6] * 6
+    assert not cb.plateaued(flat, lr_ratio=0.5) and cb.plateaued(flat, lr_ratio=0.25) and cb.plateaued(flat)
+    assert not cb.check(flat, lr_ratio=0.3)[0] and "learning rate" in cb.check(flat, lr_ratio=0.3)[1]
+    # a 40-epoch cosine reaches a quarter of its start after epoch index 26 (the 27th epoch)
+    first = min(e for e in range(40) if cosine_lr_ratio(e, 40) <= 0.25)
+    assert first == 26 and cosine_lr_ratio(39, 40) == pytest.approx(0.0) and cosine_lr_ratio(19, 40) == pytest.approx(0.5)
+    assert cosine_lr_ratio(39, 40, min_lr_ratio=0.1) == pytest.approx(0.1)
 
 
 def test_plateau_waits_for_min_epochs_and_ignores_the_sanity_check():
@@ -51,9 +86,9 @@ def test_plateau_waits_for_min_epochs_and_ignores_the_sanity_check():
 
 
 def test_plateau_history_survives_a_resume(tmp_path):
-    cb = Plateau(patience=3, dirpath=str(tmp_path))
+    cb = Plateau(patience=3, dirpath=str(tmp_path), trend_window=3)
     assert _feed(cb, [0.1, 0.4, 0.60]) is None
-    resumed = Plateau(patience=3, dirpath=str(tmp_path))
+    resumed = Plateau(patience=3, dirpath=str(tmp_path), trend_window=3)
     resumed.load_state_dict(cb.state_dict())
     trainer = SimpleNamespace(sanity_checking=False, callback_metrics={"val/acc": torch.tensor(0.601)}, current_epoch=3,
                               should_stop=False, is_global_zero=True)
@@ -65,7 +100,9 @@ def test_plateau_history_survives_a_resume(tmp_path):
     resumed.on_fit_end(trainer, None)
     rec = json.loads((tmp_path / "convergence.json").read_text())
     assert rec["converged"] is True and rec["stopped_epoch"] == 4 and len(rec["history"]) == 5
-    assert rec["rule"] == {"monitor": "val/acc", "min_delta": 0.01, "patience": 3, "min_epochs": 1}
+    assert rec["rule"] == {"monitor": "val/acc", "min_delta": 0.01, "patience": 3, "min_epochs": 1,
+                           "trend_window": 3, "lr_fraction": 0.25}
+    assert [h["lr_ratio"] for h in rec["history"]] == [None] * 5      # no schedule: the lr condition is skipped
 
 
 def test_plateau_refuses_bad_settings_and_a_metric_not_logged():
@@ -73,6 +110,10 @@ def test_plateau_refuses_bad_settings_and_a_metric_not_logged():
         Plateau(patience=1)
     with pytest.raises(ConfigError, match="callbacks.plateau.min_delta"):
         Plateau(min_delta=0)
+    with pytest.raises(ConfigError, match="callbacks.plateau.trend_window"):
+        Plateau(patience=3, trend_window=2)
+    with pytest.raises(ConfigError, match="callbacks.plateau.lr_fraction"):
+        Plateau(lr_fraction=0)
     cb = Plateau(monitor="val/nope")
     trainer = SimpleNamespace(sanity_checking=False, callback_metrics={"val/acc": torch.tensor(0.1)}, current_epoch=0,
                               should_stop=False)
@@ -84,7 +125,7 @@ def test_plateau_stops_a_lightning_run(tmp_path):
     """A real Trainer: a module whose val/acc follows a script; the run stops on the plateau."""
     import lightning as L
 
-    script = [0.1, 0.5, 0.700, 0.702, 0.705, 0.9, 0.9, 0.9]
+    script = [0.1, 0.5, 0.700, 0.702, 0.705, 0.703, 0.704, 0.9, 0.9, 0.9]
 
     class Scripted(L.LightningModule):
         def __init__(self):
@@ -105,13 +146,31 @@ def test_plateau_stops_a_lightning_run(tmp_path):
     trainer = L.Trainer(max_epochs=len(script), callbacks=[cb], logger=False, enable_checkpointing=False,
                         enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0)
     trainer.fit(Scripted(), data, data)
-    assert trainer.current_epoch == 5 and cb.converged              # stopped after epoch index 4
+    assert trainer.current_epoch == 7 and cb.converged              # stopped after epoch index 6 (trend over 5 level)
     assert json.loads((tmp_path / "convergence.json").read_text())["converged"] is True
     cb2 = Plateau(patience=3)
     trainer = L.Trainer(max_epochs=3, callbacks=[cb2], logger=False, enable_checkpointing=False,
                         enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0)
     trainer.fit(Scripted(), data, data)
     assert trainer.current_epoch == 3 and not cb2.converged         # hit max_epochs before a plateau
+
+    class Cosine(Scripted):                                         # level from epoch 2 on, a cosine over 10 epochs
+        def validation_step(self, batch, i):
+            self.log("val/acc", [0.1, 0.5] [self.current_epoch] if self.current_epoch < 2 else 0.7)
+
+        def configure_optimizers(self):
+            opt = torch.optim.SGD(self.parameters(), lr=0.1)
+            sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=20)     # 2 steps per epoch, 10 epochs
+            return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    cb3 = Plateau(patience=3, min_epochs=1, lr_fraction=0.25)
+    trainer = L.Trainer(max_epochs=10, callbacks=[cb3], logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0)
+    trainer.fit(Cosine(), data, data)
+    # span and trend hold from epoch index 6 (values 0.7 x5); the learning rate reaches 1/4 of its start after index 6
+    ratios = [h[2] for h in cb3.history]
+    assert cb3.converged and cb3.stopped_epoch == 6 and ratios[-1] <= 0.25 < ratios[-2]
+    assert ratios == pytest.approx([0.5 * (1 + math.cos(math.pi * (e + 1) / 10)) for e in range(7)], abs=1e-6)
 
 
 def test_test_seed_fixes_the_test_scenes_whatever_the_seed():

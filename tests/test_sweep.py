@@ -248,3 +248,35 @@ def test_worker_command_lines_name_the_resolved_storage_once(monkeypatch, given)
         assert cmd.count("--storage") == 1 and not any(a.startswith("--storage=") for a in cmd)
         assert cmd[cmd.index("--storage") + 1] == "/abs/new.journal"
         assert cmd[-2:] == ["--worker", str(i)] and "size=cpu" in cmd and "old.journal" not in cmd
+
+
+@pytest.mark.timeout(240)
+def test_reuse_keys_each_trial_by_the_config_it_ran_not_by_todays_defaults(tmp_path, capsys):
+    """A trial that ran before a default changed (GGT's σ_q: 1/12 then, 1/3 now) without spelling it
+    stands for a row that spells the value it trained with, not for a row at today's default."""
+    import optuna
+    from omegaconf import OmegaConf
+
+    from zoo.cli.fit import TRIAL
+    from zoo.sweep import open_storage
+
+    base = ["model=gaussian_gcnn", "model.ggt=true"]
+    ran = optuna.create_study(study_name="ran", storage=open_storage(str(tmp_path / "ran.journal")), direction="minimize")
+    # trial 0 trained at the default of its day (1/12) and did not spell it; trial 1 spelt 1/3;
+    # trial 2's run folder has no config file: what it trained is unknown, so it is not reused
+    for n, (extra, sigma) in enumerate([([], 1 / 12), (["model.targets.sigma_q=0.3333333333333333"], 1 / 3), ([], None)]):
+        run = tmp_path / "runs" / "ran" / f"trial-{n:04d}"
+        overrides = base + TINY + extra + [f"seed={n // 2}", f"run_dir={run}"]
+        cfg, _ = TRIAL.compose(overrides)
+        run.mkdir(parents=True)
+        if sigma is not None:
+            cfg.model.targets.sigma_q = sigma
+            (run / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+        ran.add_trial(optuna.trial.create_trial(value=0.1 * (n + 1), user_attrs={"overrides": overrides, "run_dir": str(run)}))
+    path = _spec(tmp_path, "now", base=base, reuse=["ran"], sampler={"type": "repeat", "seeds": [0], "configs": [
+        {"name": "sigma_1_12", "model.targets.sigma_q": 1 / 12}, {"name": "sigma_1_3", "model.targets.sigma_q": 1 / 3}]})
+    capsys.readouterr()
+    assert main(["sweep", str(path)]) == 0
+    assert "2 complete trials of study ran may stand for trials of this one; 1 left out: no config file" in capsys.readouterr().out
+    got = {t.user_attrs["config"]["name"]: t.user_attrs.get("reused_from") for t in _trials(path, "now")}
+    assert got == {"sigma_1_12": {"study": "ran", "trial": 0}, "sigma_1_3": {"study": "ran", "trial": 1}}

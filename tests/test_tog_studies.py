@@ -297,7 +297,7 @@ def test_claims_accept_tog_metrics_and_margins(tmp_path):
             load_spec(p)
 
 
-@pytest.mark.parametrize("name", ["tog_coupling", "tog_lambda"])
+@pytest.mark.parametrize("name", ["tog_coupling", "tog_lambda", "tog_graph"])
 def test_tog_study_specs_load_in_every_size(name):
     from zoo.sweep import load_spec
 
@@ -307,3 +307,17 @@ def test_tog_study_specs_load_in_every_size(name):
         spec = load_spec(ROOT / "sweeps" / f"{name}.yaml", size=size)
         assert spec.n_target() == len(raw["sampler"]["configs"]) * 3 == spec.trials
         assert spec.claims and all(c["metric"] in ("instance_map", "task_map") for c in spec.claims)
+
+
+def test_tog_graph_spec_compares_graph_rows_with_their_controls():
+    raw = yaml.safe_load((ROOT / "sweeps" / "tog_graph.yaml").read_text())
+    rows = {c["name"]: c for c in raw["sampler"]["configs"]}
+    assert "data.split=task" in raw["base"]
+    for name, row in rows.items():
+        graph = row.get("model.graph")
+        assert graph in ("data", "learnt", "none"), name
+        assert (row.get("data.graph") == "shuffled") == ("shuffled" in name), name
+    for c in raw["claims"]:
+        if "shuffled" in c["name"]:
+            assert rows[c["a"]].get("data.graph") == "data" and rows[c["b"]].get("data.graph") == "shuffled"
+            assert rows[c["a"]]["model"] == rows[c["b"]]["model"] and rows[c["a"]]["data.views"] == rows[c["b"]]["data.views"]

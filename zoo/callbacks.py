@@ -1,13 +1,14 @@
 """Lightning callbacks shared by every GraspZoo run."""
 from __future__ import annotations
 
+import math
 import random
 
 import lightning as L
 import numpy as np
 import torch
 
-__all__ = ["RNGState", "EMA", "PreciseBN", "Plateau", "TestItems", "TOGTestItems", "test_items_callback"]
+__all__ = ["RNGState", "EMA", "PreciseBN", "Plateau", "plateau_check", "cosine_lr_ratio", "TestItems", "TOGTestItems", "test_items_callback"]
 
 
 class RNGState(L.Callback):
@@ -123,29 +124,82 @@ class PreciseBN(L.Callback):
                 m.eval()
 
 
+def plateau_check(values, *, min_delta: float, patience: int, trend_window: int,
+                  lr_ratio: float | None = None, lr_fraction: float | None = None) -> tuple[bool, str]:
+    """Whether the validation ``values`` (oldest first) meet the plateau rule, and why not.
+
+    Exact arithmetic: values and ``min_delta`` are taken in millionths (integers), so a span of
+    exactly ``min_delta`` (0.474 - 0.464 with ``min_delta`` 0.01) is not a plateau, whatever the
+    floats say. The rule holds when all three of these do:
+
+    - **span**: the last ``patience`` values span less than ``min_delta``;
+    - **trend**: the least-squares line through the last ``trend_window`` values (the rule needs
+      that many) rises by less than ``min_delta`` across that window (a falling trend passes: a
+      run past its best keeps its best checkpoint), so a curve still climbing slowly, each step
+      under ``min_delta``, is not taken for a plateau;
+    - **learning rate**: ``lr_ratio`` (the schedule's current learning rate over its start) is at
+      most ``lr_fraction``; either None (no schedule, or the condition off) skips it.
+
+    Returns ``(True, "")`` or ``(False, reason)`` with the first condition that failed.
+    """
+    need = max(patience, trend_window)
+    if len(values) < need:
+        return False, f"{len(values)} of {need} validations"
+    micro = [int(round(float(v) * 1_000_000)) for v in values]
+    delta = int(round(float(min_delta) * 1_000_000))
+    last = micro[-patience:]
+    if max(last) - min(last) >= delta:
+        return False, f"span {(max(last) - min(last)) / 1e6:.6f} >= {min_delta}"
+    ys = micro[-trend_window:]
+    n = len(ys)
+    if n >= 3:                                                                 # 2 points: the span said it
+        xs = range(n)
+        sxy = n * sum(x * y for x, y in zip(xs, ys)) - sum(xs) * sum(ys)      # n * S_xy, an integer
+        sxx = n * sum(x * x for x in xs) - sum(xs) ** 2                        # n * S_xx > 0
+        if (n - 1) * sxy >= delta * sxx:                                      # rise = (n-1) S_xy / S_xx >= delta
+            return False, f"rising: trend {(n - 1) * sxy / sxx / 1e6:+.6f} over the last {n} validations"
+    if lr_ratio is not None and lr_fraction is not None and lr_ratio > lr_fraction:
+        return False, f"learning rate at {lr_ratio:.3f} of its start > {lr_fraction}"
+    return True, ""
+
+
+def cosine_lr_ratio(epoch: int, max_epochs: int, min_lr_ratio: float = 0.0) -> float:
+    """The learning rate after epoch index ``epoch`` over its start, for :mod:`zoo.optim`'s cosine
+    schedule over ``max_epochs`` epochs (stepped every batch, so the ratio depends only on the share
+    of the run done): ``m + (1 - m) (1 + cos(pi (epoch + 1) / max_epochs)) / 2``."""
+    t = min(1.0, (epoch + 1) / max(1, max_epochs))
+    return min_lr_ratio + (1 - min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * t))
+
+
 class Plateau(L.Callback):
     """Stop training once the monitored validation metric has reached a plateau.
 
-    After each validation (the sanity check excluded) the value of ``monitor`` is appended to a
-    history. Once at least ``min_epochs`` epochs are complete and the history holds ``patience``
-    values, training stops when the last ``patience`` values span less than ``min_delta``
-    (``max - min < min_delta``; with the defaults: the accuracy moved by less than 1 point over
-    the last 3 validations). The history is kept in checkpoints, so a resumed run applies the
-    rule to the whole run. A run that has not started to learn (e.g. flat at 0 for ``patience``
-    validations) meets the rule too: set ``min_epochs`` past the epoch where every compared
-    configuration has started to learn (the report's learning curves show it). Values are recorded to 6 decimals, so a float32 metric that moved by
-    exactly ``min_delta`` (e.g. 0.50 -> 0.51) is not taken for a plateau by rounding.
+    After each validation (the sanity check excluded) the value of ``monitor`` and the learning
+    rate's share of its start are appended to a history. Once at least ``min_epochs`` epochs are
+    complete, training stops when :func:`plateau_check` holds: the last ``patience`` values span
+    less than ``min_delta`` (exact, in millionths: a span of exactly ``min_delta`` is not a
+    plateau), the least-squares trend of the last ``trend_window`` values rises by less than
+    ``min_delta`` (a curve still climbing a little each epoch is not a plateau), and the schedule's
+    learning rate is at most ``lr_fraction`` of its start (no stop early in a cosine schedule,
+    whose learning rate is still large; a run with no schedule skips this condition; ``null``
+    turns it off). With the study defaults (``configs/callbacks/study.yaml``: 1 point, 3
+    validations, a trend over 5, a quarter of the start) a 40-epoch cosine run cannot stop before
+    epoch 27 and a 24-epoch one before epoch 16. The history is kept in checkpoints, so a resumed
+    run applies the rule to the whole run. A run that has not started to learn (e.g. flat at 0)
+    meets the rule too: set ``min_epochs`` past the epoch where every compared configuration has
+    started to learn (the report's learning curves show it). Values are recorded to 6 decimals.
 
     At the end of fit ``dirpath/convergence.json`` (when ``dirpath`` is given) records
     ``converged`` (true: the rule stopped the run or held at its last validation; false: it ran to
-    the end of its schedule without reaching a plateau), the epoch it stopped after, the rule and the
-    history; :meth:`summary` returns the same dict.
+    the end of its schedule without reaching a plateau), the epoch it stopped after, the rule, why
+    the rule did not hold at the last validation (``last_reason``) and the history; :meth:`summary`
+    returns the same dict.
     """
 
     FILE = "convergence.json"
 
     def __init__(self, monitor: str = "val/acc", min_delta: float = 0.01, patience: int = 3, min_epochs: int = 1,
-                 dirpath: str | None = None):
+                 dirpath: str | None = None, trend_window: int = 5, lr_fraction: float | None = 0.25):
         from zoo.errors import check
 
         check(isinstance(monitor, str) and bool(monitor), "callbacks.plateau.monitor",
@@ -153,19 +207,36 @@ class Plateau(L.Callback):
         check(float(min_delta) > 0, "callbacks.plateau.min_delta", f"must be > 0, got {min_delta}")
         check(int(patience) >= 2, "callbacks.plateau.patience", f"must be >= 2 validations, got {patience}")
         check(int(min_epochs) >= 0, "callbacks.plateau.min_epochs", f"must be >= 0, got {min_epochs}")
+        check(int(trend_window) >= int(patience), "callbacks.plateau.trend_window",
+              f"must be >= patience ({patience}), got {trend_window}")
+        check(lr_fraction is None or 0 < float(lr_fraction) <= 1, "callbacks.plateau.lr_fraction",
+              f"must be in (0, 1] or null, got {lr_fraction}")
         self.monitor, self.min_delta = monitor, float(min_delta)
         self.patience, self.min_epochs = int(patience), int(min_epochs)
+        self.trend_window = int(trend_window)
+        self.lr_fraction = None if lr_fraction is None else float(lr_fraction)
         self.dirpath = dirpath
-        self.history: list[list[float]] = []       # [epoch, value] per validation
+        self.history: list[list] = []       # [epoch, value, lr ratio or None] per validation
         self.converged = False
         self.stopped_epoch: int | None = None
+        self.last_reason = ""
 
-    def plateaued(self, values: list[float]) -> bool:
-        """Whether the last ``patience`` of ``values`` span less than ``min_delta``."""
-        if len(values) < self.patience:
-            return False
-        last = values[-self.patience:]
-        return max(last) - min(last) < self.min_delta
+    def plateaued(self, values: list[float], lr_ratio: float | None = None) -> bool:
+        """Whether ``values`` (and the learning-rate share ``lr_ratio``) meet :func:`plateau_check`."""
+        return self.check(values, lr_ratio)[0]
+
+    def check(self, values: list[float], lr_ratio: float | None = None) -> tuple[bool, str]:
+        return plateau_check(values, min_delta=self.min_delta, patience=self.patience,
+                             trend_window=self.trend_window, lr_ratio=lr_ratio, lr_fraction=self.lr_fraction)
+
+    @staticmethod
+    def lr_ratio(trainer) -> float | None:
+        """The first optimiser's learning rate over its start, or None when the run has no schedule."""
+        if not getattr(trainer, "lr_scheduler_configs", None):
+            return None
+        group = trainer.optimizers[0].param_groups[0]
+        start = group.get("initial_lr") or 0.0
+        return float(group["lr"]) / float(start) if start > 0 else None
 
     def on_validation_end(self, trainer, pl_module) -> None:
         if trainer.sanity_checking:
@@ -177,18 +248,25 @@ class Plateau(L.Callback):
             raise ConfigError("callbacks.plateau.monitor", f"{self.monitor!r} was not logged; logged: "
                                                            f"{', '.join(sorted(trainer.callback_metrics))}")
         epoch = int(trainer.current_epoch)
-        self.history.append([epoch, round(float(value), 6)])    # float32 logging noise off: 0.51 is 0.51
-        if epoch + 1 >= self.min_epochs and self.plateaued([v for _, v in self.history]):
+        ratio = self.lr_ratio(trainer)
+        self.history.append([epoch, round(float(value), 6), None if ratio is None else round(ratio, 6)])
+        ok, self.last_reason = self.check([h[1] for h in self.history], ratio)
+        if epoch + 1 < self.min_epochs:
+            self.last_reason = f"epoch {epoch + 1} of min_epochs {self.min_epochs}"
+        elif ok:
             self.converged = True
             self.stopped_epoch = epoch
             trainer.should_stop = True
 
     def summary(self) -> dict:
         return {"converged": self.converged, "stopped_epoch": self.stopped_epoch,
-                "epochs_validated": len({e for e, _ in self.history}),
+                "epochs_validated": len({h[0] for h in self.history}),
                 "rule": {"monitor": self.monitor, "min_delta": self.min_delta, "patience": self.patience,
-                         "min_epochs": self.min_epochs},
-                "history": [{"epoch": e, self.monitor: v} for e, v in self.history]}
+                         "min_epochs": self.min_epochs, "trend_window": self.trend_window,
+                         "lr_fraction": self.lr_fraction},
+                "last_reason": self.last_reason,
+                "history": [{"epoch": h[0], self.monitor: h[1], "lr_ratio": h[2] if len(h) > 2 else None}
+                            for h in self.history]}
 
     def on_fit_end(self, trainer, pl_module) -> None:
         if self.dirpath and trainer.is_global_zero:
@@ -205,7 +283,8 @@ class Plateau(L.Callback):
 
     def load_state_dict(self, state: dict) -> None:
         if state:
-            self.history = [[int(e), float(v)] for e, v in state.get("history", [])]
+            self.history = [[int(h[0]), float(h[1]), (None if len(h) < 3 or h[2] is None else float(h[2]))]
+                            for h in state.get("history", [])]
             self.converged = bool(state.get("converged", False))
             self.stopped_epoch = state.get("stopped_epoch")
 

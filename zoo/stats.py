@@ -31,7 +31,8 @@ from collections.abc import Mapping, Sequence
 
 from zoo.errors import ConfigError
 
-__all__ = ["compare_groups", "normality", "mean_interval", "mcnemar_exact", "mcnemar_seed_matched", "paired_bootstrap"]
+__all__ = ["compare_groups", "normality", "mean_interval", "mcnemar_exact", "mcnemar_seed_matched", "paired_bootstrap",
+           "two_level_bootstrap", "seed_weights", "seed_multisets", "shifted_p", "holm"]
 
 
 def normality(values: Sequence[float], alpha: float = 0.05) -> tuple[bool, float | None]:
@@ -176,3 +177,122 @@ def paired_bootstrap(a, b, n_boot: int = 10000, level: float = 0.95, seed: int =
     extreme = int(np.sum(np.abs(boots - diff) >= abs(diff) - 1e-12)) if diff != 0 else int(n_boot)
     p = min(1.0, (1 + extreme) / (1 + int(n_boot)))
     return {"n": int(n), "diff": diff, "lo": lo, "hi": hi, "p": p, "n_boot": int(n_boot)}
+
+
+def seed_multisets(k: int) -> int:
+    """How many distinct multisets of ``k`` seeds a resample of ``k`` seeds with replacement can
+    draw: ``C(2k − 1, k)`` (10 for 3 seeds, 126 for 5)."""
+    return math.comb(2 * int(k) - 1, int(k))
+
+
+def seed_weights(rng, n_boot: int, seeds_a: Sequence, seeds_b: Sequence) -> tuple:
+    """The seed level of a two-level bootstrap: ``(Wa, Wb, paired)``, ``Wa`` ``(n_boot, len(seeds_a))``
+    the share of each of ``a``'s seeds in each resample (counts of a draw of ``len(seeds_a)`` seeds with
+    replacement, over their number). When both rows have the same seeds the rows are paired by seed:
+    one draw of seed labels serves both (``paired`` True); otherwise each row's seeds are drawn apart."""
+    import numpy as np
+
+    sa, sb = [int(s) for s in seeds_a], [int(s) for s in seeds_b]
+    if not sa or not sb:
+        raise ConfigError("seeds", "a row has no seed to resample")
+    paired = sorted(sa) == sorted(sb) and len(set(sa)) == len(sa)
+
+    def weights(idx, k):
+        w = np.zeros((idx.shape[0], k))
+        np.add.at(w, (np.arange(idx.shape[0])[:, None], idx), 1.0)
+        return w / idx.shape[1]
+
+    ia = rng.integers(0, len(sa), size=(int(n_boot), len(sa)))
+    if paired:              # the same seed labels in both rows: seed sa[j] is at position pos_b[j] of b
+        pos_b = np.array([sb.index(s) for s in sa])
+        return weights(ia, len(sa)), weights(pos_b[ia], len(sb)), True
+    ib = rng.integers(0, len(sb), size=(int(n_boot), len(sb)))
+    return weights(ia, len(sa)), weights(ib, len(sb)), False
+
+
+def shifted_p(boots, diff: float, null: float = 0.0) -> float:
+    """The two-sided p of the shifted bootstrap null ``a − b = null``:
+    ``(1 + #{|d* − diff| ≥ |diff − null|}) / (1 + R)`` over the ``R`` finite resamples (1 when
+    ``diff`` equals ``null``)."""
+    import numpy as np
+
+    d = np.asarray(boots, float)
+    d = d[np.isfinite(d)]
+    gap = abs(diff - null)
+    # 1e-12: the same float sum in another order must count as reaching the gap
+    extreme = int(np.sum(np.abs(d - diff) >= gap - 1e-12)) if gap > 1e-15 else int(d.size)
+    return min(1.0, (1 + extreme) / (1 + int(d.size)))
+
+
+def two_level_bootstrap(a, b, seeds_a: Sequence | None = None, seeds_b: Sequence | None = None, n_boot: int = 10000,
+                        level: float = 0.95, seed: int = 0, null: float = 0.0) -> dict:
+    """Two-level paired bootstrap of the difference of two rows' mean accuracies: seeds, then items.
+
+    ``a`` ``(seeds, items)`` and ``b`` ``(seeds', items)``: per trained network (one row each) its
+    per-item values (0/1 correctness, or any per-item score), item ``i`` the same test item in both.
+    Each resample first draws each row's seeds with replacement (paired by seed when both rows have
+    the same ``seeds_a`` / ``seeds_b`` labels: one draw serves both, :func:`seed_weights`), then draws
+    the items with replacement (one draw for both rows), and takes the difference of the two rows'
+    means over the drawn networks and items. So the interval covers both what retraining and what
+    another test set would change, where :func:`paired_bootstrap` holds the trained networks fixed.
+    ``numpy.random.default_rng(seed)`` draws the seed level, then the items, chunk by chunk.
+
+    Returns ``{"n", "k_a", "k_b", "paired", "multisets", "diff", "lo", "hi", "p", "n_boot", "null",
+    "seed_diffs"}``: ``diff`` the observed difference of the means, ``[lo, hi]`` the percentile interval
+    at ``level``, ``p`` the two-sided p of :func:`shifted_p` against ``a − b = null``, ``multisets``
+    the number of distinct seed draws the seed level can make (:func:`seed_multisets` of each row;
+    their product when unpaired), ``seed_diffs`` the seed-matched differences ``{seed: mean a[s] −
+    mean b[s]}`` of paired rows (``{}`` otherwise).
+    """
+    import numpy as np
+
+    x = np.atleast_2d(np.asarray(a, float))
+    y = np.atleast_2d(np.asarray(b, float))
+    if x.ndim != 2 or y.ndim != 2 or x.shape[1] != y.shape[1]:
+        raise ConfigError("b", f"has shape {y.shape}, a {x.shape}: compare the same items")
+    if x.shape[1] == 0:
+        raise ConfigError("a", "has no items")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ConfigError("a", "holds a value that is not finite")
+    if int(n_boot) < 100:
+        raise ConfigError("n_boot", f"must be >= 100 resamples, got {n_boot}")
+    seeds_a = list(range(x.shape[0])) if seeds_a is None else list(seeds_a)
+    seeds_b = list(range(y.shape[0])) if seeds_b is None else list(seeds_b)
+    if len(seeds_a) != x.shape[0] or len(seeds_b) != y.shape[0]:
+        raise ConfigError("seeds", f"{len(seeds_a)} / {len(seeds_b)} seed labels for {x.shape[0]} / {y.shape[0]} rows of values")
+    rng = np.random.default_rng(seed)
+    n, R = x.shape[1], int(n_boot)
+    wa, wb, paired = seed_weights(rng, R, seeds_a, seeds_b)
+    boots = np.empty(R)
+    chunk = max(1, 2_000_000 // (n * (x.shape[0] + y.shape[0])))
+    for start in range(0, R, chunk):
+        stop = min(R, start + chunk)
+        idx = rng.integers(0, n, size=(stop - start, n))
+        ma, mb = x[:, idx].mean(-1).T, y[:, idx].mean(-1).T          # (resamples, seeds): each network on the drawn items
+        boots[start:stop] = (wa[start:stop] * ma).sum(1) - (wb[start:stop] * mb).sum(1)
+    diff = float(x.mean() - y.mean())
+    alpha = (1 - level) / 2
+    lo, hi = (float(v) for v in np.quantile(boots, [alpha, 1 - alpha]))
+    multisets = seed_multisets(len(seeds_a)) if paired else seed_multisets(len(seeds_a)) * seed_multisets(len(seeds_b))
+    seed_diffs = {int(s): float(x[i].mean() - y[seeds_b.index(s)].mean()) for i, s in enumerate(seeds_a)} if paired else {}
+    return {"n": int(n), "k_a": len(seeds_a), "k_b": len(seeds_b), "paired": paired, "multisets": multisets, "diff": diff,
+            "lo": lo, "hi": hi, "p": shifted_p(boots, diff, null), "n_boot": R, "null": float(null), "seed_diffs": seed_diffs}
+
+
+def holm(pvalues: Sequence[float]) -> list[float]:
+    """Holm's step-down adjustment of a family of p-values, in their order.
+
+    With the ``m`` finite p's sorted, ``p(1) ≤ … ≤ p(m)``, the adjusted ``p(i)`` is
+    ``max_{j ≤ i} min(1, (m − j + 1) p(j))``; rejecting where the adjusted p is below alpha keeps
+    the chance of any false rejection in the family at most alpha. NaN stays NaN and does not count
+    in ``m``.
+    """
+    ps = [float(p) for p in pvalues]
+    finite = sorted((p, i) for i, p in enumerate(ps) if math.isfinite(p))
+    m = len(finite)
+    out = [math.nan] * len(ps)
+    running = 0.0
+    for j, (p, i) in enumerate(finite):
+        running = max(running, min(1.0, (m - j) * p))
+        out[i] = running
+    return out

@@ -3,13 +3,32 @@ that the README's numbers are the report's: per row, test accuracy at IoU 0.25 /
 IoU 0.25 with 15° (mean ± sd over seeds, %), seeds converged, and the simulated success beside it
 when the report has its simulation section.
 
+With ``--verdicts`` it prints instead one line per claim of the report's claims table: the
+claim, its verdict, the difference with its interval, the two-level p, the Holm-adjusted p and the
+p of these trained networks, word for word as the report has them.
+
+The README holds both between markers, which tests/test_readme_verdicts.py checks against the
+reports (:func:`blocks`, :func:`render`):
+
+    <!-- table from studies/gaussian_ablation/report.md: +GLFF=glff; GR-ConvNet (C = 16)=grconvnet -->
+    ...the table...
+    <!-- end -->
+    <!-- verdicts from studies/gaussian_ablation/report.md -->
+    ...one line per claim...
+    <!-- end -->
+
 Usage: python studies/gaussian_ablation/headline.py studies/gaussian_ablation/report.md [LABEL=ROW ...]
+       python studies/gaussian_ablation/headline.py --verdicts studies/gaussian_ablation/report.md
 (LABEL=ROW renames a row, e.g. "+GLFF=glff", split at the last "="; rows are printed in the report's order).
 """
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
+
+#: a README block: ``<!-- KIND from REPORT[: LABEL=ROW; ...] -->`` ... ``<!-- end -->``
+BLOCK = re.compile(r"<!-- (table|verdicts) from (\S+?)(?:: (.*?))? -->\n(.*?)\n?<!-- end -->", re.S)
 
 
 def section_table(text: str, heading: str) -> list[dict[str, str]]:
@@ -74,7 +93,44 @@ def headline(report: Path, labels: dict[str, str]) -> str:
     return "\n".join(out)
 
 
+def verdicts(report: Path) -> str:
+    """One line per claim of the report's claims table: ``- *claim* (a vs b, metric): **verdict**;
+    a − b = d [lo, hi] points, p = .. (seeds and images), Holm p = ..; these networks: p = ..``."""
+    text = report.read_text()
+    claims = section_table(text, "Claims")
+    if not claims:
+        raise SystemExit(f"{report}: no 'Claims' table")
+    if "Holm p" not in claims[0]:
+        raise SystemExit(f"{report}: its claims table has no Holm p (a report of the item-only bootstrap: rebuild it)")
+    level = next(k for k in ("p (seeds and images)", "p (seeds and instances)") if k in claims[0])
+    out = []
+    for c in claims:
+        if not c.get("Holm p"):
+            out.append(f"- *{c['claim']}* ({c['a']} vs {c['b']}, {c['metric']}): {c['verdict']}")
+            continue
+        out.append(f"- *{c['claim']}* ({c['a']} vs {c['b']}, {c['metric']}): **{c['verdict']}**; a − b = {c['a − b [95% CI]']}"
+                   f"{' points' if level.endswith('images)') else ''}, p = {c[level]} (seeds and test items), "
+                   f"Holm p = {c['Holm p']}; these networks: p = {c['p (these networks)']}")
+    return "\n".join(out)
+
+
+def render(kind: str, report: Path, labels: str | None = None) -> str:
+    """A README block's text: the headline table (``labels`` ``"LABEL=ROW; ..."``) or the verdict lines."""
+    report = Path(report)
+    if kind == "verdicts":
+        return verdicts(report)
+    return headline(report, parse_labels([a.strip() for a in (labels or "").split(";") if a.strip()]))
+
+
+def blocks(readme_text: str) -> list[tuple[str, str, str | None, str]]:
+    """The marked blocks of a README: ``[(kind, report path, labels or None, text between the markers)]``."""
+    return [(m.group(1), m.group(2), m.group(3), m.group(4)) for m in BLOCK.finditer(readme_text)]
+
+
 if __name__ == "__main__":
     if len(sys.argv) < 2:
         raise SystemExit(__doc__)
-    print(headline(Path(sys.argv[1]), parse_labels(sys.argv[2:])))
+    if sys.argv[1] == "--verdicts":
+        print(verdicts(Path(sys.argv[2])))
+    else:
+        print(headline(Path(sys.argv[1]), parse_labels(sys.argv[2:])))

@@ -5,7 +5,7 @@
 set -euo pipefail
 export OMP_NUM_THREADS=1
 ROOT=checkpoints/tog_viewplan
-python -m zoo fit model=tog_v2 data=synthetic_tog data.views=partial trainer.max_epochs=30 \
+python -m zoo fit model=tog_v2 model.graph=none data=synthetic_tog data.views=partial trainer.max_epochs=30 \
   +trainer.max_time=00:00:03:00 runs_root=$ROOT name=tog_v2_vp
 CK=$(ls -t $ROOT/tog_v2_vp/*/checkpoints/best-epoch*.ckpt | head -1)
 bash studies/tog_viewplan/tune.sh "$CK" $ROOT

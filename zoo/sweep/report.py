@@ -11,16 +11,18 @@ images, the spec's claims, learning curves and accuracy-vs-threshold curves.
 
 A study's run folders may move with its spec (a study's records copied to another machine or
 checkout): a trial whose recorded run folder is gone is read from ``<spec dir>/runs/<study>/trial-NNNN``
-(or the recorded folder's last two parts under ``<spec dir>/runs/``, for a trial reused from
-another study) when that folder exists; the storage itself is not changed (:func:`locate_runs`).
+(a trial reused from another study from the recorded folder's last two parts under ``<spec dir>/runs/``,
+the study that ran it) when that folder exists; the storage itself is not changed (:func:`locate_runs`).
 """
 from __future__ import annotations
 
 import csv
 import json
 import math
+import sys
 from pathlib import Path
 
+from zoo.provenance import commits_section
 from zoo.stats import compare_groups
 
 __all__ = ["write_report", "plot_points", "grid_table", "locate_runs"]
@@ -49,21 +51,27 @@ def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in name)
 
 
-def locate_runs(trials, spec) -> list:
-    """``trials`` with each recorded run folder that no longer exists replaced, in memory, by the one
-    next to ``spec`` (``<spec dir>/runs/<study>/<folder>``, else ``<spec dir>/runs/<recorded parent>/<folder>``)
-    where that exists; a trial's ``test_items`` path moves with it. Trials are copies: the storage is unchanged."""
+def locate_runs(trials, spec, study: str | None = None) -> list:
+    """``trials`` (of study ``study``, by default the spec's) with each recorded run folder that no
+    longer exists replaced, in memory, by the one next to ``spec`` where that exists: a trial's own
+    folder ``<spec dir>/runs/<study>/<folder>`` (else under the recorded parent's name); a trial
+    reused from another study (``reused_from``) keeps the folder of the study that ran it,
+    ``<spec dir>/runs/<recorded parent>/<folder>`` (else ``runs/<reused_from study>/<folder>``),
+    never this study's folder of the same trial number. A trial's ``test_items`` path moves with
+    it. Trials are copies: the storage is unchanged."""
     import copy
 
     if spec is None:
         return list(trials)
+    study = study or spec.study
     out = []
     for t in trials:
         old = t.user_attrs.get("run_dir")
         if old and not Path(old).is_dir():
-            name = Path(old).name
-            found = next((c for c in (spec.root / "runs" / spec.study / name, spec.root / "runs" / Path(old).parent.name / name)
-                          if c.is_dir()), None)
+            name, parent = Path(old).name, Path(old).parent.name
+            source = t.user_attrs.get("reused_from")
+            owners = [parent, source.get("study")] if isinstance(source, dict) else [study, parent]
+            found = next((c for c in (spec.root / "runs" / o / name for o in dict.fromkeys(owners) if o) if c.is_dir()), None)
             if found is not None:
                 t = copy.deepcopy(t)
                 t.user_attrs["run_dir"] = str(found)
@@ -166,31 +174,44 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
         from zoo.sweep.seeds import seed_study_section
 
         lines += seed_study_section(spec, complete, out_dir)
-    write_trials_csv(out_dir / "trials.csv", trials, params, metric, value, cell)
+    code_lines, code_summary, code_warning = commits_section({t.number: t.user_attrs.get("run_dir") for t in trials})
+    lines += code_lines                 # the commits the trials ran at (their provenance.json)
+    print(f"zoo sweep report: {code_summary}")
+    if code_warning:
+        print(f"zoo sweep report: warning: {code_warning}", file=sys.stderr)
+    write_trials_csv(out_dir / "trials.csv", trials, params, metric, value, cell, maximize)
     (out_dir / "report.md").write_text("\n".join(lines))
     return out_dir / "report.md"
 
 
-def write_trials_csv(path: Path, trials, params: list[str], metric: str, value, cell) -> Path:
+def write_trials_csv(path: Path, trials, params: list[str], metric: str, value, cell, maximize: bool = True) -> Path:
     """One row per trial: number, state, each parameter (a repeat study's configuration by name),
-    the metric, ``converged`` / ``stopped_epoch`` / ``epochs`` where the trial recorded them, every
-    scalar of its final validation and test figures, the run directory and the error of a
-    failed trial."""
+    the metric (the trial's objective: its value at the last validation), ``best_<metric>`` and
+    ``best_epoch`` (the best validation value over the run's epochs, by the study's direction, and the
+    epoch it came at, from ``RUN/logs/metrics.csv``: the value the tested checkpoint was chosen by),
+    ``converged`` / ``stopped_epoch`` / ``epochs`` where the trial recorded them, every scalar of its
+    final validation and test figures, the run directory and the error of a failed trial."""
+    from zoo.sweep.seeds import learning_curve
     scalars: list[str] = []
     for t in trials:
         for group in ("val", "test"):
             for k, v in (t.user_attrs.get(group) or {}).items():
                 if isinstance(v, (int, float)) and k not in scalars and k != metric:
                     scalars.append(k)
-    fields = ["number", "state", *params, metric, "converged", "stopped_epoch", "epochs", *scalars, "run_dir", "reused_from", "error"]
+    best_key = f"best_{metric}"
+    fields = ["number", "state", *params, metric, best_key, "best_epoch", "converged", "stopped_epoch", "epochs", *scalars,
+              "run_dir", "reused_from", "error"]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         for t in trials:
             figures = {**(t.user_attrs.get("val") or {}), **(t.user_attrs.get("test") or {})}
             v = value(t)
+            curve = learning_curve(t, metric)
+            best = (max if maximize else min)(curve, key=lambda ev: ev[1]) if curve else None
             w.writerow({"number": t.number, "state": t.state.name, **{p: cell(t, p) for p in params},
                         metric: "" if v is None else f"{v:.6g}",
+                        best_key: "" if best is None else f"{best[1]:.6g}", "best_epoch": "" if best is None else best[0],
                         **{k: t.user_attrs.get(k, "") for k in ("converged", "stopped_epoch", "epochs")},
                         **{k: (f"{figures[k]:.6g}" if isinstance(figures.get(k), float) else figures.get(k, "")) for k in scalars},
                         "run_dir": t.user_attrs.get("run_dir", ""), "error": t.user_attrs.get("error", ""),

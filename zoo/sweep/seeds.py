@@ -9,9 +9,15 @@ For a ``repeat`` study (rows: the sampler's configurations, labelled by their ``
   (IoU 0.25), in percent (:func:`zoo.stats.mean_interval`), with how many seeds converged
   (:class:`zoo.callbacks.Plateau`).
 - **Claims** (the spec's ``claims``) and **paired comparisons** of every two rows at IoU 0.25:
-  the difference of the seed-mean accuracies with its 95% interval and p from the paired bootstrap
-  over test images (:func:`zoo.stats.paired_bootstrap`, the p a verdict uses), and McNemar's exact
-  p on seed-matched pairs (:func:`zoo.stats.mcnemar_seed_matched`) as a cross-check.
+  the difference of the seed-mean accuracies with its 95% interval and p from the two-level paired
+  bootstrap (:func:`zoo.stats.two_level_bootstrap`: the seeds, paired by seed, then the test images;
+  the interval covers retraining), the seed-matched differences, and, as the test of *these trained
+  networks*, the bootstrap over images alone (:func:`zoo.stats.paired_bootstrap`) and McNemar's
+  exact p on seed-matched pairs (:func:`zoo.stats.mcnemar_seed_matched`). The claims are one
+  family: their two-level p's are adjusted by Holm's step-down method (:func:`zoo.stats.holm`) and
+  a verdict uses the adjusted p (:func:`claim_verdicts`); the paired comparisons of every two rows
+  are exploratory and not adjusted. The report says what the number of seeds allows
+  (:func:`seed_note`).
 - ``learning_curves.png``: the spec's metric per epoch (each trial's ``logs/metrics.csv``), the
   mean over a row's seeds with a ±1 sd band (a run stopped on the plateau is held at its last
   value up to the row's longest run); ``accuracy_vs_iou.png``: test accuracy against the
@@ -40,16 +46,17 @@ from pathlib import Path
 
 import numpy as np
 
-from zoo.stats import mcnemar_seed_matched, mean_interval, paired_bootstrap
+from zoo.stats import holm, mcnemar_seed_matched, mean_interval, paired_bootstrap, seed_multisets, two_level_bootstrap
 from zoo.sweep.spec import test_column
 from zoo.sweep.tog_seeds import claim_verdict
 
-__all__ = ["seed_study_section", "sim_section", "study_rows", "read_items", "learning_curve", "TEST_COLUMNS", "ALPHA", "N_BOOT"]
+__all__ = ["seed_study_section", "sim_section", "study_rows", "read_items", "learning_curve", "claim_verdicts", "seed_note",
+           "TEST_COLUMNS", "ALPHA", "N_BOOT", "CLAIM_HEADER"]
 
 IOUS = (0.25, 0.30, 0.35, 0.40, 0.45)
 #: (header, test_items column) of the test-accuracy table
 TEST_COLUMNS = tuple((f"IoU {iou:.2f}", f"acc_iou{round(iou * 100)}") for iou in IOUS) + (("IoU 0.25, 15°", "acc_iou25_ang15"),)
-ALPHA = 0.05            # a claim's verdict: bootstrap p below this
+ALPHA = 0.05            # a claim's verdict: Holm-adjusted two-level bootstrap p below this
 N_BOOT = 10000          # bootstrap resamples (numpy default_rng(0))
 TEST_ITEMS = "test_items.csv"
 SIM_CSV = Path("sim") / "false_positives.csv"
@@ -162,8 +169,10 @@ def _column(items: dict, column: str):
     return items.get(column)
 
 
-def _compare(rows_items: dict, a: str, b: str, column: str) -> dict | None:
-    """Bootstrap + seed-matched McNemar of rows ``a`` and ``b`` on ``column``; ``None`` without items."""
+def _compare(rows_items: dict, a: str, b: str, column: str, null: float = 0.0) -> dict | None:
+    """Rows ``a`` and ``b`` on ``column``: the two-level bootstrap (seeds, then images; its p against
+    ``a − b = null``), under ``"item"`` the bootstrap over images of these trained networks, and the
+    seed-matched McNemar test; ``None`` without items."""
     ia, ib = rows_items.get(a) or {}, rows_items.get(b) or {}
     ca = {s: _column(it, column) for s, it in ia.items()}
     cb = {s: _column(it, column) for s, it in ib.items()}
@@ -171,8 +180,8 @@ def _compare(rows_items: dict, a: str, b: str, column: str) -> dict | None:
         return None
     A = np.stack([ca[s] for s in sorted(ca)])
     B = np.stack([cb[s] for s in sorted(cb)])
-    boot = paired_bootstrap(A, B, n_boot=N_BOOT, seed=0)
-    res = {"acc_a": float(A.mean()), "acc_b": float(B.mean()), **boot}
+    two = two_level_bootstrap(A, B, sorted(ca), sorted(cb), n_boot=N_BOOT, seed=0, null=null)
+    res = {"acc_a": float(A.mean()), "acc_b": float(B.mean()), **two, "item": paired_bootstrap(A, B, n_boot=N_BOOT, seed=0)}
     try:
         mc = mcnemar_seed_matched(ca, cb)
         res.update(mcnemar_p=mc["p"], a_only=mc["a_only"], b_only=mc["b_only"], seeds=mc["seeds"])
@@ -185,6 +194,88 @@ def _mcnemar_cell(r: dict) -> str:
     if not r["seeds"]:
         return "n/a (no common seed)"
     return f"{_p(r['mcnemar_p'])} ({r['a_only']}/{r['b_only']})"
+
+
+#: the header of a planar claims table (``studies/*/headline.py`` reads it back by these names)
+CLAIM_HEADER = ("claim", "a", "b", "metric", "a (%)", "b (%)", "a − b [95% CI]", "seed-matched a − b", "p (seeds and images)",
+                "Holm p", "95% CI (these networks)", "p (these networks)", "McNemar p", "verdict")
+
+
+def seed_note(ks) -> str:
+    """What the rows' numbers of seeds (``ks``) allow a claim to say: how many distinct seed draws the
+    seed level of the two-level bootstrap has, and what a verdict of it means."""
+    ks = sorted({int(k) for k in ks})
+    if not ks:
+        return ""
+    k = ks[0]
+    if k < 2:
+        return ("A row with one seed has no seed spread to resample: its retraining variance is unknown, so the "
+                "two-level interval is as narrow as the images' alone and says nothing about retraining.")
+    counts = ", ".join(f"{seed_multisets(n)} for {n}" for n in ks)
+    return (f"With {k} seeds a row's seed level has only {seed_multisets(k)} distinct draws (multisets of {k} seeds"
+            + (f"; {counts}" if len(ks) > 1 else "") + "); paired rows share one draw. So the two-level interval is built "
+            f"from {seed_multisets(k)} seed configurations, and the bootstrap's seed variance is the plug-in one, "
+            f"{k - 1}/{k} of the sample variance: with so few seeds the interval is, if anything, too narrow. A claim "
+            f"supported here holds across these {k} retrainings and over test images like these; it does not bound "
+            f"what another seed would give. A claim not shown is not shown equal: {k} seeds cannot tell the rows "
+            "apart at this spread. More seeds (the spec's `sampler.seeds`; a resumed study runs only the missing "
+            "trials) sharpen the seed level.")
+
+
+def _method(n_items: int, ks) -> list[str]:
+    return [f"Paired on the same {n_items} test images. `a − b`: difference of the seed-mean accuracies (points). "
+            f"**Two-level paired bootstrap** (the verdict's test; {N_BOOT} resamples, numpy seed 0): each resample draws "
+            "each row's seeds with replacement (one draw for both rows where their seeds match: paired by seed), then "
+            "the test images with replacement (one draw for both rows), and takes the difference of the means over the "
+            "drawn networks and images; the 95% percentile interval and the two-sided p of the shifted null cover "
+            "retraining as well as the test set. `seed-matched a − b`: the difference per seed. **Holm p**: the "
+            "two-level p's of the spec's claims adjusted as one family by Holm's step-down method; a verdict is "
+            f"`supported` / `contradicted` when its Holm p is below {ALPHA}, else `not shown`. **These networks**: the "
+            f"paired bootstrap over images alone ({N_BOOT} resamples, seed 0; each image's correctness averaged over a "
+            "row's seeds), which holds the trained networks fixed; McNemar: exact p on the seed-matched pairs pooled "
+            "(a only / b only right), which counts an image once per seed. Neither decides a verdict.", "",
+            seed_note(ks)]
+
+
+def _claim_metric(c: dict) -> str:
+    return c["metric"] + ("" if c.get("margin") is None else f" (margin {c['margin']:g})")
+
+
+def _diff_ci(r: dict) -> str:
+    return f"{100 * r['diff']:+.1f} [{100 * r['lo']:+.1f}, {100 * r['hi']:+.1f}]"
+
+
+def _seed_diffs(r: dict) -> str:
+    if not r.get("seed_diffs"):
+        return "n/a (seeds differ)"
+    return ", ".join(f"{100 * v:+.1f}" for _, v in sorted(r["seed_diffs"].items()))
+
+
+def _claim_result(items: dict, c: dict) -> dict | None:
+    """A claim's comparison; its p is against ``a − b = −margin`` (``+margin`` for a drop, lower is better)."""
+    col = test_column(c["metric"])
+    margin = c.get("margin") or 0.0
+    return _compare(items, c["a"], c["b"], col, null=margin if str(col).startswith("drop:") else -margin)
+
+
+def claim_verdicts(claims: list[dict], results: list[dict | None], alpha: float = ALPHA) -> list[str]:
+    """The verdict of each claim from its comparison (``None``: not compared); the two-level p's of the
+    compared claims are adjusted together (:func:`zoo.stats.holm`, stored as ``p_holm`` in each result)
+    and a verdict uses the adjusted p. A ``drop_X_Y`` claim (lower is better) is judged on ``b − a``."""
+    adjusted = iter(holm([r["p"] for r in results if r is not None]))
+    out = []
+    for c, r in zip(claims, results):
+        if r is None:
+            out.append("not compared: a row has no tested trial")
+            continue
+        r["p_holm"] = next(adjusted)
+        if str(test_column(c["metric"])).startswith("drop:"):      # lower is better: the verdict of b − a
+            flipped = {**r, "diff": -r["diff"], "lo": -r["hi"], "hi": -r["lo"], "null": -r["null"]}
+            out.append(claim_verdict(flipped, c.get("margin"), alpha).replace("(a > b)", "(a drops less)")
+                       .replace("(b > a)", "(b drops less)").replace("a − b", "b − a"))
+        else:
+            out.append(claim_verdict(r, c.get("margin"), alpha))
+    return out
 
 
 def seed_study_section(spec, complete, out_dir: Path) -> list[str]:
@@ -235,42 +326,36 @@ def seed_study_section(spec, complete, out_dir: Path) -> list[str]:
                   f"({len(id_lists)} different id lists; pin data.test_seed so every seed is tested on the same scenes)."
                   if id_lists else "Not compared: no trial wrote test_items.csv.", ""]
     else:
-        method = (f"Paired on the same {n_items} test images. `a − b`: difference of the seed-mean accuracies (points), "
-                  f"95% percentile interval and two-sided p of a paired bootstrap over images ({N_BOOT} resamples, "
-                  "seed 0; each image's correctness averaged over a row's seeds). McNemar: exact p on the seed-matched "
-                  "pairs pooled (a only / b only right), a cross-check that counts an image once per seed.")
+        ks = sorted({len(per) for per in items.values() if per})
+        lines_method = _method(n_items, ks)
         if spec.claims:
-            lines += ["## Claims", "", method, "",
-                      "| claim | a | b | metric | a (%) | b (%) | a − b [95% CI] | p (bootstrap) | McNemar p | verdict |",
-                      "|---|---|---|---|---:|---:|---:|---:|---:|---|"]
-            for c in spec.claims:
-                col = test_column(c["metric"])
-                r = _compare(items, c["a"], c["b"], col)
+            lines += ["## Claims", "", *lines_method, "", "| " + " | ".join(CLAIM_HEADER) + " |",
+                      "|---|---|---|---|" + "---:|" * 9 + "---|"]
+            results = [_claim_result(items, c) for c in spec.claims]
+            for c, r, verdict in zip(spec.claims, results, claim_verdicts(spec.claims, results)):
                 if r is None:
-                    lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | | | | | | not compared: a row has no tested trial |")
+                    lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | | | | | | | | | | {verdict} |")
                     continue
-                verdict = claim_verdict(r, c.get("margin"))
-                if col.startswith("drop:"):      # lower is better: the verdict of b − a
-                    flipped = {**r, "diff": -r["diff"], "lo": -r["hi"], "hi": -r["lo"]}
-                    verdict = claim_verdict(flipped, c.get("margin")).replace("(a > b)", "(a drops less)") \
-                        .replace("(b > a)", "(b drops less)").replace("a − b", "b − a")
-                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | {_pct(r['acc_a'])} | {_pct(r['acc_b'])} | "
-                             f"{100 * r['diff']:+.1f} [{100 * r['lo']:+.1f}, {100 * r['hi']:+.1f}] | {_p(r['p'])} | "
-                             f"{_mcnemar_cell(r)} | {verdict} |")
+                it = r["item"]
+                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {_claim_metric(c)} | {_pct(r['acc_a'])} | {_pct(r['acc_b'])} | "
+                             f"{_diff_ci(r)} | {_seed_diffs(r)} | {_p(r['p'])} | {_p(r['p_holm'])} | "
+                             f"[{100 * it['lo']:+.1f}, {100 * it['hi']:+.1f}] | {_p(it['p'])} | {_mcnemar_cell(r)} | {verdict} |")
             lines.append("")
             if any(str(test_column(c["metric"])).startswith("drop:") for c in spec.claims):
                 lines += ["`drop_X_Y`: the share of test images whose top-1 grasp is right at IoU X but wrong at IoU Y "
                           "(%, lower is better); such a claim says that a drops less than b.", ""]
         names = [k for k, _ in rows if items.get(k)]
         if len(names) >= 2:
-            lines += ["## Paired comparisons at IoU 0.25", "", method if not spec.claims else "As for the claims.", "",
-                      "| a | b | a − b [95% CI] | p (bootstrap) | McNemar p |", "|---|---|---:|---:|---:|"]
+            lines += ["## Paired comparisons at IoU 0.25", "",
+                      ("As for the claims; these comparisons of every two rows are exploratory: no multiplicity "
+                       "adjustment, no verdict." if spec.claims else " ".join(lines_method) + " No multiplicity adjustment."), "",
+                      "| a | b | a − b [95% CI] | p (seeds and images) | p (these networks) | McNemar p |",
+                      "|---|---|---:|---:|---:|---:|"]
             for i, a in enumerate(names):
                 for b in names[i + 1:]:
                     r = _compare(items, a, b, "acc_iou25")
                     if r is not None:
-                        lines.append(f"| {a} | {b} | {100 * r['diff']:+.1f} [{100 * r['lo']:+.1f}, {100 * r['hi']:+.1f}] | "
-                                     f"{_p(r['p'])} | {_mcnemar_cell(r)} |")
+                        lines.append(f"| {a} | {b} | {_diff_ci(r)} | {_p(r['p'])} | {_p(r['item']['p'])} | {_mcnemar_cell(r)} |")
             lines.append("")
 
     lines += sim_section(rows, out_dir / SIM_CSV)

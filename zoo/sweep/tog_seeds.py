@@ -14,12 +14,17 @@ For a ``repeat`` (or ``grid``) study of TOG trials that tested their best checkp
   the same draw for every trial, and recomputes each trial's mAP on the drawn instances (an
   instance drawn twice counts twice: its AP twice in the instance mAP, its grasps twice in its
   class's and task's AP, :func:`zoo.metrics.grouped_map.resampled_grouped_map`); the statistic is
-  the difference of the two rows' seed means. Rows are compared only when their trials were
+  the difference of the two rows' seed means. The test a verdict uses has two levels: each
+  resample also draws each row's seeds (paired by seed where the rows' seeds match), so the interval
+  covers retraining; the instance-only bootstrap stays beside it as the test of these trained
+  networks. The claims' p's are Holm-adjusted as one family (:func:`zoo.stats.holm`) and a verdict
+  uses the adjusted p. Rows are compared only when their trials were
   tested on the same instances (``data.test_seed`` pins the benchmark and the test fold; rows
   on complete and partial views of the same instances compare).
 
 A claim may carry ``margin`` (an mAP difference): it then claims ``a ≥ b − margin`` ("``a`` at
-most ``margin`` worse than ``b``"), supported when the interval's lower end is above ``−margin``.
+most ``margin`` worse than ``b``"), tested against ``a − b = −margin``: supported when the adjusted p
+is below alpha and ``a − b`` lies above ``−margin``.
 """
 from __future__ import annotations
 
@@ -30,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from zoo.metrics.grouped_map import resampled_grouped_map
-from zoo.stats import mean_interval
+from zoo.stats import holm, mean_interval, seed_multisets, seed_weights, shifted_p
 
 __all__ = ["TOG_FIELDS", "MAP_METRICS", "N_BOOT", "is_tog_items", "read_tog_items", "trial_maps", "instance_bootstrap",
            "bootstrap_draws", "claim_verdict", "tog_section", "tog_metric"]
@@ -141,7 +146,8 @@ def trial_maps(items: dict, metric: str, counts: np.ndarray | None = None, insta
 
 
 def instance_bootstrap(a: list[np.ndarray], b: list[np.ndarray], point_a: list[float], point_b: list[float],
-                       level: float = 0.95) -> dict:
+                       level: float = 0.95, seeds_a: list | None = None, seeds_b: list | None = None,
+                       null: float = 0.0, seed: int = 0) -> dict:
     """Paired bootstrap over instances of the difference of two rows' seed-mean mAPs.
 
     ``a`` / ``b``: per trial of each row, its mAP under the same ``R`` instance resamples
@@ -150,12 +156,36 @@ def instance_bootstrap(a: list[np.ndarray], b: list[np.ndarray], point_a: list[f
     seed means, ``diff = a − b``, the percentile interval at ``level`` of the resampled
     differences and the two-sided p ``(1 + #{|d* − diff| ≥ |diff|}) / (1 + R)`` (the shifted null;
     1 when ``diff`` is 0). Resamples in which a row's mAP is undefined (NaN) are left out.
+
+    With ``seeds_a`` / ``seeds_b`` (each trial's seed) the bootstrap has two levels, as
+    :func:`zoo.stats.two_level_bootstrap`: each resample also draws each row's trials with
+    replacement (paired by seed when both rows have the same seeds: one draw for both,
+    :func:`zoo.stats.seed_weights` with ``numpy.random.default_rng([seed, 1])``), and a row's value is
+    the mean of its drawn trials' mAPs on the drawn instances, so the interval covers retraining.
+    The result then also has ``paired``, ``multisets`` and ``seed_diffs`` (``{seed: a − b}`` of paired
+    rows). ``p`` is against ``a − b = null`` (:func:`zoo.stats.shifted_p`).
     """
     from zoo.errors import ConfigError
 
     if not a or not b:
         raise ConfigError("claims", "a row has no tested trial")
-    da, db = np.nanmean(np.stack(a), 0), np.nanmean(np.stack(b), 0)
+    extra: dict = {}
+    if seeds_a is not None and seeds_b is not None:
+        A, B = np.stack(a), np.stack(b)
+        wa, wb, paired = seed_weights(np.random.default_rng([int(seed), 1]), A.shape[1], seeds_a, seeds_b)
+
+        def weighted(M, W):
+            ok = np.isfinite(M.T)
+            num, den = (W * np.where(ok, M.T, 0.0)).sum(1), (W * ok).sum(1)
+            return np.divide(num, den, out=np.full(len(den), np.nan), where=den > 0)
+
+        da, db = weighted(A, wa), weighted(B, wb)
+        k_a, k_b = len(seeds_a), len(seeds_b)
+        extra = {"paired": paired, "multisets": seed_multisets(k_a) if paired else seed_multisets(k_a) * seed_multisets(k_b),
+                 "seed_diffs": {int(s): float(point_a[i]) - float(point_b[list(seeds_b).index(s)])
+                                for i, s in enumerate(seeds_a)} if paired else {}}
+    else:
+        da, db = np.nanmean(np.stack(a), 0), np.nanmean(np.stack(b), 0)
     if da.shape != db.shape:
         raise ConfigError("claims", f"the rows were resampled differently ({da.shape} against {db.shape})")
     d = da - db
@@ -163,29 +193,39 @@ def instance_bootstrap(a: list[np.ndarray], b: list[np.ndarray], point_a: list[f
     pa, pb = float(np.nanmean(point_a)), float(np.nanmean(point_b))
     diff = pa - pb
     if d.size == 0 or not math.isfinite(diff):
-        return {"a": pa, "b": pb, "diff": diff, "lo": math.nan, "hi": math.nan, "p": math.nan, "n_boot": 0}
+        return {"a": pa, "b": pb, "diff": diff, "lo": math.nan, "hi": math.nan, "p": math.nan, "n_boot": 0, "null": null, **extra}
     alpha = (1 - level) / 2
     lo, hi = (float(v) for v in np.quantile(d, [alpha, 1 - alpha]))
-    extreme = int(np.sum(np.abs(d - diff) >= abs(diff) - 1e-12)) if diff != 0 else int(d.size)
-    p = min(1.0, (1 + extreme) / (1 + int(d.size)))
-    return {"a": pa, "b": pb, "diff": diff, "lo": lo, "hi": hi, "p": p, "n_boot": int(d.size)}
+    return {"a": pa, "b": pb, "diff": diff, "lo": lo, "hi": hi, "p": shifted_p(d, diff, null), "n_boot": int(d.size),
+            "null": float(null), **extra}
 
 
 def claim_verdict(r: dict, margin: float | None = None, alpha: float = ALPHA) -> str:
-    """A claim's verdict from :func:`instance_bootstrap`'s result: ``a > b`` (no ``margin``) by the
-    two-sided p; ``a ≥ b − margin`` by the interval (its lower end above ``−margin``: supported; its
+    """A claim's verdict from a bootstrap result (:func:`instance_bootstrap`,
+    :func:`zoo.stats.two_level_bootstrap`): ``a > b`` (no ``margin``) or ``a ≥ b − margin`` by the
+    two-sided p against ``a − b = −margin`` (the result's ``null``; 0 without a margin), its Holm-adjusted
+    ``p_holm`` where the result has one: below ``alpha``, supported when ``a − b`` lies above the null,
+    contradicted when below. A margin claim whose result was not tested against its margin (no
+    matching ``null``) is judged by the interval (its lower end above ``−margin``: supported; its
     upper end below: contradicted)."""
-    if not math.isfinite(r.get("p", math.nan)):
+    p = r.get("p_holm", r.get("p", math.nan))
+    if not math.isfinite(p):
         return "not compared: undefined mAP"
+    tested = "Holm p" if "p_holm" in r else "p"
+    null = 0.0 if margin is None else -float(margin)
+    if margin is not None and r.get("null") is not None and abs(r["null"] - null) < 1e-12:
+        if p < alpha:
+            return f"supported (a − b > −{margin:g})" if r["diff"] > null else f"contradicted (a − b < −{margin:g})"
+        return f"not shown ({tested} ≥ {alpha} against −{margin:g})"
     if margin is not None:
         if r["lo"] > -margin:
             return f"supported (a − b > −{margin:g})"
         if r["hi"] < -margin:
             return f"contradicted (a − b < −{margin:g})"
         return f"not shown (interval reaches −{margin:g})"
-    if r["p"] < alpha:
+    if p < alpha:
         return "supported (a > b)" if r["diff"] > 0 else "contradicted (b > a)"
-    return f"not shown (p ≥ {alpha})"
+    return f"not shown ({tested} ≥ {alpha})"
 
 
 # -- the report section ---------------------------------------------------------------------------
@@ -219,6 +259,27 @@ def _cell(vals: list[float], scale: float = 1.0, fmt: str = "{:.3f}") -> str:
 
 def _p(p: float) -> str:
     return "n/a" if not math.isfinite(p) else (f"{p:.2g}" if p < 0.001 else f"{p:.3f}")
+
+
+def _seed_diffs(r: dict) -> str:
+    if not r.get("seed_diffs"):
+        return "n/a (seeds differ)"
+    return ", ".join(f"{v:+.3f}" for _, v in sorted(r["seed_diffs"].items()))
+
+
+def _seed_note(ks) -> str:
+    """What the rows' numbers of seeds allow a TOG claim to say (as :func:`zoo.sweep.seeds.seed_note`)."""
+    ks = sorted({int(k) for k in ks})
+    if not ks:
+        return ""
+    k = ks[0]
+    if k < 2:
+        return "A row with one seed has no seed spread to resample: the interval says nothing about retraining."
+    return (f"With {k} seeds a row's seed level has only {seed_multisets(k)} distinct draws (multisets of {k} seeds); "
+            f"the bootstrap's seed variance is {k - 1}/{k} of the sample variance, so with so few seeds the interval is, "
+            f"if anything, too narrow. A claim supported here holds across these {k} retrainings and over instances like "
+            f"these; a claim not shown is not shown equal: {k} seeds cannot tell the rows apart at this spread. More seeds "
+            "(the spec's `sampler.seeds`; a resumed study runs only the missing trials) sharpen the seed level.")
 
 
 def tog_section(spec, rows: list[tuple[str, list]], seed_of, converged, charts) -> list[str]:
@@ -280,7 +341,8 @@ def tog_section(spec, rows: list[tuple[str, list]], seed_of, converged, charts) 
     sets_by_trial = {t.number: sets[k] for k, ts in rows if k in sets for t in ts}
     trials_of = dict(rows)
 
-    def compare(a, b, metric):
+    def compare(a, b, metric, null=0.0):
+        """``(two-level result with the instance-only one under "item", "")`` or ``(None, why)``."""
         if a not in trials_of or b not in trials_of:
             return None, "not compared: a row has no completed trial"
         if a not in sets or b not in sets:
@@ -290,41 +352,64 @@ def tog_section(spec, rows: list[tuple[str, list]], seed_of, converged, charts) 
         if len(sets[a]) < 2:
             return None, "not compared: fewer than 2 test instances"
         da, db = [dist(t, metric) for t in trials_of[a]], [dist(t, metric) for t in trials_of[b]]
-        return instance_bootstrap([d for d, _ in da], [d for d, _ in db], [p for _, p in da], [p for _, p in db]), ""
+        args = ([d for d, _ in da], [d for d, _ in db], [p for _, p in da], [p for _, p in db])
+        two = instance_bootstrap(*args, seeds_a=[seed_of(t) for t in trials_of[a]], seeds_b=[seed_of(t) for t in trials_of[b]],
+                                 null=null)
+        return {**two, "item": instance_bootstrap(*args, null=null)}, ""
 
-    method = (f"Paired bootstrap over the test instances ({N_BOOT} resamples, seed 0; the same draw for every trial): "
-              "each resample recomputes every trial's mAP on the drawn instances; `a − b` is the difference of the rows' "
-              "seed means with its 95% percentile interval and two-sided p. A claim with a margin m claims a ≥ b − m: "
-              "supported when the interval's lower end is above −m.")
+    ks = sorted({len(trials_of[k]) for k in sets})
+    method = (f"**Two-level paired bootstrap** (the verdict's test; {N_BOOT} resamples): each resample draws the test "
+              "instances with replacement (numpy seed 0; the same draw for every trial) and recomputes every trial's mAP "
+              "on them, and draws each row's seeds with replacement (numpy seed [0, 1]; one draw for both rows where "
+              "their seeds match: paired by seed); a row's value is the mean of its drawn trials. `a − b` is the "
+              "difference of the rows' seed means with its 95% percentile interval and two-sided p of the shifted null, "
+              "which cover retraining as well as the test instances; `seed-matched a − b`: the difference per seed. "
+              "**Holm p**: the two-level p's of the spec's claims adjusted as one family by Holm's step-down method; a "
+              f"verdict is `supported` / `contradicted` when its Holm p is below {ALPHA}, else `not shown`. A claim with a "
+              "margin m claims a ≥ b − m: its p is against a − b = −m. **These networks**: the bootstrap over instances "
+              "alone (the trials held fixed), which does not decide a verdict.")
+    note = _seed_note(ks)
     if spec.claims:
-        lines += ["## Claims", "", method, "",
-                  "| claim | a | b | metric | instances | a | b | a − b [95% CI] | p (bootstrap) | verdict |",
-                  "|---|---|---|---|---:|---:|---:|---:|---:|---|"]
+        lines += ["## Claims", "", method, "", note, "",
+                  "| claim | a | b | metric | instances | a | b | a − b [95% CI] | seed-matched a − b | p (seeds and instances) "
+                  "| Holm p | 95% CI (these networks) | p (these networks) | verdict |",
+                  "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+        results = []
         for c in spec.claims:
             metric = c["metric"] if tog_metric(c["metric"]) else None
             if metric is None:
-                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | | | | | | not compared: not a TOG mAP |")
+                results.append((None, "not compared: not a TOG mAP"))
                 continue
-            r, why = compare(c["a"], c["b"], metric)
+            results.append(compare(c["a"], c["b"], metric, null=-(c.get("margin") or 0.0)))
+        tested = [r for r, _ in results if r is not None and math.isfinite(r["p"])]
+        for r, p_adj in zip(tested, holm([r["p"] for r in tested])):
+            r["p_holm"] = p_adj
+        for c, (r, why) in zip(spec.claims, results):
             if r is None:
-                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {metric} | | | | | | {why} |")
+                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | | | | | | | | | | {why} |")
                 continue
             margin = "" if c.get("margin") is None else f" (margin {c['margin']:g})"
-            lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {metric}{margin} | {len(sets[c['a']])} | "
-                         f"{r['a']:.3f} | {r['b']:.3f} | {r['diff']:+.3f} [{r['lo']:+.3f}, {r['hi']:+.3f}] | {_p(r['p'])} | "
+            it = r["item"]
+            lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']}{margin} | {len(sets[c['a']])} | "
+                         f"{r['a']:.3f} | {r['b']:.3f} | {r['diff']:+.3f} [{r['lo']:+.3f}, {r['hi']:+.3f}] | {_seed_diffs(r)} | "
+                         f"{_p(r['p'])} | {_p(r.get('p_holm', math.nan))} | [{it['lo']:+.3f}, {it['hi']:+.3f}] | {_p(it['p'])} | "
                          f"{claim_verdict(r, c.get('margin'))} |")
         lines.append("")
     names = [k for k, _ in rows if k in sets]
     pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:] if sets[a] == sets[b]]
     if pairs:
-        lines += ["## Paired comparisons on instance mAP", "", method if not spec.claims else "As for the claims.", "",
-                  "| a | b | instances | a − b [95% CI] | p (bootstrap) |", "|---|---|---:|---:|---:|"]
+        lines += ["## Paired comparisons on instance mAP", "",
+                  "As for the claims; these comparisons of every two rows are exploratory: no multiplicity adjustment, no verdict."
+                  if spec.claims else f"{method} {note} No multiplicity adjustment.", "",
+                  "| a | b | instances | a − b [95% CI] | p (seeds and instances) | p (these networks) |",
+                  "|---|---|---:|---:|---:|---:|"]
         for a, b in pairs:
             r, why = compare(a, b, "instance_map")
             if r is None:
-                lines.append(f"| {a} | {b} | {len(sets[a])} | | {why} |")
+                lines.append(f"| {a} | {b} | {len(sets[a])} | | {why} | |")
                 continue
-            lines.append(f"| {a} | {b} | {len(sets[a])} | {r['diff']:+.3f} [{r['lo']:+.3f}, {r['hi']:+.3f}] | {_p(r['p'])} |")
+            lines.append(f"| {a} | {b} | {len(sets[a])} | {r['diff']:+.3f} [{r['lo']:+.3f}, {r['hi']:+.3f}] | {_p(r['p'])} | "
+                         f"{_p(r['item']['p'])} |")
         lines.append("")
     elif not sets:
         lines += ["## Paired comparisons", "", "Not compared: no row has per-grasp test results (test_items.csv) of every trial.", ""]
