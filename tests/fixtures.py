@@ -112,3 +112,28 @@ def write_taskgrasp_fixture(root, classes: Sequence[str] = ("mug", "knife", "spa
             for part, idx in parts.items():
                 (folder / f"{part}_split.txt").write_text("".join(lines[i] + "\n" for i in idx))
     return {"objects": objects, "lines": lines, "grasps": grasps, "centres": centres}
+
+
+def write_tiny_tog_checkpoint(path, num_points: int = 512, seed: int = 0) -> Path:
+    """An untrained TOG-v2 checkpoint (tasks pour / handover, class mug) that ``zoo tog predict`` loads."""
+    import lightning as L
+    import torch
+
+    from zoo.tog.v2 import TOGv2
+
+    torch.manual_seed(seed)
+    model = TOGv2(num_points=num_points)
+    torch.save({"state_dict": model.state_dict(), "hyper_parameters": dict(model.hparams), "zoo_model": "tog_v2",
+                "pytorch-lightning_version": L.__version__,
+                "tog_vocab": {"tasks": ["pour", "handover"], "classes": ["mug"], "num_points": num_points}}, path)
+    return Path(path)
+
+
+def write_taskgrasp_graph(root, rows: Sequence[tuple[str, str, str]], name: str = "graph.tsv") -> Path:
+    """Write ``ROOT/knowledge_graph/<name>``: one ``<head>\\t<relation>\\t<tail>`` line per row (the plain-text
+    edge-list format :func:`datamodules.tog.taskgrasp.read_taskgrasp_graph` reads), after a comment line."""
+    folder = Path(root) / "knowledge_graph"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / name
+    path.write_text("# head\trelation\ttail\n" + "".join(f"{h}\t{r}\t{t}\n" for h, r, t in rows))
+    return path

@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # a key (or option) each verb's --help must show; a newly registered verb must be added here
 KEYS = {"fit": "ckpt_path=", "test": "ckpt=", "predict": "input=", "export": "format=onnx", "models": "zoo models",
         "data": "--out", "sweep": "--workers", "classify": "eval.protocol=", "plan": "pipeline.planners=",
-        "simulate": "grasps_per_object=", "import": "pixel_size=", "tog": "cloud="}
+        "simulate": "grasps_per_object=", "import": "pixel_size=", "tog": "cloud=", "repro": "out=DIR"}
 
 
 def _listed(text: str) -> list[tuple[str, str]]:

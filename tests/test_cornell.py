@@ -126,7 +126,7 @@ def test_corrupt_tiff_and_missing_rgb_are_clear_errors(cornell, tmp_path):
     root = copy_of(cornell, tmp_path)
     (root / "01" / "pcd0103d.tiff").write_bytes(b"II*\x00" + b"\x13" * 64)
     ds = CornellDataset(root, image_size=96)
-    with pytest.raises(DataError, match=r"pcd0103d\.tiff: not a readable image"):
+    with pytest.raises(DataError, match=r"pcd0103d\.tiff: (not a readable image|corrupt TIFF header)"):
         ds[ds.ids.index("pcd0103")]
     (root / "01" / "pcd0104r.png").unlink()
     CornellDataset(root, image_size=96, input="depth")   # depth only: the RGB file is not needed

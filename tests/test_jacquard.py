@@ -131,7 +131,7 @@ def test_corrupt_files_are_clear_errors(jacquard, tmp_path):
         ds = JacquardDataset(root)
     assert ds.skipped == {str(g): 1}
     (folder / f"1_{OBJECTS[1]}_perfect_depth.tiff").write_bytes(b"II*\x00" + b"\x00" * 40)
-    with pytest.raises(DataError, match=r"1_4d5e6f_perfect_depth\.tiff: not a readable image"):
+    with pytest.raises(DataError, match=r"1_4d5e6f_perfect_depth\.tiff: (not a readable image|corrupt TIFF header)"):
         ds[ds.ids.index(f"1_{OBJECTS[1]}")]
     (folder / f"0_{OBJECTS[1]}_RGB.png").unlink()
     with pytest.raises(DataError, match=r"0_4d5e6f_RGB\.png: RGB image not found"):

@@ -14,7 +14,8 @@ TINY = ["model=ggcnn", "data.n_train=16", "data.n_val=8", "data.n_test=8", "data
 
 
 def _fit(run_dir: Path, *extra: str, check: bool = True):
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]),
+           "GRASPZOO_ALLOW_TARGETS": "crash_callback"}         # the test callbacks, allowed as a user allows theirs
     res = subprocess.run([sys.executable, "-m", "zoo", "fit", *TINY, f"run_dir={run_dir}", *extra], cwd=ROOT, env=env,
                          capture_output=True, text=True, timeout=300)
     if check:

@@ -26,7 +26,8 @@ TOG_TINY = ["model=tog_v2", "data=synthetic_tog", "data.n_instances_per_class=2"
 
 
 def zoo(*args, timeout=300, popen=False):
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "OMP_NUM_THREADS": "1"}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")]), "OMP_NUM_THREADS": "1",
+           "GRASPZOO_ALLOW_TARGETS": "crash_callback"}         # the test callbacks, allowed as a user allows theirs
     cmd = [sys.executable, "-m", "zoo", *map(str, args)]
     if popen:       # Ctrl-C reaches the child even when the suite runs in the background (nohup ... &), where SIGINT is ignored
         return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -11,7 +11,7 @@ import numpy as np
 
 from zoo.errors import DataError
 
-__all__ = ["PCD_KEYS", "read_off", "read_pcd", "sample_surface"]
+__all__ = ["MAX_COORDINATE", "PCD_KEYS", "read_off", "read_pcd", "sample_surface"]
 
 
 def _content_lines(path: Path, text: str) -> list[tuple[int, str]]:
@@ -94,11 +94,28 @@ _PCD_TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "i1", ("I", 2): "<i2",
               ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("U", 8): "<u8"}
 
 
+#: the largest plausible |coordinate| of a cloud, in metres (as :data:`zoo.interop.clouds.MAX_COORDINATE`):
+#: binary data of the wrong byte order reads as values up to ~1e38
+MAX_COORDINATE = 1e6
+
+
+def _plausible(path: Path, xyz: np.ndarray, hint: str) -> np.ndarray:
+    """``xyz`` unless a finite coordinate is beyond :data:`MAX_COORDINATE` (a DataError giving ``hint``)."""
+    big = np.where(np.isfinite(xyz), np.abs(xyz), 0.0)
+    far = (big > MAX_COORDINATE).any(1)
+    if far.any():
+        raise DataError(f"{path}: {int(far.sum())} of {len(xyz)} points have a coordinate beyond {MAX_COORDINATE:g} m "
+                        f"(largest |x| {big.max():.3g}): {hint}")
+    return xyz
+
+
 def read_pcd(path: str | Path) -> np.ndarray:
     """A PCD point cloud (``DATA ascii`` or ``binary``) -> its ``x y z`` as ``(N, 3)`` float64.
 
     The header is validated (known keywords, ``SIZE``/``TYPE``/``COUNT`` one per field, ``x y z``
-    present, ``POINTS = WIDTH · HEIGHT``); other fields (``rgb``, normals, ...) are read past.
+    present, ``POINTS = WIDTH · HEIGHT``, counts non-negative integers, the data neither shorter nor
+    longer than they say, no coordinate beyond :data:`MAX_COORDINATE` metres, which is what
+    binary data of the wrong byte order gives); other fields (``rgb``, normals, ...) are read past.
     Rows holding NaN (the holes of an organised cloud) are kept; :class:`RestaurantDataset` drops
     and counts them. ``binary_compressed`` is refused with a message (convert it with PCL or
     open3d first). Every problem is a :class:`DataError` naming the file and line.
@@ -137,6 +154,9 @@ def read_pcd(path: str | Path) -> np.ndarray:
     for key in ("SIZE", "TYPE", "COUNT"):
         if key in header and len(header[key][1]) != n_f:
             raise DataError(f"{path}:{header[key][0]}: {key} has {len(header[key][1])} entries for {n_f} FIELDS")
+    for key in ("SIZE", "COUNT", "WIDTH", "HEIGHT", "POINTS"):
+        if key in header and not all(re.fullmatch(r"\d+", v) for v in header[key][1] or ["?"]):
+            raise DataError(f"{path}:{header[key][0]}: {key} must hold non-negative integers, got {' '.join(header[key][1])!r}")
     try:
         sizes = [int(s) for s in need("SIZE")[1]]
         counts = [int(c) for c in header.get("COUNT", (0, ["1"] * n_f))[1]]
@@ -164,13 +184,18 @@ def read_pcd(path: str | Path) -> np.ndarray:
             raise DataError(f"{path}:{header.get('COUNT', header['FIELDS'])[0]}: COUNT of field {f!r} must be >= 1, got {c}")
         name = f if f != "_" else f"_pad{i}"
         dtype.append((name, code) if c == 1 else (name, code, (c,)))
-    mode = (header["DATA"][1] or ["?"])[0].lower()
+    if not header["DATA"][1]:
+        raise DataError(f"{path}:{data_line}: DATA needs a value (ascii or binary)")
+    mode = header["DATA"][1][0].lower()
     xyz_cols = [sum(counts[:fields.index(f)]) for f in ("x", "y", "z")]
     if mode == "ascii":
         text = raw[offset:].decode("ascii", errors="replace").splitlines()
         rows = [(data_line + k + 1, ln) for k, ln in enumerate(text) if ln.strip()]
         if len(rows) < points:
             raise DataError(f"{path}:{data_line + len(text)}: truncated: POINTS says {points}, found {len(rows)} data lines")
+        if len(rows) > points:
+            raise DataError(f"{path}:{rows[points][0]}: the file is longer than its header says (POINTS {points}, "
+                            f"{len(rows)} data lines)")
         width_tokens = sum(counts)
         out = np.empty((points, 3))
         for i, (n, ln) in enumerate(rows[:points]):
@@ -181,15 +206,19 @@ def read_pcd(path: str | Path) -> np.ndarray:
                 out[i] = [float(tok[c]) for c in xyz_cols]
             except ValueError:
                 raise DataError(f"{path}:{n}: expected numbers, got {ln.strip()[:60]!r}") from None
-        return out
+        return _plausible(path, out, "are the coordinates in metres?")
     if mode == "binary":
-        dt = np.dtype(dtype)
-        need_bytes = points * dt.itemsize
+        itemsize = sum(s * c for s, c in zip(sizes, counts))     # before np.dtype: a huge COUNT is no dtype
+        need_bytes = points * itemsize
         if len(raw) - offset < need_bytes:
-            raise DataError(f"{path}:{data_line}: binary data truncated: {points} points of {dt.itemsize} bytes need "
+            raise DataError(f"{path}:{data_line}: binary data truncated: {points} points of {itemsize} bytes need "
                             f"{need_bytes} bytes, found {len(raw) - offset}")
-        arr = np.frombuffer(raw, dtype=dt, count=points, offset=offset)
-        return np.stack([arr[f].astype(np.float64) for f in ("x", "y", "z")], 1)
+        if raw[offset + need_bytes:].strip():
+            raise DataError(f"{path}:{data_line}: the file is longer than its header says: {points} points of "
+                            f"{itemsize} bytes need {need_bytes} bytes, found {len(raw) - offset}")
+        arr = np.frombuffer(raw, dtype=np.dtype(dtype), count=points, offset=offset)
+        return _plausible(path, np.stack([arr[f].astype(np.float64) for f in ("x", "y", "z")], 1),
+                          "PCD binary data is little endian; values like these come from a big-endian writer or a corrupt file")
     if mode == "binary_compressed":
         raise DataError(f"{path}:{data_line}: DATA binary_compressed is not supported; convert the file to binary or ascii "
                         "(pcl_convert_pcd_ascii_binary, or open3d.io.read/write_point_cloud)")

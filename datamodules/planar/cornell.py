@@ -42,7 +42,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from datamodules.images import read_depth_image, read_rgb_image, read_text_lines
+from datamodules.images import check_image_size, read_depth_image, read_rgb_image, read_text_lines
 from datamodules.planar.base import FilePlanarDataset
 from zoo.errors import DataError
 from zoo.geometry import rect_from_corners
@@ -113,13 +113,21 @@ def read_cornell_rectangles(path: str | Path, return_skipped: bool = False, warn
 # point clouds
 # ------------------------------------------------------------------------------------------------
 def read_pcd(path: str | Path) -> tuple[list[str], np.ndarray, int]:
-    """Read an ASCII PCD (v0.7) file -> ``(fields, data (N, F) float64, first data line number)``."""
+    """Read a PCD (v0.7) file, ``DATA ascii`` or ``DATA binary`` (what ``zoo data make synthetic_planar``
+    writes by default) -> ``(fields, data (N, F) float64, first data line number)``."""
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: point cloud not found")
     try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DataError(f"{path}: not a readable PCD file ({exc})") from None
+    head = raw.split(b"\nDATA binary", 1)
+    if len(head) == 2 and b"\nDATA ascii" not in head[0]:
+        return _read_binary_pcd(path, raw)
+    try:
+        lines = raw.decode().splitlines()
+    except UnicodeDecodeError as exc:
         raise DataError(f"{path}: not a readable ASCII PCD file ({exc})") from None
     fields: list[str] | None = None
     start = None
@@ -132,7 +140,7 @@ def read_pcd(path: str | Path) -> tuple[list[str], np.ndarray, int]:
             fields = rest.split()
         elif key == "DATA":
             if rest.strip() != "ascii":
-                raise DataError(f"{path}:{n}: only ASCII PCD files are supported, got 'DATA {rest.strip()}'")
+                raise DataError(f"{path}:{n}: only ASCII and binary PCD files are supported, got 'DATA {rest.strip()}'")
             start = n + 1
             break
         elif not key.isupper():
@@ -162,6 +170,46 @@ def read_pcd(path: str | Path) -> tuple[list[str], np.ndarray, int]:
     return fields, data, start
 
 
+_PCD_TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("U", 1): "u1", ("U", 2): "<u2", ("U", 4): "<u4", ("U", 8): "<u8",
+              ("I", 1): "i1", ("I", 2): "<i2", ("I", 4): "<i4", ("I", 8): "<i8"}
+
+
+def _read_binary_pcd(path: Path, raw: bytes) -> tuple[list[str], np.ndarray, int]:
+    """:func:`read_pcd` of a ``DATA binary`` file (little-endian records, one value per field)."""
+    end = raw.index(b"\nDATA binary") + 1
+    stop = raw.find(b"\n", end)
+    if stop < 0:
+        raise DataError(f"{path}: binary PCD ends in its DATA line")
+    header: dict[str, list[str]] = {}
+    lines = raw[:stop].decode("ascii", errors="replace").splitlines()
+    for n, line in enumerate(lines, 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        key, *vals = s.split()
+        if not key.isupper():
+            raise DataError(f"{path}:{n}: expected a PCD header line or 'DATA binary', got {s[:60]!r}")
+        header[key] = vals
+    fields = header.get("FIELDS")
+    if not fields or not {"x", "y", "z", "index"} <= set(fields):
+        raise DataError(f"{path}: PCD FIELDS must include x y z index, got {fields}")
+    sizes, types = header.get("SIZE", []), header.get("TYPE", [])
+    counts = header.get("COUNT", ["1"] * len(fields))
+    if not (len(sizes) == len(types) == len(counts) == len(fields)) or any(c != "1" for c in counts):
+        raise DataError(f"{path}: binary PCD needs one SIZE, TYPE and COUNT 1 per field (FIELDS {' '.join(fields)})")
+    try:
+        dtype = np.dtype([(f"f{k}", _PCD_TYPES[(t, int(z))]) for k, (t, z) in enumerate(zip(types, sizes))])
+        points = int(header.get("POINTS", ["-1"])[0])
+    except (KeyError, ValueError):
+        raise DataError(f"{path}: unsupported PCD SIZE {' '.join(sizes)} / TYPE {' '.join(types)}") from None
+    body = raw[stop + 1:]
+    if points < 0 or len(body) != points * dtype.itemsize:
+        raise DataError(f"{path}: binary PCD holds {len(body)} data bytes, POINTS {points} x {dtype.itemsize} bytes expected")
+    records = np.frombuffer(body, dtype)
+    data = np.stack([records[name].astype(np.float64) for name in dtype.names], 1) if points else np.zeros((0, len(fields)))
+    return fields, data, len(lines) + 1
+
+
 def pcd_to_depth(path: str | Path, shape: tuple[int, int] = CORNELL_SHAPE) -> np.ndarray:
     """Cornell point cloud -> ``shape`` float32 depth image, metres, 0 where no point.
 
@@ -187,6 +235,7 @@ def pcd_to_depth(path: str | Path, shape: tuple[int, int] = CORNELL_SHAPE) -> np
 
 def _image_shape(rgb_path: Path, default=CORNELL_SHAPE) -> tuple[int, int]:
     if rgb_path.is_file():
+        check_image_size(rgb_path)
         img = cv2.imread(str(rgb_path), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise DataError(f"{rgb_path}: not a readable image (corrupt or unsupported encoding)")

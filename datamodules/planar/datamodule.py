@@ -21,6 +21,7 @@ from zoo.imaging import INPUT_CHANNELS
 __all__ = ["SOURCES", "PlanarGraspDataModule"]
 
 SOURCES = ("synthetic", "cornell", "jacquard")
+MAX_IMAGE_SIZE = 4096       # data.image_size's largest side: a batch of larger crops exhausts any GPU
 #: source -> reader of the on-disk datasets
 READERS = {"cornell": CornellDataset, "jacquard": JacquardDataset}
 
@@ -35,7 +36,8 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
             in metres and RGB in ``[0, 1]``; the model normalises them as GG-CNN / GR-ConvNet do
             (depth minus its per-image mean, clipped to ``[-1, 1]``; RGB minus its per-image
             channel means — :func:`zoo.planar.preprocess.normalise_image`).
-        image_size: side of the square crop fed to the network (300 as in GG-CNN). Cornell: a
+        image_size: side of the square crop fed to the network (300 as in GG-CNN; 32 to
+            ``MAX_IMAGE_SIZE``). Cornell: a
             crop of native pixels; Jacquard: the whole image resized to this side.
         batch_size, num_workers: loader settings (workers are persistent).
         seed: seed of the generator (and of the splits of file-based sources).
@@ -98,7 +100,7 @@ class PlanarGraspDataModule(SplitLoaders, L.LightningDataModule):
         super().__init__()
         check(source in SOURCES, "data.source", f"unknown source {source!r}; expected one of: {', '.join(SOURCES)}")
         check(input in INPUT_CHANNELS, "data.input", f"must be one of {sorted(INPUT_CHANNELS)}, got {input!r}")
-        check(int(image_size) >= 32, "data.image_size", f"must be >= 32 pixels, got {image_size}")
+        check(32 <= int(image_size) <= MAX_IMAGE_SIZE, "data.image_size", f"must be 32 to {MAX_IMAGE_SIZE} pixels, got {image_size}")
         check(int(batch_size) >= 1, "data.batch_size", f"must be >= 1, got {batch_size}")
         check(int(num_workers) >= 0, "data.num_workers", f"must be >= 0, got {num_workers}")
         for key, n in (("n_train", n_train), ("n_val", n_val), ("n_test", n_test)):

@@ -53,6 +53,9 @@ __all__ = [
 ]
 
 JACQUARD_SIZE = 1024
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+#: what :func:`read_jacquard_grasps` skips and counts
+SKIPPED = "grasps with non-finite values, values beyond float32 or an opening / jaw <= 0"
 _GRASPS = re.compile(r"^(.+)_grasps\.txt$")
 
 
@@ -64,9 +67,11 @@ def read_jacquard_grasps(path: str | Path, return_skipped: bool = False, warn: b
 
     In the file's own pixels; ``angle = -radians(theta)`` wrapped to ``[-pi/2, pi/2)`` (Jacquard's
     theta is clockwise on screen, GraspZoo's angle counter-clockwise). Lines with a non-finite
-    value are skipped, counted and warned about (``return_skipped=True`` returns
-    ``(rects, n_skipped)``); a line that is not 5 numbers separated by ``;`` is a
-    :class:`DataError` naming the file and line. Trailing blank lines are allowed.
+    value, a value beyond the float32 range or an opening or jaw that is not positive (no
+    rectangle: a model would learn no positive pixel from it) are skipped, counted and warned
+    about (``return_skipped=True`` returns ``(rects, n_skipped)``); a line that is not 5 numbers
+    separated by ``;`` is a :class:`DataError` naming the file and line. Trailing blank lines are
+    allowed.
     """
     path = Path(path)
     lines = read_text_lines(path, "grasp file")
@@ -79,10 +84,10 @@ def read_jacquard_grasps(path: str | Path, return_skipped: bool = False, warn: b
             rows[n - 1] = [float(v) for v in f]
         except ValueError:
             raise DataError(f"{path}:{n}: expected 'x;y;theta;opening;jaw' (5 numbers), got {line.strip()!r}") from None
-    bad = ~np.isfinite(rows).all(1)
+    bad = ~(np.isfinite(rows) & (np.abs(rows) <= _FLOAT32_MAX)).all(1) | ~((rows[:, 3] > 0) & (rows[:, 4] > 0))
     skipped = int(bad.sum())
     if skipped and warn:
-        warnings.warn(f"{path}: skipped {skipped} of {len(rows)} grasps with non-finite values", stacklevel=2)
+        warnings.warn(f"{path}: skipped {skipped} of {len(rows)} {SKIPPED}", stacklevel=2)
     rows = rows[~bad]
     out = np.empty((len(rows), 5), np.float32)
     out[:, 0], out[:, 1] = rows[:, 0], rows[:, 1]
@@ -155,7 +160,7 @@ class JacquardDataset(FilePlanarDataset):
             if self.input != "depth" and not rgb.is_file():
                 raise DataError(f"{rgb}: RGB image not found (needed for input={self.input!r})")
             self._add(sid, gfile.parent.name, gfile, grasps, np.zeros((0, 5), np.float32), rgb=rgb, tiff=tiff)
-        self._report("grasps with non-finite values")
+        self._report(SKIPPED)
         if objects_csv is not None:
             self.set_objects(objects_csv)
 

@@ -260,7 +260,8 @@ def _trial(cfg, choices: dict, trial, metric: str) -> tuple[float, dict]:
     return float(summary["metrics"][metric]), summary["metrics"]
 
 
-TRIAL = TrialRunner(compose=compose_classify, run=_trial, overrides=("progress=false",), report_extras=classify_report_extras)
+TRIAL = TrialRunner(compose=compose_classify, run=_trial, overrides=("progress=false",), report_extras=classify_report_extras,
+                    config_file="classify_config.yaml")
 
 VERB = Verb(
     name="classify",

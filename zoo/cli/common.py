@@ -7,6 +7,8 @@ one-line error naming the key, with exit status 2 (:func:`run_verb`).
 """
 from __future__ import annotations
 
+import fcntl
+import inspect
 import os
 import re
 import sys
@@ -18,9 +20,12 @@ from typing import Callable
 
 from zoo.errors import ConfigError, DataError
 from zoo.hparams import translate_overrides
+from zoo.provenance import write as write_provenance
 
 __all__ = ["CONFIG_DIR", "Verb", "UsageError", "run_verb", "error_line", "quiet_libraries", "compose", "compose_verb",
-           "split_args", "instantiate", "print_cfg", "new_run_dir", "resolve_run", "write_run_config", "build_trainer",
+           "split_args", "instantiate", "check_target", "check_targets", "ALLOWED_TARGETS", "ALLOW_TARGETS_ENV", "print_cfg",
+           "new_run_dir", "resolve_run", "write_run_config", "build_trainer", "RUN_LOCK", "RunLock", "lock_run", "is_inside",
+           "check_new_run_dir", "claim_run_dir", "check_no_symlinks",
            "metrics_table", "scalar_metrics", "load_checkpoint", "check_checkpoint", "check_types", "Interrupted",
            "RESUME_ALLOWED", "RESUME_LOG", "run_dir_of", "run_config", "resume_changes", "record_resume", "apply_changes",
            "override_keys", "take_from_run", "verb_help", "config_keys", "check_output_path", "is_path_key",
@@ -147,10 +152,82 @@ def compose(config_name: str, overrides: list[str]):
     return cfg, choices
 
 
-def instantiate(node, key: str, **kwargs):
-    """``hydra.utils.instantiate``; any failure becomes a ``ConfigError`` naming ``key``."""
-    from hydra.utils import instantiate
+# -- what a config may instantiate -----------------------------------------------------------------
+#: ``(dotted prefix of a target, package its class must be defined in)``: GraspZoo's own classes and
+#: the Lightning classes its configs name (the Trainer, callbacks, loggers)
+ALLOWED_TARGETS: tuple[tuple[str, str], ...] = (
+    ("zoo", "zoo"), ("datamodules", "datamodules"), ("lightning.pytorch.Trainer", "lightning.pytorch.trainer"),
+    ("lightning.pytorch.callbacks", "lightning.pytorch.callbacks"), ("lightning.pytorch.loggers", "lightning.pytorch.loggers"))
+#: comma-separated dotted names of more targets (``my_pkg`` allows ``my_pkg.MyCallback``), set by the user
+ALLOW_TARGETS_ENV = "GRASPZOO_ALLOW_TARGETS"
+_DOTTED = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 
+
+def _under(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + ".")
+
+
+def check_target(path, key: str) -> None:
+    """Refuse, before anything is imported, a ``_target_`` that GraspZoo does not instantiate.
+
+    A config (``configs/``, the command line, a run folder's ``config.yaml``) may name a class of
+    :data:`ALLOWED_TARGETS` - one defined in ``zoo`` or ``datamodules``, Lightning's ``Trainer``,
+    callbacks and loggers - or a name the user allows in the environment variable
+    ``GRASPZOO_ALLOW_TARGETS`` (comma-separated; ``crash_callback`` allows ``crash_callback.X``).
+    A name that reaches something imported into an allowed module from elsewhere
+    (``zoo.cli.common.os.system``) is refused too. ``key`` is the config key, ``data._target_``.
+    """
+    if not isinstance(path, str) or not _DOTTED.fullmatch(path):
+        raise ConfigError(key, f"must be the dotted name of a class, got {path!r}")
+    extra = [e.strip() for e in os.environ.get(ALLOW_TARGETS_ENV, "").split(",") if e.strip()]
+    rules = [(p, m, True) for p, m in ALLOWED_TARGETS if _under(path, p)]
+    rules += [(e, e.split(".")[0], False) for e in extra if _under(path, e)]
+    allowed = ", ".join(f"{p}.*" if p != "lightning.pytorch.Trainer" else p for p, _ in ALLOWED_TARGETS)
+    if not rules:
+        raise ConfigError(key, f"{path} is not a target GraspZoo instantiates (classes of {allowed}); to allow it, "
+                               f"set {ALLOW_TARGETS_ENV}={path.rsplit('.', 1)[0] if '.' in path else path}")
+    from hydra.utils import get_object
+
+    try:
+        obj = get_object(path)
+    except Exception:
+        return                  # not found: instantiation reports it, naming the key
+    module = str(getattr(obj, "__module__", None) or "")
+    for _, package, classes_only in rules:
+        if _under(module, package) and (inspect.isclass(obj) or not classes_only):
+            return
+    what = f"a {'class' if inspect.isclass(obj) else type(obj).__name__} of {module or 'no module'}"
+    raise ConfigError(key, f"{path} is {what}, not a class defined in {rules[0][1]}; GraspZoo instantiates only "
+                           f"classes of {allowed} (to allow more, set {ALLOW_TARGETS_ENV})")
+
+
+def check_targets(node, key: str = "", unresolved: bool = False) -> None:
+    """:func:`check_target` for every ``_target_`` in a plain (container) config, nested ones included;
+    ``unresolved``: the config's interpolations were left as written, and a ``${...}`` target is left
+    to :func:`instantiate`, which resolves its node and checks it before instantiating."""
+    if isinstance(node, list):
+        for i, v in enumerate(node):
+            check_targets(v, f"{key}[{i}]" if key else str(i), unresolved)
+    elif isinstance(node, dict):
+        if "_target_" in node and not (unresolved and "${" in str(node["_target_"])):
+            check_target(node["_target_"], f"{key}._target_" if key else "_target_")
+        for k, v in node.items():
+            if k != "_target_":
+                check_targets(v, f"{key}.{k}" if key else str(k), unresolved)
+
+
+def instantiate(node, key: str, **kwargs):
+    """``hydra.utils.instantiate`` of a config node whose every ``_target_`` is allowed (:func:`check_target`);
+    the one place GraspZoo instantiates configs. Any failure becomes a ``ConfigError`` naming ``key``."""
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    try:
+        plain = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+    except Exception as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError(key, msg) from None
+    check_targets(plain, key)
     try:
         return instantiate(node, **kwargs)
     except Exception as exc:
@@ -192,15 +269,179 @@ def split_args(argv: list[str]) -> tuple[list[str], bool]:
 
 
 # -- run directories --------------------------------------------------------------------------------
-def new_run_dir(root: Path, name: str, suffix: str = "") -> Path:
-    """A fresh ``<root>/<name>/<timestamp><suffix>`` (``-1``, ``-2``, ... if taken); not created."""
+def is_inside(path, root) -> bool:
+    """Whether ``path`` is ``root`` or below it, ``..`` and absolute parts taken into account (by name, as
+    written: a symbolic link the user made inside ``root`` is theirs to make)."""
+    root = os.path.normpath(os.path.abspath(str(root)))
+    path = os.path.normpath(os.path.abspath(str(path)))
+    return path == root or path.startswith(root.rstrip(os.sep) + os.sep)
+
+
+def new_run_dir(root: Path, name: str, suffix: str = "", key: str = "name") -> Path:
+    """A fresh ``<root>/<name>/<timestamp><suffix>`` (``-1``, ``-2``, ... if taken); not created.
+
+    ``name`` must keep the folder inside ``root``: ``../x`` or an absolute path is a ``ConfigError(key, ...)``."""
     stamp = time.strftime("%Y%m%d-%H%M%S") + suffix
-    path = root / name / stamp
+    path = Path(root) / str(name) / stamp
+    if not is_inside(path, root):
+        raise ConfigError(key, f"{name!r} would put the run folder at {os.path.normpath(os.path.abspath(path))}, outside "
+                               f"runs_root {root}; give a name of folders below it (no '..', not absolute)")
     k = 1
     while path.exists():
-        path = root / name / f"{stamp}-{k}"
+        path = Path(root) / str(name) / f"{stamp}-{k}"
         k += 1
     return path
+
+
+RUN_LOCK = ".zoo.lock"          #: the lock file of a run folder while a process writes it
+
+
+class RunLock:
+    """An exclusive ``fcntl.flock`` on ``RUN/.zoo.lock`` held while this process writes the run folder.
+
+    The kernel releases it when the process ends, however it ends, so the lock of a killed run never
+    blocks the next one; the file itself stays (it holds the pid of the last writer)."""
+
+    def __init__(self, fd: int, path: Path):
+        self.fd, self.path = fd, path
+
+    def release(self) -> None:
+        if self.fd is not None:
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def lock_run(run_dir, key: str = "run_dir") -> RunLock:
+    """Create ``run_dir`` if needed and lock it (:class:`RunLock`); a folder another live process holds is
+    a ``ConfigError(key, ...)`` naming that process."""
+    run = Path(str(run_dir))
+    run.mkdir(parents=True, exist_ok=True)
+    path = run / RUN_LOCK
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0), 0o644)
+    except OSError as exc:
+        raise ConfigError(key, f"cannot lock {path}: {exc.strerror or exc}"
+                               + (" (a symbolic link)" if path.is_symlink() else "")) from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.read(fd, 64).decode(errors="replace").strip()
+        os.close(fd)
+        raise ConfigError(key, f"{run} is being written by another zoo process (pid {holder or '?'}, lock {path}); "
+                               f"wait for it to finish, or choose another folder") from None
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    return RunLock(fd, path)
+
+
+def check_new_run_dir(run_dir, key: str = "run_dir", verb: str = "fit") -> None:
+    """Refuse a run folder that already holds something (a finished or running run): ``zoo VERB`` writes only
+    new folders; ``zoo fit resume=RUN`` continues a run. Nothing is created."""
+    run = Path(str(run_dir))
+    if run.is_symlink() and not run.exists():
+        raise ConfigError(key, f"{run} is a broken symbolic link")
+    if run.exists() and not run.is_dir():
+        raise ConfigError(key, f"{run} is a file, not a folder")
+    if not run.is_dir():
+        return
+    held = sorted(p.name for p in run.iterdir() if p.name != RUN_LOCK)
+    if held:
+        shown = ", ".join(held[:4]) + (", ..." if len(held) > 4 else "")
+        how = (f"continue that run with zoo fit resume={run}, or choose another {key}"
+               if verb == "fit" and (run / "config.yaml").is_file() else f"choose another {key} (or remove that folder)")
+        raise ConfigError(key, f"{run} already holds {shown}: zoo {verb} writes a new run folder; {how}")
+
+
+def claim_run_dir(run_dir, key: str = "run_dir", verb: str = "fit") -> RunLock:
+    """A new run folder for ``zoo VERB``: created and locked (:func:`lock_run`), refused if it holds
+    anything (:func:`check_new_run_dir`, checked again once locked: of two processes given one folder,
+    one runs and the other is refused)."""
+    check_new_run_dir(run_dir, key, verb)
+    lock = lock_run(run_dir, key)
+    try:
+        check_new_run_dir(run_dir, key, verb)
+    except ConfigError:
+        lock.release()
+        raise
+    return lock
+
+
+#: what a start writes before training: a run folder holding only these (and empty folders) has no results
+START_FILES = frozenset({RUN_LOCK, "config.yaml", "provenance.json", "provenance.diff"})
+
+
+def missing_folder(path) -> Path | None:
+    """The outermost folder of ``path`` (itself included) that does not exist yet, or ``None``: what
+    creating ``path`` with its parents creates."""
+    p, top = Path(str(path)), None
+    while not p.exists() and not p.is_symlink() and p != p.parent:
+        top, p = p, p.parent
+    return top
+
+
+def discard_failed_start(run_dir, created: Path | None, lock: "RunLock | None" = None) -> bool:
+    """Undo a new run's start that failed before writing anything but its start files (:data:`START_FILES`:
+    config and provenance; a missing GPU or logger library fails there), so that the same command runs
+    again once fixed; returns whether it was undone. The folder goes with the empty parents it made when
+    this process created it (``created``: :func:`missing_folder` before the start, the run folder or an
+    ancestor); a folder that was there (empty: a new run's folder) keeps only its lock file. A folder
+    holding anything else (a checkpoint, a log) is left as it is. ``lock`` (held on the folder) is
+    released once the start files are gone."""
+    run = Path(str(run_dir))
+    if not run.is_dir() or run.is_symlink() or (created is not None and not is_inside(run, created)):
+        return False
+    files, folders = [], []
+    for folder, dirs, names in os.walk(run):
+        for name in dirs:
+            p = Path(folder) / name
+            if p.is_symlink():
+                return False
+            folders.append(p)
+        for name in names:
+            p = Path(folder) / name
+            if Path(folder) != run or name not in START_FILES or p.is_symlink():
+                return False
+            files.append(p)
+    for p in files:
+        if p.name != RUN_LOCK:
+            p.unlink()
+    if lock is not None:
+        lock.release()
+    if created is None:
+        return True
+    for p in files:
+        if p.name == RUN_LOCK:
+            p.unlink(missing_ok=True)
+    try:
+        for p in sorted(folders, key=lambda f: len(f.parts), reverse=True):
+            p.rmdir()
+        p = run
+        while True:
+            p.rmdir()
+            if p == created or not is_inside(p.parent, created):
+                break
+            p = p.parent
+    except OSError:         # something appeared meanwhile (another process's file): leave it
+        pass
+    return True
+
+
+def check_no_symlinks(run_dir, key: str) -> None:
+    """Refuse a run folder with a symbolic link inside it (zoo would write through it, outside the folder)."""
+    run = Path(str(run_dir))
+    for folder, dirs, files in os.walk(run):
+        for name in sorted(dirs + files):
+            p = Path(folder) / name
+            if p.is_symlink():
+                raise ConfigError(key, f"{p} is a symbolic link (to {os.readlink(p)}); zoo does not write through links "
+                                       f"in a run folder: replace it by the file or folder itself")
 
 
 def resolve_run(cfg, choices: dict, verb: str) -> Path:
@@ -214,7 +455,10 @@ def resolve_run(cfg, choices: dict, verb: str) -> Path:
             if resume is not None and (resume.parent.parent / "config.yaml").is_file():
                 cfg.run_dir = str(resume.parent.parent)
             else:
+                check_output_path(cfg.runs_root, "runs_root", directory=True)    # an unwritable root names the key
                 cfg.run_dir = str(new_run_dir(Path(cfg.runs_root), cfg.name, "-test" if verb == "test" else ""))
+        else:
+            check_output_path(cfg.run_dir, "run_dir", directory=True)
     return Path(cfg.run_dir)
 
 
@@ -224,7 +468,11 @@ def write_run_config(cfg, verb: str) -> None:
 
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / ("config.yaml" if verb == "fit" else f"{verb}_config.yaml")).write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    path = run_dir / ("config.yaml" if verb == "fit" else f"{verb}_config.yaml")
+    if path.is_symlink():
+        raise ConfigError("run_dir", f"{path} is a symbolic link; zoo does not write through links in a run folder")
+    path.write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    write_provenance(run_dir, verb)         # provenance.json: the code, libraries and machine of the run
 
 
 def build_trainer(cfg, extra_callbacks: list | None = None):
@@ -312,9 +560,10 @@ def check_types(cfg) -> None:
     from zoo.typecheck import check_config_types
 
     try:
-        plain = OmegaConf.to_container(cfg, resolve=True)
+        plain, unresolved = OmegaConf.to_container(cfg, resolve=True), False
     except Exception:           # an interpolation that does not resolve: reported where it is used
-        plain = OmegaConf.to_container(cfg, resolve=False)
+        plain, unresolved = OmegaConf.to_container(cfg, resolve=False), True
+    check_targets(plain, unresolved=unresolved)        # before check_config_types imports any target's module
     check_config_types(plain)
 
 

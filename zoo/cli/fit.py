@@ -4,10 +4,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from zoo.cli.common import Interrupted, Verb, build_trainer, check_types, compose, instantiate, metrics_table, \
-    print_cfg, quiet_libraries, resolve_run, scalar_metrics, split_args, write_run_config
+from zoo.cli.common import Interrupted, Verb, build_trainer, check_new_run_dir, check_no_symlinks, check_targets, \
+    check_types, claim_run_dir, compose, discard_failed_start, instantiate, is_inside, lock_run, metrics_table, \
+    missing_folder, print_cfg, quiet_libraries, resolve_run, scalar_metrics, split_args, write_run_config
 from zoo.errors import ConfigError
 from zoo.cli.common import record_resume
+from zoo.provenance import write as write_provenance
 from zoo.sweep import TrialRunner
 
 __all__ = ["VERB", "fit_run", "resume_config", "run", "TRIAL"]
@@ -54,15 +56,38 @@ def fit_run(cfg, choices: dict, extra_callbacks: list | None = None, resumed: di
     quiet_libraries()
     import lightning as L
 
+    from lightning.pytorch.utilities import rank_zero_only
+
     run_dir = resolve_run(cfg, choices, "fit")
+    first = rank_zero_only.rank == 0        # DDP runs this script once per process; the first one owns the folder
+    if resumed is None and first:
+        check_new_run_dir(run_dir, "run_dir", "fit")
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = instantiate(cfg.data, "data")
     model = instantiate(cfg.model, "model")
-    if resumed is not None:
-        from lightning.pytorch.utilities import rank_zero_only
+    lock = None
+    new = resumed is None and first
+    created = missing_folder(run_dir) if new else None
+    if first:
+        lock = claim_run_dir(run_dir, "run_dir", "fit") if resumed is None else lock_run(run_dir, "resume")
+    try:
+        return _fit_locked(cfg, run_dir, datamodule, model, extra_callbacks, resumed, first)
+    except Exception:
+        # a failed start (trainer=gpu without a GPU, a logger's missing library) leaves no folder of only config.yaml
+        if new and discard_failed_start(run_dir, created, lock):
+            lock = None
+        raise
+    finally:
+        if lock is not None:
+            lock.release()
 
-        if rank_zero_only.rank == 0:        # DDP runs this script once per process
+
+def _fit_locked(cfg, run_dir: Path, datamodule, model, extra_callbacks, resumed, first: bool):
+    """:func:`fit_run` once the run folder is locked."""
+    if resumed is not None:
+        if first:
             record_resume(run_dir, cfg.ckpt_path, resumed["changed"])
+            write_provenance(run_dir, "fit")    # appended to the run's provenance.json ("later")
     else:
         write_run_config(cfg, "fit")
     extra = list(extra_callbacks or [])
@@ -71,6 +96,24 @@ def fit_run(cfg, choices: dict, extra_callbacks: list | None = None, resumed: di
 
         extra.append(test_items_callback(model, str(run_dir / TEST_ITEMS)))
     trainer = build_trainer(cfg, extra)
+    try:
+        return _fit_trainer(trainer, cfg, run_dir, datamodule, model)
+    finally:
+        _finish_wandb(trainer)
+
+
+def _finish_wandb(trainer) -> None:
+    """End the W&B run of each ``WandbLogger``: Lightning leaves it open, and the next run of this
+    process (a sweep's next trial) would log into it."""
+    from lightning.pytorch.loggers import WandbLogger
+
+    for logger in trainer.loggers:
+        if isinstance(logger, WandbLogger) and getattr(logger, "_experiment", None) is not None:
+            logger.experiment.finish()
+
+
+def _fit_trainer(trainer, cfg, run_dir: Path, datamodule, model):
+    """:func:`_fit_locked` once its trainer is built: train, then the summary (and ``test_best``)."""
     try:
         trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
     except SystemExit:
@@ -140,6 +183,32 @@ def _key(override: str) -> str:
     return override.lstrip("+~").split("=", 1)[0]
 
 
+def _check_run_config(own, run: Path, name: str, ckpt: Path, key: str) -> None:
+    """A run's own config, before a resume uses it: its model is the checkpoint's, every target is one
+    GraspZoo instantiates, and the checkpoint and log folders are inside the run."""
+    from omegaconf import OmegaConf
+
+    from zoo.registry import get
+    from zoo.typecheck import _target
+
+    try:
+        plain = OmegaConf.to_container(own, resolve=True)
+    except Exception:
+        plain = OmegaConf.to_container(own, resolve=False)
+    check_targets(plain)
+    model = plain.get("model") if isinstance(plain.get("model"), dict) else {}
+    target = _target(str(model.get("_target_", "")))
+    if target is not None and target is not get(name):
+        raise ConfigError(key, f"{ckpt} holds a {name} model, {run / 'config.yaml'} trains {model.get('_target_')}: "
+                               "not this run's checkpoint")
+    for group, leaf in (("callbacks", "dirpath"), ("logger", "save_dir")):
+        for k, node in (plain.get(group) or {}).items():
+            where = node.get(leaf) if isinstance(node, dict) else None
+            if isinstance(where, str) and not is_inside(where, run):
+                raise ConfigError(f"{group}.{k}.{leaf}", f"{run / 'config.yaml'} writes to {where}, outside the run "
+                                                         f"folder {run}: a resume writes only inside it")
+
+
 def resume_config(cfg, overrides: list[str]):
     """``(cfg, resumed)`` for ``resume=RUN`` or ``ckpt_path=CKPT``; ``resumed`` is ``None`` for a new run.
 
@@ -177,7 +246,12 @@ def resume_config(cfg, overrides: list[str]):
     except CheckpointError as exc:
         raise ConfigError(key, str(exc)) from None
     name = raw["zoo_model"]
+    missing = [k for k in ("optimizer_states", "loops", "epoch", "global_step") if k not in raw]
     del raw
+    if missing:                         # an imported or exported model: Lightning would fail after the log is cut
+        raise ConfigError(key, f"{ckpt}: a {name} model without the training state a resume needs (no "
+                               f"{', '.join(missing)}): not a checkpoint zoo fit wrote; to train from its weights start "
+                               f"a new run")
     if run is None:                     # a checkpoint outside a run directory: the command line's config
         from zoo.typecheck import _target
 
@@ -190,7 +264,9 @@ def resume_config(cfg, overrides: list[str]):
         return cfg, None
     if cfg.get("run_dir") and Path(str(cfg.run_dir)).resolve() != run.resolve():
         raise ConfigError("run_dir", f"a resume continues in the checkpoint's run directory {run}, got run_dir={cfg.run_dir}")
+    check_no_symlinks(run, key)
     own = run_config(run)
+    _check_run_config(own, run, name, ckpt, key)
     with open_dict(own):
         own.ckpt_path, own.resume = str(ckpt), None
         for node in (own.get("logger") or {}).values():

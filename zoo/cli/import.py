@@ -7,9 +7,10 @@ pairs are GraspZoo hyper-parameters of the model (e.g. ``max_width=150``).
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
-from zoo.cli.common import Verb
+from zoo.cli.common import Verb, check_output_path
 from zoo.errors import ConfigError
 
 __all__ = ["VERB", "run_import", "USAGE"]
@@ -65,6 +66,26 @@ def parse_args(argv) -> dict:
     return {"source": source, "out": out, "model": model, "pixel_size": pixel_size, "hparams": hparams}
 
 
+def _refuse_existing(out: Path) -> None:
+    """``zoo import`` writes only new files: an existing ``out`` (its source, a trained ``last.ckpt``, a link) is refused."""
+    if os.path.lexists(out):
+        what = "a folder" if out.is_dir() else "a symbolic link" if out.is_symlink() else "a file"
+        raise ConfigError("out", f"{out} exists ({what}); zoo import does not overwrite: give another out=FILE.ckpt "
+                                 "(or remove that file)")
+
+
+def _publish(tmp: Path, out: Path) -> None:
+    """Move the written ``tmp`` to ``out`` unless ``out`` appeared meanwhile (a hard link fails on an existing name)."""
+    try:
+        os.link(tmp, out)
+    except FileExistsError:
+        _refuse_existing(out)
+        raise
+    except OSError:                 # a file system without hard links
+        _refuse_existing(out)
+        os.replace(tmp, out)
+
+
 def run_import(argv_or_cfg) -> int:
     """The ``zoo import`` verb: convert, print the inferred settings (and a JSON summary), return 0."""
     args = parse_args(argv_or_cfg)
@@ -72,8 +93,18 @@ def run_import(argv_or_cfg) -> int:
 
     if not args["source"].is_file():
         raise FileNotFoundError(f"source: checkpoint not found: {args['source']}")
-    summary = import_checkpoint(args["source"], out=args["out"], model=args["model"],
-                                pixel_size=args["pixel_size"], **args["hparams"])
+    out = args["out"]
+    _refuse_existing(out)
+    check_output_path(out, "out")           # a folder that cannot be made names out=, not an errno
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.{os.getpid()}.importing"
+    try:
+        summary = import_checkpoint(args["source"], out=tmp, model=args["model"],
+                                    pixel_size=args["pixel_size"], **args["hparams"])
+        _publish(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    summary["out"] = str(out)
     print(f"{summary['family']} {summary['kind'].replace('_', ' ')} ({summary['serialisation']} serialisation"
           + (f", {summary['foreign_class']}" if summary["foreign_class"] else "") + f"), {summary['tensors']} tensors")
     for key, how in summary["inferred"].items():

@@ -14,13 +14,15 @@ from zoo.cli.common import UsageError, Verb, quiet_libraries
 from zoo.errors import ConfigError
 from zoo.sweep import default_storage, find_spec, load_spec, load_study, open_storage, open_study, override_value, \
     run_worker, run_workers, write_report
-from zoo.sweep.spec import config_overrides, first_value
+from zoo.sweep.spec import check_study_name, config_overrides, first_value
 from zoo.sweep.storage import counts
 
 __all__ = ["VERB", "run", "parse", "compose_for", "trial_runner", "sweepable_verbs", "report_command"]
 
-# option -> (type, smallest value) of ``zoo sweep``; ``report`` takes the ones marked in REPORT_OPTIONS
-OPTIONS = {"--trials": (int, 1), "--workers": (int, 1), "--worker": (int, 0), "--storage": (str, None), "--study": (str, None)}
+MAX_WORKERS = 64            # the most worker processes one ``zoo sweep --workers N`` starts
+# option -> (type, smallest value, largest value) of ``zoo sweep``; ``report`` takes the ones marked in REPORT_OPTIONS
+OPTIONS = {"--trials": (int, 1, None), "--workers": (int, 1, MAX_WORKERS), "--worker": (int, 0, None), "--storage": (str, None, None),
+           "--study": (str, None, None)}
 REPORT_OPTIONS = ("--storage", "--study")
 
 
@@ -55,7 +57,7 @@ def parse(argv: list[str], report: bool = False) -> dict:
             val = val or next(it, None)
             if val is None:
                 raise UsageError(f"{key} needs a value")
-            kind, low = OPTIONS[key]
+            kind, low, high = OPTIONS[key]
             if kind is int:
                 try:
                     val = int(val)
@@ -63,6 +65,8 @@ def parse(argv: list[str], report: bool = False) -> dict:
                     raise UsageError(f"{key} takes an integer, got {val!r}") from None
                 if val < low:
                     raise UsageError(f"{key} must be >= {low}, got {val}")
+                if high is not None and val > high:
+                    raise UsageError(f"{key} must be <= {high}, got {val}")
             opts[key[2:]] = val
         elif a.startswith("-"):
             raise UsageError(f"unknown option {a!r} for {where}")
@@ -144,7 +148,7 @@ def report(argv: list[str]) -> int:
         if storage is None:
             raise
         spec = None
-    study_name = spec.study if spec else name
+    study_name = spec.study if spec else check_study_name(name, "study")
     root = spec.root if spec else Path("sweeps")
     study = load_study(study_name, storage or default_storage(root, study_name))
     out = write_report(study, root / "reports" / study_name, spec)
@@ -160,9 +164,10 @@ VERB = Verb(
     help="Optuna study of fit (or classify) runs, and its report",
     run=run,
     usage="zoo sweep SPEC.yaml [--trials N] [--workers N] [--storage URL] [--study NAME] [size=smoke|full] [KEY=VALUE ...]",
-    options="""options:
+    options=f"""options:
   --trials N      target number of COMPLETE + PRUNED trials (default: the spec's trials)
-  --workers N     N > 1 starts N worker processes on a journal file next to the spec
+  --workers N     N > 1 starts N worker processes (N <= {MAX_WORKERS}) on a journal file next to the spec;
+                  SIGTERM stops them all (their trials run again on resume)
   --storage URL   sqlite:///F.db, postgresql://..., or a .journal file (default sqlite next to the spec)
   --study NAME    study name (default: the spec's study, or the file stem)
   --worker I      run as worker I of an existing study (what --workers starts)

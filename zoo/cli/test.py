@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import json
 
-from zoo.cli.common import Verb, build_trainer, check_types, compose_verb, instantiate, load_checkpoint, metrics_table, \
-    quiet_libraries, resolve_run, scalar_metrics, write_run_config
+from zoo.cli.common import Verb, build_trainer, check_new_run_dir, check_types, claim_run_dir, compose_verb, instantiate, \
+    load_checkpoint, metrics_table, quiet_libraries, resolve_run, scalar_metrics, write_run_config
 from zoo.errors import ConfigError
 from zoo.cli.common import take_from_run
 
@@ -26,6 +26,7 @@ def run(argv: list[str]) -> int:
         raise ConfigError("ckpt", "zoo test needs ckpt=PATH to a checkpoint")
     quiet_libraries()
     import lightning as L
+    from lightning.pytorch.utilities import rank_zero_only
     from omegaconf import open_dict
 
     taken = take_from_run(cfg, cfg.ckpt, overrides, "test")
@@ -42,13 +43,21 @@ def run(argv: list[str]) -> int:
 
         extra.append(JacquardPredictionWriter(cfg.jacquard_output))
     run_dir = resolve_run(cfg, choices, "test")
+    first = rank_zero_only.rank == 0        # DDP runs this script once per process; the first one owns the folder
+    if first:
+        check_new_run_dir(run_dir, "run_dir", "test")
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     datamodule = instantiate(cfg.data, "data")
-    write_run_config(cfg, "test")
-    trainer = build_trainer(cfg, extra)
-    trainer.test(model, datamodule=datamodule, verbose=False)
-    metrics = scalar_metrics(trainer, "test/")
-    (run_dir / "test_metrics.json").write_text(json.dumps({"ckpt": str(cfg.ckpt), "test": metrics}, indent=2))
+    lock = claim_run_dir(run_dir, "run_dir", "test") if first else None
+    try:
+        write_run_config(cfg, "test")
+        trainer = build_trainer(cfg, extra)
+        trainer.test(model, datamodule=datamodule, verbose=False)
+        metrics = scalar_metrics(trainer, "test/")
+        (run_dir / "test_metrics.json").write_text(json.dumps({"ckpt": str(cfg.ckpt), "test": metrics}, indent=2))
+    finally:
+        if lock is not None:
+            lock.release()
     if trainer.is_global_zero:
         metrics_table(f"test: {cfg.ckpt}", metrics)
         if extra:

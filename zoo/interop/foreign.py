@@ -25,10 +25,11 @@ import hashlib
 import io
 import pickle
 import re
+import tarfile
 import types
 import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any, Callable
 
 import torch
@@ -162,9 +163,43 @@ def _admitted(module: str, name: str) -> Any:
     return None
 
 
-class RestrictedUnpickler(pickle.Unpickler):
+def _describe(obj: Any) -> str:
+    if isinstance(obj, type) or callable(obj):
+        return f"{getattr(obj, '__module__', '?')}.{getattr(obj, '__qualname__', getattr(obj, '__name__', repr(obj)))}"
+    return f"a {type(obj).__module__}.{type(obj).__qualname__}"
+
+
+def _build(self: pickle._Unpickler) -> None:
+    """The BUILD opcode: state is given only to :class:`ForeignRecord` instances (which keep it
+    inertly) and, as ``_metadata``, to the ``OrderedDict`` of a state dict. BUILD on anything
+    else (an admitted function or class, whose attributes torch's legacy loader trusts) is refused."""
+    state = self.stack.pop()
+    inst = self.stack[-1]
+    if isinstance(inst, ForeignRecord):                # an instance: a record class itself is not one
+        inst.__setstate__(state)
+        return
+    if type(inst) is collections.OrderedDict and isinstance(state, dict) and set(state) <= {"_metadata"}:
+        inst.__dict__.update(state)                    # torch's per-module versions of a state dict
+        return
+    keys = sorted(state[1] if isinstance(state, tuple) and len(state) == 2 and isinstance(state[1], dict)
+                  else state if isinstance(state, dict) else [])
+    raise ForeignPickleError(f"refusing BUILD of {keys or type(state).__name__} on {_describe(inst)}: only pickled "
+                             "network layers take state (nothing from the file was run)")
+
+
+class RestrictedUnpickler(pickle._Unpickler):
     """An unpickler that admits only :data:`SAFE_GLOBALS`, the known network classes and
-    ``torch.nn`` layer classes (the latter two as :class:`ForeignRecord` classes)."""
+    ``torch.nn`` layer classes (the latter two as :class:`ForeignRecord` classes).
+
+    It is pickle's pure-Python unpickler with its BUILD opcode replaced (:func:`_build`), and with
+    the persistent ids torch's loaders resolve filtered (:meth:`_persistent_load`): a ``module``
+    id (a class the legacy formats pickle beside its source) is answered here, and only for a
+    record class, so torch's source comparison, which writes ``<class __name__>.patch`` files
+    when a class says ``dump_patches``, never runs on the file's objects.
+    """
+
+    dispatch = dict(pickle._Unpickler.dispatch)
+    dispatch[pickle.BUILD[0]] = _build
 
     def find_class(self, module: str, name: str) -> Any:
         found = _admitted(module, name)
@@ -172,6 +207,31 @@ class RestrictedUnpickler(pickle.Unpickler):
             raise ForeignPickleError(f"refusing to unpickle {module}.{name}: not a tensor, a container or a "
                                      "known network class (nothing from the file was run)")
         return found
+
+    # torch assigns its loader's ``persistent_load`` to the unpickler; the property keeps it behind the filter
+    @property
+    def persistent_load(self) -> Callable:
+        return self._persistent_load
+
+    @persistent_load.setter
+    def persistent_load(self, fn: Callable) -> None:
+        self.__dict__["_torch_persistent_load"] = fn
+
+    def _persistent_load(self, pid: Any) -> Any:
+        if isinstance(pid, tuple) and pid:
+            kind = pid[0].decode("ascii", "replace") if isinstance(pid[0], bytes) else pid[0]
+            container = pid[1] if kind == "module" and len(pid) > 1 else pid[0] if isinstance(pid[0], type) else None
+            if kind == "module" or container is not None:
+                # ('module', class, source file, source) (legacy format) or (class, file, source) (tar format)
+                if isinstance(container, type) and issubclass(container, ForeignRecord) and container is not ForeignRecord:
+                    return container
+                raise ForeignPickleError(f"refusing the persistent id ('module', {_describe(container)}, ...): only "
+                                         "known network and torch.nn layer classes are admitted (nothing from the file "
+                                         "was run)")
+        fn = self.__dict__.get("_torch_persistent_load")
+        if fn is None:
+            raise pickle.UnpicklingError("unsupported persistent id encountered")
+        return fn(pid)
 
 
 def _restricted_load(file, **kwargs):
@@ -253,6 +313,39 @@ def _state_dict_of(obj: Any, path: Path) -> dict[str, torch.Tensor] | None:
     return {k: v.detach() for k, v in obj.items()}
 
 
+_TAR_KINDS = ((tarfile.TarInfo.issym, "a symbolic link"), (tarfile.TarInfo.islnk, "a hard link"),
+              (tarfile.TarInfo.isfifo, "a FIFO"), (tarfile.TarInfo.ischr, "a character device"),
+              (tarfile.TarInfo.isblk, "a block device"), (tarfile.TarInfo.isdir, "a directory"),
+              (tarfile.TarInfo.issparse, "a sparse file"))
+
+
+def _check_legacy_tar(path: Path) -> None:
+    """Refuse a legacy tar checkpoint (torch before 0.4) unless every member is a plain file with a
+    relative name inside the archive: torch extracts ``storages`` and ``tensors`` into a temporary
+    folder and opens them, so a FIFO member would wait forever, a link would read another file."""
+    try:
+        tar = tarfile.open(path, mode="r:")
+    except (tarfile.TarError, OSError):
+        return                                          # not a tar: a zip or a legacy pickle
+    with tar:
+        try:
+            members = tar.getmembers()
+        except (tarfile.TarError, OSError) as exc:
+            raise DataError(f"{path}: corrupt legacy tar checkpoint ({exc})") from None
+    for m in members:
+        name = PurePosixPath(m.name)
+        problem = ("an absolute path" if name.is_absolute() else "leaves the archive" if ".." in name.parts else None)
+        if problem is None:
+            problem = next((f"is {what}" for test, what in _TAR_KINDS if test(m)), None)
+            if problem is None and not m.isreg():
+                problem = f"is not a regular file (tar type {m.type!r})"
+        else:
+            problem = f"is {problem}" if problem.startswith("an") else problem
+        if problem:
+            raise DataError(f"{path}: legacy tar member {m.name!r} {problem}; a torch tar checkpoint holds only "
+                            "regular files (sys_info, pickle, storages, tensors)")
+
+
 def read_foreign(path: str | Path) -> ForeignNetwork:
     """Read a foreign checkpoint with the restricted unpickler; nothing from the file is run.
 
@@ -265,6 +358,7 @@ def read_foreign(path: str | Path) -> ForeignNetwork:
     import zipfile
 
     serialisation = "zip" if zipfile.is_zipfile(path) else "legacy"
+    _check_legacy_tar(path)
     try:
         with warnings.catch_warnings():
             # the legacy loader tries to compare the pickled source of module classes with ours

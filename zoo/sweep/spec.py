@@ -7,8 +7,8 @@ from pathlib import Path
 
 from zoo.errors import ConfigError
 
-__all__ = ["Spec", "load_spec", "find_spec", "trial_overrides", "override_value", "hydra_quote", "first_value",
-           "config_overrides", "test_column", "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
+__all__ = ["Spec", "load_spec", "check_study_name", "find_spec", "trial_overrides", "override_value", "hydra_quote", "first_value",
+           "config_overrides", "test_column", "repeat_distributions", "repeat_points", "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
 
 FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb",
           "test", "claims", "reuse")
@@ -16,6 +16,7 @@ PARAM_TYPES = ("float", "int", "categorical")
 PARAM_FIELDS = {"type", "low", "high", "log", "step", "choices"}
 SAMPLERS = ("tpe", "grid", "repeat", "random")
 PRUNERS = ("median", "threshold", "none")
+MAX_GRID = 100_000          # the most points a grid sampler's search space may have
 
 
 def _err(field_: str, msg: str) -> ConfigError:
@@ -71,8 +72,7 @@ class Spec:
             if p["type"] == "categorical":
                 out[key] = list(p["choices"])
             else:
-                step = p["step"]
-                n = int(math.floor((p["high"] - p["low"]) / step + 1e-9)) + 1
+                step, n = p["step"], _grid_len(p)
                 vals = [p["low"] + i * step for i in range(n)]
                 out[key] = [int(v) for v in vals] if p["type"] == "int" else [float(v) for v in vals]
         return out
@@ -85,6 +85,32 @@ class Spec:
         for v in grid.values():
             size *= len(v)
         return min(self.trials, size)
+
+
+def _grid_len(p: dict) -> int:
+    """The number of grid points of a numeric parameter with a step (``MAX_GRID + 1`` for any more)."""
+    q = (p["high"] - p["low"]) / p["step"]
+    return int(math.floor(q + 1e-9)) + 1 if math.isfinite(q) and q < MAX_GRID else MAX_GRID + 1
+
+
+def _n_values(p: dict) -> int:
+    return len(p["choices"]) if p["type"] == "categorical" else _grid_len(p)
+
+
+def _check_grid(space: dict) -> None:
+    """A grid's size is bounded (``MAX_GRID``): it is listed in memory, point by point."""
+    total = 1
+    for k, p in space.items():
+        n = _n_values(p)
+        if n > MAX_GRID and p["type"] == "categorical":
+            raise _err(f"space.{k}.choices", f"has {n} choices, more than a grid holds ({MAX_GRID})")
+        if n > MAX_GRID:
+            raise _err(f"space.{k}.step", f"gives more than {MAX_GRID} grid points ({p['low']} to {p['high']} by {p['step']}); "
+                                          f"take a larger step")
+        total *= n
+    if total > MAX_GRID:
+        raise _err("space", f"the grid has {total} points ({' x '.join(str(_n_values(p)) for p in space.values())}), "
+                            f"more than {MAX_GRID}; take fewer values")
 
 
 def _check_param(key: str, p) -> dict:
@@ -107,16 +133,20 @@ def _check_param(key: str, p) -> dict:
                 raise _err(f"{where}.choices", f"choices must be numbers, strings or booleans, got {c!r}")
         return p
     for b in ("low", "high"):
-        if not isinstance(p.get(b), (int, float)) or isinstance(p.get(b), bool):
-            raise _err(f"{where}.{b}", f"expected a number, got {p.get(b)!r}")
+        if not isinstance(p.get(b), (int, float)) or isinstance(p.get(b), bool) or not math.isfinite(p[b]):
+            raise _err(f"{where}.{b}", f"expected a finite number, got {p.get(b)!r}")
     if p["low"] > p["high"]:
         raise _err(f"{where}.low", f"low ({p['low']}) > high ({p['high']})")
+    if not math.isfinite(p["high"] - p["low"]):
+        raise _err(f"{where}.high", f"the range {p['low']} to {p['high']} is too wide to compute with (high - low overflows)")
     p["log"] = bool(p.get("log", False))
     if p["log"] and p["low"] <= 0:
         raise _err(f"{where}.low", f"log scale needs low > 0, got {p['low']}")
     if p.get("step") is not None:
-        if not isinstance(p["step"], (int, float)) or p["step"] <= 0:
+        if not isinstance(p["step"], (int, float)) or isinstance(p["step"], bool) or not 0 < p["step"] < math.inf:
             raise _err(f"{where}.step", f"expected a positive number, got {p['step']!r}")
+        if kind == "int" and int(p["step"]) != p["step"]:
+            raise _err(f"{where}.step", f"an int parameter's step must be a positive integer, got {p['step']!r}")
         if p["log"]:
             raise _err(f"{where}.step", "step and log cannot be combined")
     if kind == "int":
@@ -126,6 +156,14 @@ def _check_param(key: str, p) -> dict:
             p[b] = int(p[b])
         p["step"] = int(p.get("step") or 1)
     return p
+
+
+def check_study_name(name, key: str = "spec.study") -> str:
+    """``name`` if it is a study name (letters, digits, '_', '-', '.', not only dots: it names a folder
+    under the spec's ``runs/`` and ``reports/``, so it can never leave them), else ``ConfigError(key, ...)``."""
+    if not isinstance(name, str) or not name.replace("-", "_").replace(".", "_").isidentifier() or not name.strip("."):
+        raise ConfigError(key, f"expected a name of letters, digits, '_', '-' or '.' (not only dots), got {name!r}")
+    return name
 
 
 def _overrides(value, where: str) -> list[str]:
@@ -158,8 +196,7 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
     if unknown:
         raise _err(str(unknown[0]), f"unknown field; expected one of {', '.join(FIELDS)}")
     name = study or raw.get("study") or path.stem
-    if not isinstance(name, str) or not name.replace("-", "_").replace(".", "_").isidentifier():
-        raise _err("study", f"expected a name of letters, digits, '_', '-' or '.', got {name!r}")
+    check_study_name(name, "spec.study")
     sampler = raw.get("sampler") or {"type": "tpe", "seed": 0}
     if not isinstance(sampler, dict) or sampler.get("type") not in SAMPLERS:
         got = sampler.get("type") if isinstance(sampler, dict) else sampler
@@ -177,6 +214,7 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
         for k, p in space.items():
             if p["type"] == "float" and p.get("step") is None:
                 raise _err(f"space.{k}", "a grid needs categorical choices or a step for float parameters")
+        _check_grid(space)
     if sampler["type"] == "repeat":
         configs, seeds = sampler.get("configs"), sampler.get("seeds")
         if not isinstance(configs, list) or not configs or not all(isinstance(c, dict) for c in configs):
@@ -335,8 +373,8 @@ def trial_overrides(spec: Spec, trial) -> tuple[list[str], dict]:
     kind = spec.sampler["type"]
     grid = spec.grid()
     if kind == "repeat":
-        i = trial.suggest_categorical("config", grid["config"])
-        seed = trial.suggest_categorical("seed", grid["seed"])
+        dists = repeat_distributions(spec, trial.study.get_trials(deepcopy=False))
+        i, seed = (_suggest(trial, key, dists[key]) for key in ("config", "seed"))
         params = dict(spec.sampler["configs"][i])
         return config_overrides(params) + [f"seed={seed}"], {**params, "seed": seed}
     params = {}
@@ -350,6 +388,50 @@ def trial_overrides(spec: Spec, trial) -> tuple[list[str], dict]:
         else:
             params[key] = trial.suggest_float(key, float(p["low"]), float(p["high"]), step=p.get("step"), log=p["log"])
     return [f"{k}={override_value(v)}" for k, v in params.items()], params
+
+
+def repeat_distributions(spec: Spec, trials) -> dict:
+    """The distributions a repeat study records its ``config`` (index into the spec's configs) and
+    ``seed`` parameters with. Optuna ties a parameter's distribution to the first trial that recorded
+    it and refuses a categorical whose choices change, so they are integer ranges (any range may
+    follow any other): seeds and configurations may be added to the spec and the study resumed. A
+    study recorded by an earlier GraspZoo holds categoricals; it goes on with them while the spec's
+    values are among their choices, else ``ConfigError('spec.sampler.seeds' / '...configs')``."""
+    from optuna.distributions import CategoricalDistribution, IntDistribution
+
+    out = {}
+    for key, values in spec.grid().items():
+        prior = next((t.distributions[key] for t in trials if key in t.distributions), None)
+        if isinstance(prior, CategoricalDistribution):
+            new = [v for v in values if v not in prior.choices]
+            if new:
+                field_ = "seeds" if key == "seed" else "configs"
+                what = f"seeds {new}" if key == "seed" else f"configurations {[spec.config_names()[v] for v in new]}"
+                raise _err(f"sampler.{field_}", f"study {spec.study!r} was recorded by an earlier GraspZoo with its {key}s as fixed "
+                                                f"choices {list(prior.choices)}; it cannot take {what}: run them as a new study "
+                                                f"with `reuse: [{spec.study}]` (its trials are reused, the new ones run)")
+            out[key] = prior
+        else:
+            lo, hi = min(values), max(values)
+            if isinstance(prior, IntDistribution):
+                lo, hi = min(lo, prior.low), max(hi, prior.high)
+            out[key] = IntDistribution(lo, hi)
+    return out
+
+
+def _suggest(trial, key: str, dist):
+    from optuna.distributions import CategoricalDistribution
+
+    if isinstance(dist, CategoricalDistribution):
+        return trial.suggest_categorical(key, dist.choices)
+    return trial.suggest_int(key, dist.low, dist.high)
+
+
+def repeat_points(spec: Spec) -> list[dict]:
+    """A repeat study's points, ``{"config": index, "seed": seed}``, seed by seed (every configuration
+    at the first seed, then at the next, ...)."""
+    grid = spec.grid()
+    return [{"config": i, "seed": s} for s in grid["seed"] for i in grid["config"]]
 
 
 def first_value(spec: Spec, key: str):

@@ -1,22 +1,35 @@
 """Optuna storages, samplers, pruners and locks of a sweep.
 
 Every use of an Optuna private API is in this file: the trial heartbeat (:func:`heartbeat`) and
-the failing of trials whose local worker died (:func:`reap`).
+the failing and re-queueing of trials whose worker died (:func:`reap`).
 """
 from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import socket
+import threading
+import time
 from pathlib import Path
 
 from zoo.errors import ConfigError
 from zoo.sweep.spec import Spec
 
-__all__ = ["HEARTBEAT_S", "trial_seed", "make_sampler", "make_pruner", "default_storage", "open_storage", "open_study", "load_study",
-           "file_lock", "pg_lock", "study_lock", "counts", "reap", "boot_time", "heartbeat"]
+__all__ = ["HEARTBEAT_S", "GRACE_S", "KILL_ENV", "trial_seed", "make_sampler", "make_pruner", "default_storage", "open_storage",
+           "open_study", "load_study", "next_point", "file_lock", "pg_lock", "study_lock", "counts", "reap", "boot_time", "heartbeat",
+           "worker_record", "kill_point"]
 
-HEARTBEAT_S = 60
+HEARTBEAT_S = 60            # a running trial's worker refreshes the trial's ``heartbeat`` attribute this often
+GRACE_S = 3 * HEARTBEAT_S   # a trial whose heartbeat is older than this is dead (its worker stopped beating)
+KILL_ENV = "GRASPZOO_SWEEP_KILL_AT"
+
+
+def kill_point(name: str) -> None:
+    """Test hook: SIGKILL this process here when ``$GRASPZOO_SWEEP_KILL_AT`` is ``name`` (the tests kill
+    a worker between every two storage writes of a trial's life and check that nothing is lost)."""
+    if os.environ.get(KILL_ENV) == name:
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def trial_seed(seed: int, number: int) -> int:
@@ -71,12 +84,16 @@ def _per_trial_sampler_class():
 def make_sampler(spec: Spec):
     """The Optuna sampler of a spec. A seeded TPE or random sampler is seeded per trial (from the
     spec's seed and the trial number, :func:`trial_seed`), so concurrent workers and resumed
-    studies draw new points; the grid samplers pick among the points not yet run."""
+    studies draw new points; the grid sampler picks among the points not yet run, and a repeat
+    study's points are queued one by one by the worker (:func:`next_point`), so that seeds and
+    configurations added to its spec are run on resume."""
     import optuna
 
     kind = spec.sampler["type"]
     seed = spec.sampler.get("seed")
-    if kind in ("grid", "repeat"):
+    if kind == "repeat":            # every trial is queued with its point (:func:`next_point`): nothing is drawn
+        return optuna.samplers.RandomSampler(seed=seed)
+    if kind == "grid":
         return _GridSampler(spec.grid(), seed=seed)
     make = optuna.samplers.RandomSampler if kind == "random" else optuna.samplers.TPESampler
     if seed is None:
@@ -125,7 +142,7 @@ def default_storage(spec_root: Path, study: str, workers: int = 1) -> str:
 def open_storage(url: str):
     """A storage URL or path -> an optuna storage (journal files for ``*.journal`` paths)."""
     import optuna
-    from optuna.storages import JournalStorage, RDBStorage, RetryHeartbeatStaleTrialCallback
+    from optuna.storages import JournalStorage, RDBStorage
     from optuna.storages.journal import JournalFileBackend
 
     if url.startswith("journal:") or url.endswith(".journal"):
@@ -143,8 +160,10 @@ def open_storage(url: str):
 
     for attempt in range(CREATE_RETRIES + 1):
         try:
-            return RDBStorage(url, heartbeat_interval=HEARTBEAT_S, grace_period=2 * HEARTBEAT_S,
-                              heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3))
+            # no Optuna heartbeat: :func:`heartbeat` and :func:`reap` do it for every storage (Optuna's
+            # journal storage has none, and its retry callback loses the point of a reaper killed
+            # between failing a trial and queueing it again)
+            return RDBStorage(url)
         except Exception as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             if attempt < CREATE_RETRIES and _creation_race(first):
@@ -177,9 +196,10 @@ def open_study(spec: Spec, storage):
 
 @contextlib.contextmanager
 def file_lock(path: Path | None):
-    """An exclusive file lock (local storages): counting trials and asking for one is atomic."""
+    """An exclusive file lock (local storages): counting trials and asking for one is atomic. Yields
+    whether the lock is held (``False`` for ``path=None``, no lock)."""
     if path is None:
-        yield
+        yield False
         return
     import fcntl
 
@@ -187,7 +207,7 @@ def file_lock(path: Path | None):
     with open(path, "a") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
-            yield
+            yield True
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
@@ -204,14 +224,16 @@ def pg_lock(storage, study: str):
     with storage.engine.connect() as conn:
         conn.execute(text("SELECT pg_advisory_lock(:k)"), {"k": key})
         try:
-            yield
+            yield True
         finally:
             conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": key})
             conn.commit()
 
 
 def study_lock(spec: Spec, storage, storage_url: str):
-    """The lock that serialises ``ask`` across workers for this storage."""
+    """The lock that serialises ``ask`` across workers for this storage; ``with`` it yields whether it
+    is exclusive (other SQLAlchemy databases have none: ``False``). A lock is released when its
+    holder dies (``flock``; a PostgreSQL session lock with its connection)."""
     if "://" not in storage_url or storage_url.startswith("sqlite:"):
         return file_lock(spec.root / f".{spec.study}.lock")
     if storage_url.startswith("postgresql"):
@@ -251,58 +273,161 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def reap(study) -> None:
-    """Fail RUNNING trials whose worker is gone and queue them again; queue interrupted trials again.
+def _read(path: str) -> str | None:
+    try:
+        return os.readlink(path) if path.startswith("/proc/self/ns/") else Path(path).read_text().strip()
+    except OSError:
+        return None
 
-    RDB storages do this by heartbeat (``fail_stale_trials``); for local storages a trial whose
-    worker process (on this host) no longer exists is failed at once and its parameters re-enqueued.
-    A RUNNING trial that started before the machine last booted (:func:`boot_time`) is dead too,
-    even if some process now has its worker's pid. A trial stopped by Ctrl-C (failed with
-    ``error: interrupted``) is re-enqueued once: a grid or repeat sampler counts a failed trial's
-    point as visited and would never draw it again, so a study interrupted and resumed would
-    otherwise end with that point missing and a random point run twice instead.
-    """
-    import warnings
 
-    import optuna
+def worker_record() -> dict:
+    """Who runs a trial: host and pid, and the boot id and pid namespace that make the pid meaningful
+    (containers that share a hostname have pid namespaces of their own; ``None`` where unknown)."""
+    return {"host": socket.gethostname(), "pid": os.getpid(), "boot_id": _read("/proc/sys/kernel/random/boot_id"),
+            "pidns": _read("/proc/self/ns/pid")}
+
+
+def _died(t, me: dict, now: float, booted: float | None, exclusive: bool) -> str | None:
+    """Why the RUNNING trial ``t`` is dead (its ``error``), or ``None`` while its worker may live."""
+    w = t.user_attrs.get("worker")
+    start = t.datetime_start.timestamp() if t.datetime_start is not None else now
+    if not isinstance(w, dict):
+        # asked and recorded under one lock: seen unrecorded by the lock's holder, its asker died
+        return "worker died before it recorded itself" if exclusive or now - start > GRACE_S else None
+    pid, beat = w.get("pid"), t.user_attrs.get("heartbeat")
+    if w.get("boot_id") and w.get("pidns") and (w["boot_id"], w["pidns"]) == (me["boot_id"], me["pidns"]) \
+            and isinstance(pid, int):
+        # this boot, this pid namespace: the pid says it at once
+        return None if pid == me["pid"] or _alive(pid) else f"worker {pid} died"
+    if isinstance(beat, (int, float)):
+        # another machine, container or boot: only the heartbeat tells
+        age = now - float(beat)
+        return f"worker {pid} on {w.get('host')} died (no heartbeat for {age:.0f} s)" if age > GRACE_S else None
+    # a record of host and pid alone (a worker of an earlier GraspZoo): the pid on the same host
+    if w.get("host") != me["host"] or not isinstance(pid, int):
+        return None
+    # a worker that started its trial before this machine booted is gone, whatever now runs under
+    # its pid (after a reboot the same launch sequence hands out the same pids)
+    if (booted is not None and start < booted) or (pid != me["pid"] and not _alive(pid)):
+        return f"worker {pid} died"
+    return None
+
+
+def _retried(t) -> bool:
+    """Whether the failed trial ``t`` is run again: its worker died or it was interrupted."""
+    error = str(t.user_attrs.get("error", ""))
+    return error == "interrupted" or (error.startswith("worker ") and " died" in error)
+
+
+def _point(study, t) -> dict:
+    """The parameters trial ``t`` runs: suggested, fixed by the queue, or its grid point (a trial
+    killed before its first suggestion has only the grid id the sampler gave it)."""
+    if t.params:
+        return dict(t.params)
+    if t.system_attrs.get("fixed_params"):
+        return dict(t.system_attrs["fixed_params"])
+    sampler, grid_id = study.sampler, t.system_attrs.get("grid_id")
+    grids, names = getattr(sampler, "_all_grids", None), getattr(sampler, "_param_names", None)
+    if grid_id is None or grids is None or names is None or t.system_attrs.get("search_space") != getattr(sampler, "_search_space", None):
+        return {}
+    return dict(zip(names, grids[grid_id]))
+
+
+def next_point(spec: Spec, trials) -> dict | None:
+    """The next point ``{"config": i, "seed": s}`` of a repeat study (:func:`zoo.sweep.spec.repeat_points`)
+    that no trial holds (complete, pruned, running or queued), those never tried before those that
+    failed; ``None`` when every point is held. A study that cannot record the spec's points
+    (:func:`zoo.sweep.spec.repeat_distributions`) is refused here, before a trial is asked. A trial that recorded its configuration's name under
+    another place in the spec's list is refused (``ConfigError('spec.sampler.configs')``): trials
+    record a configuration by its place, so new configurations go at the end."""
     from optuna.trial import TrialState
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        optuna.storages.fail_stale_trials(study)
-    warnings.filterwarnings("ignore", message=r".*Heartbeat of storage is supposed to be used.*")
-    host, booted = socket.gethostname(), boot_time()
-    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        w = t.user_attrs.get("worker") or {}
-        if w.get("host") != host or not isinstance(w.get("pid"), int):
-            continue
-        # a worker that started its trial before this machine booted is gone, whatever now runs
-        # under its pid (after a reboot the same launch sequence hands out the same pids)
-        before_boot = booted is not None and t.datetime_start is not None and t.datetime_start.timestamp() < booted
-        if before_boot or (w["pid"] != os.getpid() and not _alive(w["pid"])):
-            try:
-                study._storage.set_trial_user_attr(t._trial_id, "error", f"worker {w['pid']} died")
-                study._storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
-            except Exception:        # another worker got there first
-                continue
-            if t.params:
-                study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
-    trials = study.get_trials(deepcopy=False)
-    retried = {t.user_attrs.get("retry_of") for t in trials}
+    from zoo.sweep.spec import repeat_distributions, repeat_points
+
+    repeat_distributions(spec, trials)      # a study that cannot record the spec's points is refused before any trial
+    names = spec.config_names()
+    held, failed = set(), set()
     for t in trials:
-        if t.state == TrialState.FAIL and t.user_attrs.get("error") == "interrupted" and t.params and t.number not in retried:
-            study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
+        p = dict(t.params) or dict(t.system_attrs.get("fixed_params") or {})
+        if "config" not in p or "seed" not in p:
+            continue
+        name = (t.user_attrs.get("config") or {}).get("name")
+        i = p["config"]
+        if name is not None and not (0 <= i < len(names) and names[i] == name):
+            now = f"names it {names[i]!r}" if 0 <= i < len(names) else f"has {len(names)} configurations"
+            raise ConfigError("spec.sampler.configs", f"trial {t.number} of study {spec.study!r} ran configuration {name!r} as "
+                                                      f"number {i} of the list, and the spec now {now}: add configurations at the "
+                                                      f"end of the list, without removing or reordering any")
+        (failed if t.state == TrialState.FAIL else held).add((i, p["seed"]))
+    points = [p for p in repeat_points(spec) if (p["config"], p["seed"]) not in held]
+    points.sort(key=lambda p: (p["config"], p["seed"]) in failed)
+    return points[0] if points else None
 
 
+def reap(study, exclusive: bool = False) -> None:
+    """Fail RUNNING trials whose worker is gone; queue every failed trial of a dead worker or of an
+    interrupt again, exactly once.
+
+    A trial is dead when its worker's pid is gone (only where the pid means something: the worker
+    ran on this boot of this machine, in this pid namespace), else when its ``heartbeat``
+    (:func:`heartbeat`, a timestamp the worker refreshes from a thread) is older than ``GRACE_S``.
+    A trial without a worker record is dead when ``exclusive`` (the caller holds the study lock
+    under which trials are asked and recorded) or once it is ``GRACE_S`` old. A record of host and
+    pid alone (an earlier GraspZoo) is dead when that pid is gone on this host or the trial started
+    before the machine last booted (:func:`boot_time`), even if some process now has that pid.
+
+    A grid or repeat sampler counts a failed trial's point as visited and never draws it again, so
+    such a trial is queued again with its point (:func:`_point`) and ``retry_of`` set to its number.
+    The queueing is keyed by that number, not done once after the failing: a process killed between
+    the two (or between a trial's ask and its record) leaves a state the next call completes, and a
+    point is neither lost nor run twice.
+    """
+    from optuna.trial import TrialState
+
+    me, booted, now = worker_record(), boot_time(), time.time()
+    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        why = _died(t, me, now, booted, exclusive)
+        if why is None:
+            continue
+        try:
+            study._storage.set_trial_user_attr(t._trial_id, "error", why)
+            kill_point("reap-error")
+            study._storage.set_trial_state_values(t._trial_id, state=TrialState.FAIL)
+        except Exception:        # another worker got there first
+            continue
+        kill_point("reap-fail")
+    trials = study.get_trials(deepcopy=False)
+    retried = {t.user_attrs.get("retry_of") for t in trials} | {t.system_attrs.get("failed_trial") for t in trials}
+    for t in trials:
+        if t.state == TrialState.FAIL and _retried(t) and t.number not in retried:
+            params = _point(study, t)
+            if params:
+                study.enqueue_trial(params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
+                kill_point("reap-enqueue")
 
 
 @contextlib.contextmanager
-def heartbeat(trial, storage):
-    """Beat the trial's heartbeat while the block runs (RDB storages with ``heartbeat_interval``)."""
-    from optuna.storages._heartbeat import get_heartbeat_thread
+def heartbeat(trial, storage, interval: float = HEARTBEAT_S):
+    """Refresh the trial's ``heartbeat`` attribute (seconds since the epoch) every ``interval`` from a
+    thread while the block runs, for any storage: :func:`reap` fails the trial once it is older than
+    ``GRACE_S`` (a worker on another machine or in another container, whose pid says nothing here)."""
+    stop = threading.Event()
 
-    with get_heartbeat_thread(trial._trial_id, storage):
+    def beat():
+        while not stop.wait(interval):
+            try:
+                storage.set_trial_user_attr(trial._trial_id, "heartbeat", time.time())
+            except Exception:        # the trial was finished (or the storage went away): nothing left to beat
+                return
+
+    storage.set_trial_user_attr(trial._trial_id, "heartbeat", time.time())
+    thread = threading.Thread(target=beat, name=f"heartbeat-{trial.number}", daemon=True)
+    thread.start()
+    try:
         yield
+    finally:
+        stop.set()
+        thread.join()
 
 
 def load_study(study_name: str, url: str):

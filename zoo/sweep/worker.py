@@ -2,11 +2,13 @@
 verb's :class:`TrialRunner`; :func:`run_workers` starts worker processes."""
 from __future__ import annotations
 
+import contextlib
 import os
 import re
-import socket
+import signal
 import subprocess
 import sys
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -14,10 +16,11 @@ from pathlib import Path
 from typing import Callable
 
 from zoo.errors import ConfigError
+from zoo.sweep.report import locate_runs
 from zoo.sweep.spec import Spec, hydra_quote, trial_overrides
-from zoo.sweep.storage import counts, heartbeat, open_storage, open_study, reap, study_lock
+from zoo.sweep.storage import counts, heartbeat, kill_point, next_point, open_storage, open_study, reap, study_lock, worker_record
 
-__all__ = ["TrialRunner", "run_trial", "run_worker", "run_workers", "trial_setup", "config_key", "reuse_index", "reuse_trial",
+__all__ = ["TrialRunner", "run_trial", "run_worker", "run_workers", "trial_setup", "config_key", "ran_config", "reuse_index", "reuse_trial",
            "STALL_FAILURES"]
 
 STALL_FAILURES = 3          # a worker stops after this many failed trials in a row
@@ -31,13 +34,15 @@ class TrialRunner:
     metric) -> (value, metrics)`` runs it and returns the objective and every metric it logged
     (raising ``optuna.TrialPruned`` to prune, ``ConfigError('spec.metric', ...)`` when ``metric``
     is not among them); ``overrides`` are appended to every trial's overrides; ``report_extras(study,
-    out_dir, spec)`` adds the verb's sections to ``zoo sweep report``.
+    out_dir, spec)`` adds the verb's sections to ``zoo sweep report``; ``config_file`` is the name of
+    the resolved config the verb writes into a trial's run folder (what ``reuse`` compares).
     """
 
     compose: Callable[[list[str]], tuple]
     run: Callable[..., tuple[float, dict]]
     overrides: tuple[str, ...] = ()
     report_extras: Callable | None = None
+    config_file: str = "config.yaml"
 
 
 def trial_setup(spec: Spec, trial, runner: TrialRunner) -> tuple[list[str], dict, Path]:
@@ -74,7 +79,13 @@ def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 
     complete trial of a study the spec's ``reuse`` names is not run: that trial is recorded in its
     place (:func:`reuse_trial`). A failed trial is recorded and the study goes on, except
     when the runner says that ``spec.metric`` was not logged (``ConfigError('spec.metric', ...)``):
-    that trial is failed and the error raised, since every other trial would fail the same way."""
+    that trial is failed and the error raised, since every other trial would fail the same way.
+    SIGTERM stops it as Ctrl-C does (the trial is recorded as interrupted and run again on resume)."""
+    with _terminate_as_interrupt():
+        return _run_worker(spec, storage_url, runner, worker, log)
+
+
+def _run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int, log) -> dict:
     import optuna
     from optuna.trial import TrialState
 
@@ -84,47 +95,59 @@ def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 
     failures = ran = reused = 0
     quiet = lambda *a, **k: None        # noqa: E731 - the index is logged once, then refreshed quietly
     while failures < STALL_FAILURES:
-        with study_lock(spec, storage, storage_url):
-            reap(study)
+        with study_lock(spec, storage, storage_url) as exclusive:
+            reap(study, exclusive)
             c = counts(study)
             if c["COMPLETE"] + c["PRUNED"] + c["RUNNING"] >= target:
                 break
+            if spec.sampler["type"] == "repeat" and not c["WAITING"]:
+                point = next_point(spec, study.get_trials(deepcopy=False))
+                if point is None:           # every point is held (by trials of another worker)
+                    break
+                study.enqueue_trial(point, skip_if_exists=False)
+                kill_point("enqueue")
             trial = study.ask()
-            trial.set_user_attr("worker", {"host": socket.gethostname(), "pid": os.getpid()})
-        # rebuilt for each trial: trials of the other studies completed since are found too
-        reusable = reuse_index(spec, storage_url, runner, log if ran == 0 and not reused else quiet) if spec.reuse else {}
-        if reusable:
-            source = reusable.get(config_key(runner, trial_setup(spec, trial, runner)[0]))
-            if source is not None:
-                value = reuse_trial(spec, trial, runner, *source)
-                study.tell(trial, value)
-                reused += 1
-                log(f"trial {trial.number}: the same configuration as trial {source[1].number} of study {source[0]}, "
-                    f"reused: {spec.metric} = {value:.4f}")
-                continue
-        ran += 1
-        with heartbeat(trial, storage):
-            try:
-                value = run_trial(spec, trial, runner)
-            except optuna.TrialPruned as exc:
-                study.tell(trial, state=TrialState.PRUNED)
-                log(f"trial {trial.number}: pruned ({exc})")
-                failures = 0
-                continue
-            except KeyboardInterrupt:
-                trial.set_user_attr("error", "interrupted")
-                study.tell(trial, state=TrialState.FAIL)
-                raise
-            except Exception as exc:  # a failed run is recorded, the study goes on
-                msg = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
-                trial.set_user_attr("error", msg)
-                study.tell(trial, state=TrialState.FAIL)
-                if isinstance(exc, ConfigError) and exc.key == "spec.metric":
-                    raise                       # no trial can give this metric: the study stops here
-                log(f"trial {trial.number}: failed: {msg}")
-                failures += 1
-                continue
+            kill_point("ask")
+            # the heartbeat first: a trial with a worker record always has one (reap, other machines)
+            trial.set_user_attr("heartbeat", time.time())
+            trial.set_user_attr("worker", worker_record())
+            kill_point("record")
+        source = None
+        try:
+            with heartbeat(trial, storage):
+                # rebuilt for each trial: trials of the other studies completed since are found too
+                reusable = reuse_index(spec, storage_url, runner, log if ran == 0 and not reused else quiet) if spec.reuse else {}
+                source = reusable.get(config_key(runner, trial_setup(spec, trial, runner)[0])) if reusable else None
+                if source is not None:
+                    value = reuse_trial(spec, trial, runner, *source)
+                else:
+                    ran += 1
+                    value = run_trial(spec, trial, runner)
+                kill_point("run")
+        except optuna.TrialPruned as exc:
+            study.tell(trial, state=TrialState.PRUNED)
+            log(f"trial {trial.number}: pruned ({exc})")
+            failures = 0
+            continue
+        except KeyboardInterrupt:
+            trial.set_user_attr("error", "interrupted")
+            study.tell(trial, state=TrialState.FAIL)
+            raise
+        except Exception as exc:  # a failed run is recorded, the study goes on
+            msg = f"{type(exc).__name__}: {str(exc).strip().splitlines()[0] if str(exc).strip() else ''}"
+            trial.set_user_attr("error", msg)
+            study.tell(trial, state=TrialState.FAIL)
+            if isinstance(exc, ConfigError) and exc.key == "spec.metric":
+                raise                       # no trial can give this metric: the study stops here
+            log(f"trial {trial.number}: failed: {msg}")
+            failures += 1
+            continue
         study.tell(trial, value)
+        if source is not None:
+            reused += 1
+            log(f"trial {trial.number}: the same configuration as trial {source[1].number} of study {source[0]}, "
+                f"reused: {spec.metric} = {value:.4f}")
+            continue
         failures = 0
         log(f"trial {trial.number}: {spec.metric} = {value:.4f}")
     if failures >= STALL_FAILURES:
@@ -132,9 +155,14 @@ def run_worker(spec: Spec, storage_url: str, runner: TrialRunner, worker: int = 
     return {"ran": ran, **counts(study)}
 
 
-def config_key(runner: TrialRunner, overrides: list[str]) -> str:
+def config_key(runner: TrialRunner, overrides: list[str], ran: dict | None = None) -> str:
     """The config that ``overrides`` compose to, as canonical JSON with the run directory left out:
-    two trials with the same key run the same training (the same code given)."""
+    two trials with the same key run the same training (the same code given).
+
+    ``ran`` is the config a trial ran with (its run folder's resolved config): every value it holds
+    for a key of today's composed config is keyed instead of today's, so a trial that ran before a
+    default changed keys the value it trained with, not the new default (keys added since keep
+    today's value; interpolations follow the keys they name; the run's name and folder are left out)."""
     import json
 
     from omegaconf import OmegaConf
@@ -142,7 +170,38 @@ def config_key(runner: TrialRunner, overrides: list[str]) -> str:
     cfg, _ = runner.compose([o for o in overrides if not o.startswith("run_dir=")])
     tree = OmegaConf.to_container(cfg, resolve=False)
     tree.pop("run_dir", None)
+    if ran is not None:
+        _as_ran(tree, ran, RUN_NAMING)
     return json.dumps(tree, sort_keys=True, default=str)
+
+
+RUN_NAMING = ("run_dir", "name")    # top-level keys that name a run and its folder, not what it trains
+
+
+def _as_ran(tree: dict, ran: dict, skip=()) -> None:
+    """Put the values of ``ran`` into ``tree`` (in place) at the keys both hold, except ``skip`` and
+    interpolations (``${...}``, resolved in ``ran``)."""
+    for k, v in tree.items():
+        if k in skip or not isinstance(ran, dict) or k not in ran:
+            continue
+        if isinstance(v, dict) and isinstance(ran[k], dict):
+            _as_ran(v, ran[k])
+        elif not (isinstance(v, str) and "${" in v):
+            tree[k] = ran[k]
+
+
+def ran_config(spec: Spec, trial, study: str, name: str = "config.yaml") -> dict | None:
+    """The resolved config trial ``trial`` of study ``study`` ran with: the file ``name`` (the trial
+    runner's ``config_file``) of its run folder, found where it was recorded or moved with the spec
+    (:func:`zoo.sweep.report.locate_runs`); ``None`` when there is none."""
+    import yaml
+
+    run = locate_runs([trial], spec, study)[0].user_attrs.get("run_dir")
+    path = Path(run) / name if run else None
+    if path is None or not path.is_file():
+        return None
+    ran = yaml.safe_load(path.read_text())
+    return ran if isinstance(ran, dict) else None
 
 
 def _reused_study(name: str, spec: Spec, storage_url: str):
@@ -161,7 +220,9 @@ def _reused_study(name: str, spec: Spec, storage_url: str):
 
 def reuse_index(spec: Spec, storage_url: str, runner: TrialRunner, log=print) -> dict:
     """:func:`config_key` -> ``(study name, trial)`` over the complete trials of the studies that
-    the spec's ``reuse`` names (a trial that tested its checkpoint, when the spec tests)."""
+    the spec's ``reuse`` names (a trial that tested its checkpoint, when the spec tests), each keyed
+    by the config it ran with (:func:`ran_config`): a trial whose run folder holds no config file is
+    left out (and counted in the log line)."""
     index: dict = {}
     for name in spec.reuse:
         other = _reused_study(name, spec, storage_url)
@@ -170,13 +231,18 @@ def reuse_index(spec: Spec, storage_url: str, runner: TrialRunner, log=print) ->
             continue
         from optuna.trial import TrialState
 
-        found = 0
+        found, unknown = 0, 0
         for t in other.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
             if not t.user_attrs.get("overrides") or (spec.test and not t.user_attrs.get("test_items")):
                 continue
-            index.setdefault(config_key(runner, t.user_attrs["overrides"]), (name, t))
+            ran = ran_config(spec, t, name, runner.config_file)
+            if ran is None:             # what it trained cannot be checked against today's defaults
+                unknown += 1
+                continue
+            index.setdefault(config_key(runner, t.user_attrs["overrides"], ran), (name, t))
             found += 1
-        log(f"reuse: {found} complete trials of study {name} may stand for trials of this one")
+        log(f"reuse: {found} complete trials of study {name} may stand for trials of this one"
+            + (f"; {unknown} left out: no config file in their run folders to tell what they trained" if unknown else ""))
     return index
 
 
@@ -193,11 +259,35 @@ def reuse_trial(spec: Spec, trial, runner: TrialRunner, name: str, source) -> fl
     return float(source.value)
 
 
+STOP_S = 120            # how long ``run_workers`` waits for signalled workers before it kills them
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM raises KeyboardInterrupt in the main thread while the block runs: a stopped worker
+    records its trial as interrupted (queued again on resume), as Ctrl-C does."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt(f"stopped by {signal.Signals(signum).name}; rerun the command to resume the study")
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run_workers(argv: list[str], storage_url: str, n: int, timeout: float | None = None) -> list[int]:
     """Run ``n`` worker processes (``python -m zoo sweep ... --worker i``) and wait for them.
 
     ``argv`` is the parent's command line; its own ``--storage`` (if any) is replaced by the resolved
-    ``storage_url`` so that every worker's command line names the storage once."""
+    ``storage_url`` so that every worker's command line names the storage once. A SIGTERM or SIGHUP
+    to this process is passed on to the workers, which record their trials as interrupted; it then
+    waits for them (at most ``STOP_S``, then kills them) and raises KeyboardInterrupt: no worker
+    outlives the command."""
     base, skip = [], False
     for a in argv:
         if skip:
@@ -207,20 +297,43 @@ def run_workers(argv: list[str], storage_url: str, n: int, timeout: float | None
         elif not a.startswith("--storage="):
             base.append(a)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[2]), os.environ.get("PYTHONPATH", "")])}
-    procs = []
-    for i in range(n):
-        cmd = [sys.executable, "-m", "zoo", "sweep", *base, "--storage", storage_url, "--worker", str(i)]
-        procs.append(subprocess.Popen(cmd, env=env))
-        time.sleep(0.2)
-    codes = []
-    try:
+    procs, caught = [], []
+
+    def forward(signum, frame):
+        caught.append(signum)
         for p in procs:
-            codes.append(p.wait(timeout=timeout))
+            if p.poll() is None:
+                p.send_signal(signum)
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGTERM, signal.SIGHUP)} if main else {}
+    try:
+        for i in range(n):
+            if caught:
+                break
+            cmd = [sys.executable, "-m", "zoo", "sweep", *base, "--storage", storage_url, "--worker", str(i)]
+            procs.append(subprocess.Popen(cmd, env=env))
+            time.sleep(0.2)
+        if caught:                      # a signal that came while a worker was being started
+            forward(caught[0], None)
+        began, stop_by = time.monotonic(), None
+        while any(p.poll() is None for p in procs):
+            if caught and stop_by is None:
+                stop_by = time.monotonic() + STOP_S
+            if stop_by is not None and time.monotonic() > stop_by:
+                break
+            if timeout is not None and time.monotonic() - began > timeout:
+                raise subprocess.TimeoutExpired(cmd, timeout)
+            time.sleep(0.2)
+        codes = [p.wait() if p.poll() is not None else None for p in procs]
     finally:
         for p in procs:
             if p.poll() is None:
                 p.kill()
                 p.wait()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if caught:
+        raise KeyboardInterrupt(f"stopped by {signal.Signals(caught[0]).name}: the {len(procs)} workers were stopped; "
+                                f"rerun the command to resume the study")
     return codes
-
-
