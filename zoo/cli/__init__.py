@@ -16,7 +16,7 @@ from zoo.cli.common import CONFIG_DIR, UsageError, Verb, compose, error_line, qu
 __all__ = ["VERB_NAMES", "load_verb", "verbs", "usage", "main", "compose", "CONFIG_DIR", "UsageError", "Verb"]
 
 VERB_NAMES: tuple[str, ...] = ("fit", "test", "predict", "export", "import", "models", "data", "sweep", "classify", "plan",
-                               "simulate", "tog")
+                               "simulate", "tog", "repro")
 
 
 def load_verb(name: str) -> Verb:
