@@ -43,6 +43,7 @@ BENCHMARKS: dict[str, tuple[str, list[str], list[str]]] = {
     "viewplan_speed": ("Affordance-VP planning time per number of candidates", [], []),
     "good_descriptor": ("GOOD descriptor time per cloud", ["--reps", "5"], []),
     "sim_speed": ("PyBullet grasp execution, attempts per minute", ["--attempts", "2"], []),
+    "sim_trials": ("simulated grasp trials, rebuild vs restore path: attempts per core-minute, outcomes agreeing", [], []),
 }
 
 

@@ -1,7 +1,9 @@
 # `zoo simulate ckpt=PATH`: execute a planar model's grasps in PyBullet and count the objects lifted
 # (zoo/sim). Each object alone; `attempts` seeded poses per object; on each pose the model's
-# `grasps_per_object` best grasps are each executed from a fresh reset (a rank that succeeded
-# is not tried again while stop_on_success). Needs the sim extra: pip install -e ".[sim]".
+# `grasps_per_object` best grasps are each executed from the settled scene. Headline: top-1 success
+# per pose (the best-ranked grasp executed once per pose); then no_grasp (poses with no grasp above
+# the model's threshold), objects lifted within attempts x grasps_per_object tries, total success.
+# Needs the sim extra: pip install -e ".[sim]".
 defaults:
   - _self_
   - preset: null        # preset=thesis: the orthographic thread's 10 categories x 3 instances x 3 grasps (configs/preset/)
@@ -22,9 +24,11 @@ objects:                # aliases (zoo.sim.world.ALIASES), random_urdfs/NNN, syn
   - synthetic/stick/0
   - synthetic/ring_handle/0
 attempts: 3             # object poses per object (seeded)
-grasps_per_object: 3    # ranked grasps tried on each pose
+grasps_per_object: 1    # ranked grasps tried on each pose (rank 1 is the top-1 metric; more ranks add tries)
 seed: 0
+report: top1            # top1: top-1 success per pose leads the table | thesis: object success and total success (preset=thesis)
 images: true            # PNG of each camera view with the ranked grasps drawn
+trial_path: restore     # restore: each grasp from the settled scene kept in memory (PyBullet saveState) | rebuild: rebuilt and settled again
 views: top              # top (the depth camera) | ortho (GOOD's most informative orthographic view, zoo/sim/ortho.py)
 ortho:                  # views=ortho settings
   order_bins: 15        # GOOD bins per side that rank the three views (15: GOOD's default)
@@ -83,7 +87,7 @@ execution:
   depth_window: 5       # pixels, median window of the grasp depth
   pose_jitter: 0.05     # object centre within this of the camera axis, metres
   depth_noise: 0.0      # Gaussian depth noise, metres
-  stop_on_success: true
+  stop_on_success: false # true: a rank that lifted the object is not tried on later poses (top-1 then undefined)
 
 physics:
   time_step: 0.004166666666666667   # 1/240 s

@@ -338,3 +338,174 @@ def test_simulate_cli_end_to_end(pb, tmp_path, run_zoo, root):
     assert result["overall"]["attempts"] == 1 and result["protocol"]["camera"]["fx"] == pytest.approx(fx, rel=1e-6)
     assert (out / "sim_results.md").read_text().count("| synthetic/box/0 |") == 1
     assert (out / "images" / "synthetic_box_0_t0.png").is_file() and (out / "simulate_config.yaml").is_file()
+    assert [json.loads(x)["object"] for x in (out / "sim_objects.jsonl").read_text().splitlines()] == ["synthetic/box/0"]
+    assert result["overall"]["poses"] == 1 and "top-1 success" in (out / "sim_results.md").read_text()
+
+
+# -- the restore path: the settled scene kept in memory -----------------------------------------
+def _fixed_trials(tmp_path):
+    """A bar dropped at a fixed pose and grasps that lift it, miss it and are blocked by it."""
+    bar = _box(tmp_path, "bar", 0.10, 0.035, 0.05)
+    x, y, yaw = 0.02, -0.01, 0.3
+    across = yaw + math.pi / 2
+    return bar, (x, y, yaw), [((x, y), across, 0.055), ((x, y + 0.09), across, 0.06), ((x, y), yaw, 0.06)]
+
+
+def test_free_distance_is_where_a_moving_box_first_meets_another():
+    from zoo.sim.execute import free_distance
+
+    lo, hi = np.array([-0.01, -0.01, 0.10]), np.array([0.01, 0.01, 0.12])  # a 2 cm box, 10 cm up
+    block = (np.array([-0.05, -0.05, 0.0]), np.array([0.05, 0.05, 0.04]))   # its top at 4 cm
+    table = ((-math.inf, -math.inf, -math.inf), (math.inf, math.inf, 0.0))
+    down = np.array([0.0, 0.0, -1.0])
+    assert free_distance(lo, hi, down, [block, table]) == pytest.approx(0.06)  # 10 cm down to the block's 4 cm
+    assert free_distance(lo, hi, down, [table]) == pytest.approx(0.10)
+    assert free_distance(lo, hi, np.array([1.0, 0.0, 0.0]), [block, table]) == math.inf  # passes over it
+    slant = np.array([1.0, 0.0, -1.0]) / math.sqrt(2)  # along 45 degrees: the block's side first
+    far = (np.array([0.05, -0.05, 0.0]), np.array([0.2, 0.05, 0.2]))
+    assert free_distance(lo, hi, slant, [far]) == pytest.approx(0.04 * math.sqrt(2))
+    assert free_distance(lo, hi, down, [(lo - 0.001, hi + 0.001)]) == 0.0  # already overlapping
+
+
+def test_restore_brings_back_the_settled_scene_before_each_attempt(pb, tmp_path):
+    from zoo.sim.execute import SimParams, run_trial
+    from zoo.sim.gripper import GripperParams
+    from zoo.sim.world import World
+
+    bar, (x, y, yaw), grasps = _fixed_trials(tmp_path)
+    with World(CAM) as w:
+        snap = w.drop(bar, x, y, yaw)
+        depth, _ = w.render()
+        top = w.p.getAABB(w.object_id)[1][2]
+        for (gx, gy), gyaw, width in grasps[::-1]:  # the lifting grasp last
+            pose = rect_to_grasp_pose(grasp_pose_to_rect([gx, gy, top], gyaw, width, CAM), depth, CAM)
+            out = run_trial(w, snap, pose, GripperParams(), SimParams())
+            assert out["replay_error"] == 0.0  # the pose before the grasp is the settled one, exactly
+        moved, _ = w.object_pose()
+        assert out["success"] and np.abs(moved - snap.position).max() > 0.05  # the last attempt lifted the bar ...
+        w.restore(snap)
+        pos, orn = w.object_pose()
+        assert pos.tolist() == list(snap.position) and orn.tolist() == list(snap.orientation)  # ... restored
+        assert w.p.getNumBodies() == 2  # table and bar: no gripper left behind
+        old = snap
+        w.drop(bar, x, y, yaw)
+        with pytest.raises(ValueError, match="last drop"):
+            w.restore(old)
+
+
+def test_restore_path_outcomes_equal_the_rebuild_path(pb, tmp_path):
+    from zoo.sim.execute import SimParams, run_trial
+    from zoo.sim.gripper import GripperParams
+    from zoo.sim.world import World
+
+    bar, (x, y, yaw), grasps = _fixed_trials(tmp_path)
+    outcomes = {}
+    for path in ("rebuild", "restore"):
+        with World(CAM) as w:
+            snap = w.drop(bar, x, y, yaw)
+            depth, _ = w.render()
+            top = w.p.getAABB(w.object_id)[1][2]
+            outs = []
+            for (gx, gy), gyaw, width in grasps:
+                pose = rect_to_grasp_pose(grasp_pose_to_rect([gx, gy, top], gyaw, width, CAM), depth, CAM)
+                outs.append(run_trial(w, snap, pose, GripperParams(), SimParams(), path))
+            outcomes[path] = outs
+    reb, res = outcomes["rebuild"], outcomes["restore"]
+    assert [o["reason"] for o in reb] == ["lifted", "missed", "blocked"]
+    assert [(o["success"], o["reason"]) for o in res] == [(o["success"], o["reason"]) for o in reb]
+    assert res[0]["object_bottom"] == pytest.approx(reb[0]["object_bottom"], abs=2e-3)
+    # the same descent to a micrometre, although the hover was skipped and the free flight leapt over
+    assert res[0]["descent_error"] == pytest.approx(reb[0]["descent_error"], abs=1e-6)
+    assert all(a["steps"] < b["steps"] for a, b in zip(res, reb))  # fewer steps simulated
+
+
+def test_unknown_trial_path_is_a_config_error(pb, tmp_path):
+    from zoo.errors import ConfigError
+    from zoo.sim.execute import run_protocol
+
+    with pytest.raises(ConfigError, match="trial_path"):
+        run_protocol(_oracle(CAM), ["cube"], CAM, attempts=1, grasps_per_object=1, trial_path="replay", cache_dir=tmp_path)
+
+
+# -- the metrics: top-1 success per pose, no grasp, lifted within N tries, total success ---------
+def test_top1_success_is_the_best_grasp_once_per_pose_and_no_grasp_is_its_own_rate(pb, tmp_path):
+    from zoo.sim.execute import markdown_table, run_protocol, summary_line
+
+    calls = []
+
+    def sometimes(depth, rgb):  # one grasp that lifts on poses 0 and 2, nothing above the threshold on pose 1
+        calls.append(1)
+        return np.zeros((0, 6)) if len(calls) == 2 else _oracle(CAM)(depth, rgb)
+
+    finished = []
+    res = run_protocol(sometimes, ["synthetic/box/1"], CAM, attempts=3, grasps_per_object=2, seed=3, cache_dir=tmp_path,
+                       on_object=finished.append)
+    ov = res["overall"]
+    # rank 1 lifted on pose 0 and is executed again on pose 2 (a success does not retire a rank by default)
+    assert [(r["trial"], r["rank"], r["reason"]) for r in res["attempts"]] == [
+        (0, 0, "lifted"), (0, 1, "no_grasp"), (1, 0, "no_grasp"), (1, 1, "no_grasp"), (2, 0, "lifted"), (2, 1, "no_grasp")]
+    assert (ov["poses"], ov["top1_successes"], ov["top1_success"]) == (3, 2, pytest.approx(2 / 3))
+    assert (ov["no_grasp_poses"], ov["no_grasp_rate"], ov["top1_success_with_grasp"]) == (1, pytest.approx(1 / 3), 1.0)
+    assert (ov["tries_per_object"], ov["objects_grasped"], ov["attempts"], ov["successes"]) == (6, 1, 6, 2)
+    assert ov["total_success"] == ov["grasp_success"] == pytest.approx(2 / 6)
+    assert [f["object"] for f in finished] == ["synthetic/box/1"] and len(finished[0]["attempts_records"]) == 6
+    assert finished[0]["top1_success"] == pytest.approx(2 / 3)
+    table = markdown_table(res)
+    assert "| object | poses | top-1 success | no grasp | lifted within 6 tries |" in table
+    assert "| synthetic/box/1 | 3 | 2/3 = 66.7% | 1 | yes | 6 | 2 |" in table
+    assert summary_line(res).startswith("top-1 success 2/3 = 66.7% of the poses")
+    assert "no grasp above the threshold on 1/3 = 33.3% poses" in summary_line(res)
+    thesis = markdown_table(res, "thesis")
+    assert "| object | grasps | successes | total success | grasped |" in thesis and "| **all** | 6 | 2 | **33.3%** |" in thesis
+    assert summary_line(res, "thesis").startswith("object success (lifted within 6 tries) 1/1 = 100.0%")
+
+
+def test_stop_on_success_leaves_top1_undefined(pb, tmp_path):
+    from zoo.sim.execute import SimParams, markdown_table, run_protocol
+
+    res = run_protocol(_oracle(CAM), ["synthetic/box/1"], CAM, attempts=2, grasps_per_object=1, seed=3, cache_dir=tmp_path,
+                       params=SimParams(stop_on_success=True))
+    assert res["overall"]["attempts"] == 1 and res["overall"]["top1_success"] is None
+    assert "- (stop_on_success)" in markdown_table(res)
+
+
+def _untrained_ckpt(tmp_path):
+    import lightning as L
+    import torch
+
+    from zoo.planar import GGCNN
+
+    model = GGCNN()
+    ckpt = tmp_path / "ggcnn.ckpt"
+    torch.save({"state_dict": model.state_dict(), "hyper_parameters": dict(model.hparams), "zoo_model": "ggcnn",
+                "pytorch-lightning_version": L.__version__}, ckpt)
+    return ckpt
+
+
+def test_an_interrupted_simulate_keeps_the_finished_objects(pb, tmp_path, monkeypatch, capsys):
+    import json
+
+    import zoo.sim.execute as execute
+    from zoo.cli import main
+
+    def two_then_ctrl_c(predict, objects, camera, on_object=None, **kwargs):
+        for name in objects[:2]:
+            on_object({"object": name, "top1_success": 1.0, "attempts_records": []})
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(execute, "run_protocol", two_then_ctrl_c)
+    out = tmp_path / "run"
+    code = main(["simulate", f"ckpt={_untrained_ckpt(tmp_path)}", "objects=[cube,mug,duck]", f"run_dir={out}", "images=false"])
+    assert code == 130
+    lines = (out / "sim_objects.jsonl").read_text().splitlines()
+    assert [json.loads(x)["object"] for x in lines] == ["cube", "mug"]
+    captured = capsys.readouterr()
+    assert f"per-object results: {out / 'sim_objects.jsonl'}" in captured.out
+    assert f"interrupted: 2 of 3 objects finished, their results in {out / 'sim_objects.jsonl'}" in captured.err
+
+
+def test_report_is_checked(pb, tmp_path, capsys):
+    from zoo.cli import main
+
+    assert main(["simulate", f"ckpt={_untrained_ckpt(tmp_path)}", "objects=[cube]", "report=grasp", f"runs_root={tmp_path}"]) == 2
+    assert "report: must be one of top1, thesis, got 'grasp'" in capsys.readouterr().err

@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 
 import cv2
 import numpy as np
@@ -329,3 +330,47 @@ def test_draw_shape_is_the_public_shape_draw():
     assert thick.Wd >= 0.05                                            # min_part bounds the thinnest part
     with pytest.raises(ValueError, match="unknown shape 'torus'.*box"):
         draw_shape("torus", np.random.default_rng(0))
+
+
+# ----------------------------------------------------------------------------- compact clouds, size estimate
+def test_binary_and_depth_only_clouds_are_smaller_and_read_as_the_ascii_one(tmp_path):
+    from datamodules.planar.cornell import CornellDataset, pcd_to_depth, read_pcd
+    from datamodules.planar.synthetic import estimate_cornell_bytes
+
+    g = SyntheticPlanarGenerator(size=(96, 128), seed=4)
+    written = {}
+    for cloud in ("ascii", "binary", "none"):
+        make_cornell_dataset(tmp_path / cloud, 2, g, progress=False, cloud=cloud)
+        written[cloud] = sum(p.stat().st_size for p in (tmp_path / cloud).rglob("pcd*"))
+        estimate = estimate_cornell_bytes(2, g, cloud)
+        assert abs(estimate - written[cloud]) < 0.15 * written[cloud], (cloud, estimate, written[cloud])
+    assert not list((tmp_path / "none").rglob("pcd????.txt"))         # depth-only: no cloud files
+    assert written["none"] < written["binary"] < written["ascii"]
+    clouds = {c: (tmp_path / c / "01" / "pcd0100.txt").stat().st_size for c in ("ascii", "binary")}
+    points = int((g.sample(0)["depth"] > 0).sum())
+    assert clouds["binary"] < 300 + 20 * points and clouds["ascii"] > 1.8 * clouds["binary"]   # 20 bytes a point
+    fa, a, _ = read_pcd(tmp_path / "ascii" / "01" / "pcd0100.txt")
+    fb, b, _ = read_pcd(tmp_path / "binary" / "01" / "pcd0100.txt")
+    assert fa == fb == ["x", "y", "z", "rgb", "index"] and a.shape == b.shape
+    np.testing.assert_allclose(b[:, :3], a[:, :3], atol=1e-3)      # ASCII keeps 3 decimals of a millimetre
+    np.testing.assert_array_equal(b[:, 3:], a[:, 3:])               # colour and pixel index exactly
+    np.testing.assert_allclose(pcd_to_depth(tmp_path / "binary" / "01" / "pcd0100.txt", (96, 128)),
+                               pcd_to_depth(tmp_path / "ascii" / "01" / "pcd0100.txt", (96, 128)), atol=1e-5)
+    for cloud in ("binary", "none"):        # the Cornell reader reads every layout the writer writes
+        ds = CornellDataset(tmp_path / cloud, image_size=64)
+        np.testing.assert_array_equal(ds[1]["image"], CornellDataset(tmp_path / "ascii", image_size=64)[1]["image"])
+
+
+def test_data_make_prints_the_size_and_refuses_above_the_limit_without_yes(tmp_path):
+    from test_run_errors import cli, one_error_line
+
+    out = tmp_path / "big"
+    res = cli("data", "make", "synthetic_planar", "--out", out, "--n", 500, "--cloud", "ascii")
+    one_error_line(res, "data", "--n", "--yes", "GB")
+    size = re.search(r"about ([0-9.]+) GB", res.stdout)                    # 500 Cornell-sized ASCII images: 12-14 MB each
+    assert size and 5.0 <= float(size.group(1)) <= 8.0, res.stdout
+    assert not out.exists()
+    res = cli("data", "make", "synthetic_planar", "--out", out, "--n", 2, "--size", "64x48")
+    assert res.returncode == 0, res.stderr
+    assert "about" in res.stdout and "binary point clouds" in res.stdout
+    assert (out / "01" / "pcd0100.txt").read_bytes().split(b"\n")[8] == b"DATA binary"

@@ -40,6 +40,7 @@ objects:
   - restaurant/vase/2
 attempts: 3
 grasps_per_object: 1
+report: thesis          # the table leads with the thesis's object success and total success
 images: false
 execution:
   stop_on_success: false

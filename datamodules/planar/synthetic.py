@@ -664,10 +664,27 @@ def _write_rects(path: Path, rects: np.ndarray) -> None:
 DEPTH_KINDS = ("distance", "z")
 
 
-def write_cornell_sample(root, number: int, sample: dict, camera: Camera, depth_kind: str = "distance") -> str:
+CLOUD_KINDS = ("ascii", "binary", "none")     #: how the point cloud ``pcdXXXX.txt`` is written (none: not at all)
+_RECORD = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgb", "<f4"), ("index", "<u4")])
+
+
+def _binary_records(table: np.ndarray) -> np.ndarray:
+    """The ``(N, 5)`` cloud table as ``DATA binary`` records (20 bytes a point; ``rgb`` the float value of
+    :func:`pack_rgb`'s integer, as the ASCII files hold it)."""
+    rec = np.empty(len(table), _RECORD)
+    for k, name in enumerate(_RECORD.names):
+        rec[name] = table[:, k]
+    return rec
+
+
+def write_cornell_sample(root, number: int, sample: dict, camera: Camera, depth_kind: str = "distance",
+                         cloud: str = "ascii") -> str:
     """Write ``sample`` as Cornell image ``number`` under ``root/<number // 100:02d>/``.
 
-    Files: ``pcdXXXXr.png`` (colour), ``pcdXXXX.txt`` (PCD v0.7 ASCII: ``x y z`` in millimetres in
+    Files: ``pcdXXXXr.png`` (colour), ``pcdXXXX.txt`` (PCD v0.7, ``cloud="ascii"`` as Cornell's files
+    (about 40 bytes a pixel), ``"binary"`` as ``DATA binary`` records (20 bytes a pixel, read by
+    :func:`datamodules.planar.cornell.read_pcd` alike) or ``"none"``: not written (the depth tiff is what
+    training reads): ``x y z`` in millimetres in
     the camera frame back-projected from the z-depth, ``rgb`` packed as in :func:`pack_rgb`,
     ``index = row * W + col``; pixels without depth are left out), ``pcdXXXXcpos.txt`` /
     ``pcdXXXXcneg.txt`` (4 corner lines ``x y`` per rectangle, :func:`rect_to_corners` order) and
@@ -680,6 +697,8 @@ def write_cornell_sample(root, number: int, sample: dict, camera: Camera, depth_
         raise ValueError(f"number must be a non-negative int, got {number!r}")
     if depth_kind not in DEPTH_KINDS:
         raise ValueError(f"depth_kind must be one of {DEPTH_KINDS}, got {depth_kind!r}")
+    if cloud not in CLOUD_KINDS:
+        raise ValueError(f"cloud must be one of {CLOUD_KINDS}, got {cloud!r}")
     folder = Path(root) / f"{number // 100:02d}"
     folder.mkdir(parents=True, exist_ok=True)
     stem = f"pcd{number:04d}"
@@ -701,13 +720,18 @@ def write_cornell_sample(root, number: int, sample: dict, camera: Camera, depth_
     table[:, 2] = z * 1000.0
     table[:, 3] = pack_rgb(rgb.reshape(-1, 3)[idx])
     table[:, 4] = idx
-    line = "%.3f %.3f %.3f %.8g %d\n"
-    with open(folder / f"{stem}.txt", "w") as f:
-        f.write(PCD_HEADER.format(n=idx.size))
-        chunk = 65536  # format in C a chunk at a time (one % over many lines)
-        for k in range(0, idx.size, chunk):
-            block = table[k:k + chunk]
-            f.write((line * len(block)) % tuple(block.ravel().tolist()))
+    if cloud == "ascii":
+        line = "%.3f %.3f %.3f %.8g %d\n"
+        with open(folder / f"{stem}.txt", "w") as f:
+            f.write(PCD_HEADER.format(n=idx.size))
+            chunk = 65536  # format in C a chunk at a time (one % over many lines)
+            for k in range(0, idx.size, chunk):
+                block = table[k:k + chunk]
+                f.write((line * len(block)) % tuple(block.ravel().tolist()))
+    elif cloud == "binary":
+        with open(folder / f"{stem}.txt", "wb") as f:
+            f.write(PCD_HEADER.format(n=idx.size).replace("DATA ascii", "DATA binary").encode())
+            f.write(_binary_records(table).tobytes())
 
     _write_rects(folder / f"{stem}cpos.txt", sample["grasps"])
     _write_rects(folder / f"{stem}cneg.txt", sample.get("negatives", np.zeros((0, 5))))
@@ -728,26 +752,47 @@ def write_cornell_sample(root, number: int, sample: dict, camera: Camera, depth_
 _WORKER_STATE: dict = {}
 
 
-def _worker_init(out: str, generator: "SyntheticPlanarGenerator", start: int, depth_kind: str = "distance") -> None:
-    _WORKER_STATE.update(out=out, generator=generator, start=start, depth_kind=depth_kind)
+def _worker_init(out: str, generator: "SyntheticPlanarGenerator", start: int, depth_kind: str = "distance",
+                 cloud: str = "ascii") -> None:
+    _WORKER_STATE.update(out=out, generator=generator, start=start, depth_kind=depth_kind, cloud=cloud)
 
 
 def _worker_write(i: int) -> str:
     st = _WORKER_STATE
     gen = st["generator"]
-    return write_cornell_sample(st["out"], st["start"] + i, gen.sample(i), gen.camera, st["depth_kind"])
+    return write_cornell_sample(st["out"], st["start"] + i, gen.sample(i), gen.camera, st["depth_kind"], st["cloud"])
+
+
+def estimate_cornell_bytes(n: int, generator: "SyntheticPlanarGenerator", cloud: str = "ascii") -> int:
+    """About how many bytes :func:`make_cornell_dataset` writes for ``n`` images: sample 0 encoded in
+    memory (PNG, TIFF, rectangle files and the cloud: exact for ``binary``, Cornell's 40 bytes a point
+    for ``ascii``) times ``n``. Nothing is written."""
+    if cloud not in CLOUD_KINDS:
+        raise ValueError(f"cloud must be one of {CLOUD_KINDS}, got {cloud!r}")
+    if n <= 0:
+        return 0
+    s = generator.sample(0)
+    depth = np.asarray(s["depth"], np.float32)
+    points = int((depth > 0).sum())
+    png = len(cv2.imencode(".png", np.ascontiguousarray(np.asarray(s["rgb"], np.uint8)[..., ::-1]))[1])
+    tiff = len(cv2.imencode(".tiff", depth)[1])
+    rects = 4 * 16 * (len(s["grasps"]) + len(s.get("negatives", ())))
+    header = len(PCD_HEADER.format(n=points))
+    pcd = {"ascii": header + 40 * points, "binary": header + _RECORD.itemsize * points, "none": 0}[cloud]
+    return n * (png + tiff + rects + pcd)
 
 
 def make_cornell_dataset(out, n: int, generator: SyntheticPlanarGenerator | None = None,
                          start: int = 100, progress: bool = True, workers: int = 1,
-                         depth_kind: str = "distance") -> list[str]:
+                         depth_kind: str = "distance", cloud: str = "ascii") -> list[str]:
     """Write ``generator.sample(0 .. n-1)`` as Cornell images numbered ``start .. start+n-1``.
 
     Also writes ``camera.json`` (intrinsics, image size, units) and ``objects.csv``
     (``image_id,object_id``; the object id is the sample index - every synthetic scene is its
     own object set). Without a generator, one of Cornell's size (640 x 480) is used.
     ``workers > 1`` writes in that many processes (same files: samples depend only on their
-    index). ``depth_kind`` chooses what the depth tiffs hold (see :func:`write_cornell_sample`).
+    index). ``depth_kind`` chooses what the depth tiffs hold and ``cloud`` how the point clouds are
+    written (see :func:`write_cornell_sample`; :func:`estimate_cornell_bytes` says how much that is).
     Returns the written ids (``pcd0100``, ...), in order.
     """
     if not (_is_int(n) and n >= 0):
@@ -758,6 +803,8 @@ def make_cornell_dataset(out, n: int, generator: SyntheticPlanarGenerator | None
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
     if depth_kind not in DEPTH_KINDS:
         raise ValueError(f"depth_kind must be one of {DEPTH_KINDS}, got {depth_kind!r}")
+    if cloud not in CLOUD_KINDS:
+        raise ValueError(f"cloud must be one of {CLOUD_KINDS}, got {cloud!r}")
     if generator is None:
         generator = SyntheticPlanarGenerator(size=CORNELL_SIZE)
     out = Path(out)
@@ -770,7 +817,7 @@ def make_cornell_dataset(out, n: int, generator: SyntheticPlanarGenerator | None
 
     def results():
         if workers == 1 or n <= 1:
-            _worker_init(str(out), generator, start, depth_kind)
+            _worker_init(str(out), generator, start, depth_kind, cloud)
             try:
                 for i in range(n):
                     yield _worker_write(i)
@@ -780,7 +827,7 @@ def make_cornell_dataset(out, n: int, generator: SyntheticPlanarGenerator | None
             from concurrent.futures import ProcessPoolExecutor
 
             with ProcessPoolExecutor(workers, initializer=_worker_init,
-                                     initargs=(str(out), generator, start, depth_kind)) as pool:
+                                     initargs=(str(out), generator, start, depth_kind, cloud)) as pool:
                 yield from pool.map(_worker_write, range(n), chunksize=max(1, min(16, n // (4 * workers))))
 
     ids: list[str] = []

@@ -1,4 +1,4 @@
-"""``zoo simulate ckpt=PATH [objects=[...]] [attempts=3] [grasps_per_object=3] [seed=0] [images=true]``.
+"""``zoo simulate ckpt=PATH [objects=[...]] [attempts=3] [grasps_per_object=1] [seed=0] [images=true] [report=top1]``.
 
 With ``mode=false_positives`` (``ckpt=PATH`` or ``false_positives.ckpts=[P1,P2,...]``; ``oracle`` for the
 labels themselves): the rectangle metric's false positives on ``false_positives.scenes`` synthetic scenes
@@ -9,8 +9,11 @@ labels themselves): the rectangle metric's false positives on ``false_positives.
 Composes ``configs/simulate.yaml`` with the overrides (``objects=[...]`` is applied after composing:
 ``configs/objects/`` is a config group of another thread), loads a planar checkpoint, runs
 :func:`zoo.sim.execute.run_protocol` and writes to the run directory: ``simulate_config.yaml``,
-``sim_results.json`` (summary, per object, per rank, every attempt, the camera used),
-``sim_results.md`` (the table) and, with ``images=true``, ``images/<object>_t<trial>.png``.
+``sim_objects.jsonl`` (one line per object, appended as each object finishes: an interrupted run keeps
+the finished objects, and says where they are), ``sim_results.json`` (summary, per object, per rank, every
+attempt, the camera used), ``sim_results.md`` (the table) and, with ``images=true``,
+``images/<object>_t<trial>.png``. The headline is the top-1 success per pose (``report=top1``);
+``preset=thesis`` sets ``report=thesis`` (object success and total success first).
 Mistakes are one-line errors with exit status 2: a missing or foreign checkpoint, a model of
 another thread, a missing URDF, PyBullet not installed, ``views=ortho`` without ``zoo.ortho``.
 """
@@ -167,6 +170,16 @@ def _seeded_params(cfg):
         raise UsageError(f"{exc}") from None
     return grip, exe, phys
 
+def _trial_path(cfg) -> str:
+    """``trial_path``: ``restore`` (the settled scene restored before each grasp) or ``rebuild``."""
+    from zoo.sim.execute import TRIAL_PATHS
+
+    value = str(cfg.get("trial_path", "restore"))
+    if value not in TRIAL_PATHS:
+        raise ConfigError("trial_path", f"must be one of {', '.join(TRIAL_PATHS)}, got {value!r}")
+    return value
+
+
 def _ortho_available() -> bool:
     try:
         return importlib.util.find_spec("zoo.ortho.grasps") is not None
@@ -231,6 +244,11 @@ def run(argv: list[str]) -> int:
             raise ConfigError(key, f"must be >= 1, got {cfg[key]}")
     if cfg.views not in ("top", "ortho"):
         raise ConfigError("views", f"must be top or ortho, got {cfg.views!r}")
+    from zoo.sim.execute import REPORTS
+
+    report = str(cfg.get("report", "top1"))
+    if report not in REPORTS:
+        raise ConfigError("report", f"must be one of {', '.join(REPORTS)}, got {report!r}")
     grip, exe, phys = _seeded_params(cfg)
     if cfg.views == "ortho" and not _ortho_available():
         raise ConfigError("views", "views=ortho needs zoo.ortho's grasps on orthographic views (zoo/ortho/grasps.py), "
@@ -238,7 +256,7 @@ def run(argv: list[str]) -> int:
     check_output_path(cfg.run_dir or cfg.runs_root, "run_dir" if cfg.run_dir else "runs_root", directory=True)
     import tempfile
 
-    from zoo.sim.execute import category_table, markdown_table, run_protocol
+    from zoo.sim.execute import category_table, markdown_table, run_protocol, summary_line
     from zoo.sim.world import resolve_object
 
     cache = Path(tempfile.mkdtemp(prefix="graspzoo-sim-"))
@@ -265,26 +283,40 @@ def run(argv: list[str]) -> int:
         from zoo.sim.ortho import ortho_options, ortho_planner
 
         planner = ortho_planner(model, camera, exe, grip.max_opening, n, **ortho_options(cfg.get("ortho")))
-    result = run_protocol(predict, objects, camera, attempts=int(cfg.attempts), grasps_per_object=n, seed=int(cfg.seed),
-                          params=exe, gripper_params=grip, physics=phys,
-                          images_dir=run_dir / "images" if cfg.images else None, progress=True, cache_dir=cache,
-                          planner=planner)
+    stream = run_dir / "sim_objects.jsonl"
+    stream.write_text("")
+    finished = []
+
+    def on_object(record):  # appended as each object finishes: Ctrl-C keeps the finished objects
+        with open(stream, "a") as f:
+            f.write(json.dumps(record) + "\n")
+        finished.append(record["object"])
+
+    print(f"per-object results: {stream} (appended as each object finishes)")
+    try:
+        result = run_protocol(predict, objects, camera, attempts=int(cfg.attempts), grasps_per_object=n, seed=int(cfg.seed),
+                              params=exe, gripper_params=grip, physics=phys,
+                              images_dir=run_dir / "images" if cfg.images else None, progress=True, cache_dir=cache,
+                              planner=planner, trial_path=_trial_path(cfg), on_object=on_object)
+    except KeyboardInterrupt:
+        import sys
+
+        print(f"interrupted: {len(finished)} of {len(objects)} objects finished, their results in {stream}", file=sys.stderr)
+        return 130
     result["views"] = str(cfg.views)
     result["ckpt"] = str(ckpt)
     result["model"] = model.zoo_name
     result["camera_note"] = note
-    table = markdown_table(result)
+    result["report"] = report
+    table = markdown_table(result, report)
     if any(c["objects"] > 1 for c in result["per_category"].values()):
-        table += "\n" + category_table(result)
+        table += "\n" + category_table(result, report)
+    line = summary_line(result, report)
     (run_dir / "sim_results.json").write_text(json.dumps(result, indent=2))
-    (run_dir / "sim_results.md").write_text(f"# zoo simulate: {ckpt}\n\n{note}\n\n{table}")
+    (run_dir / "sim_results.md").write_text(f"# zoo simulate: {ckpt}\n\n{note}\n\n{table}\n{line}\n")
     print(note)
     print(table, end="")
-    ov = result["overall"]
-    print(f"grasp success {ov['successes']}/{ov['attempts']} = {ov['grasp_success']:.1%}, "
-          f"object success {ov['objects_grasped']}/{ov['objects']} = {ov['object_success']:.1%}; "
-          f"of the executed grasps {ov['successes']}/{ov['executed_attempts']} = {ov['executed_success']:.1%} "
-          f"({result['seconds']:.0f} s)")
+    print(f"{line} ({result['seconds']:.0f} s)")
     print(f"run directory: {run_dir}")
     return 0
 
@@ -432,7 +464,8 @@ def _run_false_positives(cfg) -> int:
         checkpoint_runs(paths, labels, cfg.camera, cfg.device), run_dir / "false_positives.csv", shapes=shapes, scenes=int(fp.get("scenes", 30)), seed=int(cfg.seed),
         iou=float(fp.get("iou", 0.25)), angle=angle, angle_tol=math.radians(float(geo)) if geo is not None else None,
         offset=float(fp.get("offset", 0.25)), max_tilt=math.radians(float(fp.get("max_tilt", 10.0))), params=exe,
-        gripper_params=grip, physics=phys, cache_dir=Path(tempfile.mkdtemp(prefix="graspzoo-sim-")), progress=True)
+        gripper_params=grip, physics=phys, cache_dir=Path(tempfile.mkdtemp(prefix="graspzoo-sim-")), progress=True,
+        trial_path=_trial_path(cfg))
     scene_keys = ["label", "scene", "object", "shape", "index", "tilt_deg", "upright", "gt_rects", "rect_correct", "best_iou",
                   "angle_error", "sim_success", "sim_reason", "geometric", "geometric_reason", "span", "part", "rect"]
     with open(run_dir / "false_positives_scenes.csv", "w", newline="") as f:

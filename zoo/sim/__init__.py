@@ -14,6 +14,8 @@ simulator and measures how often the object is lifted:
 - :mod:`zoo.sim.false_positives` - the rectangle metric's false positives: top-1 grasps on the
   synthetic shapes judged by the metric (projected analytic ground truth), by execution and by a
   geometric check against the shape (``zoo simulate mode=false_positives``);
+- :mod:`zoo.sim.labelling` - the ``kuka_diverse`` dataset: Jacquard's layout, grasps labelled by
+  execution (``zoo data make kuka_diverse``);
 - the verb ``zoo simulate ckpt=PATH ...`` is :mod:`zoo.cli.simulate`.
 
 PyBullet is an optional extra (``pip install -e ".[sim]"``): it is imported only when a world is

@@ -27,11 +27,23 @@ Protocol (:func:`run_protocol`, behind ``zoo simulate`` and :func:`zoo.sim.metri
 each object alone; for pose trial ``t = 0 .. attempts-1`` the object is dropped at a pose drawn
 from ``(seed, object name, t)`` (yaw uniform, centre within ``pose_jitter`` of the camera axis),
 the camera image is rendered and the model's ranked grasps predicted; grasp rank ``r = 0 ..
-grasps_per_object-1`` is executed on that pose from a fresh reset (the scene is rebuilt and
-settled again; the settled pose is checked against the rendered one). With ``stop_on_success``
-(default, "up to N tries") a rank is not tried again once it succeeded. A pose on which the model
-returns fewer than ``r + 1`` grasps counts a failed attempt of reason ``no_grasp``. Grasp success
-= successful attempts / attempts; object success = objects lifted at least once / objects.
+grasps_per_object-1`` is executed on that pose from the settled scene (:func:`run_trial`: restored
+with PyBullet's ``restoreState``, or with ``trial_path="rebuild"`` rebuilt and settled again; the
+pose before the grasp is checked against the rendered one, ``replay_error``). With ``stop_on_success``
+(off by default) a rank is not tried again once it succeeded. A pose on which the model
+returns fewer than ``r + 1`` grasps counts a failed attempt of reason ``no_grasp``.
+
+The metrics (:func:`run_protocol`'s ``overall``), over ``poses = objects x attempts``:
+
+- **top-1 success** (the headline, as GG-CNN and GR-ConvNet report it): poses whose best-ranked
+  grasp, executed once, lifted the object / poses. Undefined (``None``) with ``stop_on_success``,
+  which skips rank 1 on later poses;
+- **no grasp**: poses on which the model offered no grasp at all (nothing above its threshold) /
+  poses, reported on its own: such a pose fails top-1 and is counted here, so the top-1 success of
+  the poses with a grasp is ``top1_successes / (poses - no_grasp_poses)``;
+- **objects lifted within N tries** (the thesis's object success, N = ``attempts x
+  grasps_per_object``): objects lifted at least once / objects;
+- **total success** (the thesis's): successful tries / tries, a missing rank counting a failed try.
 """
 from __future__ import annotations
 
@@ -58,9 +70,15 @@ __all__ = [
     "object_pose_for",
     "top_down_planner",
     "execute_grasp",
+    "shake",
+    "free_distance",
+    "run_trial",
+    "TRIAL_PATHS",
     "run_protocol",
     "markdown_table",
     "category_table",
+    "summary_line",
+    "REPORTS",
     "object_category",
 ]
 
@@ -152,6 +170,8 @@ def grasp_pose_to_rect(centre_xyz, yaw: float, width: float, camera, jaw: float 
 # --------------------------------------------------------------------------------------------
 # one grasp
 # --------------------------------------------------------------------------------------------
+TRIAL_PATHS = ("restore", "rebuild")  # run_trial: the settled scene restored, or rebuilt and settled again
+
 @dataclass(frozen=True)
 class SimParams:
     """Execution and protocol settings (defaults in brackets, and why).
@@ -163,7 +183,8 @@ class SimParams:
     ``close_time`` (1 s): longest closing. ``depth_window`` (5 px): median window of the grasp
     depth. ``pose_jitter`` (0.05 m): objects land within this of the camera axis.
     ``depth_noise`` (0 m): Gaussian noise added to the rendered depth (the synthetic data use
-    0.001). ``stop_on_success`` (true): a grasp rank is not tried again after a success.
+    0.001). ``stop_on_success`` (false): a grasp rank is not tried again after a success (then the
+    top-1 success per pose is undefined).
     """
 
     grasp_depth: float = 0.025
@@ -176,7 +197,7 @@ class SimParams:
     depth_window: int = 5
     pose_jitter: float = 0.05
     depth_noise: float = 0.0
-    stop_on_success: bool = True
+    stop_on_success: bool = False
 
     def validate(self, prefix: str = "execution") -> "SimParams":
         for key in ("grasp_depth", "table_clearance", "pose_jitter", "depth_noise"):
@@ -192,12 +213,24 @@ class SimParams:
         return self
 
 
-def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams) -> dict:
+def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams, early_exit: bool = False,
+                  after_lift: Callable | None = None) -> dict:
     """Run one grasp on the object in ``world`` (already placed and settled); returns the outcome.
 
     ``{"success", "reason", "object_bottom", "close": {...}, "descent_error", "steps"}``; reasons:
     ``lifted``, ``missed`` (closing met nothing), ``dropped`` (touched or squeezed, not held) and
     ``blocked`` (the fingers stopped more than 1 cm above the grasp depth, e.g. on the object).
+
+    ``after_lift(world, gripper, top) -> steps`` (e.g. :func:`shake`) runs after the lift and the
+    hold when the object is then at least ``success_height`` up (``top`` the lifted TCP position),
+    before the final check of the object's height; an object it loses is reason ``shaken_off``.
+
+    With ``early_exit`` the steps that decide nothing are skipped (:class:`_Watch`): the hover at
+    the pre-grasp pose; the free flight of the descent once the gripper moves steadily, up to
+    ``clearance`` from the object's and the table's bounding boxes; the steady carrying of a held
+    object clear of the table; and the rest of the lift and hold once the outcome is decided (the
+    object below ``success_height``, out of the gripper's reach and unable to rise to it; or held
+    still in the stopped gripper, well above ``success_height``). ``steps`` counts the steps simulated.
     """
     body = world.object_id
     goal = np.array(pose.position)
@@ -206,20 +239,37 @@ def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams) -> 
     orientation = pose.yaw if pose.rotation is None else _quaternion(rot)
     start = goal + back * params.approach_height
     g = Gripper(world, gripper_params, start, orientation, pose.opening)
-    steps = g.move_to(start, gripper_params.approach_speed)
-    steps += g.move_to(goal, gripper_params.approach_speed)
+    watch = _Watch(world, g, body, params) if early_exit else None
+    steps = 0 if watch is not None and watch.object_at_rest() else g.move_to(start, gripper_params.approach_speed)
+    steps += g.move_to(goal, gripper_params.approach_speed, monitor=watch.descent if watch else None)
     descent_error = float(np.dot(g.tcp() - goal, back))
     close = g.close(body, params.close_time)
     steps += close["steps"]
     touched = max(close["forces"]) > 0 or g.touches(body)
-    steps += g.move_to(goal + [0.0, 0.0, params.lift_height], gripper_params.lift_speed)
     hold = int(round(params.hold_time / world.physics.time_step))
-    world.step(hold)
-    steps += hold
+    lift_goal = goal + [0.0, 0.0, params.lift_height]
+    if watch is not None:
+        watch.reset()
+        steps += g.move_to(lift_goal, gripper_params.lift_speed, monitor=watch.lift, carry=(body,))
+        for _ in range(0 if watch.decided else hold):
+            world.step(1)
+            steps += 1
+            if watch.hold() == "stop":
+                break
+    else:
+        steps += g.move_to(lift_goal, gripper_params.lift_speed)
+        world.step(hold)
+        steps += hold
     bottom = world.object_bottom()
+    held = bottom >= params.success_height
+    if after_lift is not None and held:
+        steps += int(after_lift(world, g, lift_goal))
+        bottom = world.object_bottom()
     success = bottom >= params.success_height
     if success:
         reason = "lifted"
+    elif held:
+        reason = "shaken_off"
     elif descent_error > 0.01:
         reason = "blocked"
     elif touched or close["reason"] == "contact":
@@ -230,6 +280,180 @@ def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams) -> 
     return {"success": bool(success), "reason": reason, "object_bottom": bottom, "descent_error": descent_error,
             "close": {"reason": close["reason"], "opening": close["opening"], "forces": list(close["forces"])},
             "steps": steps}
+
+
+def shake(distance: float, cycles: int = 1, speed: float = 0.5, rest_time: float = 0.25) -> Callable:
+    """An ``after_lift`` of :func:`execute_grasp`: the lifted gripper moves ``distance`` metres to +x,
+    -x and back, then to +y, -y and back, ``cycles`` times at ``speed`` m/s, then stays still for
+    ``rest_time`` seconds; returns the steps simulated."""
+
+    def after_lift(world, gripper, top) -> int:
+        top = np.asarray(top, np.float64)
+        steps = 0
+        for _ in range(int(cycles)):
+            for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)):
+                for sign in (1.0, -1.0):
+                    steps += gripper.move_to(top + sign * float(distance) * np.array(axis), speed, dwell_steps=0)
+                steps += gripper.move_to(top, speed, dwell_steps=0)
+        rest = int(round(float(rest_time) / world.physics.time_step))
+        world.step(rest)
+        return steps + rest
+
+    return after_lift
+
+
+def free_distance(lo, hi, direction, obstacles) -> float:
+    """How far the box ``[lo, hi]`` can move along the unit ``direction`` before it overlaps one of
+    the boxes ``obstacles`` (``(lo, hi)`` pairs; infinite bounds allowed); ``inf`` if never."""
+    lo, hi, u = (np.asarray(a, np.float64) for a in (lo, hi, direction))
+    first = math.inf
+    for olo, ohi in obstacles:
+        olo, ohi = np.asarray(olo, np.float64), np.asarray(ohi, np.float64)
+        enter, leave = 0.0, math.inf
+        for i in range(3):
+            if u[i] == 0.0:
+                if not (lo[i] < ohi[i] and hi[i] > olo[i]):
+                    enter, leave = math.inf, -math.inf
+                    break
+                continue
+            a, b = (olo[i] - hi[i]) / u[i], (ohi[i] - lo[i]) / u[i]
+            enter, leave = max(enter, min(a, b)), min(leave, max(a, b))
+        if enter < leave:
+            first = min(first, enter)
+    return first
+
+
+class _Watch:
+    """The checks behind ``execute_grasp(early_exit=True)``, after every ``every``-th physics step
+    (each check costs a few PyBullet queries).
+
+    Hover and descent are skipped only while the object lies at rest (:meth:`object_at_rest`; an
+    object still rocking after the settle moves on while the gripper hovers). Descent: after
+    ``run_in`` steps of the line (the gripper's lag behind its moving target is then
+    steady) the gripper and its target leap along the line, velocities and lag kept, to where the
+    gripper's bounding box comes within ``clearance`` of the object's or the table's (an analytic
+    bound from the boxes, :func:`free_distance`). Leaps by ``getClosestPoints`` distances were
+    tried and left out: on some ``random_urdfs`` meshes they let the fingers pass where the full
+    descent is blocked.
+
+    Lift: it leaps once over the carrying of a held object (both fingers on it, its bounding box
+    more than ``clearance`` above the table, moving with the gripper within ``held_speed`` /
+    ``held_spin``, for ``patience`` checks), velocities kept, keeping the last ``tail`` steps of the
+    line. Lift and hold stop, failed, once the object's bottom is below ``success_height``, nothing
+    of the gripper lies within ``reach`` of it and its upward speed cannot carry it to
+    ``success_height``; the hold stops, lifted, once the stopped gripper is nearly still (below
+    ``stop_speed``, ``still_spin``) with both fingers on the object, the object moving with it and
+    its bottom more than ``margin`` above ``success_height``, for ``patience`` checks.
+    """
+
+    stop_speed, rest_speed, still_spin, patience, every = 1e-2, 1e-3, 1e-2, 2, 2
+    held_speed, held_spin = 5e-3, 5e-2
+    clearance, reach, tail, margin, run_in = 0.01, 0.003, 4, 0.02, 24
+
+    def __init__(self, world, gripper, body: int, params: SimParams):
+        self.world, self.p, self.g, self.body, self.params = world, world.p, gripper, body, params
+        self.dt = world.physics.time_step
+        self.gravity = world.physics.gravity
+        self.reset()
+
+    def reset(self) -> None:
+        self.count, self.calls, self.leapt, self.decided, self.last = 0, 0, False, False, None
+
+    def _due(self) -> bool:
+        self.calls += 1
+        return self.calls % self.every == 0
+
+    def _streak(self, ok: bool) -> bool:
+        self.count = self.count + 1 if ok else 0
+        return self.count >= self.patience
+
+    def descent(self, k: int, n: int):
+        if k == self.run_in - 1:
+            self.last = self.g.target.copy()  # for the length of a step of the line
+        if k != self.run_in or k >= n or self.last is None or not self.object_at_rest():
+            return None
+        p, gb, c = self.p, self.g.body, self.clearance
+        step = float(np.linalg.norm(self.g.target - self.last))
+        if step <= 0.0:
+            return None
+        boxes = [p.getAABB(gb, link) for link in (-1, *self.g.fingers)]
+        lo, hi = np.min([b[0] for b in boxes], 0), np.max([b[1] for b in boxes], 0)
+        olo, ohi = (np.asarray(v) for v in p.getAABB(self.body))
+        table = ((-math.inf, -math.inf, -math.inf), (math.inf, math.inf, c))
+        free = free_distance(lo, hi, (self.g.target - self.last) / step, [(olo - c, ohi + c), table])
+        return int(free / step) - 1 if math.isfinite(free) else n
+
+    def object_at_rest(self) -> bool:
+        """The object lies still (below ``rest_speed`` / ``still_spin``): steps skipped while the gripper
+        is away from it change nothing of it."""
+        lin, ang = self.p.getBaseVelocity(self.body)
+        return max(map(abs, lin)) < self.rest_speed and max(map(abs, ang)) < self.still_spin
+
+    def _object_state(self):
+        p = self.p
+        lin, ang = p.getBaseVelocity(self.body)
+        return np.asarray(lin), np.asarray(ang), float(p.getAABB(self.body)[0][2])
+
+    def _lost(self, lin, bottom) -> bool:
+        """Failed for good: below success_height, out of reach, not rising fast enough to get there."""
+        h = self.params.success_height
+        rise = max(float(lin[2]), 0.0) ** 2 / (2 * self.gravity)
+        return bottom + rise < h and not self.p.getClosestPoints(self.g.body, self.body, self.reach)
+
+    def _held(self, lin, ang, glin) -> bool:
+        fl, fr = self.g.finger_forces(self.body)
+        return fl > 0 and fr > 0 and np.abs(lin - glin).max() < self.held_speed and np.abs(ang).max() < self.held_spin
+
+    def lift(self, k: int, n: int):
+        if not self._due():
+            return None
+        lin, ang, bottom = self._object_state()
+        if self._lost(lin, bottom):
+            self.decided = True
+            return "stop"
+        glin, gang = (np.asarray(v) for v in self.p.getBaseVelocity(self.g.body))
+        if k >= n:  # the target has stopped: the dwell, then the hold
+            still = (np.abs(glin).max() < self.stop_speed and np.abs(gang).max() < self.still_spin
+                     and bottom > self.params.success_height + self.margin and self._held(lin, ang, glin))
+            if self._streak(still):
+                self.decided = True
+                return "stop"
+            return None
+        if self.leapt or k >= n - self.tail - 1:
+            return None
+        if self._streak(bottom > self.clearance and self._held(lin, ang, glin)):
+            self.count, self.leapt = 0, True
+            return n - k - self.tail
+        return None
+
+    def hold(self):
+        return self.lift(1, 1)
+
+
+def run_trial(world, snapshot, pose: GraspPose, gripper_params, params: SimParams, trial_path: str = "restore",
+              after_lift: Callable | None = None) -> dict:
+    """One grasp attempt on the settled scene of ``snapshot`` (:meth:`zoo.sim.world.World.drop`):
+    :func:`execute_grasp`'s outcome plus ``replay_error``, the largest difference between the object's
+    pose before the grasp and its settled pose.
+
+    ``trial_path="restore"`` brings the settled scene back (:meth:`~zoo.sim.world.World.restore`) and
+    executes with ``early_exit``; ``"rebuild"`` (the original path) rebuilds the scene and settles it
+    again, then executes every step (the rebuilt scene replaces the snapshot's: it cannot be restored
+    after a rebuild, while further rebuild trials of it can run). ``after_lift``: see :func:`execute_grasp`.
+    """
+    if trial_path == "restore":
+        world.restore(snapshot)
+    elif trial_path == "rebuild":
+        world.reset()
+        world.place_and_settle(snapshot.spec, snapshot.x, snapshot.y, snapshot.yaw, snapshot.drop_orientation,
+                               snapshot.clearance, snapshot.max_settle_steps)
+    else:
+        raise ConfigError("trial_path", f"must be one of {', '.join(TRIAL_PATHS)}, got {trial_path!r}")
+    pos, orn = world.object_pose()
+    out = execute_grasp(world, pose, gripper_params, params, early_exit=trial_path == "restore", after_lift=after_lift)
+    out["replay_error"] = float(max(np.abs(pos - np.asarray(snapshot.position)).max(),
+                                    np.abs(orn - np.asarray(snapshot.orientation)).max()))
+    return out
 
 
 def _quaternion(rot: np.ndarray) -> tuple[float, float, float, float]:
@@ -271,23 +495,45 @@ class _ObjectTally:
     attempts: int = 0
     successes: int = 0
     reasons: dict = field(default_factory=dict)
+    poses: int = 0
+    top1_successes: int = 0
+    top1_tried: int = 0
+    no_grasp_poses: int = 0
+
+    def summary(self, tries: int) -> dict:
+        """The per-object metrics (module docstring); ``tries`` = attempts x grasps_per_object."""
+        top1 = self.top1_successes / self.poses if self.poses and self.top1_tried == self.poses else None
+        return {"poses": self.poses, "top1_successes": self.top1_successes, "top1_success": top1,
+                "no_grasp_poses": self.no_grasp_poses, "no_grasp_rate": self.no_grasp_poses / self.poses if self.poses else 0.0,
+                "tries": tries, "lifted_within_tries": self.successes > 0,
+                "attempts": self.attempts, "successes": self.successes,
+                "total_success": self.successes / self.attempts if self.attempts else 0.0,
+                "grasp_success": self.successes / self.attempts if self.attempts else 0.0,
+                "grasped": self.successes > 0, "reasons": dict(sorted(self.reasons.items()))}
 
 
 def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None, objects: Sequence[str], camera,
                  attempts: int = 3, grasps_per_object: int = 3, seed: int = 0, params: SimParams | None = None,
                  gripper_params=None, physics=None, images_dir: Path | None = None, progress: bool = False,
-                 cache_dir: Path | None = None, planner: Callable | None = None) -> dict:
+                 cache_dir: Path | None = None, planner: Callable | None = None, trial_path: str = "restore",
+                 on_object: Callable[[dict], None] | None = None) -> dict:
     """Run the simulated grasping protocol (module docstring) and return a JSON-ready result dict.
 
     ``predict(depth, rgb) -> (k, 6)`` ranked rectangles (e.g. a planar model's
     ``predict_grasps``), executed top-down (:func:`top_down_planner`); or ``planner(depth, rgb)
     -> (image, rows, poses)`` for other ways to plan (:func:`zoo.sim.ortho.ortho_planner`). Objects are resolved first (a missing URDF fails before any
-    simulation). Keys: ``overall`` (``attempts``, ``successes``, ``grasp_success``,
-    ``executed_attempts`` / ``executed_success`` (leaving out attempts with no grasp to execute), ``objects``,
-    ``objects_grasped``, ``object_success``, ``reasons``), ``per_object`` (name -> the same
-    per object), ``per_rank`` (rank -> attempts/successes/rate), ``attempts`` (one record per
+    simulation). Keys: ``overall`` (the metrics of the module docstring: ``poses``, ``top1_successes``,
+    ``top1_success`` (the headline), ``no_grasp_poses``, ``no_grasp_rate``, ``top1_success_with_grasp``,
+    ``tries_per_object``, ``objects``, ``objects_grasped`` / ``object_success`` (lifted within
+    ``tries_per_object`` tries), ``attempts`` (tries), ``successes``, ``total_success`` (= ``grasp_success``, the
+    older name), ``executed_attempts`` / ``executed_success`` (leaving out tries with no grasp to execute),
+    ``reasons``), ``per_object`` (name -> the same per object), ``per_rank`` (rank -> attempts/successes/rate), ``attempts`` (one record per
     executed attempt), ``per_category`` (:func:`object_category` -> objects, objects grasped, object
-    success, attempts, successes, grasp success), ``seconds``.
+    success, attempts, successes, grasp success), ``seconds``. ``trial_path`` (:func:`run_trial`):
+    ``restore`` (the settled scene restored before each grasp) or ``rebuild`` (rebuilt and settled again).
+    ``on_object(record)`` is called as each object finishes, with ``{"object", **its per_object
+    metrics, "attempts_records": its tries}`` (``zoo simulate`` appends it to ``sim_objects.jsonl``, so an
+    interrupted run keeps the finished objects).
     """
     import tempfile
 
@@ -299,6 +545,8 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
         raise ConfigError("grasps_per_object", f"must be >= 1, got {grasps_per_object}")
     if not objects:
         raise ConfigError("objects", "needs at least one object")
+    if trial_path not in TRIAL_PATHS:
+        raise ConfigError("trial_path", f"must be one of {', '.join(TRIAL_PATHS)}, got {trial_path!r}")
     attempts, G = int(attempts), int(grasps_per_object)
     if planner is None:
         if predict is None:
@@ -328,19 +576,19 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
     try:
         for spec in specs:
             tally = tallies.setdefault(spec.name, _ObjectTally())
+            first_record = len(records)
             done = np.zeros(G, bool)
             for t in range(attempts):
                 x, y, yaw = object_pose_for(seed, spec.name, t, params.pose_jitter)
-                world.reset()
-                world.add_object(spec, x, y, yaw)
-                world.settle()
-                rendered_pos, rendered_orn = world.object_pose()
+                snap = world.drop(spec, x, y, yaw)  # settled once per pose, rendered once
                 depth, rgb = world.render()
                 if params.depth_noise > 0:
                     rng = np.random.default_rng([int(seed), zlib.crc32(spec.name.encode()), t, 1])
                     depth = np.where(depth > 0, depth + rng.normal(0, params.depth_noise, depth.shape), 0).astype(np.float32)
                 image, rows, poses = planner(depth, rgb)
                 rows, poses = rows[:G], list(poses)[:G]
+                tally.poses += 1
+                tally.no_grasp_poses += int(len(poses) == 0)
                 if images_dir is not None:
                     safe = spec.name.replace("/", "_").replace(".urdf", "")
                     cv2.imwrite(str(images_dir / f"{safe}_t{t}.png"), draw_grasps(image, rows))
@@ -357,13 +605,8 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
                         elif pose is None:
                             rec.update(success=False, reason="no_depth", rect=rows[r].tolist())
                         else:
-                            world.reset()  # every attempt from a fresh reset
-                            world.add_object(spec, x, y, yaw)
-                            world.settle()
-                            pos, orn = world.object_pose()
-                            out = execute_grasp(world, pose, gripper_params, params)
-                            rec.update(out, grasp=pose.to_dict(),
-                                       replay_error=float(max(np.abs(pos - rendered_pos).max(), np.abs(orn - rendered_orn).max())))
+                            out = run_trial(world, snap, pose, gripper_params, params, trial_path)
+                            rec.update(out, grasp=pose.to_dict())
                     records.append(rec)
                     tally.attempts += 1
                     tally.successes += int(rec["success"])
@@ -371,17 +614,19 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
                     rank_att[r] += 1
                     rank_succ[r] += int(rec["success"])
                     done[r] |= rec["success"]
+                    if r == 0:
+                        tally.top1_tried += 1
+                        tally.top1_successes += int(rec["success"])
                 if bar is not None:
                     bar.advance(task)
+            if on_object is not None:
+                on_object({"object": spec.name, **tally.summary(attempts * G), "attempts_records": records[first_record:]})
     finally:
         world.close()
         if bar is not None:
             bar.stop()
 
-    per_object = {name: {"attempts": t.attempts, "successes": t.successes,
-                         "grasp_success": t.successes / t.attempts if t.attempts else 0.0,
-                         "grasped": t.successes > 0, "reasons": dict(sorted(t.reasons.items()))}
-                  for name, t in tallies.items()}
+    per_object = {name: t.summary(attempts * G) for name, t in tallies.items()}
     n_att = sum(t.attempts for t in tallies.values())
     n_succ = sum(t.successes for t in tallies.values())
     reasons: dict = {}
@@ -390,21 +635,34 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
             reasons[k] = reasons.get(k, 0) + v
     grasped = sum(o["grasped"] for o in per_object.values())
     executed = sum(1 for r in records if "steps" in r)
-    overall = {"attempts": n_att, "successes": n_succ, "grasp_success": n_succ / n_att if n_att else 0.0,
+    poses = sum(t.poses for t in tallies.values())
+    top1 = sum(t.top1_successes for t in tallies.values())
+    no_grasp = sum(t.no_grasp_poses for t in tallies.values())
+    measured = all(t.top1_tried == t.poses for t in tallies.values())
+    overall = {"poses": poses, "top1_successes": top1, "top1_success": top1 / poses if poses and measured else None,
+               "no_grasp_poses": no_grasp, "no_grasp_rate": no_grasp / poses if poses else 0.0,
+               "top1_success_with_grasp": top1 / (poses - no_grasp) if poses > no_grasp and measured else None,
+               "tries_per_object": attempts * G,
+               "attempts": n_att, "successes": n_succ, "total_success": n_succ / n_att if n_att else 0.0,
+               "grasp_success": n_succ / n_att if n_att else 0.0,
                "executed_attempts": executed, "executed_success": n_succ / executed if executed else 0.0,
                "objects": len(per_object), "objects_grasped": grasped,
                "object_success": grasped / len(per_object) if per_object else 0.0,
                "reasons": dict(sorted(reasons.items()))}
     per_category: dict = {}
     for name, o in per_object.items():
-        c = per_category.setdefault(object_category(name), {"objects": 0, "objects_grasped": 0, "attempts": 0, "successes": 0})
+        c = per_category.setdefault(object_category(name), {"objects": 0, "objects_grasped": 0, "attempts": 0, "successes": 0,
+                                                            "poses": 0, "top1_successes": 0})
         c["objects"] += 1
+        c["poses"] += o["poses"]
+        c["top1_successes"] += o["top1_successes"]
         c["objects_grasped"] += int(o["grasped"])
         c["attempts"] += o["attempts"]
         c["successes"] += o["successes"]
     for c in per_category.values():
         c["object_success"] = c["objects_grasped"] / c["objects"]
-        c["grasp_success"] = c["successes"] / c["attempts"] if c["attempts"] else 0.0
+        c["grasp_success"] = c["total_success"] = c["successes"] / c["attempts"] if c["attempts"] else 0.0
+        c["top1_success"] = c["top1_successes"] / c["poses"] if c["poses"] and measured else None
     per_rank = {str(r + 1): {"attempts": int(rank_att[r]), "successes": int(rank_succ[r]),
                              "grasp_success": float(rank_succ[r] / rank_att[r]) if rank_att[r] else 0.0} for r in range(G)}
     return {"overall": overall, "per_object": per_object, "per_category": per_category, "per_rank": per_rank,
@@ -421,29 +679,92 @@ def object_category(name: str) -> str:
     return head if head and tail.isdigit() else str(name)
 
 
-def category_table(result: dict) -> str:
-    """Object success and total (grasp) success per category of a :func:`run_protocol` result, in Markdown."""
-    lines = ["| category | objects grasped | object success | grasps | successes | total success |",
-             "|---|---:|---:|---:|---:|---:|"]
-    for name, c in result["per_category"].items():
-        lines.append(f"| {name} | {c['objects_grasped']}/{c['objects']} | {c['object_success']:.1%} | {c['attempts']} | "
-                     f"{c['successes']} | {c['grasp_success']:.1%} |")
-    ov = result["overall"]
-    lines.append(f"| **all** | {ov['objects_grasped']}/{ov['objects']} | **{ov['object_success']:.1%}** | {ov['attempts']} | "
-                 f"{ov['successes']} | **{ov['grasp_success']:.1%}** |")
+REPORTS = ("top1", "thesis")  # markdown_table / category_table / summary_line: which metrics lead
+
+
+def _rate(k, n, value=None) -> str:
+    """``k/n = p%`` (``value`` the rate; ``-`` where it is undefined)."""
+    if value is None and n:
+        value = k / n
+    return f"{k}/{n} = {value:.1%}" if n and value is not None else "-"
+
+
+def _top1(o: dict) -> str:
+    return _rate(o["top1_successes"], o["poses"], o["top1_success"]) if o["top1_success"] is not None else \
+        "- (stop_on_success)"
+
+
+def _check_report(report: str) -> None:
+    if report not in REPORTS:
+        raise ConfigError("report", f"must be one of {', '.join(REPORTS)}, got {report!r}")
+
+
+def category_table(result: dict, report: str = "top1") -> str:
+    """Per category of a :func:`run_protocol` result, in Markdown: ``report="top1"`` top-1 success per pose
+    first, then the objects lifted within N tries and total success; ``"thesis"`` the thesis's object success
+    and total success only."""
+    _check_report(report)
+    n = result["overall"]["tries_per_object"]
+    if report == "thesis":
+        lines = ["| category | objects grasped | object success | grasps | successes | total success |",
+                 "|---|---:|---:|---:|---:|---:|"]
+    else:
+        lines = [f"| category | top-1 success | objects lifted within {n} tries | total success |", "|---|---:|---:|---:|"]
+    rows = list(result["per_category"].items()) + [("**all**", result["overall"])]
+    for name, c in rows:
+        bold = (lambda x: f"**{x}**") if name == "**all**" else (lambda x: x)
+        if report == "thesis":
+            obj, total = f"{c['object_success']:.1%}", f"{c['total_success']:.1%}"
+            lines.append(f"| {name} | {c['objects_grasped']}/{c['objects']} | {bold(obj)} | {c['attempts']} | "
+                         f"{c['successes']} | {bold(total)} |")
+        else:
+            top1 = _rate(c["top1_successes"], c["poses"], c["top1_success"])
+            lines.append(f"| {name} | {bold(top1)} | {_rate(c['objects_grasped'], c['objects'])} | "
+                         f"{_rate(c['successes'], c['attempts'])} |")
     return "\n".join(lines) + "\n"
 
 
-def markdown_table(result: dict) -> str:
-    """The per-object and overall success table of a :func:`run_protocol` result, in Markdown."""
-    lines = ["| object | attempts | successes | grasp success | grasped | failures |",
-             "|---|---:|---:|---:|:---:|---|"]
-    for name, o in result["per_object"].items():
+def markdown_table(result: dict, report: str = "top1") -> str:
+    """The per-object and overall table of a :func:`run_protocol` result, in Markdown.
+
+    ``report="top1"``: top-1 success per pose, the poses with no grasp, lifted within N tries, the tries and
+    their failures; ``"thesis"``: the thesis's grasps, total success and object success (lifted at least once)."""
+    _check_report(report)
+    ov = result["overall"]
+    n = ov["tries_per_object"]
+    if report == "thesis":
+        lines = ["| object | grasps | successes | total success | grasped | failures |", "|---|---:|---:|---:|:---:|---|"]
+    else:
+        lines = [f"| object | poses | top-1 success | no grasp | lifted within {n} tries | tries | successes | failures |",
+                 "|---|---:|---:|---:|:---:|---:|---:|---|"]
+    for name, o in list(result["per_object"].items()) + [("**all**", ov)]:
+        total = name == "**all**"
         fails = ", ".join(f"{k} {v}" for k, v in o["reasons"].items() if k != "lifted") or "-"
-        lines.append(f"| {name} | {o['attempts']} | {o['successes']} | {o['grasp_success']:.1%} | "
-                     f"{'yes' if o['grasped'] else 'no'} | {fails} |")
-    ov = result["overall"]
-    fails = ", ".join(f"{k} {v}" for k, v in ov["reasons"].items() if k != "lifted") or "-"
-    lines.append(f"| **all** | {ov['attempts']} | {ov['successes']} | **{ov['grasp_success']:.1%}** | "
-                 f"**{ov['objects_grasped']}/{ov['objects']} = {ov['object_success']:.1%}** | {fails} |")
+        if report == "thesis":
+            grasped = f"**{ov['objects_grasped']}/{ov['objects']} = {ov['object_success']:.1%}**" if total else \
+                ("yes" if o["grasped"] else "no")
+            rate = f"**{o['total_success']:.1%}**" if total else f"{o['total_success']:.1%}"
+            lines.append(f"| {name} | {o['attempts']} | {o['successes']} | {rate} | {grasped} | {fails} |")
+        else:
+            top1 = f"**{_top1(o)}**" if total else _top1(o)
+            lifted = _rate(ov["objects_grasped"], ov["objects"]) if total else ("yes" if o["grasped"] else "no")
+            lines.append(f"| {name} | {o['poses']} | {top1} | {o['no_grasp_poses']} | {lifted} | {o['attempts']} | "
+                         f"{o['successes']} | {fails} |")
     return "\n".join(lines) + "\n"
+
+
+def summary_line(result: dict, report: str = "top1") -> str:
+    """One line of the headline metrics (``report`` as :func:`markdown_table`)."""
+    _check_report(report)
+    ov = result["overall"]
+    n = ov["tries_per_object"]
+    top1 = (f"top-1 success {_top1(ov)} of the poses (the best-ranked grasp executed once per pose; "
+            f"{_rate(ov['top1_successes'], ov['poses'] - ov['no_grasp_poses'], ov['top1_success_with_grasp'])} "
+            f"of the poses with a grasp)")
+    no_grasp = f"no grasp above the threshold on {_rate(ov['no_grasp_poses'], ov['poses'])} poses"
+    lifted = f"objects lifted within {n} tries {_rate(ov['objects_grasped'], ov['objects'])}"
+    total = (f"total success {_rate(ov['successes'], ov['attempts'])} of the tries "
+             f"({_rate(ov['successes'], ov['executed_attempts'])} of those executed)")
+    parts = [top1, no_grasp, lifted, total] if report == "top1" else \
+        [f"object success (lifted within {n} tries) {_rate(ov['objects_grasped'], ov['objects'])}", total, no_grasp, top1]
+    return "; ".join(parts)

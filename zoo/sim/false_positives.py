@@ -19,7 +19,7 @@ simulated depth camera is judged three ways:
    pinhole camera on the plane of the top; ``margin_px`` and the other pixel sizes are the
    training data's (``generator`` = its keyword arguments) at the camera's pixels.
 2. **simulation** - the grasp executed top-down exactly as ``zoo simulate`` executes rank 1
-   (:func:`zoo.sim.execute.top_down_planner`, a fresh reset, :func:`zoo.sim.execute.execute_grasp`);
+   (:func:`zoo.sim.execute.top_down_planner`, :func:`zoo.sim.execute.run_trial` on the settled scene);
    success = the object is lifted.
 3. **geometry** (:func:`geometric_check`) - the rectangle in the object's frame (its centre
    back-projected at the object's top, its opening in metres at that scale, clipped to the
@@ -263,7 +263,7 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
                               camera=None, generator: dict | None = None, iou: float = 0.25,
                               angle: float = math.radians(30), angle_tol: float | None = None, offset: float = 0.25,
                               max_tilt: float = math.radians(10), params=None, gripper_params=None, physics=None,
-                              cache_dir: Path | None = None, progress: bool = False) -> dict:
+                              cache_dir: Path | None = None, progress: bool = False, trial_path: str = "restore") -> dict:
     """Measure the rectangle metric's false positives of ``model`` on ``scenes`` synthetic scenes.
 
     Args:
@@ -280,7 +280,7 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
         iou, angle: the rectangle metric's thresholds (radians).
         angle_tol, offset: the geometric check's (``angle_tol`` defaults to ``angle``).
         max_tilt: scenes whose object settled tilted by more are left out of the counts.
-        params, gripper_params, physics: as :func:`zoo.sim.execute.run_protocol`.
+        params, gripper_params, physics, trial_path: as :func:`zoo.sim.execute.run_protocol`.
 
     Returns:
         ``{"summary": {...}, "scenes": [one row per scene], "protocol": {...}, "seconds"}``;
@@ -290,7 +290,7 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
 
     from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES
     from datamodules.planar.synthetic import SyntheticPlanarGenerator
-    from zoo.sim.execute import SimParams, execute_grasp, object_pose_for, rect_to_grasp_pose, top_down_planner
+    from zoo.sim.execute import TRIAL_PATHS, SimParams, object_pose_for, rect_to_grasp_pose, run_trial, top_down_planner
     from zoo.sim.gripper import GripperParams
     from zoo.sim.metric import default_camera
     from zoo.sim.world import PhysicsParams, World, resolve_object, synthetic_shape
@@ -303,6 +303,8 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
             raise ConfigError("false_positives.shapes", f"unknown shape {name!r}; known: {', '.join(SHAPES + EXTRA_SHAPES)}")
     if int(scenes) < 1:
         raise ConfigError("false_positives.scenes", f"must be >= 1, got {scenes}")
+    if trial_path not in TRIAL_PATHS:
+        raise ConfigError("trial_path", f"must be one of {', '.join(TRIAL_PATHS)}, got {trial_path!r}")
     params = (params or SimParams()).validate()
     gripper_params = (gripper_params or GripperParams()).validate()
     camera = camera or default_camera()
@@ -332,11 +334,8 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
     try:
         for (name, shape_name, index), spec in zip(plan, specs):
             x, y, yaw = object_pose_for(seed, name, 0, params.pose_jitter)
-            world.reset()
-            world.add_object(spec, x, y, yaw)
-            world.settle()
-            rendered_pos, rendered_orn = world.object_pose()
-            pose = object_pose(rendered_pos, rendered_orn)
+            snap = world.drop(spec, x, y, yaw)
+            pose = object_pose(snap.position, snap.orientation)
             depth, rgb = world.render()
             if params.depth_noise > 0:
                 rng = np.random.default_rng([int(seed), zlib.crc32(name.encode()), 0, 1])
@@ -373,13 +372,8 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
             elif grasp_pose is None or isinstance(grasp_pose, str):
                 row.update(sim_success=False, sim_reason=grasp_pose or "no_depth")
             else:
-                world.reset()  # executed from a fresh reset, as zoo simulate does
-                world.add_object(spec, x, y, yaw)
-                world.settle()
-                pos, orn = world.object_pose()
-                out = execute_grasp(world, grasp_pose, gripper_params, params)
-                row.update(sim_success=out["success"], sim_reason=out["reason"],
-                           replay_error=float(max(np.abs(pos - rendered_pos).max(), np.abs(orn - rendered_orn).max())))
+                out = run_trial(world, snap, grasp_pose, gripper_params, params, trial_path)  # as zoo simulate does
+                row.update(sim_success=out["success"], sim_reason=out["reason"], replay_error=out["replay_error"])
             rows.append(row)
             if bar is not None:
                 bar.advance(task)

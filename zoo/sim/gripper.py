@@ -16,7 +16,8 @@ pose each step: a teleported base gives contacts no time to resolve and flings h
 while the constraint keeps the gripper a dynamic body whose contacts with the object and the
 table are solved by the physics engine, and its force limit (``move_force``) bounds what the
 gripper can push. The only reset is the initial placement at the pre-grasp pose, free of
-contact, before the first step.
+contact, before the first step, and the leaps of :meth:`Gripper.move_to` over the steady parts of
+a move (a translation of everything that moves, velocities kept), which a caller asks for.
 """
 from __future__ import annotations
 
@@ -142,19 +143,53 @@ class Gripper:
         return len(self.p.getContactPoints(bodyA=self.body, bodyB=body)) > 0
 
     # -- motion -------------------------------------------------------------------------------
-    def move_to(self, position, speed: float, dwell_steps: int = 12) -> int:
-        """Step the constraint target along a straight line to ``position`` at ``speed``; returns steps."""
+    def move_to(self, position, speed: float, dwell_steps: int = 12, monitor=None, carry: tuple = ()) -> int:
+        """Step the constraint target along a straight line to ``position`` at ``speed``, then
+        ``dwell_steps`` more steps; returns the steps simulated.
+
+        ``monitor(k, n)`` (optional) is called after every step (``k`` = steps of the line done out
+        of ``n``; ``k = n`` during the dwell) and answers ``None`` (go on), ``"stop"`` (end the move
+        now: its outcome is decided) or a number of line steps to leap over: the gripper and the
+        bodies in ``carry`` are translated by that part of the line in one go, velocities and
+        contacts kept (:meth:`shift`), where the motion is a steady translation with nothing near.
+        """
         goal = np.asarray(position, np.float64)
         dt = self.world.physics.time_step
         n = max(1, int(np.ceil(np.linalg.norm(goal - self.target) / (speed * dt))))
         start = self.target
-        for k in range(1, n + 1):
+        k, steps = 0, 0
+        while k < n:
+            k += 1
             self.target = start + (goal - start) * (k / n)
             self.p.changeConstraint(self.cid, self.target.tolist(), jointChildFrameOrientation=self.orn,
                                     maxForce=self.params.move_force)
             self.p.stepSimulation()
-        self.world.step(dwell_steps)
-        return n + dwell_steps
+            steps += 1
+            act = monitor(k, n) if monitor is not None else None
+            if act == "stop":
+                return steps
+            if act:
+                leap = min(int(act), n - k - 1)
+                if leap > 0:
+                    self.shift((goal - start) * (leap / n), carry)
+                    k += leap
+        for _ in range(int(dwell_steps)):
+            self.p.stepSimulation()
+            steps += 1
+            if monitor is not None and monitor(n, n) == "stop":
+                break
+        return steps
+
+    def shift(self, delta, carry: tuple = ()) -> None:
+        """Translate the gripper (base, and its constraint target) and the bodies in ``carry`` by
+        ``delta``, keeping their orientations, velocities and joint states."""
+        delta = np.asarray(delta, np.float64)
+        for body in (self.body, *carry):
+            pos, orn = self.p.getBasePositionAndOrientation(body)
+            lin, ang = self.p.getBaseVelocity(body)
+            self.p.resetBasePositionAndOrientation(body, (np.asarray(pos) + delta).tolist(), orn)
+            self.p.resetBaseVelocity(body, lin, ang)
+        self.target = self.target + delta
 
     def close(self, body: int, max_time: float = 1.0) -> dict:
         """Drive the fingers closed until each presses ``body`` with ``contact_force`` or they are shut.

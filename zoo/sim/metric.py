@@ -1,7 +1,8 @@
 """Simulated grasp success as a number for studies and test steps.
 
 :func:`simulated_success` runs the ``zoo simulate`` protocol in-process on a planar model and
-returns the two rates. :class:`SimulatedSuccessCallback` logs them from a Lightning fit, which
+returns its rates: the top-1 success per pose first (the best-ranked grasp executed once per pose), the
+objects lifted within the tries, the total success. :class:`SimulatedSuccessCallback` logs them from a Lightning fit, which
 is how a sweep uses them without any change to :mod:`zoo.sweep` (its objective is a logged
 metric): add the callback to the trials' base overrides and name its metric::
 
@@ -10,14 +11,14 @@ metric): add the callback to the trials' base overrides and name its metric::
       - +callbacks.sim._target_=zoo.sim.metric.SimulatedSuccessCallback
       - "+callbacks.sim.objects=[cube,jenga,mug,synthetic/box/0]"
       - +callbacks.sim.attempts=2
-    metric: sim/grasp_success      # or sim/object_success
+    metric: sim/top1_success       # or sim/object_success, sim/grasp_success (total success)
     direction: maximize
 
 Each evaluation costs about one second per attempt on a CPU core (``benchmarks/sim_speed.py``),
 so keep the object list short or raise ``every_n_epochs``. In plain Python::
 
     from zoo.sim.metric import simulated_success
-    simulated_success(zoo.load(ckpt), ["cube", "mug"], attempts=3, seed=0)["grasp_success"]
+    simulated_success(zoo.load(ckpt), ["cube", "mug"], attempts=3, seed=0)["top1_success"]
 """
 from __future__ import annotations
 
@@ -50,8 +51,9 @@ def simulated_success(model, objects: Sequence[str], attempts: int = 3, seed: in
         **kwargs: ``params``, ``gripper_params``, ``physics`` of :func:`~zoo.sim.execute.run_protocol`.
 
     Returns:
-        ``{"grasp_success", "object_success", "attempts", "successes", "objects_grasped",
-        "per_object": {name: grasp success}, "result": the full run_protocol dict}``.
+        ``{"top1_success", "no_grasp_rate", "grasp_success" (total success), "object_success", "attempts",
+        "successes", "objects_grasped", "per_object": {name: grasp success}, "result": the full run_protocol
+        dict}`` (``top1_success`` is None with ``params.stop_on_success``).
     """
     mode = getattr(getattr(model, "hparams", None), "input_mode", "depth")
     n = int(grasps_per_object)
@@ -62,7 +64,7 @@ def simulated_success(model, objects: Sequence[str], attempts: int = 3, seed: in
     res = run_protocol(predict, list(objects), camera or default_camera(), attempts=attempts, grasps_per_object=n,
                        seed=seed, **kwargs)
     ov = res["overall"]
-    return {"grasp_success": ov["grasp_success"], "object_success": ov["object_success"], "attempts": ov["attempts"],
+    return {"top1_success": ov["top1_success"], "no_grasp_rate": ov["no_grasp_rate"], "grasp_success": ov["grasp_success"], "object_success": ov["object_success"], "attempts": ov["attempts"],
             "successes": ov["successes"], "objects_grasped": ov["objects_grasped"],
             "per_object": {k: v["grasp_success"] for k, v in res["per_object"].items()}, "result": res}
 
@@ -74,7 +76,8 @@ except ImportError:  # pragma: no cover
 
 
 class SimulatedSuccessCallback(_Callback):
-    """Log ``{prefix}grasp_success`` and ``{prefix}object_success`` at the end of validation epochs.
+    """Log ``{prefix}top1_success`` (when defined), ``{prefix}no_grasp_rate``, ``{prefix}grasp_success`` and
+    ``{prefix}object_success`` at the end of validation epochs.
 
     Args:
         objects: object names; attempts, seed, grasps_per_object: as :func:`simulated_success`.
@@ -111,5 +114,8 @@ class SimulatedSuccessCallback(_Callback):
         res = simulated_success(pl_module, self.objects, self.attempts, self.seed, self.grasps_per_object,
                                 camera=self.camera_for(trainer))
         self.last = res
+        if res["top1_success"] is not None:
+            pl_module.log(f"{self.prefix}top1_success", float(res["top1_success"]))
+        pl_module.log(f"{self.prefix}no_grasp_rate", float(res["no_grasp_rate"]))
         pl_module.log(f"{self.prefix}grasp_success", float(res["grasp_success"]))
         pl_module.log(f"{self.prefix}object_success", float(res["object_success"]))

@@ -19,7 +19,10 @@ bowl, flask, fork, knife, mug, plate, spoon, teapot, vase), upright (:func:`writ
 
 :class:`World` (PyBullet, DIRECT mode, headless) is deterministic: a fixed time step, fixed solver
 iterations, deterministic overlapping pairs, and every :meth:`World.reset` starts a fresh
-simulation, so the same calls give bit-identical states.
+simulation, so the same calls give bit-identical states. :meth:`World.drop` settles an object and
+keeps the settled scene in memory (PyBullet's ``saveState``, a :class:`SceneSnapshot`);
+:meth:`World.restore` brings it back (``restoreState``: poses, velocities and the contact cache),
+so every grasp on one pose starts from the same settled scene without rebuilding and settling it.
 """
 from __future__ import annotations
 
@@ -41,6 +44,7 @@ __all__ = [
     "INSTALL_HINT",
     "ObjectSpec",
     "PhysicsParams",
+    "SceneSnapshot",
     "SimCamera",
     "World",
     "linearise_depth",
@@ -436,6 +440,31 @@ class PhysicsParams:
     table_rgba: tuple | None = (0.9, 0.9, 0.9, 1.0)
 
 
+@dataclass(frozen=True)
+class SceneSnapshot:
+    """A settled scene kept in memory by :meth:`World.drop`: the object ``spec`` dropped at ``(x, y,
+    yaw)``, PyBullet's saved ``state`` of the scene, the object's body id and its settled
+    ``position`` / ``orientation``. Valid until the next :meth:`World.drop` or :meth:`World.reset`
+    of the same world. ``drop_orientation``, ``clearance`` and ``max_settle_steps`` are the drop's
+    options (``None``: the defaults, see :meth:`World.drop`), kept so that a rebuild repeats it;
+    ``settle_steps`` the steps settled and ``speed`` the object's ``(linear, angular)`` speed at the end.
+    """
+
+    spec: ObjectSpec
+    x: float
+    y: float
+    yaw: float
+    state: int
+    object_id: int
+    position: tuple
+    orientation: tuple
+    drop_orientation: tuple | None = None
+    clearance: float | None = None
+    max_settle_steps: int | None = None
+    settle_steps: int = 0
+    speed: tuple = ()
+
+
 class World:
     """A headless PyBullet world: table plane, one object, the depth camera.
 
@@ -455,12 +484,17 @@ class World:
         self.data_dir = _pybullet_data_dir()
         self.object_id: int | None = None
         self.plane_id: int | None = None
+        self._state: int | None = None  # the saved state of the last drop()
+        self._snapshot: SceneSnapshot | None = None
         self._view = camera.view_matrix()
         self._proj = camera.projection_matrix()
 
     def reset(self) -> None:
         """A fresh simulation holding only the table."""
         p, ph = self.p, self.physics
+        if self._state is not None:
+            p.removeState(self._state)
+            self._state, self._snapshot = None, None
         p.resetSimulation()
         p.setPhysicsEngineParameter(fixedTimeStep=ph.time_step, numSolverIterations=int(ph.solver_iterations),
                                     numSubSteps=0, deterministicOverlappingPairs=1)
@@ -471,20 +505,76 @@ class World:
             p.changeVisualShape(self.plane_id, -1, textureUniqueId=-1, rgbaColor=[float(c) for c in ph.table_rgba])
         self.object_id = None
 
-    def add_object(self, spec: ObjectSpec, x: float, y: float, yaw: float) -> int:
-        """Place ``spec`` with its bounding-box centre over ``(x, y)``, turned by ``yaw``, just above the table."""
+    def add_object(self, spec: ObjectSpec, x: float, y: float, yaw: float, orientation=None,
+                   clearance: float | None = None) -> int:
+        """Place ``spec`` with its bounding-box centre over ``(x, y)``, turned by ``yaw`` (or in the full
+        ``orientation``, an ``(x, y, z, w)`` quaternion, where given), its lowest point ``clearance``
+        above the table (``None``: :attr:`PhysicsParams.drop_clearance`)."""
         p = self.p
-        orn = p.getQuaternionFromEuler([0.0, 0.0, float(yaw)])
+        orn = p.getQuaternionFromEuler([0.0, 0.0, float(yaw)]) if orientation is None else \
+            [float(v) for v in orientation]
+        gap = self.physics.drop_clearance if clearance is None else float(clearance)
         try:
             body = p.loadURDF(str(spec.urdf), [0.0, 0.0, 0.5], orn)
         except self.pb.error as exc:
             raise DataError(f"object {spec.name!r}: PyBullet could not load {spec.urdf}: {exc}") from None
         lo, hi = (np.array(v) for v in p.getAABB(body))
         pos, _ = p.getBasePositionAndOrientation(body)
-        shift = np.array([x - (lo[0] + hi[0]) / 2, y - (lo[1] + hi[1]) / 2, self.physics.drop_clearance - lo[2]])
+        shift = np.array([x - (lo[0] + hi[0]) / 2, y - (lo[1] + hi[1]) / 2, gap - lo[2]])
         p.resetBasePositionAndOrientation(body, (np.array(pos) + shift).tolist(), orn)
         self.object_id = body
         return body
+
+    def drop(self, spec: ObjectSpec, x: float, y: float, yaw: float = 0.0, orientation=None,
+             clearance: float | None = None, max_settle_steps: int | None = None) -> SceneSnapshot:
+        """A fresh scene with ``spec`` placed (:meth:`add_object`) and settled, saved in memory: the
+        :class:`SceneSnapshot` that :meth:`restore` brings back before each grasp on this pose.
+
+        ``orientation`` (an ``(x, y, z, w)`` quaternion) replaces ``yaw``; ``clearance`` the
+        table gap of :attr:`PhysicsParams.drop_clearance`. The object settles for
+        :attr:`PhysicsParams.settle_steps`; with ``max_settle_steps`` it settles on, in chunks of
+        24 steps, until it rests (below 1 mm/s and 0.01 rad/s) or ``max_settle_steps`` have run."""
+        if orientation is not None:
+            orientation = tuple(float(v) for v in orientation)
+        self.reset()
+        steps, speed = self.place_and_settle(spec, x, y, yaw, orientation, clearance, max_settle_steps)
+        self._state = self.p.saveState()
+        pos, orn = self.p.getBasePositionAndOrientation(self.object_id)
+        self._snapshot = SceneSnapshot(spec, float(x), float(y), float(yaw), self._state, self.object_id, tuple(pos),
+                                       tuple(orn), orientation, None if clearance is None else float(clearance),
+                                       None if max_settle_steps is None else int(max_settle_steps), steps, speed)
+        return self._snapshot
+
+    def place_and_settle(self, spec: ObjectSpec, x: float, y: float, yaw: float = 0.0, orientation=None,
+                         clearance: float | None = None, max_settle_steps: int | None = None) -> tuple[int, tuple]:
+        """:meth:`add_object` and the settling of :meth:`drop` (no reset, nothing saved); returns
+        ``(steps settled, (linear, angular) speed at the end)``."""
+        body = self.add_object(spec, x, y, yaw, orientation, clearance)
+        if max_settle_steps is None:
+            self.settle()
+            steps = int(self.physics.settle_steps)
+        else:
+            steps, chunk, limit = 0, 24, int(max_settle_steps)
+            while steps < limit:
+                self.step(chunk)
+                steps += chunk
+                lin, ang = self._speed(body)
+                if steps >= self.physics.settle_steps and lin < 1e-3 and ang < 1e-2:
+                    break
+        lin, ang = self._speed(body)
+        return steps, (lin, ang)
+
+    def _speed(self, body: int) -> tuple[float, float]:
+        v, w = self.p.getBaseVelocity(body)
+        return float(np.linalg.norm(v)), float(np.linalg.norm(w))
+
+    def restore(self, snapshot: SceneSnapshot) -> None:
+        """Bring back the settled scene of ``snapshot`` (PyBullet's ``restoreState``); the bodies added
+        since (a gripper) must have been removed. A snapshot of an earlier drop is a ``ValueError``."""
+        if snapshot is not self._snapshot or self._state is None:
+            raise ValueError("this snapshot's scene is gone: restore only the snapshot of the world's last drop()")
+        self.p.restoreState(snapshot.state)
+        self.object_id = snapshot.object_id
 
     def step(self, n: int = 1) -> None:
         for _ in range(int(n)):
