@@ -262,3 +262,49 @@ def test_padding_and_train_augmentation_keep_grasps_on_their_parts():
     batch = collate_tog([wide[0], wide[1]])
     assert (batch["labels"][:, n:] == -1).all() and (batch["labels"][:, :n] >= 0).all()
     torch.testing.assert_close(batch["grasps"][:, n:], torch.eye(4).expand(2, 5, 4, 4))
+
+
+def test_synthetic_graph_follows_the_generative_structure():
+    from datamodules.tog.synthetic import SUPERCLASSES, class_parts, synthetic_graph
+
+    g = synthetic_graph()
+    assert {n for n, k in zip(g.nodes, g.kinds) if k == "task"} == set(TASKS)
+    assert {n for n, k in zip(g.nodes, g.kinds) if k == "class"} == set(CLASSES)
+    # a task is joined to exactly the parts TASK_PARTS says it needs, over every class; a class to its parts
+    for t in TASKS:
+        assert g.neighbours("task", t) == {("part", TASK_PARTS[c][t]) for c in CLASSES if t in TASK_PARTS[c]}, t
+    assert g.neighbours("class", "mug") == {("part", "body"), ("part", "handle"), ("superclass", SUPERCLASSES["mug"])}
+    assert class_parts("watering_can") == ["body", "handle", "spout"]
+    assert ("task", "brush") in {(k, n) for k, n in zip(g.kinds, g.nodes)} and g.index("class", "brush") != g.index("task", "brush")
+    # held-out tasks share part nodes with seen ones: 'cut' (knife handle) is linked like 'stir' (spatula handle)
+    assert g.neighbours("task", "cut") == g.neighbours("task", "stir") == {("part", "handle")}
+    # the shuffled control: same nodes, same number of edges per relation, each between the same kinds, seeded
+    s, s2 = g.shuffled(3), g.shuffled(3)
+    assert s.nodes == g.nodes and np.array_equal(s.edges, s2.edges) and sorted(s.edge_types) == sorted(g.edge_types)
+    assert [(s.kinds[a], s.kinds[b]) for a, b in s.edges] == [(g.kinds[a], g.kinds[b]) for a, b in g.edges]
+    assert {tuple(e) for e in s.edges} != {tuple(e) for e in g.edges}
+    assert len({tuple(sorted(e)) for e in s.edges.tolist()}) == len(s.edges)
+    assert not np.array_equal(g.shuffled(4).edges, s.edges)
+
+
+def test_datamodule_gives_the_graph_shuffled_or_none():
+    kw = dict(split="task", n_instances_per_class=1, n_surface_points=256, num_points=64, grasps_per_sample=4, folds=4)
+    dm = TOGDataModule(**kw)
+    dm.setup()
+    held_out = {dm.datasets["test"].source.items[i]["task"] for i in dm.datasets["test"].indices}
+    seen = {dm.datasets["train"].source.items[i]["task"] for i in dm.datasets["train"].indices}
+    assert held_out and not held_out & seen
+    # the held-out tasks keep their edges, to part nodes that seen tasks are joined to as well
+    seen_parts = set().union(*(dm.graph.neighbours("task", t) for t in seen))
+    assert all(dm.graph.neighbours("task", t) & seen_parts for t in held_out)
+    shuffled = TOGDataModule(**kw, graph="shuffled", graph_seed=7)
+    shuffled.setup()
+    assert shuffled.graph.nodes == dm.graph.nodes and len(shuffled.graph.edges) == len(dm.graph.edges)
+    assert not np.array_equal(shuffled.graph.edges, dm.graph.edges)
+    assert np.array_equal(shuffled.graph.edges, dm.graph.shuffled(7).edges)
+    none = TOGDataModule(**kw, graph="none")
+    none.setup()
+    assert none.graph is None
+    from zoo.errors import ConfigError
+    with pytest.raises(ConfigError, match="data.graph"):
+        TOGDataModule(graph="wordnet")

@@ -158,3 +158,43 @@ def test_taskgrasp_datamodule_batch(fixture_root):
     assert not test_classes & {it["class_name"] for it in dm.datasets["train"].source.items}
     with pytest.raises(ConfigError, match="data.root"):
         TOGDataModule(source="taskgrasp")
+
+
+def test_knowledge_graph_read_when_present_and_one_warning_when_absent(fixture_root, tmp_path):
+    import shutil
+    import warnings
+
+    from datamodules.tog.taskgrasp import read_taskgrasp_graph
+    from fixtures import write_taskgrasp_graph
+
+    root, _ = fixture_root
+    copy = tmp_path / "tg"
+    shutil.copytree(root, copy)
+    tasks, classes = taskgrasp_vocab(copy, split="task", fold=0)
+    with pytest.warns(UserWarning, match="no semantic graph") as record:
+        assert read_taskgrasp_graph(copy, tasks, classes) is None
+    assert len([w for w in record if "semantic graph" in str(w.message)]) == 1
+    # a pickle there is never read (and says so in the warning)
+    (copy / "knowledge_graph").mkdir()
+    (copy / "knowledge_graph" / "graph_data.pkl").write_bytes(b"\x80\x04N.")
+    with pytest.warns(UserWarning, match="graph_data.pkl"):
+        assert read_taskgrasp_graph(copy, tasks, classes) is None
+    write_taskgrasp_graph(copy, [("pour", "related_to", "container"), ("mug", "is_a", "container"),
+                                 ("task:handover", "related_to", "concept:give"), ("knife", "has_part", "part:blade")])
+    g = read_taskgrasp_graph(copy, tasks, classes)
+    assert g.neighbours("task", "pour") == {("concept", "container")}
+    assert g.neighbours("class", "mug") == {("concept", "container")} and g.edge_types[2] == "related_to"
+    dm = TOGDataModule(source="taskgrasp", root=str(copy), split="task", fold=0, folds=2, num_points=64, grasps_per_sample=4)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        dm.setup()
+    assert not [w for w in caught if "semantic graph" in str(w.message)]
+    assert dm.graph is not None and dm.graph.index("task", "pour") >= 0
+    # malformed lines and binary files are one-line DataErrors naming the file
+    bad = write_taskgrasp_graph(copy, [("pour", "related_to", "container")], name="more.txt")
+    bad.write_text("pour related_to container\n")
+    with pytest.raises(DataError, match=r"more\.txt:1: expected"):
+        read_taskgrasp_graph(copy, tasks, classes)
+    bad.write_bytes(b"\xff\xfe\x00binary")
+    with pytest.raises(DataError, match=r"more\.txt: not a UTF-8 text edge list"):
+        read_taskgrasp_graph(copy, tasks, classes)

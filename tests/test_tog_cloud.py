@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
+from fixtures import write_tiny_tog_checkpoint
 from zoo.errors import DataError
 from zoo.interop.clouds import read_cloud, write_ply
 from zoo.tog.sampler import GripperBoxes, estimate_normals, sample_antipodal
@@ -127,17 +127,9 @@ def test_cloud_readers_ply_pcd_npy(tmp_path):
 
 
 def test_zoo_tog_predict_on_ply_and_pcd(tmp_path, capsys):
-    import lightning as L
-
     from zoo.cli import main
-    from zoo.tog.v2 import TOGv2
 
-    torch.manual_seed(0)
-    model = TOGv2(num_points=512)
-    ckpt = tmp_path / "tog.ckpt"
-    torch.save({"state_dict": model.state_dict(), "hyper_parameters": dict(model.hparams), "zoo_model": "tog_v2",
-                "pytorch-lightning_version": L.__version__,
-                "tog_vocab": {"tasks": ["pour", "handover"], "classes": ["mug"], "num_points": 512}}, ckpt)
+    ckpt = write_tiny_tog_checkpoint(tmp_path / "tog.ckpt")
     pts, _ = make_object(density=8e4)
     write_ply(tmp_path / "obj.ply", pts)
     head = (f"VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH {len(pts)}\nHEIGHT 1\n"

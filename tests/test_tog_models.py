@@ -277,7 +277,7 @@ def test_fit_logs_maps_and_checkpoint_round_trip(tmp_path):
 
 def test_v1_checkpoint_in_process_and_vocab_checks(tmp_path):
     torch.manual_seed(0)
-    model = TOGv1(**TINY_V1)
+    model = TOGv1(**TINY_V1, graph="learnt")
     trainer = L.Trainer(max_steps=1, limit_val_batches=1, logger=False, enable_checkpointing=False,
                         enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
                         default_root_dir=tmp_path)
@@ -305,3 +305,106 @@ def test_registry_and_describe():
     assert get("tog_v1") is TOGv1 and get("tog_v2") is TOGv2
     rows = {r["name"]: r for r in describe()}
     assert rows["tog_v2"]["thread"] == "tog" and rows["tog_v2"]["parameters"] == sum(p.numel() for p in TOGv2().parameters())
+
+
+# -- the semantic graph (model.graph=data) -------------------------------------------------------------------
+def _toy_batch(tasks, gen, n=64, g=8):
+    """Objects of two parts, A (x < 0) and B (x > 0); half the grasps on each. Tasks 0 and 2 need A, task 1 needs B."""
+    b = len(tasks)
+    side = torch.tensor([-1.0] * (n // 2) + [1.0] * (n // 2))
+    pts = torch.randn(b, n, 3, generator=gen) * 0.012
+    pts[..., 0] += 0.04 * side
+    rot = random_rotations(b * g, gen).view(b, g, 3, 3)
+    on_a = torch.tensor([True] * (g // 2) + [False] * (g // 2))
+    centre = torch.randn(b, g, 3, generator=gen) * 0.008
+    centre[..., 0] += torch.where(on_a, -0.04, 0.04)
+    poses = torch.eye(4).repeat(b, g, 1, 1)
+    poses[..., :3, :3] = rot
+    poses[..., :3, 3] = centre - rot @ torch.tensor([0.0, 0.0, 0.045])   # grasp centres on the part
+    labels = torch.stack([on_a.float() if t in (0, 2) else (~on_a).float() for t in tasks])
+    return {"points": pts, "task": torch.tensor(tasks), "object_class": torch.zeros(b, dtype=torch.long),
+            "grasps": poses, "control_points": control_points(poses), "labels": labels, "on_a": on_a}
+
+
+def _toy_graph(t2_part="A"):
+    from datamodules.tog.graph import SemanticGraph
+
+    return SemanticGraph.from_triples([("task", "t0", "needs", "part", "A"), ("task", "t1", "needs", "part", "B"),
+                                       ("task", "t2", "needs", "part", t2_part), ("class", "toy", "has_part", "part", "A"),
+                                       ("class", "toy", "has_part", "part", "B")])
+
+
+def _train_seen_tasks(mode, graph, seed, steps=60):
+    """TOG-v2 trained on tasks t0 and t1 only (t2's grasp labels withheld)."""
+    torch.manual_seed(seed)
+    model = TOGv2(**TINY_V2, graph=mode, affordance_weight=0.0)
+    model._set_vocab(["t0", "t1", "t2"], ["toy"], "the test")
+    if mode == "data":
+        model.set_graph(graph)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+    gen = torch.Generator().manual_seed(seed)
+    model.train()
+    for _ in range(steps):
+        b = _toy_batch([0, 1] * 4, gen)
+        model.embed.observe(b["task"], b["object_class"], (b["labels"] == 1).any(1))
+        loss = model.compute_loss(model(b), b)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return model.eval()
+
+
+def _a_over_b(model, task):
+    """Share of (A-grasp, B-grasp) pairs of fresh objects where the A grasp scores higher, for ``task``."""
+    b = _toy_batch([task] * 8, torch.Generator().manual_seed(99))
+    with torch.no_grad():
+        s = model(b)["logits"]
+    a, rest = s[:, b["on_a"]], s[:, ~b["on_a"]]
+    return float((a[:, :, None] > rest[:, None, :]).float().mean())
+
+
+def test_held_out_task_is_scored_through_its_graph_edges():
+    # t2 is never trained on; only its edge to part A says how to grasp for it
+    model = _train_seen_tasks("data", _toy_graph("A"), seed=0)
+    assert _a_over_b(model, 0) > 0.9 and _a_over_b(model, 1) < 0.1          # the seen tasks are learnt
+    assert _a_over_b(model, 2) > 0.9                                         # the held-out one through its edge
+    assert model.embed.seen_tasks.tolist()[:3] == [1.0, 1.0, 0.0]
+    model.set_graph(_toy_graph("B"))                                         # the same weights, t2 joined to B instead
+    assert _a_over_b(model, 2) < 0.1
+    # the shuffled control (trained on it): t2's edge no longer goes to A, and its grasps on A no longer win
+    seed = next(s for s in range(20) if ("part", "A") not in _toy_graph().shuffled(s).neighbours("task", "t2"))
+    assert _a_over_b(_train_seen_tasks("data", _toy_graph().shuffled(seed), seed=0), 2) < 0.9
+    # without a graph t2's vector is untrained: its ranking is a coin flip, right for some seeds, wrong for others
+    outcomes = [_a_over_b(_train_seen_tasks("none", None, seed=s), 2) for s in (0, 1, 2)]
+    assert min(outcomes) < 0.5 < max(outcomes), outcomes
+
+
+def test_graph_modes_of_earlier_checkpoints_and_the_graph_in_checkpoints(tmp_path):
+    from datamodules.tog.graph import SemanticGraph
+
+    assert TOGv1(**{**TINY_V1, "graph": True}).hp.graph == "learnt" and TOGv2(**{**TINY_V2, "graph": False}).hp.graph == "none"
+    assert TOGv2(**TINY_V2).hp.graph == "data" and TOGv1(**TINY_V1).hp.graph == "data"
+    with pytest.raises(ConfigError, match="model.graph"):
+        TOGv2(**TINY_V2, graph="wordnet")
+    with pytest.raises(ConfigError, match="model.graph_nodes"):
+        TOGv2(**{**TINY_V2, "graph_nodes": 1}).set_graph(_toy_graph(), ["t0", "t1", "t2"], ["toy"])
+    with pytest.raises(ConfigError, match="model.graph"):
+        TOGv2(**TINY_V2, graph="none").set_graph(_toy_graph(), ["t0", "t1", "t2"], ["toy"])
+    # the graph travels with a checkpoint; a fresh process scores the same
+    model = _train_seen_tasks("data", _toy_graph("A"), seed=0, steps=5)
+    path = tmp_path / "g.ckpt"
+    trainer = L.Trainer(logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                        default_root_dir=tmp_path)
+    trainer.strategy.connect(model)
+    trainer.save_checkpoint(path)
+    loaded = zoo.load(path)
+    assert isinstance(loaded.graph, SemanticGraph) and loaded.graph.as_dict() == _toy_graph("A").as_dict()
+    b = _toy_batch([2] * 2, torch.Generator().manual_seed(5))
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(b)["logits"], model(b)["logits"])
+    # graph dropout reads a task from its edges alone: with p -> 1 a seen task's embedding is the held-out kind
+    te_own, _ = model.embed(torch.tensor([0]), torch.tensor([0]))
+    te_edges = model.embed.node_features(own=False)[0][0]
+    te_drop, _ = model.embed(torch.tensor([0]), torch.tensor([0]), graph_dropout=0.999999)
+    torch.testing.assert_close(te_drop[0], te_edges)
+    assert not torch.allclose(te_own[0], te_edges)

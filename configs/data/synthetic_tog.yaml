@@ -15,6 +15,8 @@ data:
   num_workers: 0
   seed: ${seed}
   test_seed: null          # seed of the benchmark and test fold (null: seed); pin it to test every seed on the same samples
+  graph: data             # semantic graph for model.graph=data: data | shuffled (control: edges redrawn at random) | none
+  graph_seed: null         # seed of the shuffled graph (null: seed)
   n_instances_per_class: 8   # scale up for a larger benchmark
   n_views: 2                 # partial views per instance (views=partial)
   n_surface_points: 2048     # points of a complete cloud

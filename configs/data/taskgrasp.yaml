@@ -16,6 +16,8 @@ data:
   num_workers: 0
   seed: ${seed}
   test_seed: null          # seed of the benchmark and test fold (null: seed); pin it to test every seed on the same samples
+  graph: data             # ROOT/knowledge_graph/*.tsv|*.txt edge lists for model.graph=data: data | shuffled (control: edges redrawn at random) | none
+  graph_seed: null         # seed of the shuffled graph (null: seed)
   max_cloud_points: 16384 # clouds subsampled on load
   stage2: auto            # ROOT/task1_results.txt -> val|test/*_map_stage2 beside *_map_all (auto | required | off)
   augment:

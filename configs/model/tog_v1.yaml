@@ -16,8 +16,9 @@ grasp_chunk: 512          # grasps encoded per pass (memory only)
 embed_dim: 32
 num_tasks: 64
 num_classes: 64           # TaskGrasp needs >= 75
-graph: true               # graph convolution over the task-class graph, as in GCNGrasp
+graph: data               # data = the dataset's semantic graph (GCNGrasp) | learnt = task-class pairs of training | none
 graph_layers: 2
+graph_nodes: 64           # rows for the graph's nodes besides the tasks and classes (parts, super-classes)
 task_blind: false         # true = zero the task embedding (task-blind baseline)
 coord_scale: 0.05
 gripper_width: 0.08       # gripper (metres) that turns poses into control points in score()
@@ -27,6 +28,7 @@ score_chunk: 2048
 loss:
   pos_weight: 1.0
   class_dropout: 0.1
+  graph_dropout: 0.25     # graph=data: train-time share of tasks / classes read from their graph edges alone
 optim:                    # AdamW
   lr: 1.0e-3
   weight_decay: 1.0e-4

@@ -16,8 +16,9 @@ head_width: 64
 embed_dim: 32             # task / class embedding width
 num_tasks: 64             # embedding capacity (checked against data vocab)
 num_classes: 64           # TaskGrasp needs >= 75
-graph: false              # graph convolution over the task-class graph (learnt edges)
+graph: data               # data = the dataset's semantic graph (GCNGrasp) | learnt = task-class pairs of training | none
 graph_layers: 2
+graph_nodes: 64           # rows for the graph's nodes besides the tasks and classes (parts, super-classes)
 task_blind: false         # true = zero the task embedding (task-blind baseline)
 coord_scale: 0.05         # metres seen by the networks as 1
 gripper_width: 0.08       # gripper (metres) that turns poses into control points in score()
@@ -27,6 +28,7 @@ score_chunk: 2048         # grasps per pass in score() (memory only)
 loss:
   pos_weight: 1.0
   class_dropout: 0.1      # train-time share of classes replaced by "unknown" (score() without a class)
+  graph_dropout: 0.25     # graph=data: train-time share of tasks / classes read from their graph edges alone
 affordance:
   weight: 0.5             # lambda of the affordance loss; 0 disables it
   sigma: 0.03             # metres, Gaussian target around the representative point

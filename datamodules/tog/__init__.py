@@ -37,16 +37,29 @@ them into
   samples read with ``task1_results.txt`` also ``stage2``: whether the sample's object-task pair
   is a Stage-2 pair).
 
+Semantic graph
+--------------
+:class:`~datamodules.tog.datamodule.TOGDataModule` also gives ``dm.graph``: a
+:class:`~datamodules.tog.graph.SemanticGraph` (nodes ``(kind, name)`` for tasks, classes and the
+concepts relating them, typed undirected edges ``(E, 2)``) or None (``data.graph=none``, or a
+TaskGrasp copy without its ``knowledge_graph`` edge lists). Its task and class nodes are named
+as ``dm.tasks`` / ``dm.classes``; every one keeps its edges whatever the split. It is the same for
+every batch, so it travels with the DataModule (and a checkpoint), not in each batch.
+
 Every source is brought to that one gripper frame before it reaches a batch (TaskGrasp's own
 frame is mapped by :data:`~datamodules.tog.taskgrasp.TASKGRASP_TO_GRIPPER`).
 """
-from datamodules.tog.datamodule import AUGMENT_DEFAULTS, SOURCES, SPLITS, VIEWS, TOGDataModule, TOGSamples, collate_tog
+from datamodules.tog.datamodule import (AUGMENT_DEFAULTS, GRAPHS, SOURCES, SPLITS, VIEWS, TOGDataModule, TOGSamples,
+                                        collate_tog)
+from datamodules.tog.graph import SemanticGraph, read_edge_list
 from datamodules.tog.synthetic import (CLASSES, PARTS, TASK_PARTS, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator,
-                                       render_partial, tog_split)
-from datamodules.tog.taskgrasp import TASKGRASP_TO_GRIPPER, TaskGraspDataset, parse_annotation, taskgrasp_vocab
+                                       render_partial, synthetic_graph, tog_split)
+from datamodules.tog.taskgrasp import (TASKGRASP_TO_GRIPPER, TaskGraspDataset, parse_annotation, read_taskgrasp_graph,
+                                       taskgrasp_vocab)
 
 __all__ = [
-    "AUGMENT_DEFAULTS", "SOURCES", "SPLITS", "VIEWS", "TOGSamples", "collate_tog", "TOGDataModule",
+    "AUGMENT_DEFAULTS", "GRAPHS", "SOURCES", "SPLITS", "VIEWS", "SemanticGraph", "read_edge_list", "synthetic_graph",
+    "read_taskgrasp_graph", "TOGSamples", "collate_tog", "TOGDataModule",
     "CLASSES", "TASKS", "PARTS", "TASK_PARTS", "SyntheticTOGGenerator", "SyntheticTOGDataset", "render_partial", "tog_split",
     "TaskGraspDataset", "TASKGRASP_TO_GRIPPER", "parse_annotation", "taskgrasp_vocab",
 ]

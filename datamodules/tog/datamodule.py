@@ -14,16 +14,19 @@ import torch
 from torch.utils.data import Dataset
 
 from datamodules.loaders import SplitLoaders, sample_rng_seed
-from datamodules.tog.synthetic import CLASSES, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator, tog_split
-from datamodules.tog.taskgrasp import STAGE2_MODES, TaskGraspDataset, taskgrasp_vocab
+from datamodules.tog.graph import SemanticGraph
+from datamodules.tog.synthetic import CLASSES, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator, synthetic_graph, tog_split
+from datamodules.tog.taskgrasp import STAGE2_MODES, TaskGraspDataset, read_taskgrasp_graph, taskgrasp_vocab
 from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, rotation_z
 
-__all__ = ["AUGMENT_DEFAULTS", "SOURCES", "SPLITS", "VIEWS", "TOGSamples", "collate_tog", "TOGDataModule"]
+__all__ = ["AUGMENT_DEFAULTS", "SOURCES", "SPLITS", "VIEWS", "GRAPHS", "TOGSamples", "collate_tog", "TOGDataModule"]
 
 SOURCES = ("synthetic", "taskgrasp")
 SPLITS = ("instance", "task", "class")
 VIEWS = ("complete", "partial")
+#: data.graph: the source's semantic graph, the control with its edges redrawn at random, or none
+GRAPHS = ("data", "shuffled", "none")
 #: train-only augmentation: uniform rotation about +z within +-rotate_z degrees (points and grasps
 #: together: the up axis is meaningful, the heading is not) and Gaussian point jitter (metres,
 #: clipped at jitter_clip), as the PointNet++ family augments object clouds
@@ -157,6 +160,16 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         stage2: TaskGrasp's Stage-1 file ``task1_results.txt`` for the Stage-2 filtered mAPs
             (:class:`~datamodules.tog.taskgrasp.TaskGraspDataset`): ``auto`` (read when present),
             ``required`` or ``off``; read for the val and test parts (training uses every annotation).
+        graph: the semantic graph the models' graph convolution runs over (``self.graph``, a
+            :class:`~datamodules.tog.graph.SemanticGraph`, or None): ``data`` (default: the
+            source's own, :func:`~datamodules.tog.synthetic.synthetic_graph` or TaskGrasp's
+            ``knowledge_graph`` folder, :func:`~datamodules.tog.taskgrasp.read_taskgrasp_graph`),
+            ``shuffled`` (the control: the same nodes and number of edges per relation, the edges
+            redrawn at random by :meth:`~datamodules.tog.graph.SemanticGraph.shuffled`) or ``none``.
+            Every task and class of the vocabulary keeps its edges whatever the split: a held-out
+            task's grasp labels are withheld, not its place in the graph (TaskGrasp's protocol).
+        graph_seed: seed of the shuffled control (``null``: ``seed``, so seeds of a study average
+            over shuffles).
     """
 
     collate = staticmethod(collate_tog)
@@ -167,7 +180,7 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
                  n_views: int = 2, n_surface_points: int = 2048, n_incompatible_tasks: int = 1,
                  val_fraction: float = 0.1, augment: dict | None = None, generator: dict | None = None,
                  max_cloud_points: int = 16384, pin_memory: bool = False, stage2: str = "auto",
-                 test_seed: int | None = None):
+                 test_seed: int | None = None, graph: str = "data", graph_seed: int | None = None):
         super().__init__()
         check(source in SOURCES, "data.source", f"unknown source {source!r}; expected one of: {', '.join(SOURCES)}")
         check(split in SPLITS, "data.split", f"must be one of {list(SPLITS)}, got {split!r}")
@@ -185,6 +198,9 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         for k, v in aug.items():
             check(float(v) >= 0, f"data.augment.{k}", f"must be >= 0, got {v}")
         check(stage2 in STAGE2_MODES, "data.stage2", f"must be one of {', '.join(STAGE2_MODES)}, got {stage2!r}")
+        check(graph in GRAPHS, "data.graph", f"must be one of {', '.join(GRAPHS)}, got {graph!r}")
+        check(graph_seed is None or (isinstance(graph_seed, (int, np.integer)) and not isinstance(graph_seed, bool)),
+              "data.graph_seed", f"must be an integer or null, got {graph_seed!r}")
         check(test_seed is None or (isinstance(test_seed, (int, np.integer)) and not isinstance(test_seed, bool)),
               "data.test_seed", f"must be an integer or null, got {test_seed!r}")
         if source == "taskgrasp":
@@ -205,6 +221,9 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         self.max_cloud_points = int(max_cloud_points)
         self.stage2 = stage2
         self.pin_memory = pin_memory
+        self.graph_mode = graph
+        self.graph_seed = self.seed if graph_seed is None else int(graph_seed)
+        self.graph: SemanticGraph | None = None
         self.tasks: list[str] = []
         self.classes: list[str] = []
         self.datasets: dict[str, TOGSamples] = {}
@@ -228,6 +247,8 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
         parts = tog_split([it[key] for it in raw.items], folds=self.folds, fold=self.fold,
                           val_fraction=self.val_fraction, seed=self.test_seed, what=self.split, val_seed=self.seed)
         self.tasks, self.classes = list(TASKS), list(CLASSES)
+        if self.graph_mode != "none":
+            self.graph = synthetic_graph(gen.classes)
         return {k: (raw, v) for k, v in parts.items()}
 
     def _taskgrasp(self) -> dict[str, tuple[Any, list[int]]]:
@@ -241,12 +262,16 @@ class TOGDataModule(SplitLoaders, L.LightningDataModule):
                 self.skipped[k] = self.skipped.get(k, 0) + v
             out[part] = (ds, list(range(len(ds))))
         self.tasks, self.classes = taskgrasp_vocab(self.root, split=self.split, fold=self.fold)
+        if self.graph_mode != "none":
+            self.graph = read_taskgrasp_graph(self.root, self.tasks, self.classes)
         return out
 
     def setup(self, stage: str | None = None) -> None:
         if self.datasets:
             return
         parts = self._synthetic() if self.source == "synthetic" else self._taskgrasp()
+        if self.graph is not None and self.graph_mode == "shuffled":
+            self.graph = self.graph.shuffled(self.graph_seed)
         for k, (raw, idx) in parts.items():
             if not idx:
                 raise ConfigError("data.split", f"split={self.split} fold={self.fold}: the {k} part is empty")

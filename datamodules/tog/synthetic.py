@@ -39,6 +39,14 @@ removal on a pinhole image grid plus Gaussian depth noise). Grasps are always th
 complete object, in the same object-centred frame (the centroid of the complete cloud at the
 origin).
 
+Semantic graph (:func:`synthetic_graph`): the benchmark's own generative structure as a
+:class:`~datamodules.tog.graph.SemanticGraph`. A task is defined by the part kinds it needs (the
+parts :data:`TASK_PARTS` names for it, over every class: ``task --needs--> part``), a class by the
+parts it is built of (``class --has_part--> part``) and its super-class (:data:`SUPERCLASSES`,
+``class --is_a--> superclass``), so a held-out task shares part-kind nodes with the seen ones. The
+graph holds every task and class whatever the split: only grasp labels are withheld, as in
+TaskGrasp's protocol.
+
 Splits (:func:`tog_split`) follow TaskGrasp's protocols: held-out instances, tasks or classes,
 k-fold, deterministic per seed. Everything is a pure function of ``(seed, class, instance)``.
 """
@@ -51,6 +59,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from datamodules.splits import _natural_key, make_split
+from datamodules.tog.graph import SemanticGraph
 from zoo.errors import ConfigError
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, grasp_pose, look_at
 
@@ -60,6 +69,9 @@ __all__ = [
     "PARTS",
     "TASK_PARTS",
     "CLASS_SPECS",
+    "SUPERCLASSES",
+    "class_parts",
+    "synthetic_graph",
     "PartialView",
     "TOGInstance",
     "SyntheticTOGGenerator",
@@ -90,6 +102,11 @@ TASK_PARTS: dict[str, dict[str, str]] = {
     "bottle": {"pour": "body", "drink": "body", "dispense": "body", "handover": "neck"},
     "watering_can": {"pour": "handle", "dispense": "handle", "handover": "spout"},
 }
+
+#: class -> super-class: the synthetic graph's ``is_a`` nodes (what kind of object it is, not how it is grasped)
+SUPERCLASSES: dict[str, str] = {"mug": "container", "cup": "container", "bottle": "container",
+                                "watering_can": "container", "pan": "cookware", "knife": "utensil",
+                                "spatula": "utensil", "brush": "tool", "hammer": "tool"}
 
 #: class -> {dimension: (low, high) metres or degrees}, drawn uniformly per instance
 CLASS_SPECS: dict[str, dict[str, tuple[float, float]]] = {
@@ -280,6 +297,29 @@ def _build(cls: str, d: dict[str, float]) -> list[Primitive]:
                           a0=-math.radians(5), a1=math.radians(185)),
                 Primitive("frustum", "spout", _pose(rot, base + axis * sl / 2), r0=sb, r1=st, h=sl)]
     raise ConfigError("data.classes", f"unknown class {cls!r}; expected some of {CLASSES}")
+
+
+def class_parts(cls: str) -> list[str]:
+    """The part kinds an instance of ``cls`` is built of, in :data:`PARTS` order."""
+    mid = {name: (lo + hi) / 2 for name, (lo, hi) in CLASS_SPECS[cls].items()}
+    have = {p.part for p in _build(cls, mid)}
+    return [p for p in PARTS if p in have]
+
+
+def synthetic_graph(classes: Sequence[str] | None = None) -> SemanticGraph:
+    """The benchmark's semantic graph (see the module): every task of :data:`TASKS`, the classes
+    (all of :data:`CLASSES` by default), the part kinds and super-classes; edges ``needs`` (task ->
+    part, from :data:`TASK_PARTS` over those classes), ``has_part`` (class -> part) and ``is_a``
+    (class -> super-class). No edge joins a task to a class directly: which classes afford a task is
+    what the grasp labels say."""
+    classes = list(CLASSES if classes is None else classes)
+    rows = [("task", t, "needs", "part", TASK_PARTS[c][t]) for t in TASKS for c in classes if t in TASK_PARTS[c]]
+    rows += [("class", c, "has_part", "part", p) for c in classes for p in class_parts(c)]
+    rows += [("class", c, "is_a", "superclass", SUPERCLASSES[c]) for c in classes]
+    g = SemanticGraph.from_triples(rows)
+    # tasks no chosen class affords still are nodes (with no edge)
+    missing = [t for t in TASKS if g.index("task", t) < 0]
+    return SemanticGraph(missing + g.nodes, ["task"] * len(missing) + g.kinds, g.edges + len(missing), g.edge_types)
 
 
 def sample_surface(prims: Sequence[Primitive], n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -7,6 +7,7 @@ On-disk layout (as released)::
     ROOT/task1_results.txt                        lines  <obj>-<task>-<label>   (Stage 1: object-task pairs)
     ROOT/task2_results.txt                        lines  <obj>-<grasp id>-<task>:<label>
     ROOT/splits_final/<i|o|t>/<fold>/{train,val,test}_split.txt
+    ROOT/knowledge_graph/*.tsv | *.txt            (optional) the semantic graph, plain-text edge lists
 
 ``<obj>`` is ``<number>_<class>`` (``124_paint_roller`` -> class ``paint_roller``: the part after
 the first underscore). Labels: ``1`` True, ``0`` Weak True, ``-1`` Weak False, ``-2`` False; only
@@ -39,11 +40,25 @@ points) — which :data:`TASKGRASP_TO_GRIPPER` maps to the gripper frame of
 :mod:`zoo.geometry.poses` (approach ``+z``, closing ``+x``, the origin ``0.75 depth`` behind the
 held point), so models see one convention whatever the source.
 
+Knowledge graph. GCNGrasp's knowledge graph over tasks, object classes and the concepts
+relating them is read by :func:`read_taskgrasp_graph` from ``ROOT/knowledge_graph/`` when that
+folder holds edge lists. GraspZoo reads only plain text, in a format of its own documented here
+(the exact file format of the release's graph files is not assumed, and nothing is unpickled: a
+binary or pickled file there is left unread): every ``*.tsv`` / ``*.txt`` file, in name order, one
+edge a line ``<head>\t<relation>\t<tail>``, nodes ``<kind>:<name>`` or bare names (a task or class
+of the vocabulary, else a ``concept``; :func:`~datamodules.tog.graph.read_edge_list`). A graph
+exported from the release's files to that format is read as is. Without such files the models get
+no graph (one warning).
+
 Bad input is never dropped in silence: a malformed line is a :class:`~zoo.errors.DataError`
-naming ``file:line``; a missing cloud or grasp file, non-finite grasps, NaN cloud rows and
-duplicate lines are skipped and counted in ``dataset.skipped`` (``"<path>: <what>" -> count``,
-the count being the annotation lines left out because of that file — or, for ``non-finite
-points``, the cloud rows dropped) with one warning.
+naming ``file:line`` (an object name that is not one folder name under ``ROOT/scans``, e.g.
+holding ``../``, included); a cloud or grasp file that is not a numeric ``.npy`` array (an
+``.npz`` archive, strings) is a :class:`~zoo.errors.DataError` naming it; a missing cloud or grasp
+file, non-finite grasps, non-rigid grasps (rotation not orthonormal with determinant +1, or last
+row not ``0 0 0 1``, within :data:`RIGID_ATOL`), NaN cloud rows and duplicate lines are skipped
+and counted in ``dataset.skipped`` (``"<path>: <what>" -> count``, the count being the annotation
+lines left out because of that file — or, for ``non-finite points``, the cloud rows dropped) with
+one warning.
 """
 from __future__ import annotations
 
@@ -53,11 +68,12 @@ from pathlib import Path
 
 import numpy as np
 
+from datamodules.tog.graph import EDGE_LIST_SUFFIXES, SemanticGraph, read_edge_list
 from zoo.errors import ConfigError, DataError
 from zoo.geometry.poses import GRASP_DEPTH_RATIO, GRIPPER_DEPTH
 
 __all__ = ["LABELS", "SPLIT_DIRS", "TASKGRASP_TO_GRIPPER", "parse_annotation", "object_class", "TaskGraspDataset",
-           "taskgrasp_vocab", "TASK1_LABELS", "STAGE2_LABELS", "STAGE2_MODES", "read_task1_results", "stage2_pairs"]
+           "taskgrasp_vocab", "read_taskgrasp_graph", "TASK1_LABELS", "STAGE2_LABELS", "STAGE2_MODES", "read_task1_results", "stage2_pairs"]
 
 #: TaskGrasp label -> meaning; only 1 counts as positive
 LABELS = {1: "True", 0: "Weak True", -1: "Weak False", -2: "False"}
@@ -121,11 +137,41 @@ def object_class(obj: str) -> str:
 
 
 def _check_object(obj: str, where: str) -> None:
-    """DataError naming ``where`` unless ``obj`` is ``<number>_<class>``."""
+    """DataError naming ``where`` unless ``obj`` is ``<number>_<class>`` and one folder name (no path
+    separator, not ``.`` / ``..``: the name is a folder of ``ROOT/scans``, nothing outside it is read)."""
+    if "/" in obj or "\\" in obj or obj in (".", "..") or "\0" in obj:
+        raise DataError(f"{where}: object name {obj!r} is not a folder name under data.root/scans "
+                        "(it holds a path separator or is '.' / '..')")
     try:
         object_class(obj)
     except ValueError as exc:
         raise DataError(f"{where}: {exc}") from None
+
+
+#: tolerance of the rigidity check of a grasp pose (``R^T R = I``, ``det R = +1``, last row ``0 0 0 1``)
+RIGID_ATOL = 1e-3
+
+
+def _load_array(path: Path, what: str) -> np.ndarray:
+    """The real-valued array of a ``.npy`` file; a one-line DataError naming ``path`` otherwise."""
+    try:
+        a = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise DataError(f"{path}: unreadable {what} ({exc})") from None
+    if isinstance(a, np.lib.npyio.NpzFile):
+        names = ", ".join(a.files) or "none"
+        a.close()
+        raise DataError(f"{path}: an .npz archive (arrays {names}), not the .npy array of a {what}")
+    if not isinstance(a, np.ndarray) or a.dtype.kind not in "iuf":
+        raise DataError(f"{path}: expected a numeric {what} array, got dtype {getattr(a, 'dtype', type(a).__name__)}")
+    return a
+
+
+def _is_rigid(g: np.ndarray) -> bool:
+    """Whether a 4x4 matrix is a rigid pose: orthonormal rotation of determinant +1, last row 0 0 0 1."""
+    r = g[:3, :3]
+    return bool(np.allclose(r.T @ r, np.eye(3), atol=RIGID_ATOL) and abs(np.linalg.det(r) - 1.0) <= RIGID_ATOL
+                and np.allclose(g[3], [0.0, 0.0, 0.0, 1.0], atol=RIGID_ATOL))
 
 
 def parse_annotation(line: str, where: str = "") -> tuple[str, int, str, int]:
@@ -178,6 +224,26 @@ def taskgrasp_vocab(root, split: str | None = None, fold: int = 0) -> tuple[list
             tasks.add(task)
             classes.add(object_class(obj))
     return sorted(tasks), sorted(classes)
+
+
+def read_taskgrasp_graph(root, tasks=(), classes=()) -> SemanticGraph | None:
+    """The semantic graph of ``ROOT/knowledge_graph/`` (see the module), or None with one warning
+    when the folder is absent or holds no edge list. A malformed line is a one-line DataError
+    naming ``file:line``; a tab-separated file with no edge at all is a DataError naming it."""
+    folder = Path(root) / "knowledge_graph"
+    files = sorted(p for p in folder.glob("*") if p.is_file() and p.suffix.lower() in EDGE_LIST_SUFFIXES) \
+        if folder.is_dir() else []
+    if not files:
+        other = sorted(p.name for p in folder.glob("*")) if folder.is_dir() else []
+        unread = f" (files there, not read: {', '.join(other[:5])}{' ...' if len(other) > 5 else ''})" if other else ""
+        warnings.warn(f"TaskGrasp: no semantic graph: {folder} holds no '<head>\\t<relation>\\t<tail>' edge list "
+                      f"(*.tsv / *.txt){unread}; the models' graph convolution gets no edges, so held-out tasks and "
+                      "classes have nothing linking them to the seen ones", stacklevel=2)
+        return None
+    graph = read_edge_list(files, tasks, classes)
+    if not len(graph.edges):
+        raise DataError(f"{files[0]}: knowledge-graph edge list(s) with no edge")
+    return graph
 
 
 class TaskGraspDataset:
@@ -236,10 +302,7 @@ class TaskGraspDataset:
         path = self.root / "scans" / obj / "fused_pc_clean.npy"
         if not path.is_file():
             return None
-        try:
-            pc = np.load(path)
-        except (ValueError, OSError) as exc:
-            raise DataError(f"{path}: unreadable point cloud ({exc})") from None
+        pc = _load_array(path, "point cloud")
         if pc.ndim != 2 or pc.shape[1] < 3:
             raise DataError(f"{path}: expected an (N, 6) xyz+rgb array, got shape {pc.shape}")
         xyz = np.asarray(pc[:, :3], np.float64)
@@ -262,14 +325,14 @@ class TaskGraspDataset:
         if not path.is_file():
             self._skip(f"{path}: missing grasp file")
             return None
-        try:
-            g = np.asarray(np.load(path), np.float64)
-        except (ValueError, OSError) as exc:
-            raise DataError(f"{path}: unreadable grasp ({exc})") from None
+        g = np.asarray(_load_array(path, "grasp pose"), np.float64)
         if g.shape != (4, 4):
             raise DataError(f"{path}: expected a 4x4 pose, got shape {g.shape}")
         if not np.isfinite(g).all():
             self._skip(f"{path}: non-finite grasp")
+            return None
+        if not _is_rigid(g):
+            self._skip(f"{path}: non-rigid grasp")
             return None
         g = g.copy()
         g[:3, 3] -= self._centres[obj]

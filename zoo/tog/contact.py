@@ -37,6 +37,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import torch
 
+from zoo.errors import DataError
+
 __all__ = ["available", "torch_only", "cpu_kernels", "run", "grid_knn", "pooled_contacts", "contact_features", "GRID_POINTS_PER_CELL", "CHUNK"]
 
 GRID_POINTS_PER_CELL = 16.0  # mean points per cell of the bounding box's grid (cell side from it)
@@ -166,7 +168,8 @@ def pooled_contacts(pre: np.ndarray, query: np.ndarray, wx: np.ndarray, idx: np.
     affine parameters) and ``linear`` the :class:`torch.nn.Linear` between them. The queries go
     in blocks of :data:`CHUNK`: a kernel writes the block's ``(CHUNK·k, C)`` hidden-layer inputs,
     one ``addmm`` applies the linear layer, a second kernel normalises and max-pools. Returns
-    ``(Q, C_out)`` float32.
+    ``(Q, C_out)`` float32. Non-finite features or queries (from coordinates near float32's
+    range) are a :class:`~zoo.errors.DataError`.
     """
     kern = _kernels()
 
@@ -176,6 +179,13 @@ def pooled_contacts(pre: np.ndarray, query: np.ndarray, wx: np.ndarray, idx: np.
     # centred over the channels: LN1's input (pre − W_x q) and LN2's (the hidden layer's output)
     # then have mean zero, and the kernels compute only the variances
     pre, query, wx = arr(pre), arr(query), arr(wx)
+    bad = ~np.isfinite(pre).all(1)
+    if bad.any() or not np.isfinite(query).all():
+        # the kernels assume finite values (fast math); such features come from coordinates near
+        # float32's range (a cloud with a point at 1e30), which no cloud in metres has
+        raise DataError(f"TOG-v2 contact features: {int(bad.sum())} of {len(pre)} encoded points have non-finite "
+                        f"features{'' if np.isfinite(query).all() else ' and the control points are not finite'} "
+                        "(coordinates near float32's range? clouds are in metres, within 1e6 m of the origin)")
     pre = pre - pre.mean(1, keepdims=True)
     wxt = np.ascontiguousarray((wx - wx.mean(0, keepdims=True)).T)
     idx = np.ascontiguousarray(idx, np.int64)

@@ -6,10 +6,11 @@ group           options                                                         
 (top level)     ``coupling``; encoder ``width``, ``npoints``, ``radii``, ``nsamples``,        both
                 ``head_width``; TOG-v1's ``object_points``, ``grasp_chunk``; TOG-v2's
                 ``knn``, ``contact_width``; task/class embedding ``num_tasks``,
-                ``num_classes``, ``embed_dim``, ``graph``, ``graph_layers``, ``task_blind``;
+                ``num_classes``, ``embed_dim``, ``graph``, ``graph_layers``, ``graph_nodes``,
+                ``task_blind``;
                 input ``num_points``, ``coord_scale``, ``gripper_width``, ``gripper_depth``;
                 ``score_chunk``
-``loss``        ``pos_weight``, ``class_dropout``                                            both
+``loss``        ``pos_weight``, ``class_dropout``, ``graph_dropout``                         both
 ``affordance``  ``weight`` (λ), ``sigma``, ``rep_alpha``                                     TOG-v2
 ``optim``       ``lr``, ``weight_decay`` (AdamW), ``scheduler``, ``min_lr_ratio``            both
 ==============  ===========================================================================  ======
@@ -17,9 +18,14 @@ group           options                                                         
 ``configs/model/tog_v1.yaml`` and ``tog_v2.yaml`` hold the same keys nested the same way
 (``model.affordance.weight``). The flat names of earlier versions (``model.affordance_weight``,
 ``model.lr``) are still accepted and put into their group (:meth:`zoo.hparams.HParams.from_config`).
+
+``graph`` was a boolean before the semantic graph came (true: the task-class graph learnt from the
+training pairs, false: none); a stored or given boolean is read as ``learnt`` / ``none``, so every
+earlier checkpoint loads as the model it was.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -28,7 +34,10 @@ from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH
 from zoo.hparams import HParams, check_positive
 from zoo.optim import check_schedule
 
-__all__ = ["Loss", "Affordance", "Optim", "TOGHParams", "TOGv1HParams", "TOGv2HParams", "check_grouping"]
+__all__ = ["Loss", "Affordance", "Optim", "TOGHParams", "TOGv1HParams", "TOGv2HParams", "check_grouping", "GRAPH_MODES"]
+
+#: ``model.graph``: the dataset's semantic graph, the task-class graph learnt from the training pairs, or none
+GRAPH_MODES = ("data", "learnt", "none")
 
 
 def check_grouping(radii, nsamples, prefix: str = "model") -> None:
@@ -45,14 +54,19 @@ def check_grouping(radii, nsamples, prefix: str = "model") -> None:
 class Loss(HParams):
     """``pos_weight``: weight of the positive grasps in the BCE (1.0: none); ``class_dropout``:
     probability, in training, of replacing a sample's class by "unknown" so that ``score`` works
-    without a class."""
+    without a class; ``graph_dropout`` (``graph=data`` only): probability, in training, of reading a
+    sample's task embedding (and, drawn apart, its class embedding) from the semantic graph without
+    the node's own learnt vector, from its edges alone, as a held-out task's must be read (default
+    0.25: GCNGrasp's node features are fixed word vectors, so the paper has no counterpart)."""
 
     pos_weight: float = 1.0
     class_dropout: float = 0.1
+    graph_dropout: float = 0.25
 
     def check(self, prefix: str) -> None:
         check(self.pos_weight > 0, f"{prefix}.pos_weight", f"must be > 0, got {self.pos_weight}")
         check(0 <= self.class_dropout < 1, f"{prefix}.class_dropout", f"must be in [0, 1), got {self.class_dropout}")
+        check(0 <= self.graph_dropout < 1, f"{prefix}.graph_dropout", f"must be in [0, 1), got {self.graph_dropout}")
 
 
 @dataclass(frozen=True)
@@ -97,8 +111,9 @@ class TOGHParams(HParams):
     num_tasks: int = 64
     num_classes: int = 64
     embed_dim: int = 32
-    graph: bool = False
+    graph: str = "data"
     graph_layers: int = 2
+    graph_nodes: int = 64
     task_blind: bool = False
     num_points: int = 1024
     coord_scale: float = 0.05
@@ -108,8 +123,17 @@ class TOGHParams(HParams):
     loss: Loss = field(default_factory=Loss)
     optim: Optim = field(default_factory=Optim)
 
+    @classmethod
+    def _kwargs(cls, values, prefix, build):
+        # graph was a boolean (true = the learnt task-class graph, false = none): earlier checkpoints
+        # and commands give it so
+        if isinstance(values, Mapping) and isinstance(values.get("graph"), bool):
+            values = {**values, "graph": "learnt" if values["graph"] else "none"}
+        return super()._kwargs(values, prefix, build)
+
     def check(self, prefix: str) -> None:
-        for key in ("num_tasks", "num_classes", "embed_dim", "num_points", "score_chunk"):
+        check(self.graph in GRAPH_MODES, f"{prefix}.graph", f"must be one of {', '.join(GRAPH_MODES)}, got {self.graph!r}")
+        for key in ("num_tasks", "num_classes", "embed_dim", "num_points", "score_chunk", "graph_nodes"):
             val = getattr(self, key)
             check(val >= 1, f"{prefix}.{key}", f"must be an int >= 1, got {val!r}")
         check(self.graph_layers >= 0, f"{prefix}.graph_layers", f"must be an int >= 0, got {self.graph_layers!r}")
@@ -130,7 +154,6 @@ class TOGv1HParams(TOGHParams):
     nsamples: tuple[tuple[int, ...], ...] = ((8, 16), (8, 16))
     head_width: int = 64
     grasp_chunk: int = 512
-    graph: bool = True
 
     def check(self, prefix: str) -> None:
         super().check(prefix)

@@ -4,7 +4,8 @@ A subclass supplies the network: ``forward(batch) -> {"logits": (B, G), ...}``, 
 (the base gives the grasp BCE, labels −1 ignored) and ``score_tensor`` (one cloud, many grasps).
 The base owns everything around it: the task and object-class vocabularies (read from
 ``trainer.datamodule.tasks / .classes`` in ``setup`` and stored in the checkpoint), the
-task/class embeddings with the optional task–class graph convolution, the grouped-mAP metrics
+task/class embeddings with the optional graph convolution (over the dataset's semantic graph or the
+learnt task–class graph), the grouped-mAP metrics
 (instance, class and task mAP as in Murali et al., 2020), AdamW with a cosine schedule, and the
 public ``score(points, task, grasps)`` / ``affordance(points, task)``.
 
@@ -15,6 +16,7 @@ Batches follow the TOG contract of ``datamodules/tog/`` (``points`` ``B×N×3``,
 from __future__ import annotations
 
 import dataclasses
+import warnings
 import zlib
 from typing import Any, ClassVar
 
@@ -24,6 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from datamodules.tog.graph import SemanticGraph
 from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points
 from zoo.metrics.affordance import AffordanceQuality
@@ -60,42 +63,120 @@ def instance_group_id(instance_id: str) -> int:
 
 
 class TaskClassEmbedding(nn.Module):
-    """Task and object-class embeddings, optionally refined by a graph convolution over a
-    task–class graph (the knowledge-graph idea of GCNGrasp, Murali et al., 2020, without the
-    external ConceptNet/WordNet graph: the edges are learnt from the data).
+    """Task and object-class embeddings, optionally refined by a graph convolution (GCNGrasp's
+    knowledge-graph step, Murali et al., 2020). ``graph`` is one of:
 
-    Nodes are the ``num_tasks`` task rows and the ``num_classes`` class rows of the tables; a
-    task and a class are joined when a training sample of that pair has a positive grasp (the
-    ``edges`` buffer, filled by :meth:`observe`, saved in the state dict). With ``graph`` on,
-    ``graph_layers`` residual GCN layers ``H ← H + ReLU(Â H W)`` (Kipf & Welling, 2017;
-    ``Â = D^{-1/2} (A + I) D^{-1/2}``) run over all nodes before the lookup.
+    ``data``: the dataset's semantic graph (:class:`~datamodules.tog.graph.SemanticGraph`, given
+        by :meth:`set_graph`: tasks, classes and the concepts relating them, e.g. part kinds and
+        super-classes). Its task and class nodes are the rows of the task and class tables (matched
+        by name to the model's vocabulary); its other nodes get rows of a table of their own
+        (``graph_nodes`` of them). A task or class never seen in training (:meth:`observe`; the
+        ``seen_tasks`` / ``seen_classes`` buffers) enters the graph convolution with a zero vector
+        of its own, so that it is read from its edges alone and not from an untrained vector; in
+        training, ``graph_dropout`` of the samples read theirs that way too (:meth:`forward`).
+        Without a graph (none given yet) the nodes have no edge.
+    ``learnt``: the task-class graph learnt from the data, the only graph before the semantic one:
+        a task and a class are joined when a training sample of that pair has a positive grasp
+        (the ``edges`` buffer, filled by :meth:`observe`); a held-out task has no edge.
+    ``none``: no graph convolution (the tables as they are).
+
+    With a graph, ``graph_layers`` residual GCN layers ``H <- H + ReLU(Â H W)`` (Kipf & Welling,
+    2017; ``Â = D^{-1/2} (A + I) D^{-1/2}``, ``A`` the symmetric adjacency) run over all nodes
+    before the lookup.
 
     ``task_blind`` replaces the task embedding by zeros (the task-blind baseline: the model then
     scores grasps from geometry and class alone). Class id −1 stands for an unknown class and
     gets a learnt vector of its own (used by ``score`` without a class, and by class dropout).
+    ``graph`` given as a boolean (checkpoints of earlier versions) means ``learnt`` / ``none``.
     """
 
-    def __init__(self, num_tasks: int, num_classes: int, dim: int, graph: bool = False, graph_layers: int = 2,
-                 task_blind: bool = False):
+    def __init__(self, num_tasks: int, num_classes: int, dim: int, graph: str | bool = "none", graph_layers: int = 2,
+                 task_blind: bool = False, graph_nodes: int = 64):
         super().__init__()
-        self.num_tasks, self.num_classes, self.graph, self.task_blind = num_tasks, num_classes, graph, task_blind
+        if isinstance(graph, bool):
+            graph = "learnt" if graph else "none"
+        check(graph in ("data", "learnt", "none"), "model.graph", f"must be one of data, learnt, none, got {graph!r}")
+        self.num_tasks, self.num_classes, self.mode, self.task_blind = num_tasks, num_classes, graph, task_blind
+        self.graph = graph != "none"
         self.tasks = nn.Embedding(num_tasks, dim)
         self.classes = nn.Embedding(num_classes, dim)
         self.unknown_class = nn.Parameter(torch.zeros(dim))
         nn.init.normal_(self.tasks.weight, std=0.5)
         nn.init.normal_(self.classes.weight, std=0.5)
-        self.layers = nn.ModuleList(nn.Linear(dim, dim) for _ in range(graph_layers if graph else 0))
+        self.layers = nn.ModuleList(nn.Linear(dim, dim) for _ in range(graph_layers if self.graph else 0))
         self.register_buffer("edges", torch.zeros(num_tasks, num_classes))
+        self.graph_nodes = int(graph_nodes) if graph == "data" else 0
+        self.node_names: list[tuple[str, str]] = []
+        if graph == "data":
+            self.concepts = nn.Embedding(self.graph_nodes, dim)
+            nn.init.normal_(self.concepts.weight, std=0.5)
+            self.register_buffer("seen_tasks", torch.zeros(num_tasks))
+            self.register_buffer("seen_classes", torch.zeros(num_classes))
+            n = num_tasks + num_classes + self.graph_nodes
+            self.register_buffer("adjacency", torch.eye(n), persistent=False)
 
     @torch.no_grad()
     def observe(self, task: torch.Tensor, object_class: torch.Tensor, positive: torch.Tensor) -> None:
-        """Add the edges (task, class) of the samples with ``positive`` true (all ``(B,)``)."""
+        """Training samples ``(B,)``: with ``learnt``, add the edges (task, class) of those with
+        ``positive`` true; with ``data``, mark their tasks and classes as seen."""
+        if self.mode == "data":
+            t, c = task[(task >= 0) & (task < self.num_tasks)], object_class[(object_class >= 0) & (object_class < self.num_classes)]
+            self.seen_tasks[t] = 1.0
+            self.seen_classes[c] = 1.0
+            return
         t, c = task[positive], object_class[positive]
         keep = (c >= 0) & (c < self.num_classes) & (t >= 0) & (t < self.num_tasks)
         self.edges[t[keep], c[keep]] = 1.0
 
-    def node_features(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """The (graph-refined) task and class tables ``(num_tasks, dim)``, ``(num_classes, dim)``."""
+    @torch.no_grad()
+    def set_graph(self, graph, tasks: list[str], classes: list[str]) -> None:
+        """Use ``graph`` (a :class:`~datamodules.tog.graph.SemanticGraph`; None: no edges) over the
+        vocabulary ``tasks`` / ``classes`` (``graph=data`` only). Its task and class nodes named in the
+        vocabulary are those tables' rows; every other node (a concept, or a task or class the
+        vocabulary does not know) takes the next row of the concept table."""
+        if self.mode != "data":
+            raise ValueError(f"set_graph needs graph=data, this embedding has graph={self.mode}")
+        nt, nc = self.num_tasks, self.num_classes
+        n = nt + nc + self.graph_nodes
+        a = torch.zeros(n, n)
+        names: list[tuple[str, str]] = []
+        if graph is not None:
+            rows, extra = [], 0
+            task_id, class_id = {t: i for i, t in enumerate(tasks)}, {c: i for i, c in enumerate(classes)}
+            for kind, name in zip(graph.kinds, graph.nodes):
+                if kind == "task" and name in task_id:
+                    rows.append(task_id[name])
+                elif kind == "class" and name in class_id:
+                    rows.append(nt + class_id[name])
+                else:
+                    rows.append(nt + nc + extra)
+                    names.append((kind, name))
+                    extra += 1
+            if extra > self.graph_nodes:
+                raise ConfigError("model.graph_nodes", f"the semantic graph has {extra} nodes besides the vocabulary's tasks "
+                                                       f"and classes but the concept table holds {self.graph_nodes}; raise model.graph_nodes")
+            e = torch.as_tensor(np.asarray(graph.edges, np.int64).reshape(-1, 2))
+            if len(e):
+                r = torch.as_tensor(rows, dtype=torch.long)
+                i, j = r[e[:, 0]], r[e[:, 1]]
+                a[i, j] = 1.0
+                a[j, i] = 1.0
+        a.fill_diagonal_(1.0)
+        dinv = a.sum(1).rsqrt()
+        self.adjacency = (dinv[:, None] * a * dinv[None, :]).to(self.adjacency)
+        self.node_names = names
+
+    def node_features(self, own: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+        """The (graph-refined) task and class tables ``(num_tasks, dim)``, ``(num_classes, dim)``.
+
+        ``own=False`` (``graph=data``): every task and class node enters with a zero vector, so each is
+        read from its edges alone."""
+        if self.mode == "data":
+            keep = torch.cat([self.seen_tasks, self.seen_classes]) * float(own)
+            h = torch.cat([torch.cat([self.tasks.weight, self.classes.weight], 0) * keep[:, None], self.concepts.weight], 0)
+            for layer in self.layers:
+                h = h + F.relu(self.adjacency @ layer(h))
+            return h[: self.num_tasks], h[self.num_tasks: self.num_tasks + self.num_classes]
         h = torch.cat([self.tasks.weight, self.classes.weight], 0)
         if self.layers:
             nt = self.num_tasks
@@ -109,12 +190,25 @@ class TaskClassEmbedding(nn.Module):
                 h = h + F.relu(a @ layer(h))
         return h[: self.num_tasks], h[self.num_tasks:]
 
-    def forward(self, task: torch.Tensor, object_class: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Ids ``(B,)`` -> ``(task embedding, class embedding)``, each ``(B, dim)``."""
+    def forward(self, task: torch.Tensor, object_class: torch.Tensor, graph_dropout: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """Ids ``(B,)`` -> ``(task embedding, class embedding)``, each ``(B, dim)``. With ``graph=data``
+        and ``graph_dropout`` > 0, that share of the samples' tasks (and, drawn apart, of their classes)
+        is read from the graph with no vector of its own (:meth:`node_features` ``own=False``)."""
         tt, ct = self.node_features()
-        te = torch.zeros_like(tt[task.clamp_min(0)]) if self.task_blind else tt[task]
+        te = tt[task]
+        cidx = object_class.clamp_min(0)
+        ce = ct[cidx]
+        if self.mode == "data" and graph_dropout > 0:
+            td, cd = self.node_features(own=False)
+            b = len(task)
+            mt = torch.rand(b, device=task.device) < graph_dropout
+            mc = torch.rand(b, device=task.device) < graph_dropout
+            te = torch.where(mt[:, None], td[task], te)
+            ce = torch.where(mc[:, None], cd[cidx], ce)
+        if self.task_blind:
+            te = torch.zeros_like(te)
         known = object_class >= 0
-        ce = torch.where(known[:, None], ct[object_class.clamp_min(0)], self.unknown_class.expand(len(object_class), -1))
+        ce = torch.where(known[:, None], ce, self.unknown_class.expand(len(object_class), -1))
         return te, ce
 
 
@@ -135,8 +229,18 @@ class TOGModule(L.LightningModule):
             TaskGrasp's 56 tasks fit, its 75 classes need ``num_classes`` >= 75; the synthetic
             vocabulary is far smaller). Checked against the DataModule's vocabulary in ``setup``.
         embed_dim: width of the task and class embeddings.
-        graph, graph_layers: graph convolution over the task–class graph
-            (:class:`TaskClassEmbedding`).
+        graph: the graph the task and class embeddings are refined over (:class:`TaskClassEmbedding`):
+            ``data`` (default), the dataset's semantic graph (the DataModule's ``graph``, kept in the
+            checkpoint; GCNGrasp's knowledge graph), ``learnt`` (the task–class graph of the
+            training pairs: what ``graph: true`` meant before, and what such checkpoints load as) or
+            ``none`` (``graph: false``). ``data`` is the default because it is the only one that
+            links a held-out task or class to the seen ones (the learnt graph gives a held-out
+            task no edge), it costs a GCN over a few dozen nodes per step, and with a dataset
+            that has no graph it is a graph with no edges (one warning).
+        graph_layers: GCN layers (2); graph_nodes: rows of the table of the graph's other nodes
+            (part kinds, super-classes, concepts; 64, checked when the graph is set).
+        loss.graph_dropout: share of training samples whose task / class is read from its graph
+            edges alone (``graph=data``; 0.25).
         task_blind: zero the task embedding (the task-blind baseline).
         loss.class_dropout: probability, in training, of replacing a sample's class by "unknown"
             so that ``score`` works without a class (default 0.1).
@@ -176,7 +280,8 @@ class TOGModule(L.LightningModule):
         self.classes: list[str] = []
         self.num_points = hp.num_points
         self.embed = TaskClassEmbedding(hp.num_tasks, hp.num_classes, hp.embed_dim, graph=hp.graph,
-                                        graph_layers=hp.graph_layers, task_blind=hp.task_blind)
+                                        graph_layers=hp.graph_layers, task_blind=hp.task_blind, graph_nodes=hp.graph_nodes)
+        self.graph: SemanticGraph | None = None
         self.maps = nn.ModuleDict({f"{stage}_{g}{f}": GroupedMAP() for stage in ("val", "test") for g in MAP_GROUPS
                                    for f in ("", "_stage2")})
         self._stage2_seen: set[str] = set()
@@ -198,7 +303,7 @@ class TOGModule(L.LightningModule):
         if self.training and p > 0:
             object_class = torch.where(torch.rand(object_class.shape, device=object_class.device) < p,
                                        torch.full_like(object_class, -1), object_class)
-        return self.embed(task, object_class)
+        return self.embed(task, object_class, graph_dropout=self.hp.loss.graph_dropout if self.training else 0.0)
 
     # -- loss -----------------------------------------------------------------------------------
     def grasp_loss(self, logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -222,6 +327,24 @@ class TOGModule(L.LightningModule):
         self._set_vocab(tasks, classes, source="the DataModule")
         if isinstance(getattr(dm, "num_points", None), int):
             self.num_points = dm.num_points
+        if self.hp.graph == "data":
+            graph = getattr(dm, "graph", None)
+            if graph is None and self.graph is None:
+                warnings.warn("model.graph=data but the DataModule gives no semantic graph (data.graph=none, or a dataset "
+                              "without one): the graph convolution runs with no edges, so held-out tasks and classes "
+                              "have nothing linking them to the seen ones", stacklevel=2)
+            if graph is not None:
+                self.set_graph(graph)
+
+    def set_graph(self, graph: SemanticGraph | None, tasks: list[str] | None = None, classes: list[str] | None = None) -> None:
+        """Run the graph convolution over ``graph`` (``model.graph=data``; None: no edges), over the
+        model's vocabulary (or ``tasks`` / ``classes``, which then become it). Stored in checkpoints."""
+        if tasks is not None or classes is not None:
+            self._set_vocab(list(tasks or []), list(classes or []), source="set_graph")
+        if self.hp.graph != "data":
+            raise ConfigError("model.graph", f"is {self.hp.graph!r}: a semantic graph is used with model.graph=data only")
+        self.embed.set_graph(graph, self.tasks, self.classes)
+        self.graph = graph
 
     def _set_vocab(self, tasks: list[str], classes: list[str], source: str) -> None:
         hp = self.hp
@@ -239,11 +362,15 @@ class TOGModule(L.LightningModule):
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         checkpoint["zoo_model"] = self.zoo_name
         checkpoint["tog_vocab"] = {"tasks": list(self.tasks), "classes": list(self.classes), "num_points": int(self.num_points)}
+        if self.graph is not None:
+            checkpoint["tog_graph"] = self.graph.as_dict()
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         vocab = checkpoint.get("tog_vocab") or {}
         self._set_vocab(list(vocab.get("tasks", [])), list(vocab.get("classes", [])), source="the checkpoint")
         self.num_points = int(vocab.get("num_points", self.num_points))
+        if checkpoint.get("tog_graph") and self.hp.graph == "data":
+            self.set_graph(SemanticGraph.from_dict(checkpoint["tog_graph"]))
 
     def _shared_step(self, batch: dict, stage: str) -> tuple[dict, dict]:
         outputs = self(batch)
@@ -261,7 +388,7 @@ class TOGModule(L.LightningModule):
         self(batch)
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
-        if self.hp.graph:
+        if self.hp.graph != "none":
             self.embed.observe(batch["task"], batch["object_class"], (batch["labels"] == 1).any(1))
         _, losses = self._shared_step(batch, "train")
         return losses["loss"]

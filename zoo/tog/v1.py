@@ -4,14 +4,14 @@
 Per grasp, the gripper's six control points are appended to the object cloud with an indicator
 feature (1 = gripper, 0 = object), and the combined cloud is encoded by PointNet++ (multi-scale
 SA1 → SA2 → global SA3). The grasp feature is concatenated with the task and class embeddings
-(optionally refined by a graph convolution over the task–class graph, ``graph``; GCNGrasp's
-knowledge-graph step with a graph learnt from the data) and an MLP gives the logit. The object
+(refined by a graph convolution, ``graph``: by default over the dataset's semantic graph of tasks,
+classes and the concepts relating them, GCNGrasp's knowledge-graph step) and an MLP gives the logit. The object
 cloud is first reduced to ``object_points`` by farthest point sampling — once per view, not
 learnt — and the control points are always SA1 centres (FPS starts from them). Every grasp is
 a separate encoder pass, so the cost grows linearly with the number of grasps (benchmarks/
 tog_scaling.py); grasps labelled −1 are not encoded at all.
 
-Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables): 53,473.
+Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables, ``graph=data``): 55,521.
 """
 from __future__ import annotations
 
@@ -39,7 +39,9 @@ class TOGv1(TOGModule):
             smaller cloud, radii ``[[0.03, 0.06], [0.06, 0.12]]``, ``[[16, 32], [16, 32]]``).
         head_width: hidden width of the score MLP (default 64).
         grasp_chunk: grasps encoded per pass (memory only; default 512).
-        graph: graph convolution over the task–class graph (default on, as in GCNGrasp).
+        graph: ``data`` (default: the dataset's semantic graph, as GCNGrasp's knowledge graph),
+            ``learnt`` (the task–class graph of the training pairs: earlier checkpoints'
+            ``graph: true``) or ``none`` (:class:`~zoo.tog.module.TaskClassEmbedding`).
         and the options of :class:`~zoo.tog.module.TOGModule` (``loss``, ``optim``, embeddings).
     """
 

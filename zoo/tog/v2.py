@@ -28,7 +28,7 @@ Loss: grasp BCE (labels −1 ignored) + ``affordance_weight`` (λ) · affordance
 Gaussian target (σ = ``affordance_sigma``) around the :func:`representative_point` of each sample
 that has a positive grasp. λ = 0 leaves the affordance head out of the loss (and its gradients).
 
-Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables): 129,314.
+Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables, ``graph=data``): 133,474.
 """
 from __future__ import annotations
 
@@ -118,7 +118,9 @@ class TOGv2(TOGModule):
         affordance.sigma: σ (metres) of the Gaussian affordance target (default 0.03: about the
             fingers' contact area).
         affordance.rep_alpha: α of :func:`representative_point` (default 0.5).
-        graph: graph convolution over the task–class graph (default off for v2).
+        graph: ``data`` (default), ``learnt`` or ``none``, as TOG-v1
+            (:class:`~zoo.tog.module.TaskClassEmbedding`; earlier TOG-v2 checkpoints, ``graph:
+            false``, load as ``none``).
         and the options of :class:`~zoo.tog.module.TOGModule` (``loss``, ``optim``, embeddings).
     """
 
