@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	@# a venv made before the 3d extra moved to open3d-cpu: drop the full build first (both own open3d/)
 	@if [ "$$(uname -sm)" = "Linux x86_64" ] && $(PY) -m pip show -q open3d >/dev/null 2>&1 \
 	    && ! $(PY) -m pip show -q open3d-cpu >/dev/null 2>&1; then $(PY) -m pip uninstall -y -q open3d; fi
-	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,sim,export,3d]"
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,sim,export,3d,wandb]"
 	@touch $(STAMP)
 
 venv: $(STAMP)

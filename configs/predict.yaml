@@ -4,6 +4,8 @@ ckpt: ???
 input: ???
 rgb: null        # optional RGB image for rgb / rgbd models (single-file mode only)
 n: 5             # grasps to return, best first
+max_megapixels: 100  # larger input images (width x height, read from the file's header) are refused before decoding
+vis: grasps      # single file: grasps (the overlay) | maps (the overlay beside the quality, angle and width maps, colour bars)
 output: null     # single file: overlay PNG (default <input stem>_grasps.png next to the input);
                  # streaming: .jsonl file (default grasps.jsonl in the input directory)
 device: cpu

@@ -125,7 +125,7 @@ def test_camera_file_and_frame_reading(tmp_path):
     assert (depth[:40, :60] == 0).all()                                   # holes stay 0
     assert abs(float(np.median(depth[depth > 0])) - TABLE) < 1e-6
     assert rgb[int(CAM["cy"] - 0.03 / 0.66 * CAM["fy"]), int(CAM["cx"] + 0.04 / 0.66 * CAM["fx"]), 0] > 150   # red box (RGB)
-    scaled = camera_from_dict({**CAM, "depth_scale": 0.0001}, "cam")
+    scaled = camera_from_dict({**CAM, "depth_scale": 0.0001, "depth_range": [0.05, 1]}, "cam")   # 0.07 m: below the default range
     assert abs(float(np.median(read_frame(depth_png, scaled)[0])) - TABLE / 10) < 1e-6
     (tmp_path / "bad.json").write_text(json.dumps({"fx": 600, "fy": 600, "cx": 320}))
     with pytest.raises(DataError, match=r"bad.json: missing cy"):

@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
-__all__ = ["scatter", "curves", "bars", "matrix"]
+__all__ = ["scatter", "curves", "bars", "matrix", "grasp_maps"]
 
 SIZE = (6.4, 4.2)       # inches at DPI
 DPI = 100
@@ -174,3 +174,45 @@ def matrix(path, values, row_labels: Sequence[str], col_labels: Sequence[str], t
     if title:
         ax.set_title(title)
     return _save(fig, path)
+
+
+def grasp_maps(path, overlay_rgb, maps: Mapping[str, "object"], grasps=None, title: str = "") -> Path:
+    """The grasps (``overlay_rgb``: an ``(H, W, 3)`` RGB picture of them) beside the maps they were
+    decoded from (``maps``: ``quality``, ``angle`` in radians, ``width`` in pixels, ``(H, W)`` each),
+    each map coloured on its own data range with a colour bar; the grasp centres (``grasps`` rows
+    ``(cx, cy, ...)``) are marked on the maps."""
+    import numpy as np
+
+    from matplotlib.figure import Figure
+
+    shown = [("quality", "quality (score of a grasp centred here)", "viridis"), ("angle", "angle (degrees)", "twilight"),
+             ("width", "width (pixels)", "magma")]
+    shown = [s for s in shown if s[0] in maps]
+    fig = Figure(figsize=(4.0 * (1 + len(shown)), 4.2), dpi=DPI, layout="constrained")
+    axes = fig.subplots(1, 1 + len(shown), squeeze=False)[0]
+    axes[0].imshow(overlay_rgb)
+    axes[0].set_title("grasps (best first)")
+    g = np.zeros((0, 2)) if grasps is None or not np.size(grasps) else np.asarray(grasps, np.float64).reshape(len(grasps), -1)
+    for ax, (key, label, cmap) in zip(axes[1:], shown):
+        m = np.asarray(maps[key], np.float64)
+        if key == "angle":
+            m = np.degrees(m)
+        finite = m[np.isfinite(m)]
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        if key == "angle":
+            lo, hi = -90.0, 90.0             # the angle wraps: its full range, so one colour is one direction
+        image = ax.imshow(m, cmap=cmap, vmin=lo, vmax=hi if hi > lo else lo + 1e-6)
+        bar = fig.colorbar(image, ax=ax, shrink=0.8)
+        bar.set_label(f"{lo:.3g} .. {hi:.3g}")
+        ax.set_title(label)
+        if len(g):
+            ax.scatter(g[:, 0], g[:, 1], s=30, facecolors="none", edgecolors="red", linewidths=1.2)
+    for ax in axes:
+        ax.set_xticks([])
+        ax.set_yticks([])
+    if title:
+        fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    return path

@@ -43,6 +43,20 @@ def draw_grasps(image: np.ndarray, grasps: np.ndarray, thickness: int = 2) -> np
     return img
 
 
+def _colour_bar(height: int, lo: float, hi: float, label: str, width: int = 78) -> np.ndarray:
+    """A vertical JET colour bar (``hi`` red at the top, ``lo`` blue at the bottom) with both values
+    written beside it and ``label`` above, as a BGR panel ``(height, width, 3)``."""
+    panel = np.full((height, width, 3), 255, np.uint8)
+    top, bottom = 26, height - 26
+    ramp = np.linspace(255, 0, bottom - top).astype(np.uint8).reshape(-1, 1)
+    panel[top:bottom, 8:22] = cv2.applyColorMap(ramp, cv2.COLORMAP_JET)[:, :1]
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    cv2.putText(panel, label, (4, 14), font, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
+    for value, y in ((hi, top + 5), (lo, bottom)):
+        cv2.putText(panel, f"{value:.3g}", (26, y), font, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
+    return panel
+
+
 def draw_view_plan(points: np.ndarray, affordance: np.ndarray, target=None, target_points: np.ndarray | None = None,
                    cameras: np.ndarray | None = None, chosen=None, obstacles: np.ndarray | None = None,
                    camera_losses: np.ndarray | None = None, size: int = 320, title: str = "") -> np.ndarray:
@@ -50,14 +64,19 @@ def draw_view_plan(points: np.ndarray, affordance: np.ndarray, target=None, targ
     view (x right, y up) of everything with the candidate cameras, then close-ups of the object
     from the top (x, y) and the side (x, z).
 
-    Points are coloured by ``affordance`` (JET: blue 0 -> red 1), ``obstacles`` grey, the
+    Points are coloured by ``affordance`` on its own range (JET: blue at the lowest value -> red at
+    the highest; a trained model's field often spans a few hundredths) and a colour bar at the right
+    states that range; ``obstacles`` grey, the
     ``target_points`` (the chosen cluster) ringed in white, the ``target`` a magenta cross;
     candidate ``cameras (C, 3)`` are small dots (shaded by ``camera_losses``, darker = lower
     loss, when given) and the ``chosen`` camera position a green disc with its line of sight
     (in the close-ups the line leaves the panel towards the camera).
     """
     pts = np.asarray(points, np.float64).reshape(-1, 3)
-    aff = np.clip(np.asarray(affordance, np.float64).reshape(-1), 0, 1)
+    aff = np.asarray(affordance, np.float64).reshape(-1)
+    finite = aff[np.isfinite(aff)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    aff = np.clip((np.nan_to_num(aff, nan=lo) - lo) / max(hi - lo, 1e-12), 0, 1)
     obs = None if obstacles is None or not len(obstacles) else np.asarray(obstacles, np.float64).reshape(-1, 3)
     cams = None if cameras is None or not len(cameras) else np.asarray(cameras, np.float64).reshape(-1, 3)
     ch = None if chosen is None else np.asarray(chosen, np.float64).reshape(1, 3)
@@ -110,7 +129,7 @@ def draw_view_plan(points: np.ndarray, affordance: np.ndarray, target=None, targ
     panels = [panel((0, 1), everything, "top (x, y): scene and cameras", True),
               panel((0, 1), close, "top (x, y): object", False), panel((0, 2), close, "side (x, z): object", False)]
     sep = np.zeros((size, 2, 3), np.uint8)
-    out = np.concatenate([panels[0], sep, panels[1], sep, panels[2]], 1)
+    out = np.concatenate([panels[0], sep, panels[1], sep, panels[2], sep, _colour_bar(size, lo, hi, "affordance")], 1)
     if title:
         bar = np.full((22, out.shape[1], 3), 255, np.uint8)
         cv2.putText(bar, title, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)

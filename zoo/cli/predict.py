@@ -28,6 +28,7 @@ def run(argv: list[str]) -> int:
         key = re.search(r"full_key: (\S+)", str(exc))
         raise ConfigError(key.group(1) if key else "predict", "is required (zoo predict ckpt=PATH input=FILE)") from None
     _positive_int(cfg, "n")
+    _max_pixels(cfg)
     if cfg.get("camera"):          # a camera frame: metric grasps (zoo.interop.camera)
         return predict_camera(cfg)
     import glob as globlib
@@ -47,10 +48,15 @@ def run(argv: list[str]) -> int:
 
     out = Path(cfg.output) if cfg.get("output") else Path(inp).with_name(Path(inp).stem + "_grasps.png")
     check_output_path(out, "output", IMAGE_SUFFIXES)       # before the checkpoint is loaded
+    vis = str(cfg.get("vis") or "grasps")
+    if vis not in ("grasps", "maps"):
+        raise ConfigError("vis", f"must be grasps (the overlay) or maps (the overlay beside the quality, angle and "
+                                 f"width maps), got {vis!r}")
     model = load_checkpoint(ckpt, "planar", "predict", cfg.device)
     model.fast_inference = bool(cfg.get("fast", True))
-    depth = read_depth_image(inp) if getattr(model.hparams, "input_mode", "depth") != "rgb" else None
-    rgb = read_rgb_image(cfg.rgb) if cfg.get("rgb") else None
+    limit = _max_pixels(cfg)
+    depth = read_depth_image(inp, limit) if getattr(model.hparams, "input_mode", "depth") != "rgb" else None
+    rgb = read_rgb_image(cfg.rgb, limit) if cfg.get("rgb") and not _rgb_ignored(model, cfg) else None
     image = depth if depth is not None else rgb
     small = small_image_warning(model, [(Path(str(inp)), image.shape[:2])])
     if small:
@@ -58,15 +64,25 @@ def run(argv: list[str]) -> int:
     grasps = model.predict_grasps(depth, rgb=rgb, n=int(cfg.n))
     out.parent.mkdir(parents=True, exist_ok=True)
     background = depth if depth is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-    if not cv2.imwrite(str(out), draw_grasps(background, grasps)) or not out.is_file():
+    overlay = draw_grasps(background, grasps)
+    if vis == "maps":
+        from zoo.charts import grasp_maps
+
+        grasp_maps(out, cv2.cvtColor(overlay, cv2.COLOR_BGR2RGB), model.predict_maps(depth, rgb=rgb), grasps,
+                   title=f"{Path(str(inp)).name}: {Path(str(ckpt)).name}")
+    elif not cv2.imwrite(str(out), overlay) or not out.is_file():
         raise ConfigError("output", f"could not write the overlay {out}")
     keys = ("cx", "cy", "angle", "width", "jaw", "quality")
     result = {"input": str(inp), "ckpt": str(ckpt), "overlay": str(out),
-              "grasps": [dict(zip(keys, map(float, np.round(row, 5)))) for row in grasps]}
+              "grasps": [dict(zip(keys, map(float, np.round(row, 5)))) for row in grasps],
+              "quality": QUALITY_NOTE}
     print(json.dumps(result, indent=2))
     return 0
 
 
+#: what a grasp's ``quality`` is, said in every single-image result
+QUALITY_NOTE = ("the smoothed quality map at the grasp centre: the network's regression of its training target (1 on a "
+                "grasp's centre line, 0 off it), unclipped - a ranking score that may exceed 1, not a probability")
 DEPTH_SUFFIXES = (".tiff", ".tif", ".png", ".npy", ".exr")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")    # what the overlay can be written as
 
@@ -80,6 +96,24 @@ def _positive_int(cfg, key: str) -> int:
     if int(value) < 1:
         raise ConfigError(key, f"must be >= 1, got {value}")
     return int(value)
+
+
+def _rgb_ignored(model, cfg) -> bool:
+    """Whether ``rgb=`` is given to a depth-only model: then it is not read, and a warning says so."""
+    mode = getattr(model.hparams, "input_mode", "depth")
+    if mode != "depth" or not cfg.get("rgb"):
+        return False
+    print(f"zoo predict: warning: rgb={cfg.rgb} is ignored: the checkpoint's model reads depth only "
+          "(input_mode='depth'); its grasps come from the depth image alone", file=sys.stderr)
+    return True
+
+
+def _max_pixels(cfg) -> int:
+    """``max_megapixels`` (the largest input image decoded) as a pixel count, or ``ConfigError``."""
+    value = cfg.get("max_megapixels", 100)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or value == float("inf"):
+        raise ConfigError("max_megapixels", f"must be a number > 0 (megapixels of the largest input image), got {value!r}")
+    return int(value * 1_000_000)
 
 
 def min_input_side(model) -> int:
@@ -135,6 +169,7 @@ def _predict_stream(cfg) -> int:
         raise ConfigError("rgb", "streaming mode (input=DIR or a glob) reads depth images only; predict RGB "
                                  "models one file at a time")
     batch_size = _positive_int(cfg, "batch_size")
+    limit = _max_pixels(cfg)
     files, default_out = _stream_inputs(str(cfg.input))
     out = Path(cfg.output) if cfg.get("output") else default_out
     check_output_path(out, "output", (".jsonl",))          # JSON lines; checked before the checkpoint is loaded
@@ -176,7 +211,7 @@ def _predict_stream(cfg) -> int:
             batch = []
             for p in files[start:start + batch_size]:
                 try:
-                    batch.append((p, read_depth_image(p)))
+                    batch.append((p, read_depth_image(p, limit)))
                 except (DataError, OSError, ValueError) as exc:
                     skipped.append((str(p), str(exc)))
             small.extend((p, d.shape[:2]) for p, d in batch)
@@ -206,7 +241,10 @@ def predict_camera(cfg) -> int:
     from zoo.errors import ConfigError
     from zoo.viz import draw_grasps
 
-    camera = load_camera(cfg.camera)
+    try:
+        camera = load_camera(cfg.camera)
+    except DataError as exc:            # not there, not a camera file: name the option
+        raise ConfigError("camera", str(exc)) from None
     out = Path(cfg.output) if cfg.get("output") else Path(cfg.input).with_name(Path(cfg.input).stem + "_grasps.png")
     check_output_path(out, "output", IMAGE_SUFFIXES)       # before the checkpoint is loaded
     model = load_checkpoint(cfg.ckpt, "planar", "predict", device=cfg.device)
@@ -214,7 +252,8 @@ def predict_camera(cfg) -> int:
     mode = getattr(model.hparams, "input_mode", "depth")
     if mode != "depth" and not cfg.get("rgb"):
         raise ConfigError("rgb", f"the checkpoint's model reads input_mode={mode!r}: give rgb=COLOUR_IMAGE")
-    depth, rgb = read_frame(cfg.input, camera, cfg.get("rgb"))
+    rgb_path = None if _rgb_ignored(model, cfg) else cfg.get("rgb")
+    depth, rgb = read_frame(cfg.input, camera, rgb_path, max_pixels=_max_pixels(cfg))
     pixel_size = cfg.get("pixel_size")
     if pixel_size is not None and not float(pixel_size) > 0:
         raise ConfigError("pixel_size", f"must be > 0 metres per pixel, got {pixel_size}")

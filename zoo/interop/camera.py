@@ -9,6 +9,7 @@ its depth image (as RealSense's ``align`` and Kinect's registration produce)::
     cx: 319.5            # principal point, pixels (pixel centres at integer coordinates)
     cy: 239.5
     depth_scale: 0.001   # metres per unit of an integer depth image (RealSense, Kinect: mm)
+    depth_range: [0.1, 10.0]   # optional: plausible working distances, metres (default DEPTH_RANGE)
     pose:                # optional: camera-to-robot transform, 4x4 row-major (camera -> robot base)
       - [1, 0, 0, 0.5]
       - [0, -1, 0, 0.0]
@@ -24,6 +25,12 @@ metres with the original intrinsics: the grasp centre back-projected at its dept
 and finger size in metres, and a 6-DoF gripper pose (:func:`zoo.geometry.poses.grasp_pose`:
 ``+x`` closing, ``+z`` approach along the viewing ray direction of the optical axis) in the
 camera frame, and in the robot frame when the camera file gives ``pose``.
+
+Frames are checked at the door (:func:`read_frame`): an 8-bit depth image is refused (a camera
+writes depth in 16 bits; 8 bits are a picture of depth, whose 255 steps span 0.255 m in
+millimetres), and so is a frame whose median valid depth (after ``depth_scale``) lies outside
+``depth_range`` (default :data:`DEPTH_RANGE`), which is what a wrong ``depth_scale`` gives; the
+message names the file, the key and the distance it implies.
 """
 from __future__ import annotations
 
@@ -35,12 +42,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from datamodules.images import check_image_size, image_size, read_npy
 from zoo.errors import DataError
 from zoo.geometry.poses import grasp_pose
 from zoo.imaging import inpaint_depth
 from zoo.planar.decode import grasps_to_metric
 
-__all__ = ["CameraInfo", "load_camera", "read_frame", "predict_frame", "frame_scale"]
+__all__ = ["CameraInfo", "DEPTH_RANGE", "load_camera", "read_frame", "predict_frame", "frame_scale"]
+
+#: the default plausible working distances of a depth camera, metres (``depth_range`` in a camera file)
+DEPTH_RANGE = (0.1, 10.0)
 
 
 @dataclass
@@ -55,10 +66,11 @@ class CameraInfo:
     depth_scale: float = 0.001
     pose: np.ndarray | None = None
     source: str = ""
+    depth_range: tuple[float, float] = DEPTH_RANGE
 
     def to_dict(self) -> dict:
         return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy, "depth_scale": self.depth_scale,
-                "pose": None if self.pose is None else self.pose.tolist()}
+                "depth_range": list(self.depth_range), "pose": None if self.pose is None else self.pose.tolist()}
 
 
 def _number(value, where: str, key: str, positive: bool = False) -> float:
@@ -77,12 +89,19 @@ def camera_from_dict(data: dict, where: str = "camera") -> CameraInfo:
     missing = [k for k in ("fx", "fy", "cx", "cy") if k not in intr]
     if missing:
         raise DataError(f"{where}: missing {', '.join(missing)} (pinhole intrinsics in pixels)")
-    unknown = set(data) - {"fx", "fy", "cx", "cy", "depth_scale", "pose", "intrinsics", "width", "height", "name"}
+    unknown = set(data) - {"fx", "fy", "cx", "cy", "depth_scale", "depth_range", "pose", "intrinsics", "width", "height",
+                           "name"}
     if unknown:
-        raise DataError(f"{where}: unknown keys {sorted(unknown)}; expected fx, fy, cx, cy, depth_scale, pose")
+        raise DataError(f"{where}: unknown keys {sorted(unknown)}; expected fx, fy, cx, cy, depth_scale, depth_range, pose")
     fx, fy = (_number(intr[k], where, k, positive=True) for k in ("fx", "fy"))
     cx, cy = (_number(intr[k], where, k) for k in ("cx", "cy"))
     scale = _number(data.get("depth_scale", 0.001), where, "depth_scale", positive=True)
+    depth_range = data.get("depth_range", DEPTH_RANGE)
+    if not isinstance(depth_range, (list, tuple)) or len(depth_range) != 2:
+        raise DataError(f"{where}: depth_range must be [near, far] in metres, got {depth_range!r}")
+    near, far = (_number(v, where, "depth_range", positive=True) for v in depth_range)
+    if not near < far:
+        raise DataError(f"{where}: depth_range must be [near, far] with near < far, got {list(depth_range)}")
     pose = data.get("pose")
     if pose is not None:
         try:
@@ -97,7 +116,7 @@ def camera_from_dict(data: dict, where: str = "camera") -> CameraInfo:
         if not np.allclose(rot @ rot.T, np.eye(3), atol=1e-4) or np.linalg.det(rot) < 0 \
                 or not np.allclose(pose[3], [0, 0, 0, 1], atol=1e-9):
             raise DataError(f"{where}: pose is not a rigid transform (its 3x3 part must be a rotation, last row 0 0 0 1)")
-    return CameraInfo(fx, fy, cx, cy, scale, pose, where)
+    return CameraInfo(fx, fy, cx, cy, scale, pose, where, (near, far))
 
 
 def load_camera(path: str | Path) -> CameraInfo:
@@ -105,7 +124,17 @@ def load_camera(path: str | Path) -> CameraInfo:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: camera file not found")
-    text = path.read_text()
+    try:
+        size = image_size(path)
+    except DataError:
+        size = (0, 0)                   # an image with a damaged header is still an image
+    if size is not None:
+        raise DataError(f"{path}: is an image, not a camera file (a YAML or JSON file of fx, fy, cx, cy, "
+                        "depth_scale); the image goes in input= (depth) or rgb= (colour)")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise DataError(f"{path}: not a text file, so not a YAML or JSON camera file (fx, fy, cx, cy, depth_scale)") from None
     try:
         if path.suffix.lower() == ".json":
             data = json.loads(text)
@@ -118,18 +147,22 @@ def load_camera(path: str | Path) -> CameraInfo:
     return camera_from_dict(data, str(path))
 
 
-def read_frame(depth_path: str | Path, camera: CameraInfo, rgb_path: str | Path | None = None):
+def read_frame(depth_path: str | Path, camera: CameraInfo, rgb_path: str | Path | None = None,
+               max_pixels: int | None = None):
     """``(depth, rgb)``: depth in metres (float32, 0 where the camera saw nothing), RGB uint8 or None.
 
     Integer depth images (16-bit PNG, integer TIFF) are scaled by ``camera.depth_scale``; float
     images (TIFF, EXR, ``.npy``) are read as metres. The colour image must be aligned: same size.
+    Either image of more than ``max_pixels`` pixels (default
+    :data:`datamodules.images.MAX_IMAGE_PIXELS`) is refused from its header, before decoding.
     """
     depth_path = Path(depth_path)
     if not depth_path.is_file():
         raise DataError(f"{depth_path}: depth image not found")
     if depth_path.suffix.lower() == ".npy":
-        d = np.load(depth_path, allow_pickle=False)
+        d = read_npy(depth_path, max_pixels)
     else:
+        check_image_size(depth_path, max_pixels)
         d = cv2.imread(str(depth_path), cv2.IMREAD_ANYDEPTH | cv2.IMREAD_UNCHANGED)
         if d is None:
             raise DataError(f"{depth_path}: not a readable image (corrupt or unsupported encoding)")
@@ -137,16 +170,34 @@ def read_frame(depth_path: str | Path, camera: CameraInfo, rgb_path: str | Path 
         d = d[..., 0]
     if d.ndim != 2 or d.size == 0:
         raise DataError(f"{depth_path}: expected a single-channel (H, W) depth image, got shape {d.shape}")
-    if np.issubdtype(d.dtype, np.integer):
+    if d.dtype in (np.uint8, np.int8, np.bool_):
+        raise DataError(f"{depth_path}: an 8-bit image is not a depth frame (256 steps of depth_scale "
+                        f"{camera.depth_scale:g} m span {255 * camera.depth_scale:.4g} m); depth cameras write "
+                        "16-bit PNG / TIFF or float images: an 8-bit one is a picture of depth (normalised or "
+                        "colour-mapped), give the raw depth frame")
+    integer = np.issubdtype(d.dtype, np.integer)
+    if integer:
         d = d.astype(np.float64) * camera.depth_scale
     elif not np.issubdtype(d.dtype, np.floating):
         raise DataError(f"{depth_path}: expected integer or float depth, got dtype {d.dtype}")
     d = np.where(np.isfinite(d) & (d > 0), d, 0.0).astype(np.float32)
     if not (d > 0).any():
         raise DataError(f"{depth_path}: depth image has no valid (positive) pixel")
+    median = float(np.median(d[d > 0]))
+    near, far = camera.depth_range
+    if not near <= median <= far:
+        unit = (f"integer depth times depth_scale {camera.depth_scale:g} m of {camera.source or 'the camera file'}"
+                if integer else "a float image is read as metres")
+        fix = (f"is depth_scale right? (millimetres, as RealSense and Kinect write, are depth_scale: 0.001, which "
+               f"puts the median at {median / camera.depth_scale * 0.001:.4g} m)" if integer
+               else "convert the image to metres (or give the raw integer frame and the camera's depth_scale)")
+        raise DataError(f"{depth_path}: the median valid depth is {median:.4g} m ({unit}), outside the plausible "
+                        f"working distances depth_range [{near:g}, {far:g}] m; {fix}")
     rgb = None
     if rgb_path is not None:
         rgb_path = Path(rgb_path)
+        if rgb_path.is_file():
+            check_image_size(rgb_path, max_pixels)
         img = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR) if rgb_path.is_file() else None
         if img is None:
             raise DataError(f"{rgb_path}: " + ("colour image not found" if not rgb_path.is_file() else "not a readable image"))
@@ -165,6 +216,10 @@ def frame_scale(depth: np.ndarray, camera: CameraInfo, pixel_size: float | None,
     z = float(distance) if distance is not None else float(np.median(valid))
     if not z > 0:
         raise DataError(f"distance must be > 0 metres, got {z}")
+    near, far = camera.depth_range
+    if distance is not None and not near <= z <= far:
+        raise DataError(f"distance: {z:g} m is outside the camera's plausible working distances depth_range "
+                        f"[{near:g}, {far:g}] m (distance is in metres)")
     if pixel_size is None:
         return 1.0, 1.0, z
     return (z / camera.fx) / pixel_size, (z / camera.fy) / pixel_size, z

@@ -3,22 +3,34 @@ by a TOG model's task score, and a picture of the cloud coloured by affordance w
 grasps drawn.
 
 The TOG models are trained on object-centred clouds (centroid at the origin); the cloud and the
-candidates are centred for scoring and the grasps returned in the cloud's own frame.
+candidates are centred for scoring and the grasps returned in the cloud's own frame. A table the
+object stands on (a single view of a scene) is found and left out of the object; grasps come from
+its free side. A cloud too small, or of an object no gripper-sized thing could be in metres, is
+refused naming the cloud.
 """
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 
+from zoo.errors import DataError
 from zoo.geometry.poses import control_points
-from zoo.tog.sampler import sample_antipodal
+from zoo.interop.clouds import MAX_COORDINATE
+from zoo.tog.sampler import GripperBoxes, sample_antipodal, support_plane
 
-__all__ = ["predict_cloud", "draw_cloud_grasps"]
+__all__ = ["predict_cloud", "draw_cloud_grasps", "MIN_POINTS", "MIN_OBJECT_SIZE", "MAX_OBJECT_SIZE"]
+
+#: the fewest points of a cloud (on the object) that grasps are sampled on
+MIN_POINTS = 10
+#: the sizes (largest extent, metres) of an object a parallel-jaw gripper of GraspZoo's scale
+#: grasps; outside them the cloud is taken for one in another unit
+MIN_OBJECT_SIZE, MAX_OBJECT_SIZE = 0.005, 1.0
 
 
 def predict_cloud(model, points: np.ndarray, task, object_class=None, normals: np.ndarray | None = None,
-                  n: int = 10, sampler: dict | None = None) -> dict:
+                  n: int = 10, sampler: dict | None = None, source: str = "points", support: bool = True) -> dict:
     """Ranked task-oriented grasps of a cloud.
 
     Args:
@@ -28,17 +40,49 @@ def predict_cloud(model, points: np.ndarray, task, object_class=None, normals: n
         task, object_class: names or ids of the model's vocabulary (class unknown when None).
         n: grasps returned, best first.
         sampler: keyword arguments of :func:`~zoo.tog.sampler.sample_antipodal`.
+        source: what the points are (the cloud file), named in errors.
+        support: look for the table under the object (:func:`~zoo.tog.sampler.support_plane`); when
+            there is one, its points are left out of the object (and of the model's input), kept
+            for the collision check, and grasps come from its free side only.
 
-    Returns ``{"grasps": [{"pose", "centre", "width", "score"}], "candidates": G, "affordance": (N,)
-    or None, "poses": (G, 4, 4) all candidates, "scores": (G,) or None}``.
+    Returns ``{"grasps": [{"pose", "centre", "width", "score"}], "candidates": G, "affordance": (M,)
+    or None, "poses": (G, 4, 4) all candidates, "scores": (G,) or None, "points": (M, 3) the
+    object's points, "support": {"plane", "points"} or None, "counts": the sampler's counts}``.
+    Points that are not a finite ``(N, 3)`` array within :data:`~zoo.interop.clouds.MAX_COORDINATE`
+    metres, fewer than :data:`MIN_POINTS` points, and an object whose size cannot be in metres
+    for the gripper (larger than :data:`MAX_OBJECT_SIZE`, smaller than :data:`MIN_OBJECT_SIZE`)
+    are a :class:`~zoo.errors.DataError` naming ``source``; an object over twice the gripper's
+    opening along every axis is a warning.
     """
     pts = np.asarray(points, dtype=np.float64)
-    cand = sample_antipodal(pts, normals, **(sampler or {}))
+    if pts.ndim != 2 or pts.shape[1] != 3 or not len(pts):
+        raise DataError(f"{source}: expected a non-empty (N, 3) array of points, got shape {pts.shape}")
+    if not np.isfinite(pts).all():
+        raise DataError(f"{source}: {int((~np.isfinite(pts)).any(1).sum())} of {len(pts)} rows are not finite")
+    if np.abs(pts).max() > MAX_COORDINATE:
+        raise DataError(f"{source}: {int((np.abs(pts) > MAX_COORDINATE).any(1).sum())} of {len(pts)} have a coordinate "
+                        f"beyond {MAX_COORDINATE:g} m (largest |x| {np.abs(pts).max():.3g}): are they in metres?")
+    if len(pts) < MIN_POINTS:
+        raise DataError(f"{source}: {len(pts)} point{'s' if len(pts) != 1 else ''}; grasp sampling needs a cloud of at "
+                        f"least {MIN_POINTS} points on the object's surface")
+    opts = dict(sampler or {})
+    gripper = opts.get("gripper", GripperBoxes())
+    found = support_plane(pts, seed=int(opts.get("seed", 0))) if support else None
+    obj, obj_normals = pts, normals
+    if found is not None:
+        obj = pts[~found["inliers"]]
+        obj_normals = None if normals is None else np.asarray(normals)[~found["inliers"]]
+        if len(obj) < MIN_POINTS:
+            raise DataError(f"{source}: {len(obj)} points above the support plane; grasp sampling needs at least "
+                            f"{MIN_POINTS} on the object")
+    _check_size(obj, gripper.width, source)
+    cand = sample_antipodal(obj, obj_normals, **opts, collision_points=pts if found is not None else None,
+                            plane=None if found is None else found["plane"])
     poses = cand["poses"]
     scores = affordance = None
     if model is not None:
-        centroid = pts.mean(0)
-        local_pts = (pts - centroid).astype(np.float32)
+        centroid = obj.mean(0)
+        local_pts = (obj - centroid).astype(np.float32)
         local = poses.copy()
         local[:, :3, 3] -= centroid
         scores = np.asarray(model.score(local_pts, task, local.astype(np.float32), object_class=object_class),
@@ -52,8 +96,27 @@ def predict_cloud(model, points: np.ndarray, task, object_class=None, normals: n
         order = np.arange(len(poses))
     grasps = [{"pose": poses[i].tolist(), "centre": cand["centres"][i].tolist(), "width": float(cand["widths"][i]),
                "score": None if scores is None else float(scores[i])} for i in order[:n]]
+    plane = None if found is None else {"plane": found["plane"].tolist(), "points": int(found["inliers"].sum())}
     return {"grasps": grasps, "candidates": int(len(poses)), "affordance": affordance, "poses": poses,
-            "scores": scores, "normals": cand["normals"]}
+            "scores": scores, "normals": cand["normals"], "points": obj, "support": plane, "counts": cand["counts"]}
+
+
+def _check_size(obj: np.ndarray, opening: float, source: str) -> None:
+    """The object's extents (along its principal axes) against the gripper's opening."""
+    centred = obj - obj.mean(0)
+    axes = np.linalg.svd(centred, full_matrices=False)[2]
+    proj = centred @ axes.T
+    extent = proj.max(0) - proj.min(0)
+    largest = float(extent.max())
+    if not MIN_OBJECT_SIZE <= largest <= MAX_OBJECT_SIZE:
+        raise DataError(f"{source}: the object is {largest:.3g} m across ({largest / opening:.3g} times the gripper's "
+                        f"{opening:g} m opening), not a size in metres for this gripper (from {MIN_OBJECT_SIZE:g} to "
+                        f"{MAX_OBJECT_SIZE:g} m): give cloud_scale= (0.001 for millimetres, 0.01 for centimetres; "
+                        f"cloud_scale={0.1 / largest:.2g} makes it 10 cm across)")
+    if float(extent.min()) > 2 * opening:
+        warnings.warn(f"{source}: the object is {extent.min():.3g} m to {largest:.3g} m across, over twice the gripper's "
+                      f"{opening:g} m opening in every direction: only parts thinner than the opening can be grasped "
+                      "(is the cloud in metres? cloud_scale= rescales it)", stacklevel=3)
 
 
 def draw_cloud_grasps(path: str | Path, points: np.ndarray, poses: np.ndarray, colour_values: np.ndarray | None = None,

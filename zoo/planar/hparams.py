@@ -61,8 +61,8 @@ class GaussianTargets(Targets):
     ``sigma_q``: σ of the quality Gaussian across the centre line, as a fraction of each
     rectangle's opening. The paper leaves it open; the default 1/3 is the best of 1/24, 1/12,
     1/6, 1/3 on validation data (``sweeps/gaussian_sigma_seeds.yaml``, the +GGT row, seeds 0-2,
-    ``experiment=study_cpu``: mean best validation accuracy at IoU 0.25 0.853 for 1/3, 0.846 for
-    1/6, 0.822 for 1/12; ``studies/gaussian_sigma/``). Checkpoints written while it was 1/12 load
+    ``experiment=study_cpu``: mean best validation accuracy at IoU 0.25 0.855 for 1/3, 0.851 for
+    1/6, 0.823 for 1/12; ``studies/gaussian_sigma/``). Checkpoints written while it was 1/12 load
     with 1/12. ``sigma_a``: σ of the angle label, in bins; ``sigma_jaw``: σ of the
     shallow decay along the jaw, as a multiple of the jaw size (``inf`` = none);
     ``angle_overlap``: where bands overlap, the angle label of the best-quality rectangle

@@ -266,7 +266,10 @@ class PlanarGraspModule(L.LightningModule):
         """Best ``n`` grasps of one image, as ``(k, 6)`` rows ``(cx, cy, angle, width, jaw, quality)``.
 
         Rectangles are in the input image's pixels; ``k <= n`` (peaks below the quality threshold
-        are not returned). Missing depth (0 or NaN) is inpainted first. Any image size works: the
+        are not returned). ``quality`` is the smoothed quality map at the grasp's centre: the
+        network's regression of its training target (1 on a grasp's centre line, falling to 0 off
+        it), unclipped, so a ranking score that may exceed 1 (or, rarely, be below 0), not a
+        probability. Missing depth (0 or NaN) is inpainted first. Any image size works: the
         image is padded to the network's size multiple and the maps cropped back.
 
         Batched: a list (or ``(B, H, W)`` stack) of depth images (and/or of RGB images) gives a
@@ -315,6 +318,30 @@ class PlanarGraspModule(L.LightningModule):
             if was_training:
                 self.train()
         return results if batched else results[0]
+
+    @torch.inference_mode()
+    def predict_maps(self, depth, rgb=None) -> dict[str, np.ndarray]:
+        """The maps :meth:`predict_grasps` decodes, of one image: ``quality`` (smoothed, the score of
+        a grasp centred there), ``angle`` (radians) and ``width`` (pixels), each ``(H, W)`` float32 in
+        the input image's pixels (:meth:`grasp_maps`)."""
+        mode = self.hp.input_mode
+        was_training = self.training
+        if was_training:
+            self.eval()
+        try:
+            x = self.image_tensor(depth if mode != "rgb" else None, rgb if mode != "depth" else None).to(self.device)
+            h, w = x.shape[-2:]
+            m = self.size_multiple
+            if (-h) % m or (-w) % m:
+                x = F.pad(x, (0, (-w) % m, 0, (-h) % m), mode="replicate")
+            outputs = {k: v if v.shape[-2:] == x.shape[-2:] else
+                       F.interpolate(v, size=x.shape[-2:], mode="bilinear", align_corners=False)
+                       for k, v in self.inference_maps(x).items()}
+            maps = self.grasp_maps(outputs)
+        finally:
+            if was_training:
+                self.train()
+        return {k: v[0, :h, :w].float().cpu().numpy() for k, v in zip(("quality", "angle", "width"), maps)}
 
     def predict_grasps_metric(self, depth: np.ndarray, camera, rgb: np.ndarray | None = None, n: int = 5) -> np.ndarray:
         """:meth:`predict_grasps` in metres: ``(k, 7)`` rows ``(x, y, z, angle, width_m, jaw_m, quality)``.
