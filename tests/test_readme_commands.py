@@ -151,9 +151,9 @@ TABLE: dict[str, Case] = {
         thread="ablation-cpu", copy=("sweeps",), files=("sweeps/reports/gaussian_ablation_seeds/report.md",),
         after=("OMP_NUM_THREADS=1 python -m zoo sweep sweeps/gaussian_ablation_seeds.yaml size=cpu --workers 2",)),
     # -- sweeps
-    "python -m zoo sweep sweeps/gaussian_sigma.yaml": Case(thread="sigma", copy=("sweeps",), smoke="--trials 2"),
+    "python -m zoo sweep sweeps/gaussian_sigma.yaml --trials 4": Case(thread="sigma", copy=("sweeps",), smoke="--trials 2"),
     "python -m zoo sweep report gaussian_sigma": Case(thread="sigma", copy=("sweeps",),
-                                                      after=("python -m zoo sweep sweeps/gaussian_sigma.yaml",),
+                                                      after=("python -m zoo sweep sweeps/gaussian_sigma.yaml --trials 4",),
                                                       files=("sweeps/reports/gaussian_sigma/report.md",)),
     "python -m zoo sweep sweeps/gaussian_ablation.yaml size=full": Case(
         copy=("sweeps",), needs="cuda", smoke=f"--trials 1 {PLANAR} {SHORT} {SMALL_CNN}"),
@@ -202,6 +202,8 @@ TABLE: dict[str, Case] = {
         thread=DEMO, after=(DEMO_FIT,), smoke=f"objects=[cube,synthetic/box/0] {SIM}"),
     "python -m zoo simulate ckpt=PATH objects=[mug,duck,synthetic/box/0] attempts=5": Case(
         thread=DEMO, after=(DEMO_FIT,), smoke=SIM),
+    "python -m zoo simulate ckpt=checkpoints/demo/checkpoints/last.ckpt objects=[random_urdfs/000,random_urdfs/010,random_urdfs/020,random_urdfs/030,random_urdfs/040,random_urdfs/050,random_urdfs/060,random_urdfs/070,random_urdfs/080,random_urdfs/090,random_urdfs/100,random_urdfs/110,random_urdfs/120,random_urdfs/130,random_urdfs/140,random_urdfs/150,random_urdfs/160,random_urdfs/170,random_urdfs/180,random_urdfs/190,random_urdfs/200,random_urdfs/210,random_urdfs/220,random_urdfs/230,random_urdfs/240,random_urdfs/250,random_urdfs/260,random_urdfs/270,random_urdfs/280,random_urdfs/290] images=false": Case(
+        thread=DEMO, after=(DEMO_FIT,), smoke=f"objects=[random_urdfs/000] {SIM}", files=("checkpoints/simulate-*/*/sim_objects.jsonl",)),
     "python -m zoo simulate mode=false_positives ckpt=checkpoints/demo/checkpoints/last.ckpt": Case(
         thread=DEMO, after=(DEMO_FIT,), smoke="false_positives.scenes=2",
         files=("checkpoints/false-positives/*/false_positives.csv",)),
@@ -266,6 +268,14 @@ TABLE: dict[str, Case] = {
     "python -m zoo VERB ...": Case(skip=SKIP_SYNOPSIS),
     "zoo sweep SPEC.yaml": Case(skip=SKIP_SYNOPSIS),
     "zoo test ckpt=RUN/checkpoints/X.ckpt": Case(skip=SKIP_SYNOPSIS),
+    "zoo repro RUN": Case(skip=SKIP_SYNOPSIS),               # run by tests/test_provenance.py on a tiny fit
+    "OMP_NUM_THREADS=1 python -m zoo repro studies/gaussian_ablation/records/runs/trial-0024 out=/tmp/repro24": Case(
+        skip="a study trial trained again at its protocol (about 20 min of one core); zoo repro itself is tested on a "
+             "tiny fit in tests/test_provenance.py"),
+    "zoo sweep report": Case(skip=SKIP_SYNOPSIS),
+    "zoo import out=": Case(skip=SKIP_SYNOPSIS),             # refusals: tests/test_hostile_runs.py
+    "zoo sweep --workers N": Case(skip=SKIP_SYNOPSIS),       # SIGTERM: tests/test_sweep_kills.py
+    "zoo predict max_megapixels=": Case(skip=SKIP_SYNOPSIS),  # tests/test_hostile_files.py
     "zoo fit: error: data.batch_size: must be an integer, got 1.5": Case(
         skip="the output line of the command before it in the prose, not a command"),
 }
