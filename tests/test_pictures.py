@@ -65,3 +65,70 @@ def test_predict_maps_are_in_the_input_pixels_and_drawn_beside_the_grasps(tmp_pa
     picture = cv2.imread(str(path))
     assert picture is not None and picture.shape[1] > 3 * picture.shape[0]      # grasps + three maps side by side
     assert "exceed 1" in type(model).predict_grasps.__doc__ and "not a" in type(model).predict_grasps.__doc__
+
+
+# -- labels on grasps never overlap ----------------------------------------------------------------------
+def _record_labels(monkeypatch):
+    """Every text cv2.putText writes, as its box ``(x0, y0, x1, y1)`` in pixels."""
+    boxes, real = [], cv2.putText
+
+    def put_text(img, text, org, font, scale, colour, thickness=1, *args, **kwargs):
+        (w, h), base = cv2.getTextSize(text, font, scale, thickness)
+        boxes.append((text, (org[0], org[1] - h, org[0] + w, org[1] + base)))
+        return real(img, text, org, font, scale, colour, thickness, *args, **kwargs)
+
+    monkeypatch.setattr(cv2, "putText", put_text)
+    return boxes
+
+
+def _overlapping(boxes):
+    return [(a, b) for i, (a, ba) in enumerate(boxes) for b, bb in boxes[i + 1:]
+            if ba[0] < bb[2] and bb[0] < ba[2] and ba[1] < bb[3] and bb[1] < ba[3]]
+
+
+def test_labels_of_close_grasps_do_not_overlap(monkeypatch):
+    from zoo.viz import draw_grasps
+
+    depth = np.full((120, 160), 0.6, np.float32)
+    # eight grasps whose centres lie within 6 px of each other: every label would start at centre + (4, -4)
+    centres = [(80, 60), (83, 61), (81, 64), (85, 65), (78, 62), (82, 58), (86, 60), (79, 66)]
+    grasps = np.array([[x, y, 0.2 * i, 30.0, 12.0, 0.9 - 0.05 * i] for i, (x, y) in enumerate(centres)])
+    boxes = _record_labels(monkeypatch)
+    img = draw_grasps(depth, grasps)
+    assert [t for t, _ in boxes] == [f"{i + 1} {0.9 - 0.05 * i:.2f}" for i in range(8)]     # every grasp labelled
+    assert not _overlapping(boxes), f"labels overlap: {_overlapping(boxes)}"
+    h, w = img.shape[:2]
+    assert all(0 <= b[0] and 0 <= b[1] and b[2] <= w and b[3] <= h for _, b in boxes)      # inside the picture
+    for x, y in centres:                                                                    # no label hides a centre
+        assert not any(b[0] <= x < b[2] and b[1] <= y < b[3] for _, b in boxes)
+    first = boxes[0][1]                                                                     # the best keeps its place
+    assert abs(first[0] - (centres[0][0] + 4)) <= 3 and abs(first[3] - (centres[0][1] - 4)) <= 4
+
+
+def test_label_placer_fills_the_picture_then_drops_rather_than_overlaps():
+    from zoo.viz import LabelPlacer, boxes_overlap
+
+    placer = LabelPlacer((120, 160))
+    img = np.zeros((120, 160, 3), np.uint8)
+    drawn = [placer.draw(img, f"{k} 0.50", (80, 60)) for k in range(60)]        # all at one anchor
+    placed = [b for b in drawn if b is not None]
+    assert len(placed) > 12 and placer.dropped == 60 - len(placed) > 0           # the picture is full: some dropped
+    assert not any(boxes_overlap(a, b) for i, a in enumerate(placed) for b in placed[i + 1:])
+    assert all(0 <= b[0] and 0 <= b[1] and b[2] <= 160 and b[3] <= 120 for b in placed)
+    assert all(img[b[1]:b[3], b[0]:b[2]].max() == 255 for b in placed)           # each written in its box
+
+
+def test_rank_labels_of_close_cloud_grasps_do_not_overlap(monkeypatch, tmp_path):
+    from zoo.interop.cloud_grasps import draw_cloud_grasps
+
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-0.05, 0.05, (400, 3)) * [1.0, 0.6, 0.2]
+    poses = np.repeat(np.eye(4)[None], 6, 0)
+    for k in range(6):                                  # six grasps 2 mm apart, the same approach
+        poses[k, :3, 3] = [0.002 * k, 0.001 * k, 0.0]
+    boxes = _record_labels(monkeypatch)
+    path = draw_cloud_grasps(tmp_path / "cloud.png", points, poses, scores=np.linspace(0.9, 0.4, 6), size=320)
+    assert cv2.imread(str(path)) is not None
+    texts = [t for t, _ in boxes]
+    assert texts == ["best score 0.900", "1", "2", "3", "4", "5", "6"]
+    assert not _overlapping(boxes), f"labels overlap: {_overlapping(boxes)}"

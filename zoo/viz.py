@@ -6,7 +6,113 @@ import numpy as np
 
 from zoo.geometry import rect_to_corners
 
-__all__ = ["depth_to_bgr", "draw_grasps", "draw_view_plan"]
+__all__ = ["depth_to_bgr", "draw_grasps", "draw_view_plan", "LabelPlacer"]
+
+#: a label's box in pixels: ``(x0, y0, x1, y1)``, ``x1`` / ``y1`` exclusive
+Box = tuple[int, int, int, int]
+
+
+def boxes_overlap(a: Box, b: Box) -> bool:
+    """Whether two boxes share a pixel."""
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+class LabelPlacer:
+    """Text labels near their anchors, no two overlapping, each wholly inside the image.
+
+    :meth:`draw` tries candidate boxes around the anchor, nearest first (above right of it, then
+    the other seven sides, then rings further out) and takes the first that is inside the image
+    and clear of every label already placed and of every :meth:`block`-ed box; when no ring has a
+    free slot it takes the free slot of a grid over the whole image nearest to the anchor and
+    joins the two by a thin line. A label with no free slot anywhere is not drawn
+    (:attr:`dropped` counts them), so that labels never cover one another.
+    """
+
+    RINGS = 6
+
+    def __init__(self, shape: tuple[int, ...], scale: float = 0.4, thickness: int = 1, pad: int = 1,
+                 font: int = cv2.FONT_HERSHEY_SIMPLEX):
+        self.h, self.w = int(shape[0]), int(shape[1])
+        self.scale, self.thickness, self.pad, self.font = scale, thickness, pad, font
+        self.boxes: list[Box] = []          # the labels placed, in order
+        self.blocked: list[Box] = []        # what labels must not cover (grasp centres, a title)
+        self.dropped = 0
+
+    def block(self, box: Box) -> None:
+        self.blocked.append(tuple(int(v) for v in box))
+
+    def size(self, text: str) -> tuple[int, int, int]:
+        """``(width, height, baseline)`` of ``text``'s box, padding included."""
+        (tw, th), base = cv2.getTextSize(text, self.font, self.scale, self.thickness)
+        return tw + 2 * self.pad, th + base + 2 * self.pad, base
+
+    def _free(self, box: Box) -> bool:
+        if box[0] < 0 or box[1] < 0 or box[2] > self.w or box[3] > self.h:
+            return False
+        return not any(boxes_overlap(box, other) for other in self.boxes + self.blocked)
+
+    def _candidates(self, ax: int, ay: int, bw: int, bh: int):
+        for ring in range(self.RINGS):
+            d = 4 + ring * (bh + 1)
+            for x0, y0 in ((ax + d, ay - d - bh), (ax + d, ay + d), (ax - d - bw, ay - d - bh), (ax - d - bw, ay + d),
+                           (ax + d, ay - bh // 2), (ax - d - bw, ay - bh // 2), (ax - bw // 2, ay - d - bh),
+                           (ax - bw // 2, ay + d)):
+                yield (x0, y0, x0 + bw, y0 + bh), ring
+
+    def _grid(self, ax: int, ay: int, bw: int, bh: int):
+        xs, ys = np.arange(0, self.w - bw + 1, max(1, bw // 4)), np.arange(0, self.h - bh + 1, max(1, bh // 2))
+        if not len(xs) or not len(ys):
+            return
+        gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+        x0, y0 = gx.astype(np.int64), gy.astype(np.int64)
+        taken = np.asarray(self.boxes + self.blocked, np.int64).reshape(-1, 4)
+        free = np.ones(len(x0), bool)
+        for t in taken:
+            free &= ~((x0 < t[2]) & (t[0] < x0 + bw) & (y0 < t[3]) & (t[1] < y0 + bh))
+        if not free.any():
+            return
+        x0, y0 = x0[free], y0[free]
+        k = int(np.argmin((x0 + bw / 2 - ax) ** 2 + (y0 + bh / 2 - ay) ** 2))
+        yield (int(x0[k]), int(y0[k]), int(x0[k]) + bw, int(y0[k]) + bh)
+
+    def place(self, text: str, anchor) -> tuple[Box, bool] | None:
+        """The box for ``text`` near ``anchor`` ``(x, y)`` and whether it is away from it (a leader
+        line is due), or None when no free slot is left; the box is then taken."""
+        ax, ay = int(round(anchor[0])), int(round(anchor[1]))
+        bw, bh, _ = self.size(text)
+        for box, ring in self._candidates(ax, ay, bw, bh):
+            if self._free(box):
+                self.boxes.append(box)
+                return box, ring > 0
+        for box in self._grid(ax, ay, bw, bh):
+            self.boxes.append(box)
+            return box, True
+        self.dropped += 1
+        return None
+
+    def draw(self, img: np.ndarray, text: str, anchor, colour=(255, 255, 255), background=(0, 0, 0)) -> Box | None:
+        """Place ``text`` (see :meth:`place`) and write it on ``img`` on a filled ``background`` box
+        (None: none); returns its box, or None when it was not drawn."""
+        return self.draw_all(img, [(text, anchor, colour)], background)[0]
+
+    def draw_all(self, img: np.ndarray, labels, background=(0, 0, 0)) -> list[Box | None]:
+        """Place ``labels`` ``[(text, anchor, colour), ...]`` in order (the first gets the nearest
+        slot), then draw every leader line before any label, so that no line crosses a label."""
+        placed = [(text, anchor, colour, self.place(text, anchor)) for text, anchor, colour in labels]
+        for _, anchor, colour, where in placed:
+            if where is not None and where[1]:
+                (x0, y0, x1, y1), ax, ay = where[0], int(round(anchor[0])), int(round(anchor[1]))
+                cv2.line(img, (ax, ay), (min(max(ax, x0), x1 - 1), min(max(ay, y0), y1 - 1)), colour, 1, cv2.LINE_AA)
+        for text, _, colour, where in placed:
+            if where is None:
+                continue
+            x0, y0, x1, y1 = where[0]
+            if background is not None:
+                cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), background, -1)
+            _, _, base = self.size(text)
+            cv2.putText(img, text, (x0 + self.pad, y1 - self.pad - base), self.font, self.scale, colour, self.thickness,
+                        cv2.LINE_AA)
+        return [None if where is None else where[0] for *_, where in placed]
 
 
 def depth_to_bgr(depth: np.ndarray) -> np.ndarray:
@@ -24,12 +130,16 @@ def draw_grasps(image: np.ndarray, grasps: np.ndarray, thickness: int = 2) -> np
     """Draw ``(k, 5+)`` rectangles on a BGR image (or a depth image, colour-mapped first).
 
     The two edges along the grasp axis are drawn in red (the fingers sweep them), the jaw edges
-    in green; the best grasp (row 0) is labelled with its rank and quality when present.
+    in green, the centre as a white dot; every grasp is labelled with its rank (and quality when
+    present) in white on black, after all grasps are drawn. Labels never overlap one another or
+    cover a grasp's centre: each takes the nearest free slot around its centre, best rank first
+    (:class:`LabelPlacer`, a thin line joins a label placed further out).
     """
     img = depth_to_bgr(image) if image.ndim == 2 else np.ascontiguousarray(image[..., :3]).copy()
     if img.dtype != np.uint8:
         img = (np.clip(img, 0, 1) * 255).astype(np.uint8)
     g = np.asarray(grasps, dtype=np.float64).reshape(-1, np.asarray(grasps).shape[-1] if np.asarray(grasps).size else 5)
+    labels = []
     for rank, row in enumerate(g):
         if not np.isfinite(row[:5]).all():
             continue
@@ -38,8 +148,12 @@ def draw_grasps(image: np.ndarray, grasps: np.ndarray, thickness: int = 2) -> np
             cv2.line(img, tuple(int(v) for v in c[a]), tuple(int(v) for v in c[b]), colour, thickness, cv2.LINE_AA)
         centre = (int(round(row[0])), int(round(row[1])))
         cv2.circle(img, centre, 2, (255, 255, 255), -1)
-        label = f"{rank + 1}" + (f" {row[5]:.2f}" if len(row) > 5 else "")
-        cv2.putText(img, label, (centre[0] + 4, centre[1] - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+        quality = f" {row[5]:.2f}" if len(row) > 5 and np.isfinite(row[5]) else ""
+        labels.append((f"{rank + 1}{quality}", centre))
+    placer = LabelPlacer(img.shape)
+    for _, (x, y) in labels:
+        placer.block((x - 2, y - 2, x + 3, y + 3))
+    placer.draw_all(img, [(text, centre, (255, 255, 255)) for text, centre in labels])
     return img
 
 

@@ -19,6 +19,7 @@ from zoo.errors import DataError
 from zoo.geometry.poses import control_points
 from zoo.interop.clouds import MAX_COORDINATE
 from zoo.tog.sampler import GripperBoxes, sample_antipodal, support_plane
+from zoo.viz import LabelPlacer
 
 __all__ = ["predict_cloud", "draw_cloud_grasps", "MIN_POINTS", "MIN_OBJECT_SIZE", "MAX_OBJECT_SIZE"]
 
@@ -123,7 +124,8 @@ def draw_cloud_grasps(path: str | Path, points: np.ndarray, poses: np.ndarray, c
                       size: int = 640, scores: np.ndarray | None = None) -> Path:
     """Write a PNG: the cloud seen along its smallest principal axis (orthographic), coloured by
     ``colour_values`` in [0, 1] (affordance; grey without), with the grasps drawn as their
-    fingers and palm (best first: the first is drawn thickest)."""
+    fingers and palm (best first: the first is drawn thickest), each numbered by its rank beside
+    the middle of its fingertips (labels never overlap: :class:`zoo.viz.LabelPlacer`)."""
     import cv2
 
     pts = np.asarray(points, dtype=np.float64)
@@ -158,8 +160,14 @@ def draw_cloud_grasps(path: str | Path, points: np.ndarray, poses: np.ndarray, c
         thick = 3 if k == 0 else 1
         for a, b in ((0, 1), (2, 3), (2, 4), (3, 5)):       # wrist-palm, palm bar, fingers
             cv2.line(img, tuple(map(int, q[a])), tuple(map(int, q[b])), colour, thick, cv2.LINE_AA)
+    placer = LabelPlacer(img.shape, scale=0.45)
     if scores is not None and len(scores):
-        cv2.putText(img, f"best score {float(np.max(scores)):.3f}", (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1)
+        title = f"best score {float(np.max(scores)):.3f}"
+        (tw, th), base = cv2.getTextSize(title, cv2.FONT_HERSHEY_SIMPLEX, 0.6, 1)
+        placer.block((10, 24 - th - 1, 10 + tw + 1, 24 + base + 1))
+        cv2.putText(img, title, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1)
+    placer.draw_all(img, [(str(k + 1), pix((guv[k, 4] + guv[k, 5]) / 2), (0, 120, 0) if k == 0 else (0, 0, 0))
+                          for k in range(len(guv))], background=(255, 255, 255))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), img)
