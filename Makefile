@@ -27,7 +27,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-# every command README.md shows, run at smoke size (tests/test_readme_commands.py; the cheap ones are in `make test`)
+# every command README.md and docs/*.md show, run at smoke size (tests/test_readme_commands.py; the cheap ones are in `make test`)
 readme-check: $(STAMP)
 	$(PY) -m pytest -q -m slow tests/test_readme_commands.py
 

@@ -1,7 +1,8 @@
-"""Every shell command that README.md shows runs as written, at a smoke size.
+"""Every shell command that README.md and the pages of docs/ show runs as written, at a smoke size.
 
-The commands come from the README itself (tests/readme_commands.py: code blocks, indented blocks
-and inline code); TABLE says how each one runs here. Each runs with ``bash -c`` as written, in a
+The commands come from the pages themselves (:func:`extract_docs`: README.md, then docs/*.md, each
+read by tests/readme_commands.py: code blocks, indented blocks and inline code; a command shown on
+several pages is one command); TABLE says how each one runs here. Each runs with ``bash -c`` as written, in a
 scratch working directory, after three kinds of edits:
 
 * placeholders become real files: ``/data/cornell`` (and the other datasets a user brings) a small
@@ -19,7 +20,7 @@ scratch working directory, after three kinds of edits:
 
 Only the cheap commands run by default (``make test``); the rest are ``slow``
 (``make readme-check``, run by ``.ci/run``). A command that the table does not know, a table row
-whose command left the README, a command that exits non-zero and a command whose shown output
+whose command left every page, a command that exits non-zero and a command whose shown output
 (``$ cmd`` followed by lines) is not printed all fail.
 """
 from __future__ import annotations
@@ -37,6 +38,28 @@ from readme_commands import REPO, Command, Result, Workspace, extract, make_bin
 import readme_data
 
 README = REPO / "README.md"
+DOCS_DIR = REPO / "docs"
+
+
+def doc_pages() -> list[Path]:
+    """The pages whose commands run: README.md, then docs/*.md by name."""
+    return [README, *sorted(DOCS_DIR.glob("*.md"))]
+
+
+def extract_docs(pages: list[Path] | None = None, root: Path = REPO) -> tuple[dict[str, Command], list[str]]:
+    """The commands of every page (``extract`` of each, named by its path from the repository root),
+    merged: a command on several pages keeps every place it is shown and the first shown output."""
+    commands: dict[str, Command] = {}
+    problems: list[str] = []
+    for page in pages if pages is not None else doc_pages():
+        found, bad = extract(page.read_text(), origin=page.relative_to(root).as_posix())
+        problems += bad
+        for text, cmd in found.items():
+            have = commands.setdefault(text, Command(text))
+            have.where += cmd.where
+            have.expect = have.expect or cmd.expect
+            have.code = have.code or cmd.code
+    return commands, problems
 
 # -- smoke sizes (the size keys of configs/data/*.yaml, configs/*.yaml and the sweeps' `sizes: smoke`) ----
 PLANAR = "data.n_train=8 data.n_val=4 data.n_test=4 data.batch_size=4 data.num_workers=0 data.image_size=64"
@@ -86,13 +109,16 @@ SHARED_IMPORT = ("python -m zoo import ../shared/peer-weights/grconvnet3-cornell
                  "out=gr.ckpt pixel_size=0.0012")
 THESIS_SMOKE = "objects=[restaurant/mug/0,restaurant/bottle/0] attempts=1"
 
-# Commands that are not in the README but that README commands need first.
+# Commands that are not in the README or docs/ but that their commands need first.
 SETUP: dict[str, Case] = {
     # what `make demo` trains (run_dir=checkpoints/demo), at smoke size: the checkpoint the README's
     # demo-checkpoint commands (classify, simulate, predict, export, the Python snippet) take
     f"python -m zoo fit experiment=demo run_dir=checkpoints/demo": Case(thread=DEMO, smoke=f"{PLANAR} {SHORT}"),
 }
 DEMO_FIT = next(iter(SETUP))
+# what `make demo` draws its overlay on (the Makefile's next step): the scene of the tour's predict
+DEMO_SCENE = "python -m zoo data make synthetic_planar --out checkpoints/demo/scenes --n 1 --size 300x300 --seed 7 --depth z"
+SETUP[DEMO_SCENE] = Case(thread=DEMO, files=("checkpoints/demo/scenes/01/pcd0100d.tiff",))
 
 TABLE: dict[str, Case] = {
     # -- quick start / tests
@@ -220,6 +246,10 @@ TABLE: dict[str, Case] = {
     "python -m zoo simulate ckpt=checkpoints/ortho_demo/checkpoints/best-epoch000.ckpt preset=thesis views=ortho": Case(
         thread="ortho", after=("python -m zoo fit experiment=ortho_demo run_dir=checkpoints/ortho_demo callbacks=minimal",),
         smoke=THESIS_SMOKE),
+    # -- the README's tour (its simulate and sweep commands are the simulation and sweeps rows)
+    "python -m zoo predict ckpt=checkpoints/demo/checkpoints/last.ckpt input=checkpoints/demo/scenes/01/pcd0100d.tiff "
+    "vis=maps output=maps.png": Case(thread=DEMO, after=(DEMO_FIT, DEMO_SCENE), prints=('"grasps"', '"overlay": "maps.png"'),
+                                     files=("maps.png",)),
     # -- predict, export, own code
     ".venv/bin/python -m zoo predict ckpt=checkpoints/demo/checkpoints/last.ckpt input=depth.tiff n=5": Case(
         thread=DEMO, after=(DEMO_FIT,), data=("depth.tiff",), prints=('"grasps"',), files=("depth_grasps.png",)),
@@ -330,7 +360,7 @@ class Runner:
         self.base = base
         self.bin = make_bin(base / "bin")
         self.spaces: dict[str, Workspace] = {}
-        self.commands, _ = extract(README.read_text())
+        self.commands, _ = extract_docs()
 
     def workspace(self, key: str, case: Case) -> Workspace:
         thread = case.thread or f"own-{re.sub(r'[^A-Za-z0-9]+', '-', key)[:60]}"
@@ -437,7 +467,7 @@ def test_readme_command_runs(key, runner):
     if reason:
         pytest.skip(reason)
     command = runner.commands.get(key)
-    assert command is not None, f"TABLE row {key!r} is not a command of README.md"
+    assert command is not None, f"TABLE row {key!r} is not a command of README.md or docs/*.md"
     result = runner.run(key)
     if case.xfail and case.fails_with and result.rc != 0 and case.fails_with not in result.output:
         pytest.fail(f"`{result.text}` is known to fail with {case.fails_with!r} but failed otherwise; last 20 lines:\n"
@@ -448,15 +478,15 @@ def test_readme_command_runs(key, runner):
         assert list(ws.cwd.glob(pattern)), f"`{result.text}` ran but wrote nothing matching {pattern} in {ws.cwd}"
 
 
-# -- the table covers the README ---------------------------------------------------------------------------
+# -- the table covers the README and docs/ ----------------------------------------------------------------
 def test_table_covers_every_readme_command():
-    commands, problems = extract(README.read_text())
-    assert not problems, "README.md code the test cannot read:\n" + "\n".join(problems)
+    commands, problems = extract_docs()
+    assert not problems, "README.md / docs/*.md code the test cannot read:\n" + "\n".join(problems)
     unknown = [f"{c.text!r} ({', '.join(c.where)})" for c in commands.values() if c.text not in TABLE]
-    assert not unknown, ("README.md commands without a row in TABLE (tests/test_readme_commands.py): say how each runs "
+    assert not unknown, ("README.md / docs/*.md commands without a row in TABLE (tests/test_readme_commands.py): say how each runs "
                          "at smoke size:\n" + "\n".join(unknown))
     stale = [k for k in TABLE if k not in commands]
-    assert not stale, f"TABLE rows whose command is no longer in README.md: {stale}"
+    assert not stale, f"TABLE rows whose command is no longer in README.md or docs/*.md: {stale}"
     for key, case in {**TABLE, **SETUP}.items():
         assert not case.fails_with or case.xfail, f"{key!r}: fails_with without xfail"
         for dep in case.after:
@@ -465,8 +495,32 @@ def test_table_covers_every_readme_command():
             assert dep_case.thread and dep_case.thread == case.thread, f"{key!r} and {dep!r} must share a thread"
 
 
+def test_every_docs_page_is_read_and_shows_commands():
+    pages = doc_pages()
+    assert len(pages) > 5, f"docs/ holds {len(pages) - 1} pages"
+    commands, _ = extract_docs()
+    shown_on = {w.split(":")[0] for c in commands.values() for w in c.where}
+    quiet = [p.relative_to(REPO).as_posix() for p in pages
+             if p.relative_to(REPO).as_posix() not in shown_on and p.name not in ("reliability.md",)]
+    assert not quiet, f"pages whose commands were not extracted: {quiet}"
+    assert "docs/tests-and-benchmarks.md" in " ".join(commands["make readme-check"].where)
+
+
+def test_commands_of_several_pages_merge(tmp_path):
+    (tmp_path / "docs").mkdir()
+    a, b = tmp_path / "README.md", tmp_path / "docs" / "b.md"
+    a.write_text("    python -m zoo fit model=a\n")
+    b.write_text("```\n$ python -m zoo fit model.lr=-1\nzoo fit: error: model.lr: must be > 0\n```\n\n"
+                 "    python -m zoo fit model=a\n\n    cat notes.txt\n")
+    commands, problems = extract_docs([a, b], root=tmp_path)
+    assert list(commands) == ["python -m zoo fit model=a", "python -m zoo fit model.lr=-1"]
+    assert commands["python -m zoo fit model=a"].where == ["README.md:1 (indented block)", "docs/b.md:6 (indented block)"]
+    assert commands["python -m zoo fit model.lr=-1"].expect == ["zoo fit: error: model.lr: must be > 0"]
+    assert len(problems) == 1 and problems[0].startswith("docs/b.md:8: ")
+
+
 def test_readme_error_example_is_extracted_with_its_output():
-    commands, _ = extract(README.read_text())
+    commands, _ = extract_docs()
     shown = [c for c in commands.values() if c.expect]
     assert shown and all(any(": error:" in line for line in c.expect) for c in shown)
 

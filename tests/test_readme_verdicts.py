@@ -1,7 +1,7 @@
-"""The README's headline tables and verdict lines of the planar studies are the reports' own.
+"""The documentation's headline tables and verdict lines of the planar studies are the reports' own.
 
-Each such block of README.md (and of the studies' own README.md) sits between markers naming its
-report (``<!-- table from studies/gaussian_ablation/report.md: LABEL=ROW; ... -->`` or
+Each such block of README.md, of the pages of docs/ (the planar ones: docs/planar.md) and of the
+studies' own README.md sits between markers naming its report (``<!-- table from studies/gaussian_ablation/report.md: LABEL=ROW; ... -->`` or
 ``<!-- verdicts from ... -->``, then ``<!-- end -->``); the text between them must be what
 studies/gaussian_ablation/headline.py prints from that report, number for number and word for word.
 """
@@ -12,10 +12,12 @@ import pytest
 from conftest import load_study_script
 
 ROOT = Path(__file__).resolve().parents[1]
-#: every published planar seed study whose verdicts the top-level README states
+#: every published planar seed study whose verdicts the README or a docs page states
 REPORTS = ("studies/gaussian_ablation/report.md", "studies/gaussian_sigma/report.md",
            "studies/gaussian_sigma/against_the_ablation/report.md", "studies/angle_bins/report.md")
-READMES = ("README.md", "studies/gaussian_ablation/README.md", "studies/gaussian_sigma/README.md", "studies/angle_bins/README.md")
+#: the README and the docs pages (where the planar studies' results are stated)
+DOCS = ("README.md", *sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").glob("*.md")))
+READMES = (*DOCS, "studies/gaussian_ablation/README.md", "studies/gaussian_sigma/README.md", "studies/angle_bins/README.md")
 
 
 @pytest.fixture(scope="module")
@@ -23,11 +25,27 @@ def headline():
     return load_study_script("studies/gaussian_ablation/headline.py", "readme_headline")
 
 
-def test_the_readme_states_every_planar_study_s_verdicts_from_its_report(headline):
-    found = {(kind, report) for kind, report, _, _ in headline.blocks((ROOT / "README.md").read_text())}
+def test_the_docs_state_every_planar_study_s_verdicts_from_its_report(headline):
+    assert "docs/planar.md" in DOCS
+    found = {(kind, report) for page in DOCS for kind, report, _, _ in headline.blocks((ROOT / page).read_text())}
     missing = [r for r in REPORTS if ("verdicts", r) not in found]
-    assert not missing, f"README.md has no '<!-- verdicts from REPORT -->' block for {missing}"
-    assert ("table", "studies/gaussian_ablation/report.md") in found, "README.md: the ablation's headline table is not a marked block"
+    assert not missing, f"neither README.md nor docs/*.md has a '<!-- verdicts from REPORT -->' block for {missing}"
+    assert ("table", "studies/gaussian_ablation/report.md") in found, \
+        "README.md / docs/*.md: the ablation's headline table is not a marked block"
+    assert {p.relative_to(ROOT).as_posix() for p in headline.pages()} >= set(READMES), "headline.py --write misses a page"
+
+
+def test_write_renders_stale_blocks_in_place_and_check_reports_them(headline, tmp_path):
+    (tmp_path / "docs").mkdir()
+    report = ROOT / "studies/gaussian_ablation/report.md"
+    good = headline.render("verdicts", report)
+    page = tmp_path / "docs" / "page.md"
+    page.write_text(f"# Page\n\n<!-- verdicts from {report} -->\nold line\n<!-- end -->\n\nafter\n")
+    assert headline.write([page], check=True) == 1 and "old line" in page.read_text()   # --check writes nothing
+    assert headline.write([page]) == 1
+    assert page.read_text() == f"# Page\n\n<!-- verdicts from {report} -->\n{good}\n<!-- end -->\n\nafter\n"
+    assert headline.write([page], check=True) == 0
+    assert [p.name for p in headline.pages(tmp_path)] == ["page.md"]
 
 
 @pytest.mark.parametrize("readme", READMES)

@@ -1,4 +1,4 @@
-"""studies/gaussian_ablation/headline.py: the README's headline table read from a study's report.md."""
+"""studies/gaussian_ablation/headline.py: the headline table (of docs/planar.md) read from a study's report.md."""
 import pytest
 
 from conftest import load_study_script

@@ -1,5 +1,5 @@
-"""The README's headline table of a published planar seed study, taken from its report.md so
-that the README's numbers are the report's: per row, test accuracy at IoU 0.25 / 0.45 and at
+"""The documentation's headline table of a published planar seed study, taken from its report.md so
+that the pages' numbers are the report's: per row, test accuracy at IoU 0.25 / 0.45 and at
 IoU 0.25 with 15° (mean ± sd over seeds, %), seeds converged, and the simulated success beside it
 when the report has its simulation section.
 
@@ -7,8 +7,10 @@ With ``--verdicts`` it prints instead one line per claim of the report's claims 
 claim, its verdict, the difference with its interval, the two-level p, the Holm-adjusted p and the
 p of these trained networks, word for word as the report has them.
 
-The README holds both between markers, which tests/test_readme_verdicts.py checks against the
-reports (:func:`blocks`, :func:`render`):
+The pages (README.md, docs/*.md, the studies' README.md: :func:`pages`; today the planar ones sit in
+docs/planar.md) hold both between markers, which tests/test_readme_verdicts.py checks against the
+reports (:func:`blocks`, :func:`render`) and ``--write`` re-renders in place (``--check`` only says
+which are stale, exit status 1):
 
     <!-- table from studies/gaussian_ablation/report.md: +GLFF=glff; GR-ConvNet (C = 16)=grconvnet -->
     ...the table...
@@ -19,6 +21,7 @@ reports (:func:`blocks`, :func:`render`):
 
 Usage: python studies/gaussian_ablation/headline.py studies/gaussian_ablation/report.md [LABEL=ROW ...]
        python studies/gaussian_ablation/headline.py --verdicts studies/gaussian_ablation/report.md
+       python studies/gaussian_ablation/headline.py --write|--check [PAGE ...]   (default: every page)
 (LABEL=ROW renames a row, e.g. "+GLFF=glff", split at the last "="; rows are printed in the report's order).
 """
 from __future__ import annotations
@@ -27,8 +30,16 @@ import re
 import sys
 from pathlib import Path
 
-#: a README block: ``<!-- KIND from REPORT[: LABEL=ROW; ...] -->`` ... ``<!-- end -->``
+#: a marked block: ``<!-- KIND from REPORT[: LABEL=ROW; ...] -->`` ... ``<!-- end -->``
 BLOCK = re.compile(r"<!-- (table|verdicts) from (\S+?)(?:: (.*?))? -->\n(.*?)\n?<!-- end -->", re.S)
+#: the repository root: a block's REPORT is a path from it
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def pages(root: Path = ROOT) -> list[Path]:
+    """The pages that may hold marked blocks: README.md, docs/*.md and the studies' README.md files."""
+    found = [root / "README.md", *sorted((root / "docs").glob("*.md")), *sorted((root / "studies").glob("**/README.md"))]
+    return [p for p in found if p.is_file()]
 
 
 def section_table(text: str, heading: str) -> list[dict[str, str]]:
@@ -123,13 +134,50 @@ def render(kind: str, report: Path, labels: str | None = None) -> str:
 
 
 def blocks(readme_text: str) -> list[tuple[str, str, str | None, str]]:
-    """The marked blocks of a README: ``[(kind, report path, labels or None, text between the markers)]``."""
+    """The marked blocks of a page: ``[(kind, report path, labels or None, text between the markers)]``."""
     return [(m.group(1), m.group(2), m.group(3), m.group(4)) for m in BLOCK.finditer(readme_text)]
+
+
+def refresh(text: str, root: Path = ROOT) -> tuple[str, list[str]]:
+    """``text`` with every marked block rendered again from its report, and the blocks that changed
+    (``"KIND from REPORT"``)."""
+    changed: list[str] = []
+
+    def sub(m: re.Match) -> str:
+        kind, report, labels, body = m.group(1), m.group(2), m.group(3), m.group(4)
+        if not (root / report).is_file():
+            raise SystemExit(f"a {kind} block names {report}, which does not exist")
+        want = render(kind, root / report, labels)
+        if body.strip() != want:
+            changed.append(f"{kind} from {report}")
+        head = m.group(0)[:m.start(4) - m.start(0)]
+        return f"{head}{want}\n<!-- end -->"
+
+    return BLOCK.sub(sub, text), changed
+
+
+def write(paths: list[Path], check: bool = False, root: Path = ROOT) -> int:
+    """Re-render the blocks of ``paths`` in place (``check``: only report the stale ones); returns
+    the number of stale blocks."""
+    stale = 0
+    for path in paths:
+        text = path.read_text()
+        new, changed = refresh(text, root)
+        for name in changed:
+            print(f"{path}: {name}: {'stale' if check else 'rewritten'}")
+        stale += len(changed)
+        if changed and not check:
+            path.write_text(new)
+    return stale
 
 
 if __name__ == "__main__":
     if len(sys.argv) < 2:
         raise SystemExit(__doc__)
+    if sys.argv[1] in ("--write", "--check"):
+        stale = write([Path(a) for a in sys.argv[2:]] or pages(), check=sys.argv[1] == "--check")
+        print(f"{stale} stale block(s)" if stale else "every block is its report's")
+        raise SystemExit(1 if stale and sys.argv[1] == "--check" else 0)
     if sys.argv[1] == "--verdicts":
         print(verdicts(Path(sys.argv[2])))
     else:
