@@ -67,6 +67,7 @@ def test_verb_help_shows_its_keys_and_an_example(name, capsys):
 
 def test_help_reads_keys_from_the_config_file(tmp_path, monkeypatch):
     from zoo.cli import common
+    from zoo.runs import config
 
     (tmp_path / "grp").mkdir()
     (tmp_path / "grp" / "a.yaml").write_text("x: 1\n")
@@ -74,7 +75,7 @@ def test_help_reads_keys_from_the_config_file(tmp_path, monkeypatch):
     (tmp_path / "v.yaml").write_text("defaults:\n  - _self_\n  - grp: a\n\nalpha: 3        # the alpha\n"
                                      "                 # over two lines\nnode:            # a mapping\n  beta: x  # inner\n"
                                      "  deep:\n    gamma: 1\n")
-    monkeypatch.setattr(common, "CONFIG_DIR", tmp_path)
+    monkeypatch.setattr(config, "CONFIG_DIR", tmp_path)
     keys, groups = common.config_keys("v")
     assert groups == [("grp", "a", ["a", "b"])]
     assert keys == [("alpha", "3", "the alpha over two lines"), ("node", "", "a mapping"), ("node.beta", "x", "inner"),
@@ -110,11 +111,11 @@ def test_user_errors_are_one_line_exit_2(capsys, tmp_path):
     assert "empty.ckpt" in err and "weights_only" not in err
 
 
-def test_only_the_cli_and_sweep_import_hydra_or_omegaconf():
+def test_only_the_cli_runs_and_sweep_import_hydra_or_omegaconf():
     offenders = []
     for path in sorted((ROOT / "zoo").rglob("*.py")) + sorted((ROOT / "datamodules").rglob("*.py")):
         rel = path.relative_to(ROOT).as_posix()
-        if rel.startswith(("zoo/cli/", "zoo/sweep/")):
+        if rel.startswith(("zoo/cli/", "zoo/runs/", "zoo/sweep/")):
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \

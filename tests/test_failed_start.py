@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from test_run_errors import TINY, one_error_line, zoo
-from zoo.cli.common import RUN_LOCK, discard_failed_start, lock_run, missing_folder
+from zoo.runs import RUN_LOCK, discard_failed_start, lock_run, missing_folder
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="trainer=gpu starts on this machine")

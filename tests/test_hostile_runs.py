@@ -59,7 +59,7 @@ def test_a_resume_refuses_a_run_config_callback_outside_the_allow_list(finished_
     assert snapshot(run) == before and not (run / "resume_overrides.yaml").exists()
 
 
-@pytest.mark.parametrize("target", ["zoo.cli.common.os.makedirs", "torch.load", "builtins.exec", "zoo.loggers.csv.writer"])
+@pytest.mark.parametrize("target", ["zoo.runs.folders.os.makedirs", "torch.load", "builtins.exec", "zoo.loggers.csv.writer"])
 def test_a_name_under_an_allowed_package_that_reaches_elsewhere_is_refused(tmp_path, target):
     planted = tmp_path / "planted"
     res = cli("fit", *TINY, f"+callbacks.evil._target_={target}", f"+callbacks.evil.name={planted}",
@@ -69,7 +69,7 @@ def test_a_name_under_an_allowed_package_that_reaches_elsewhere_is_refused(tmp_p
 
 
 def test_check_target_allows_graspzoo_lightning_and_what_the_user_allows(monkeypatch):
-    from zoo.cli.common import check_target
+    from zoo.runs import check_target
     from zoo.errors import ConfigError
 
     for ok in ("zoo.planar.GGCNN", "datamodules.planar.PlanarGraspDataModule", "zoo.loggers.CSVLogger",
@@ -101,7 +101,7 @@ def test_fit_into_a_finished_run_folder_is_refused_pointing_to_resume(finished_r
 
 def test_a_locked_run_folder_is_refused_and_a_dead_writers_lock_does_not_block(finished_run, tmp_path):
     run = copy_of(finished_run, tmp_path)
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from zoo.cli.common import lock_run; "
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from zoo.runs import lock_run; "
                                "lock_run(sys.argv[1]); print('locked', flush=True); time.sleep(600)", str(run)],
                               cwd=ROOT, stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
     try:
@@ -120,7 +120,7 @@ def test_a_locked_run_folder_is_refused_and_a_dead_writers_lock_does_not_block(f
 
 
 def test_of_two_fits_into_one_new_folder_the_second_is_refused(tmp_path):
-    from zoo.cli.common import claim_run_dir
+    from zoo.runs import claim_run_dir
 
     run = tmp_path / "run"
     with claim_run_dir(run):                        # the first fit has made and locked the folder, nothing else yet

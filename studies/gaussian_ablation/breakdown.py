@@ -28,7 +28,7 @@ warnings.filterwarnings("ignore")
 def trial_breakdown(run: Path, ckpt: Path) -> dict:
     """The miss classes of one run's checkpoint over the run's validation scenes."""
     import zoo
-    from zoo.cli.common import instantiate, run_config
+    from zoo.runs import instantiate, run_config
     from zoo.planar.diagnostics import miss_breakdown
 
     cfg = run_config(run)

@@ -36,10 +36,10 @@ if [ $sim = yes ]; then
   todo=$($py - "$root/runs/$study" <<'PY'
 import sys
 from pathlib import Path
-from zoo.cli.simulate import _tested_checkpoint
+from zoo.runs import tested_checkpoint
 for m in sorted(Path(sys.argv[1]).glob("*/test_metrics.json")):
     if not (m.parent / "false_positives" / "false_positives.csv").is_file():
-        print(m.parent, _tested_checkpoint(m))
+        print(m.parent, tested_checkpoint(m))
 PY
 )
   pids=()

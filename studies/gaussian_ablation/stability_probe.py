@@ -18,7 +18,7 @@ warnings.filterwarnings("ignore")
 
 def main(run: str, batches: int = 100) -> None:
     import zoo
-    from zoo.cli.common import instantiate, run_config
+    from zoo.runs import instantiate, run_config
     from zoo.geometry.iou import rect_match_batch
 
     torch.set_num_threads(1)

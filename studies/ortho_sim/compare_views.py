@@ -27,7 +27,7 @@ OBJECTS = ["restaurant/bottle/0", "restaurant/mug/0", "restaurant/knife/0", "res
 
 
 def positive_share(overrides: list[str], n: int = 32) -> float:
-    from zoo.cli.common import compose, instantiate
+    from zoo.runs import compose, instantiate
 
     cfg, _ = compose("fit", overrides + ["data.n_train=32", "data.n_val=4", "data.n_test=4"])
     dm = instantiate(cfg.data, "data")

@@ -11,7 +11,8 @@ from __future__ import annotations
 import importlib
 import sys
 
-from zoo.cli.common import CONFIG_DIR, UsageError, Verb, compose, error_line, quote_path_overrides, run_verb, verb_help
+from zoo.cli.common import UsageError, Verb, error_line, quote_path_overrides, run_verb, verb_help
+from zoo.runs import CONFIG_DIR, compose
 
 __all__ = ["VERB_NAMES", "load_verb", "verbs", "usage", "main", "compose", "CONFIG_DIR", "UsageError", "Verb"]
 

@@ -18,9 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from zoo.cli.common import (Verb, check_checkpoint, check_output_path, check_types, compose, compose_verb, instantiate,
-                            load_checkpoint, metrics_table, quiet_libraries, resolve_run, write_run_config)
+from zoo.cli.common import Verb, compose_verb, metrics_table, quiet_libraries
 from zoo.errors import ConfigError, DataError
+from zoo.runs import (check_checkpoint, check_output_path, check_types, compose, instantiate, load_checkpoint, resolve_run,
+                      write_run_config)
 from zoo.sweep import TrialRunner
 
 __all__ = ["VERB", "TRIAL", "run", "compose_classify", "classify_run", "classify_report_extras"]

@@ -4,8 +4,9 @@ from __future__ import annotations
 import argparse
 import re
 
-from zoo.cli.common import UsageError, Verb, check_output_path
+from zoo.cli.common import UsageError, Verb
 from zoo.errors import ConfigError
+from zoo.runs import check_output_path
 
 __all__ = ["VERB", "run"]
 

@@ -7,8 +7,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from zoo.cli.common import Verb, check_output_path, compose_verb, load_checkpoint
+from zoo.cli.common import Verb, compose_verb
 from zoo.errors import ConfigError
+from zoo.runs import check_output_path, load_checkpoint
 
 __all__ = ["VERB", "run"]
 

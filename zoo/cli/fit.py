@@ -4,12 +4,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from zoo.cli.common import Interrupted, Verb, build_trainer, check_new_run_dir, check_no_symlinks, check_targets, \
-    check_types, claim_run_dir, compose, discard_failed_start, instantiate, is_inside, lock_run, metrics_table, \
-    missing_folder, print_cfg, quiet_libraries, resolve_run, scalar_metrics, split_args, write_run_config
+from zoo.cli.common import Interrupted, Verb, metrics_table, print_cfg, quiet_libraries, split_args
 from zoo.errors import ConfigError
-from zoo.cli.common import record_resume
 from zoo.provenance import write as write_provenance
+from zoo.runs import (RESUME_ALLOWED, RESUME_LOG, apply_changes, build_trainer, check_new_run_dir, check_no_symlinks,
+                      check_targets, check_types, claim_run_dir, compose, discard_failed_start, flat, instantiate, is_inside,
+                      lock_run, missing_folder, record_resume, resolve_run, resume_changes, run_config, run_dir_of,
+                      scalar_metrics, write_run_config)
 from zoo.sweep import TrialRunner
 
 __all__ = ["VERB", "fit_run", "resume_config", "run", "TRIAL"]
@@ -213,15 +214,14 @@ def resume_config(cfg, overrides: list[str]):
     """``(cfg, resumed)`` for ``resume=RUN`` or ``ckpt_path=CKPT``; ``resumed`` is ``None`` for a new run.
 
     With a run directory (``RUN/config.yaml`` beside ``RUN/checkpoints/``) the config is the run's
-    own (:func:`zoo.cli.common.run_config`); a command-line value that differs from it is refused unless
-    its key is in :data:`zoo.cli.common.RESUME_ALLOWED`. A bare checkpoint (no run directory) resumes
+    own (:func:`zoo.runs.run_config`); a command-line value that differs from it is refused unless
+    its key is in :data:`zoo.runs.RESUME_ALLOWED`. A bare checkpoint (no run directory) resumes
     with the command line's config in a new run directory, if its model is the config's.
     """
     from omegaconf import open_dict
 
     from zoo.errors import CheckpointError
     from zoo.registry import get, read_checkpoint
-    from zoo.cli.common import RESUME_ALLOWED, RESUME_LOG, flat, resume_changes, run_config, run_dir_of
 
     res, ckpt = cfg.get("resume"), cfg.get("ckpt_path")
     if res and ckpt:
@@ -286,8 +286,6 @@ def resume_config(cfg, overrides: list[str]):
         more = f" (and {', '.join(named[1:4])}{', ...' if len(named) > 4 else ''})" if len(named) > 1 else ""
         raise ConfigError(k, f"a resume of {run} keeps the run's config ({leaf}={old!r} there, {new!r} given){more}; "
                              f"only {', '.join(RESUME_ALLOWED)} may change on resume (start a new run for other changes)")
-    from zoo.cli.common import apply_changes
-
     apply_changes(own, {k: new for k, (_, new) in allowed.items()})
     epochs, step = _completed(ckpt)
     changes = "; ".join(f"{k}: {o!r} -> {n!r}" for k, (o, n) in allowed.items())

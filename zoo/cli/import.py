@@ -10,8 +10,9 @@ import json
 import os
 from pathlib import Path
 
-from zoo.cli.common import Verb, check_output_path
+from zoo.cli.common import UsageError, Verb
 from zoo.errors import ConfigError
+from zoo.runs import check_output_path
 
 __all__ = ["VERB", "run_import", "USAGE"]
 
@@ -121,8 +122,6 @@ def run_import(argv_or_cfg) -> int:
 
 def _run(argv: list[str]) -> int:
     if not argv:
-        from zoo.cli.common import UsageError
-
         raise UsageError(f"zoo import needs the checkpoint to convert ({USAGE})")
     return run_import(argv)
 

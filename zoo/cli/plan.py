@@ -24,9 +24,9 @@ import time
 import warnings
 from pathlib import Path
 
-from zoo.cli.common import Verb, check_output_path, compose_verb, load_checkpoint, new_run_dir, quiet_libraries, \
-    write_run_config
+from zoo.cli.common import Verb, compose_verb, quiet_libraries
 from zoo.errors import ConfigError
+from zoo.runs import check_output_path, load_checkpoint, new_run_dir, write_run_config
 
 __all__ = ["VERB", "run", "load_tog_model"]
 

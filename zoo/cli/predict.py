@@ -6,8 +6,9 @@ import re
 import sys
 from pathlib import Path
 
-from zoo.cli.common import Verb, check_output_path, compose_verb, load_checkpoint
+from zoo.cli.common import Verb, compose_verb
 from zoo.errors import ConfigError, DataError
+from zoo.runs import check_output_path, load_checkpoint
 
 __all__ = ["VERB", "run", "DEPTH_SUFFIXES", "IMAGE_SUFFIXES", "min_input_side", "small_image_warning"]
 

@@ -1,7 +1,7 @@
 """``zoo repro RUN [out=DIR]``: train a ``zoo fit`` run again from its own record and compare.
 
 The config is the run's (``RUN/config.yaml`` with the changes of its resumes,
-:func:`zoo.cli.common.run_config`), its paths re-pointed from ``RUN`` to the new folder, trained from
+:func:`zoo.runs.run_config`), its paths re-pointed from ``RUN`` to the new folder, trained from
 scratch into ``out=DIR`` (default: ``RUN-repro`` next to the run, ``RUN-repro-1``, ... when taken).
 Then every CSV of the run (the learning curve ``logs/metrics.csv``, a tested run's ``test_items.csv``)
 is compared cell by cell as written, and ``fit_summary.json`` / ``test_metrics.json`` (final
@@ -20,10 +20,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from zoo.cli.common import RESUME_LOG, UsageError, Verb, check_output_path, quiet_libraries, relocate, run_config
+from zoo.cli.common import UsageError, Verb, quiet_libraries
 from zoo.cli.fit import fit_run
 from zoo.errors import ConfigError
 from zoo.provenance import Difference, compare_csv, compare_values, read, side_by_side
+from zoo.runs import RESUME_LOG, check_output_path, relocate, run_config
 
 __all__ = ["VERB", "run", "repro_dir", "compare_runs"]
 

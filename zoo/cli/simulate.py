@@ -23,9 +23,9 @@ import importlib.util
 import json
 from pathlib import Path
 
-from zoo.cli.common import UsageError, Verb, check_output_path, compose, load_checkpoint, new_run_dir, quiet_libraries, \
-    split_args, write_run_config
+from zoo.cli.common import UsageError, Verb, quiet_libraries, split_args
 from zoo.errors import ConfigError
+from zoo.runs import check_output_path, compose, load_checkpoint, new_run_dir, run_dir_of, write_run_config
 
 __all__ = ["VERB", "run", "load_planar_model", "camera_from_config", "checkpoint_runs"]
 
@@ -389,8 +389,6 @@ def checkpoint_runs(paths, labels=None, camera_cfg=None, device: str = "cpu"):
     generator's settings (the ground truth's pixel rules), and ``note`` (the camera used). A study report calls
     ``false_positives_table(checkpoint_runs([...one checkpoint per row and seed...]), "fp.csv", scenes=30)``."""
     from omegaconf import OmegaConf
-
-    from zoo.cli.common import run_dir_of
 
     cam_cfg = OmegaConf.create(dict(DEFAULT_CAMERA)) if camera_cfg is None else camera_cfg
     paths = [str(p) for p in paths]

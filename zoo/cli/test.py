@@ -2,17 +2,17 @@
 
 The model and, unless the command line says otherwise, the data configuration (data group, image
 size, input, split and its seed) are the checkpoint's run's (``RUN/config.yaml``); a bare
-checkpoint's model comes from its stored hyper-parameters (:func:`zoo.cli.common.take_from_run`).
+checkpoint's model comes from its stored hyper-parameters (:func:`zoo.runs.take_from_run`).
 One line says what was taken.
 """
 from __future__ import annotations
 
 import json
 
-from zoo.cli.common import Verb, build_trainer, check_new_run_dir, check_types, claim_run_dir, compose_verb, instantiate, \
-    load_checkpoint, metrics_table, quiet_libraries, resolve_run, scalar_metrics, write_run_config
+from zoo.cli.common import Verb, compose_verb, metrics_table, quiet_libraries
 from zoo.errors import ConfigError
-from zoo.cli.common import take_from_run
+from zoo.runs import (build_trainer, check_new_run_dir, check_types, claim_run_dir, instantiate, load_checkpoint, resolve_run,
+                      scalar_metrics, take_from_run, write_run_config)
 
 __all__ = ["VERB", "run"]
 

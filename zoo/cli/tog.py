@@ -16,8 +16,9 @@ import sys
 import warnings
 from pathlib import Path
 
-from zoo.cli.common import Verb, check_output_path
+from zoo.cli.common import Verb
 from zoo.errors import ConfigError, DataError
+from zoo.runs import check_output_path
 
 __all__ = ["VERB", "run_tog", "run_tog_predict"]
 
