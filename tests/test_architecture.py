@@ -21,7 +21,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 import arch_metrics  # noqa: E402
 
 # contract ids (pyproject.toml), all met
-CONTRACTS = ("leaves", "metrics", "data", "data-acyclic", "hydra", "runs-below-cli", "zoo-acyclic")
+CONTRACTS = ("leaves", "metrics", "data", "data-acyclic", "hydra", "registry-edge", "runs-below-cli", "zoo-acyclic")
 
 _LINT = """
 import contextlib, io, json, sys
@@ -77,11 +77,14 @@ def test_contracts_fail_when_a_forbidden_import_is_added(tmp_path):
     _append(tree / "datamodules" / "splits.py", "import datamodules.planar.datamodule  # noqa")   # a cycle
     _append(tree / "zoo" / "planar" / "targets.py", "import omegaconf  # noqa")                   # Hydra outside zoo.cli
     _append(tree / "zoo" / "hparams.py", "import zoo.planar.hparams  # noqa")                     # zoo package cycle
+    _append(tree / "zoo" / "hparams.py", "from zoo.registry import get  # noqa")                  # groups -> registry
+    _append(tree / "zoo" / "tog" / "sampler.py", "from zoo.registry import get  # noqa")         # thread -> registry
     _append(tree / "zoo" / "runs" / "folders.py", "from zoo.cli.common import Verb  # noqa")      # run library -> CLI
     res = lint(tree, CONTRACTS, tmp_path)
     assert {cid: r["kept"] for cid, r in res.items()} == {cid: False for cid in CONTRACTS}
     assert "datamodules.planar.base -> zoo.planar" in res["data"]["report"]
     assert "zoo.geometry.iou -> zoo.errors" in res["leaves"]["report"]
+    assert all(f"{m} -> zoo.registry" in res["registry-edge"]["report"] for m in ("zoo.hparams", "zoo.tog.sampler"))
     assert "zoo.runs.folders -> zoo.cli.common" in res["runs-below-cli"]["report"]
     # the untouched copy keeps them all: the failures above come from the added lines alone
     clean = lint(_copy_tree(tmp_path / "clean"), CONTRACTS, tmp_path)

@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 import zoo
 from zoo.errors import ConfigError
 from zoo.hparams import translate_overrides
-from zoo.registry import get
+from zoo.registry import get, hparams_classes
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "model"
 
@@ -80,9 +80,25 @@ def test_numbers_are_stored_as_the_field_type_and_flat_keys_go_to_their_group():
 
 def test_flat_command_line_keys_are_rewritten_to_their_group():
     out = translate_overrides(["model=gaussian_gcnn", "model.sigma_q=0.1", "+model.lr=2e-3", "model.channels=4",
-                               "model.affordance_weight=1", "model.targets.band=0.5", "data.band=1", "model.k=3"])
+                               "model.affordance_weight=1", "model.targets.band=0.5", "data.band=1", "model.k=3"],
+                              hparams_classes)
     assert out == ["model=gaussian_gcnn", "model.targets.sigma_q=0.1", "+model.optim.lr=2e-3", "model.channels=4",
                    "model.affordance.weight=1", "model.targets.band=0.5", "data.band=1", "model.k=3"]
+
+
+def test_translation_asks_for_the_models_only_when_an_override_may_need_them():
+    asked = []
+
+    def classes():
+        asked.append(1)
+        return hparams_classes()
+
+    assert translate_overrides(["model=ggcnn", "data.batch_size=2", "model.targets.band=0.5"], classes) == \
+        ["model=ggcnn", "data.batch_size=2", "model.targets.band=0.5"]
+    assert asked == []                          # no flat model key: no model imported
+    assert translate_overrides(["model.sigma_q=0.1"], classes) == ["model.targets.sigma_q=0.1"] and asked == [1]
+    with pytest.raises(TypeError):
+        translate_overrides(["model.sigma_q=0.1"])     # zoo.hparams does not know the registry: the caller names the models
 
 
 def test_composed_config_reaches_the_model_groups():

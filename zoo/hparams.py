@@ -20,11 +20,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any, ClassVar, TypeVar
 
 from zoo.errors import ConfigError
-from zoo.registry import get, models
 
 __all__ = ["HParams", "translate_overrides"]
 
@@ -195,13 +194,16 @@ def check_positive(value: float, key: str, what: str = "") -> None:
         raise ConfigError(key, f"must be > 0{what}, got {value!r}")
 
 
-def translate_overrides(overrides: list[str], hparams_classes: list[type[HParams]] | None = None) -> list[str]:
+def translate_overrides(overrides: list[str],
+                        hparams_classes: Iterable[type[HParams]] | Callable[[], Iterable[type[HParams]]]) -> list[str]:
     """Command-line overrides with the flat model keys of earlier versions rewritten to their
     group (``model.sigma_q=0.1`` -> ``model.targets.sigma_q=0.1``), so that commands written for
     them keep working (silently: an error about the value then names the new key, and the
-    command's one-line error contract holds). ``hparams_classes``: the models' (default: every zoo model's
-    ``hparams_class``, imported only when an override may need it). A flat name is rewritten only
-    where every model that has it puts it in the same group; other overrides pass unchanged."""
+    command's one-line error contract holds). ``hparams_classes``: the hyper-parameter classes of
+    the models to translate for, or a function returning them, called only when an override may
+    need it (the command line passes :func:`zoo.registry.hparams_classes`, which imports every zoo
+    model). A flat name is rewritten only where every model that has it puts it in the same group;
+    other overrides pass unchanged."""
     def split(o: str) -> tuple[str, str, str]:
         head, eq, rest = o.partition("=")
         sign = head[:len(head) - len(head.lstrip("+~"))]
@@ -210,8 +212,8 @@ def translate_overrides(overrides: list[str], hparams_classes: list[type[HParams
     candidates = [o for o in overrides if split(o)[1].startswith("model.") and split(o)[1].count(".") == 1]
     if not candidates:
         return list(overrides)
-    if hparams_classes is None:
-        hparams_classes = [c for c in (getattr(get(n), "hparams_class", None) for n in models()) if c is not None]
+    if callable(hparams_classes):
+        hparams_classes = hparams_classes()
     table: dict[str, str] = {}
     clash: set[str] = set()
     for cls in hparams_classes:

@@ -10,7 +10,8 @@ import torch
 
 from zoo.errors import CheckpointError, CheckpointNotFound
 
-__all__ = ["MODELS", "models", "get", "load", "describe", "read_checkpoint", "checkpoint_thread", "THREAD_VERBS"]
+__all__ = ["MODELS", "models", "get", "hparams_classes", "load", "describe", "read_checkpoint", "checkpoint_thread",
+           "THREAD_VERBS"]
 
 # name -> "module:Class"; imported on first use so that `import zoo` stays light.
 MODELS: dict[str, str] = {
@@ -34,6 +35,12 @@ def get(name: str):
         raise KeyError(f"unknown model {name!r}; the zoo has: {', '.join(models())}")
     module, cls = MODELS[name].split(":")
     return getattr(importlib.import_module(module), cls)
+
+
+def hparams_classes() -> list[type]:
+    """The hyper-parameter class (``hparams_class``) of every zoo model that has one, in :func:`models` order;
+    imports every model's module (what :func:`zoo.hparams.translate_overrides` needs from the command line)."""
+    return [c for c in (getattr(get(n), "hparams_class", None) for n in models()) if c is not None]
 
 
 #: which verbs take a checkpoint of each thread

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from zoo.errors import ConfigError
 from zoo.hparams import translate_overrides
+from zoo.registry import hparams_classes
 from zoo.typecheck import check_config_types
 
 __all__ = ["CONFIG_DIR", "ComposeError", "hydra_message", "compose", "override_keys", "ALLOWED_TARGETS",
@@ -86,7 +87,7 @@ def compose(config_name: str, overrides: list[str]):
     if not CONFIG_DIR.is_dir():
         raise ComposeError(f"config directory not found: {CONFIG_DIR} (set GRASPZOO_CONFIGS)", "GRASPZOO_CONFIGS")
     if config_name != "classify":      # the zoo models' flat keys of earlier versions -> their groups
-        overrides = translate_overrides(list(overrides))
+        overrides = translate_overrides(list(overrides), hparams_classes)
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
