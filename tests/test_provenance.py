@@ -215,3 +215,74 @@ def test_repro_names_the_first_epoch_a_changed_library_moves(tiny_fit, tmp_path)
     assert "zoo repro: different: logs/metrics.csv: first difference" in res.stdout
     record = json.loads((out / "repro.json").read_text())
     assert record["identical"] is False and record["compared"]["logs/metrics.csv"]["epoch"] == epoch
+
+
+def test_compare_csv_over_the_first_epochs_only(tmp_path):
+    """``epochs=K`` compares only the rows of epochs below K; a column first logged later is no difference."""
+    head = ["epoch", "step", "train/loss", "val/acc", "test/acc"]
+    rows = [head, ["0", "1", "0.5", "", ""], ["0", "1", "", "0.25", ""], ["1", "3", "0.4", "", ""], ["1", "3", "", "", "0.7"]]
+    a, b, c = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
+    with open(a, "w", newline="") as f:
+        csv.writer(f).writerows(rows)
+    with open(b, "w", newline="") as f:                             # a re-run stopped after epoch 0: no test column
+        csv.writer(f).writerows([r[:4] for r in rows[:3]])
+    assert provenance.compare_csv(a, b, "m.csv", epochs=1) is None
+    assert provenance.compare_csv(a, b, "m.csv")["key"] == "test/acc"          # the full comparison sees the missing column
+    d = provenance.compare_csv(a, b, "m.csv", epochs=2)                         # epoch 1 is missing from the re-run
+    assert (d["epoch"], d["row"], d["key"], d["recorded"], d["new"]) == ("1", 3, "(row)", "present", "absent")
+    with open(c, "w", newline="") as f:                             # epoch 0's validation moved, and a new column holds a value
+        csv.writer(f).writerows([head[:4] + ["val/new"], ["0", "1", "0.5", "", "1"], ["0", "1", "", "0.5", ""]])
+    d = provenance.compare_csv(a, c, "m.csv", epochs=1)
+    assert (d["epoch"], d["row"], d["key"], d["recorded"], d["new"]) == ("0", 1, "val/new", "(no column)", "1")
+    assert provenance.compare_csv(c, a, "m.csv", epochs=1)["new"] == "(no column)"
+
+
+@pytest.mark.timeout(600)
+def test_repro_of_the_first_epoch_stops_there_with_the_schedule_unchanged(tiny_fit, tmp_path, capsys):
+    out = tmp_path / "first"
+    capsys.readouterr()
+    assert main(["repro", str(tiny_fit), f"out={out}", "epochs=1"]) == 0
+    text = capsys.readouterr().out
+    assert "logs/metrics.csv: identical over the first 1 epoch" in text
+    assert "zoo repro: identical (compared the first 1 epoch only)" in text
+    skipped = next(ln for ln in text.splitlines() if ln.startswith("not compared"))
+    assert all(name in skipped for name in ("test_items.csv", "fit_summary.json", "test_metrics.json"))
+    with open(out / "logs" / "metrics.csv", newline="") as f:
+        assert {r["epoch"] for r in csv.DictReader(f)} == {"0"}      # it stopped after epoch 0 ...
+    assert yaml.safe_load((out / "config.yaml").read_text())["trainer"]["max_epochs"] == 2   # ... with the run's schedule
+    assert not (out / "test_metrics.json").exists()
+    record = json.loads((out / "repro.json").read_text())
+    assert record["identical"] is True and record["epochs"] == 1 and "fit_summary.json" in record["not_compared"]
+    for bad in ("epochs=0", "epochs=two", "epochs=1.5"):
+        assert main(["repro", str(tiny_fit), f"out={tmp_path / 'bad'}", bad]) == 2
+        assert "epochs:" in capsys.readouterr().err
+
+
+@pytest.mark.timeout(600)
+def test_repro_of_the_first_epoch_names_a_difference_inside_it(tiny_fit, tmp_path, monkeypatch, capsys):
+    """Adam doubles the learning rate from its second step (inside epoch 0): with epochs=1 the re-run
+    still differs, at epoch 0's validation, the first row that step changes."""
+    import torch
+
+    step = torch.optim.Adam.step
+
+    def changed(self, *args, **kwargs):
+        self._zoo_test_steps = getattr(self, "_zoo_test_steps", 0) + 1
+        if self._zoo_test_steps == 2:
+            for group in self.param_groups:
+                group["lr"] *= 2
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", changed)
+    out = tmp_path / "changed"
+    capsys.readouterr()
+    assert main(["repro", str(tiny_fit), f"out={out}", "epochs=1"]) == 1
+    text = capsys.readouterr().out
+    with open(tiny_fit / "logs" / "metrics.csv", newline="") as fa, open(out / "logs" / "metrics.csv", newline="") as fb:
+        first = next((ra["epoch"], ra["step"], k) for ra, rb in zip(csv.DictReader(fa), csv.DictReader(fb))
+                     for k in ra if ra[k] != rb.get(k, ""))
+    assert first[0] == "0" and first[2].startswith("val/")
+    line = next(ln for ln in text.splitlines() if ln.startswith("logs/metrics.csv:"))
+    assert f"first difference at epoch 0, step {first[1]}" in line and f", {first[2]}: recorded " in line
+    assert "zoo repro: different (compared the first 1 epoch only): logs/metrics.csv: first difference at epoch 0" in text
+    assert json.loads((out / "repro.json").read_text())["compared"]["logs/metrics.csv"]["epoch"] == "0"

@@ -302,28 +302,46 @@ def _read_csv(path: Path) -> tuple[list[str], list[dict]]:
         return list(reader.fieldnames or []), list(reader)
 
 
-def compare_csv(recorded: Path, new: Path, where: str, ignore: tuple[str, ...] = ()) -> Difference | None:
+def _epoch_of(row: dict) -> int | None:
+    try:
+        return int(row.get("epoch") or "")
+    except ValueError:
+        return None
+
+
+def compare_csv(recorded: Path, new: Path, where: str, ignore: tuple[str, ...] = (),
+                epochs: int | None = None) -> Difference | None:
     """The first cell (in file order: row by row, columns in the recorded header's order) that differs
     between two CSV files, as text (bit for bit), or ``None`` when they are identical; columns in
-    ``ignore`` are skipped, a column only one file has is a difference, and so is a missing file or row."""
+    ``ignore`` are skipped, a column only one file has is a difference, and so is a missing file or row.
+
+    ``epochs=K``: only the rows whose ``epoch`` is below ``K`` are compared (a re-run stopped after its
+    first ``K`` epochs); a column only one file has then differs only where it holds a value in those
+    rows (a metric first logged later, such as a test figure, is no difference)."""
     recorded, new = Path(recorded), Path(new)
     if not recorded.is_file() or not new.is_file():
         return Difference(where=where, row=None, epoch=None, step=None, key="file",
                           recorded="present" if recorded.is_file() else "absent", new="present" if new.is_file() else "absent")
     keys_a, rows_a = _read_csv(recorded)
     keys_b, rows_b = _read_csv(new)
+    def kept(rows: list[dict]) -> list[tuple[int, dict]]:
+        return [(i, r) for i, r in enumerate(rows) if epochs is None or (_epoch_of(r) is not None and _epoch_of(r) < epochs)]
+
+    kept_a, kept_b = kept(rows_a), kept(rows_b)
+    missing = "" if epochs is not None else "(no column)"
     keys = [k for k in keys_a if k not in ignore] + [k for k in keys_b if k not in keys_a and k not in ignore]
-    for i in range(max(len(rows_a), len(rows_b))):
-        a = rows_a[i] if i < len(rows_a) else None
-        b = rows_b[i] if i < len(rows_b) else None
+    for i in range(max(len(kept_a), len(kept_b))):
+        ia, a = kept_a[i] if i < len(kept_a) else (None, None)
+        ib, b = kept_b[i] if i < len(kept_b) else (None, None)
         ref = a or b
         if a is None or b is None:
-            return Difference(where=where, row=i + 1, epoch=ref.get("epoch"), step=ref.get("step"), key="(row)",
-                              recorded="absent" if a is None else "present", new="absent" if b is None else "present")
+            return Difference(where=where, row=(ia if a is not None else ib) + 1, epoch=ref.get("epoch"), step=ref.get("step"),
+                              key="(row)", recorded="absent" if a is None else "present", new="absent" if b is None else "present")
         for k in keys:
-            va, vb = a.get(k, "(no column)"), b.get(k, "(no column)")
+            va, vb = a.get(k, missing), b.get(k, missing)
             if va != vb:
-                return Difference(where=where, row=i + 1, epoch=a.get("epoch"), step=a.get("step"), key=k, recorded=va, new=vb)
+                return Difference(where=where, row=ia + 1, epoch=a.get("epoch"), step=a.get("step"), key=k,
+                                  recorded=va if k in a else "(no column)", new=vb if k in b else "(no column)")
     return None
 
 
