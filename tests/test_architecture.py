@@ -117,3 +117,22 @@ def test_cycle_finder_sees_a_cycle():
     a_b = arch_metrics._sccs({"a", "b", "c", "d"}, {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}})
     assert a_b == [["a", "b", "c"]]
     assert arch_metrics._sccs({"a", "b"}, {"a": {"b"}}) == []
+
+
+# -- zoo.sweep knows no thread: the report plug-ins (zoo.sweep.plugins, zoo.registry.REPORTS) --------
+def test_sweep_imports_no_thread_and_the_contract_fails_when_it_does(tmp_path):
+    kept = lint(ROOT, ("sweep",), tmp_path)["sweep"]
+    assert kept["kept"], kept["report"][-3000:]
+    tree = _copy_tree(tmp_path / "tree")
+    _append(tree / "zoo" / "sweep" / "seeds.py", "import zoo.tog.report  # noqa")         # sweep -> a thread's plug-in
+    broken = lint(tree, ("sweep",), tmp_path)["sweep"]
+    assert not broken["kept"] and "zoo.sweep.seeds -> zoo.tog.report" in broken["report"]
+
+
+def test_report_plugins_import_nothing_of_sweep():
+    from zoo.registry import REPORTS
+
+    graph = arch_metrics.import_graph(ROOT)
+    for module in REPORTS.values():
+        assert module in graph.modules, module
+        assert graph.find_shortest_chain(importer=module, imported="zoo.sweep", as_packages=True) is None, module

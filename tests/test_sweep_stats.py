@@ -362,7 +362,7 @@ def test_report_without_a_simulation_file_has_no_simulation_table(tmp_path):
     ("drop_0.25_0.45", "drop:acc_iou25:acc_iou45"), ("drop_0.45_0.25", None), ("drop_0.25", None), ("map", None),
 ])
 def test_claim_metrics_name_their_test_items_columns(metric, column):
-    from zoo.sweep.spec import test_column
+    from zoo.planar.report import test_column
 
     assert test_column(metric) == column
 

@@ -12,7 +12,8 @@ import yaml
 from zoo.errors import ConfigError
 from zoo.metrics.affordance import AffordanceQuality, affordance_quality
 from zoo.metrics.grouped_map import grouped_average_precision, resampled_grouped_map
-from zoo.sweep.tog_seeds import bootstrap_draws, claim_verdict, instance_bootstrap, read_tog_items, trial_maps
+from zoo.sweep.seeds import claim_verdict
+from zoo.tog.report import bootstrap_draws, instance_bootstrap, read_tog_items, trial_maps
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -49,6 +49,14 @@ THREAD_VERBS: dict[str, tuple[str, ...]] = {
     "tog": ("test", "plan", "fit ckpt_path="),
 }
 
+#: thread -> the module of its ``zoo sweep report`` plug-in (its seed-study sections), imported by name by
+#: :mod:`zoo.sweep.plugins` so that zoo.sweep imports no thread; ``sim`` extends the planar sections
+REPORTS: dict[str, str] = {
+    "planar": "zoo.planar.report",
+    "tog": "zoo.tog.report",
+    "sim": "zoo.sim.report",
+}
+
 
 def _unreadable_reason(path: Path, exc: BaseException) -> str:
     """Why torch could not read ``path``, in words (never the advice to load it unsafely)."""

@@ -24,9 +24,12 @@ failed and retried. Rerunning a command resumes the study: only the missing tria
 
 The package: :mod:`~zoo.sweep.spec` (parsing and validation), :mod:`~zoo.sweep.storage` (Optuna
 storages, samplers, pruners, locks; the only user of Optuna private APIs),
-:mod:`~zoo.sweep.worker` (the trial loop) and :mod:`~zoo.sweep.report`. It knows no verb: the
-command line (:mod:`zoo.cli.sweep`) passes the :class:`TrialRunner` that the spec's verb registers
-(``Verb.trial`` in ``zoo/cli/<verb>.py``).
+:mod:`~zoo.sweep.worker` (the trial loop), :mod:`~zoo.sweep.report` and :mod:`~zoo.sweep.seeds`
+(the generic tables and statistics). It knows no verb: the command line (:mod:`zoo.cli.sweep`)
+passes the :class:`TrialRunner` that the spec's verb registers (``Verb.trial`` in
+``zoo/cli/<verb>.py``). It knows no thread either: a seed study's test sections come from the report
+plug-in of the trials' thread, which :data:`zoo.registry.REPORTS` names and :mod:`~zoo.sweep.plugins`
+imports by name.
 """
 
 from zoo.sweep.report import grid_table, plot_points, write_report

@@ -6,8 +6,9 @@ reuses).
 Plots are drawn with matplotlib (Agg, :mod:`zoo.charts`): the optimisation history (metric per
 trial and the best so far) and, per parameter, parameter vs metric. Repeat and grid studies whose
 trials tested their best checkpoint (spec ``test: true``) also get the seed study of
-:mod:`zoo.sweep.seeds`: test accuracy per configuration over seeds, paired tests on the same test
-images, the spec's claims, learning curves and accuracy-vs-threshold curves.
+:mod:`zoo.sweep.seeds`, written by the report plug-in of the trials' thread
+(:mod:`zoo.sweep.plugins`): test figures per configuration over seeds, paired tests on the same test
+items, the spec's claims, learning curves and the thread's own figures.
 
 A study's run folders may move with its spec (a study's records copied to another machine or
 checkout): a trial whose recorded run folder is gone is read from ``<spec dir>/runs/<study>/trial-NNNN``
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from zoo.provenance import commits_section
 from zoo.stats import compare_groups
+from zoo.sweep.seeds import learning_curve, seed_study_section
 
 __all__ = ["write_report", "plot_points", "grid_table", "locate_runs"]
 
@@ -171,8 +173,6 @@ def write_report(study, out_dir: Path, spec=None) -> Path:
     if spec is not None and spec.sampler["type"] == "repeat":
         lines += _repeat_section(spec, complete)
     if spec is not None and spec.sampler["type"] in ("repeat", "grid"):
-        from zoo.sweep.seeds import seed_study_section
-
         lines += seed_study_section(spec, complete, out_dir)
     code_lines, code_summary, code_warning = commits_section({t.number: t.user_attrs.get("run_dir") for t in trials})
     lines += code_lines                 # the commits the trials ran at (their provenance.json)
@@ -191,7 +191,6 @@ def write_trials_csv(path: Path, trials, params: list[str], metric: str, value, 
     epoch it came at, from ``RUN/logs/metrics.csv``: the value the tested checkpoint was chosen by),
     ``converged`` / ``stopped_epoch`` / ``epochs`` where the trial recorded them, every scalar of its
     final validation and test figures, the run directory and the error of a failed trial."""
-    from zoo.sweep.seeds import learning_curve
     scalars: list[str] = []
     for t in trials:
         for group in ("val", "test"):

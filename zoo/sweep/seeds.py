@@ -1,68 +1,37 @@
-"""The seed-study part of ``zoo sweep report``: configurations over seeds, tested on the same images.
+"""The seed-study part of ``zoo sweep report``: the rows of a study over seeds, and the thread plug-in that tests them.
 
 For a ``repeat`` study (rows: the sampler's configurations, labelled by their ``name``) or a
-``grid`` study (rows: grid points, seeds pooled) whose trials tested their best checkpoint
-(spec ``test: true``: each trial's ``test`` metrics and ``test_items.csv``), the report gets:
+``grid`` study (rows: grid points, seeds pooled), :func:`seed_study_section` hands the rows
+(:func:`study_rows`) to the report plug-in of the thread whose test results the trials recorded
+(:func:`zoo.sweep.plugins.plugin_for`): the planar one (:mod:`zoo.planar.report`: rectangle
+accuracy over seeds on the same images, the claims by a two-level bootstrap over seeds then images,
+Holm-adjusted, with :mod:`zoo.sim.report`'s simulated success) or the task-oriented grasping one
+(:mod:`zoo.tog.report`: grouped mAPs, a bootstrap over test instances). This module keeps what is
+the same for every thread, which the plug-in gets as a :class:`~zoo.sweep.plugins.ReportKit`: a
+trial's seed, how many of a row's trials converged, a claim's verdict from a bootstrap result
+(:func:`claim_verdict`), and the ``## Curves`` section, whose ``learning_curves.png`` is the spec's
+metric per epoch (each trial's ``logs/metrics.csv``), the mean over a row's seeds with a ±1 sd band
+(a run stopped on the plateau is held at its last value up to the row's longest run), followed by the
+thread's own figures.
 
-- **Test accuracy**: per row, over its seeds, mean ± standard deviation and the 95% Student-t
-  interval of the test accuracy at IoU 0.25/0.30/0.35/0.40/0.45 (angle 30°) and at angle 15°
-  (IoU 0.25), in percent (:func:`zoo.stats.mean_interval`), with how many seeds converged
-  (:class:`zoo.callbacks.Plateau`).
-- **Claims** (the spec's ``claims``) and **paired comparisons** of every two rows at IoU 0.25:
-  the difference of the seed-mean accuracies with its 95% interval and p from the two-level paired
-  bootstrap (:func:`zoo.stats.two_level_bootstrap`: the seeds, paired by seed, then the test images;
-  the interval covers retraining), the seed-matched differences, and, as the test of *these trained
-  networks*, the bootstrap over images alone (:func:`zoo.stats.paired_bootstrap`) and McNemar's
-  exact p on seed-matched pairs (:func:`zoo.stats.mcnemar_seed_matched`). The claims are one
-  family: their two-level p's are adjusted by Holm's step-down method (:func:`zoo.stats.holm`) and
-  a verdict uses the adjusted p (:func:`claim_verdicts`); the paired comparisons of every two rows
-  are exploratory and not adjusted. The report says what the number of seeds allows
-  (:func:`seed_note`).
-- ``learning_curves.png``: the spec's metric per epoch (each trial's ``logs/metrics.csv``), the
-  mean over a row's seeds with a ±1 sd band (a run stopped on the plateau is held at its last
-  value up to the row's longest run); ``accuracy_vs_iou.png``: test accuracy against the
-  IoU threshold per row, at 30° and 15°, with 95% t-interval error bars.
-
-- **Simulated grasp success** beside the rectangle accuracy, when ``sim/false_positives.csv`` is in
-  the report's folder (written by ``zoo simulate mode=false_positives
-  false_positives.runs_dir=<the study's runs> false_positives.checkpoint=tested
-  run_dir=<report folder>/sim``: each trial's tested checkpoint on the synthetic shapes in
-  PyBullet, :mod:`zoo.sim.false_positives`): per row, over its seeds, mean ± sd of the rectangle
-  accuracy there, the simulated success, the geometric pass rate and the false-positive rates
-  (rectangle-correct grasps that fail in simulation / the geometric check), rows joined to
-  trials by run folder (:func:`sim_section`).
-
-Paired comparisons need every trial's ``test_items.csv`` to list the same image ids in the same
-order; otherwise the report says so and compares nothing.
-
-Task-oriented grasping trials (grouped mAPs, per-grasp test items) get the sections of
-:mod:`zoo.sweep.tog_seeds` instead: test mAPs over seeds and a paired bootstrap over test instances.
+The names that moved to the plug-ins (``read_items``, ``claim_verdicts``, ``seed_note``, ``sim_section``,
+``TEST_COLUMNS``, ``CLAIM_HEADER``, ...) are still found here for one release, with a DeprecationWarning.
 """
 from __future__ import annotations
 
 import csv
+import importlib
 import math
 from pathlib import Path
 
 import numpy as np
 
-from zoo.stats import holm, mcnemar_seed_matched, mean_interval, paired_bootstrap, seed_multisets, two_level_bootstrap
-from zoo.sweep.spec import test_column
-from zoo.sweep.tog_seeds import claim_verdict
+from zoo.charts import curves
+from zoo.sweep.plugins import ReportKit, moved, plugin_for, supplements
 
-__all__ = ["seed_study_section", "sim_section", "study_rows", "read_items", "learning_curve", "claim_verdicts", "seed_note",
-           "TEST_COLUMNS", "ALPHA", "N_BOOT", "CLAIM_HEADER"]
+__all__ = ["seed_study_section", "study_rows", "learning_curve", "claim_verdict", "curves_section", "ALPHA"]
 
-IOUS = (0.25, 0.30, 0.35, 0.40, 0.45)
-#: (header, test_items column) of the test-accuracy table
-TEST_COLUMNS = tuple((f"IoU {iou:.2f}", f"acc_iou{round(iou * 100)}") for iou in IOUS) + (("IoU 0.25, 15°", "acc_iou25_ang15"),)
-ALPHA = 0.05            # a claim's verdict: Holm-adjusted two-level bootstrap p below this
-N_BOOT = 10000          # bootstrap resamples (numpy default_rng(0))
-TEST_ITEMS = "test_items.csv"
-SIM_CSV = Path("sim") / "false_positives.csv"
-#: (header, false_positives.csv column) of the simulated-success table
-SIM_COLUMNS = (("rectangle acc.", "rect_accuracy"), ("sim. success", "sim_rate"), ("geometric pass", "geometric_rate"),
-               ("FP: sim. fail", "fp_sim_rate"), ("FP: geometry fail", "fp_geo_rate"))
+ALPHA = 0.05            # a claim's verdict: its (Holm-adjusted) p below this
 
 
 def study_rows(spec, complete) -> list[tuple[str, list]]:
@@ -79,48 +48,15 @@ def study_rows(spec, complete) -> list[tuple[str, list]]:
     return [(" ".join(f"{k}={v}" for k, v in key) or "all", ts) for key, ts in sorted(groups.items(), key=lambda kv: str(kv[0]))]
 
 
-def _tog_trial(t) -> bool:
-    """Whether a trial is a task-oriented grasping one: its test logged grouped mAPs or its
-    test_items.csv is per grasp (:class:`zoo.callbacks.TOGTestItems`)."""
-    from zoo.sweep.tog_seeds import is_tog_items
-
-    if "test/instance_map" in (t.user_attrs.get("test") or {}):
-        return True
-    path = t.user_attrs.get("test_items")
-    return bool(path) and Path(path).is_file() and is_tog_items(path)
-
-
 def _seed(t):
     if "seed" in t.params:
         return t.params["seed"]
     return (t.user_attrs.get("config") or {}).get("seed", t.number)
 
 
-def read_items(t) -> dict | None:
-    """A trial's ``test_items.csv`` as ``{"ids": [...], column: 0/1 array}`` (``None`` when it has none)."""
-    path = t.user_attrs.get("test_items")
-    candidates = [Path(path)] if path else []
-    if t.user_attrs.get("run_dir"):
-        candidates.append(Path(t.user_attrs["run_dir"]) / TEST_ITEMS)
-    path = next((p for p in candidates if p.is_file()), None)
-    if path is None:
-        return None
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    cols = [c for c in (rows[0] if rows else {}) if c.startswith("acc_")]
-    out: dict = {"ids": [r["id"] for r in rows]}
-    for c in cols:
-        out[c] = np.array([int(r[c]) for r in rows], dtype=np.int8)
-    return out
-
-
-def _test_value(t, items: dict | None, column: str) -> float | None:
-    test = t.user_attrs.get("test") or {}
-    if f"test/{column}" in test:
-        return float(test[f"test/{column}"])
-    if items is not None and column in items and len(items[column]):
-        return float(items[column].mean())
-    return None
+def _converged(ts) -> str:
+    known = [t.user_attrs["converged"] for t in ts if "converged" in t.user_attrs]
+    return "n/a" if not known else f"{sum(bool(v) for v in known)}/{len(known)}"
 
 
 def learning_curve(t, metric: str) -> list[tuple[int, float]]:
@@ -141,283 +77,59 @@ def learning_curve(t, metric: str) -> list[tuple[int, float]]:
     return sorted(per_epoch.items())
 
 
-def _pct(v: float) -> str:
-    return "n/a" if v is None or not math.isfinite(v) else f"{100 * v:.1f}"
-
-
-def _cell(st: dict) -> str:
-    if st["n"] < 2:
-        return _pct(st["mean"])
-    return f"{_pct(st['mean'])} ± {_pct(st['sd'])} [{_pct(st['lo'])}, {_pct(st['hi'])}]"
-
-
-def _p(p: float) -> str:
-    return f"{p:.2g}" if p < 0.001 else f"{p:.3f}"
-
-
-def _converged(ts) -> str:
-    known = [t.user_attrs["converged"] for t in ts if "converged" in t.user_attrs]
-    return "n/a" if not known else f"{sum(bool(v) for v in known)}/{len(known)}"
-
-
-def _column(items: dict, column: str):
-    """A per-image 0/1 column of a trial's items: ``acc_...`` as read, or ``drop:LOW:HIGH`` (right at
-    the looser threshold, wrong at the tighter: ``LOW − HIGH``); ``None`` when a column is absent."""
-    if column.startswith("drop:"):
-        _, lo, hi = column.split(":")
-        return items[lo] - items[hi] if lo in items and hi in items else None
-    return items.get(column)
-
-
-def _compare(rows_items: dict, a: str, b: str, column: str, null: float = 0.0) -> dict | None:
-    """Rows ``a`` and ``b`` on ``column``: the two-level bootstrap (seeds, then images; its p against
-    ``a − b = null``), under ``"item"`` the bootstrap over images of these trained networks, and the
-    seed-matched McNemar test; ``None`` without items."""
-    ia, ib = rows_items.get(a) or {}, rows_items.get(b) or {}
-    ca = {s: _column(it, column) for s, it in ia.items()}
-    cb = {s: _column(it, column) for s, it in ib.items()}
-    if not ca or not cb or any(v is None for v in (*ca.values(), *cb.values())):
-        return None
-    A = np.stack([ca[s] for s in sorted(ca)])
-    B = np.stack([cb[s] for s in sorted(cb)])
-    two = two_level_bootstrap(A, B, sorted(ca), sorted(cb), n_boot=N_BOOT, seed=0, null=null)
-    res = {"acc_a": float(A.mean()), "acc_b": float(B.mean()), **two, "item": paired_bootstrap(A, B, n_boot=N_BOOT, seed=0)}
-    try:
-        mc = mcnemar_seed_matched(ca, cb)
-        res.update(mcnemar_p=mc["p"], a_only=mc["a_only"], b_only=mc["b_only"], seeds=mc["seeds"])
-    except Exception:                   # no seed in common: the bootstrap (seed means) still compares them
-        res.update(mcnemar_p=math.nan, a_only=None, b_only=None, seeds=[])
-    return res
-
-
-def _mcnemar_cell(r: dict) -> str:
-    if not r["seeds"]:
-        return "n/a (no common seed)"
-    return f"{_p(r['mcnemar_p'])} ({r['a_only']}/{r['b_only']})"
-
-
-#: the header of a planar claims table (``studies/*/headline.py`` reads it back by these names)
-CLAIM_HEADER = ("claim", "a", "b", "metric", "a (%)", "b (%)", "a − b [95% CI]", "seed-matched a − b", "p (seeds and images)",
-                "Holm p", "95% CI (these networks)", "p (these networks)", "McNemar p", "verdict")
-
-
-def seed_note(ks) -> str:
-    """What the rows' numbers of seeds (``ks``) allow a claim to say: how many distinct seed draws the
-    seed level of the two-level bootstrap has, and what a verdict of it means."""
-    ks = sorted({int(k) for k in ks})
-    if not ks:
-        return ""
-    k = ks[0]
-    if k < 2:
-        return ("A row with one seed has no seed spread to resample: its retraining variance is unknown, so the "
-                "two-level interval is as narrow as the images' alone and says nothing about retraining.")
-    counts = ", ".join(f"{seed_multisets(n)} for {n}" for n in ks)
-    return (f"With {k} seeds a row's seed level has only {seed_multisets(k)} distinct draws (multisets of {k} seeds"
-            + (f"; {counts}" if len(ks) > 1 else "") + "); paired rows share one draw. So the two-level interval is built "
-            f"from {seed_multisets(k)} seed configurations, and the bootstrap's seed variance is the plug-in one, "
-            f"{k - 1}/{k} of the sample variance: with so few seeds the interval is, if anything, too narrow. A claim "
-            f"supported here holds across these {k} retrainings and over test images like these; it does not bound "
-            f"what another seed would give. A claim not shown is not shown equal: {k} seeds cannot tell the rows "
-            "apart at this spread. More seeds (the spec's `sampler.seeds`; a resumed study runs only the missing "
-            "trials) sharpen the seed level.")
-
-
-def _method(n_items: int, ks) -> list[str]:
-    return [f"Paired on the same {n_items} test images. `a − b`: difference of the seed-mean accuracies (points). "
-            f"**Two-level paired bootstrap** (the verdict's test; {N_BOOT} resamples, numpy seed 0): each resample draws "
-            "each row's seeds with replacement (one draw for both rows where their seeds match: paired by seed), then "
-            "the test images with replacement (one draw for both rows), and takes the difference of the means over the "
-            "drawn networks and images; the 95% percentile interval and the two-sided p of the shifted null cover "
-            "retraining as well as the test set. `seed-matched a − b`: the difference per seed. **Holm p**: the "
-            "two-level p's of the spec's claims adjusted as one family by Holm's step-down method; a verdict is "
-            f"`supported` / `contradicted` when its Holm p is below {ALPHA}, else `not shown`. **These networks**: the "
-            f"paired bootstrap over images alone ({N_BOOT} resamples, seed 0; each image's correctness averaged over a "
-            "row's seeds), which holds the trained networks fixed; McNemar: exact p on the seed-matched pairs pooled "
-            "(a only / b only right), which counts an image once per seed. Neither decides a verdict.", "",
-            seed_note(ks)]
-
-
-def _claim_metric(c: dict) -> str:
-    return c["metric"] + ("" if c.get("margin") is None else f" (margin {c['margin']:g})")
-
-
-def _diff_ci(r: dict) -> str:
-    return f"{100 * r['diff']:+.1f} [{100 * r['lo']:+.1f}, {100 * r['hi']:+.1f}]"
-
-
-def _seed_diffs(r: dict) -> str:
-    if not r.get("seed_diffs"):
-        return "n/a (seeds differ)"
-    return ", ".join(f"{100 * v:+.1f}" for _, v in sorted(r["seed_diffs"].items()))
-
-
-def _claim_result(items: dict, c: dict) -> dict | None:
-    """A claim's comparison; its p is against ``a − b = −margin`` (``+margin`` for a drop, lower is better)."""
-    col = test_column(c["metric"])
-    margin = c.get("margin") or 0.0
-    return _compare(items, c["a"], c["b"], col, null=margin if str(col).startswith("drop:") else -margin)
-
-
-def claim_verdicts(claims: list[dict], results: list[dict | None], alpha: float = ALPHA) -> list[str]:
-    """The verdict of each claim from its comparison (``None``: not compared); the two-level p's of the
-    compared claims are adjusted together (:func:`zoo.stats.holm`, stored as ``p_holm`` in each result)
-    and a verdict uses the adjusted p. A ``drop_X_Y`` claim (lower is better) is judged on ``b − a``."""
-    adjusted = iter(holm([r["p"] for r in results if r is not None]))
-    out = []
-    for c, r in zip(claims, results):
-        if r is None:
-            out.append("not compared: a row has no tested trial")
-            continue
-        r["p_holm"] = next(adjusted)
-        if str(test_column(c["metric"])).startswith("drop:"):      # lower is better: the verdict of b − a
-            flipped = {**r, "diff": -r["diff"], "lo": -r["hi"], "hi": -r["lo"], "null": -r["null"]}
-            out.append(claim_verdict(flipped, c.get("margin"), alpha).replace("(a > b)", "(a drops less)")
-                       .replace("(b > a)", "(b drops less)").replace("a − b", "b − a"))
-        else:
-            out.append(claim_verdict(r, c.get("margin"), alpha))
-    return out
+def claim_verdict(r: dict, margin: float | None = None, alpha: float = ALPHA) -> str:
+    """A claim's verdict from a bootstrap result (:func:`zoo.tog.report.instance_bootstrap`,
+    :func:`zoo.stats.two_level_bootstrap`): ``a > b`` (no ``margin``) or ``a ≥ b − margin`` by the
+    two-sided p against ``a − b = −margin`` (the result's ``null``; 0 without a margin), its Holm-adjusted
+    ``p_holm`` where the result has one: below ``alpha``, supported when ``a − b`` lies above the null,
+    contradicted when below. A margin claim whose result was not tested against its margin (no
+    matching ``null``) is judged by the interval (its lower end above ``−margin``: supported; its
+    upper end below: contradicted)."""
+    p = r.get("p_holm", r.get("p", math.nan))
+    if not math.isfinite(p):
+        return "not compared: undefined mAP"
+    tested = "Holm p" if "p_holm" in r else "p"
+    null = 0.0 if margin is None else -float(margin)
+    if margin is not None and r.get("null") is not None and abs(r["null"] - null) < 1e-12:
+        if p < alpha:
+            return f"supported (a − b > −{margin:g})" if r["diff"] > null else f"contradicted (a − b < −{margin:g})"
+        return f"not shown ({tested} ≥ {alpha} against −{margin:g})"
+    if margin is not None:
+        if r["lo"] > -margin:
+            return f"supported (a − b > −{margin:g})"
+        if r["hi"] < -margin:
+            return f"contradicted (a − b < −{margin:g})"
+        return f"not shown (interval reaches −{margin:g})"
+    if p < alpha:
+        return "supported (a > b)" if r["diff"] > 0 else "contradicted (b > a)"
+    return f"not shown ({tested} ≥ {alpha})"
 
 
 def seed_study_section(spec, complete, out_dir: Path) -> list[str]:
-    """The report's seed-study sections (see the module docstring); ``[]`` when no trial was tested."""
+    """The report's seed-study sections, written by the plug-in of the trials' thread (see the module
+    docstring); ``[]`` when no plug-in reports them (or when no trial was tested)."""
     rows = study_rows(spec, complete)
     out_dir = Path(out_dir)
-    if any(_tog_trial(t) for _, ts in rows for t in ts):
-        from zoo.sweep.tog_seeds import tog_section
-
-        return tog_section(spec, rows, _seed, _converged, lambda rs: _charts(spec, rs, out_dir))
-    tested = [(k, ts) for k, ts in rows if any(t.user_attrs.get("test") or read_items(t) for t in ts)]
-    if not tested and not spec.test:
+    plugin = plugin_for(t for _, ts in rows for t in ts)
+    if plugin is None:
         return []
-    lines = ["## Test accuracy over seeds", ""]
-    if not tested:
-        return lines + ["No completed trial has test results yet.", ""]
-    items = {k: {} for k, _ in rows}
-    for k, ts in rows:
-        for t in ts:
-            it = read_items(t)
-            if it is not None:
-                items[k][_seed(t)] = it
-    lines += [f"Test accuracy (%) of each trial's best checkpoint (chosen by `{spec.metric}` on validation), over "
-              "seeds: mean ± sd [95% t interval of the mean]; `converged`: trials whose validation metric reached "
-              "the plateau rule (`callbacks=study`) before max_epochs.", "",
-              "| configuration | seeds | converged | " + " | ".join(h for h, _ in TEST_COLUMNS) + " |",
-              "|---|---:|---:|" + "---:|" * len(TEST_COLUMNS)]
-    for k, ts in rows:
-        cells = []
-        for _, col in TEST_COLUMNS:
-            vals = [v for v in (_test_value(t, items[k].get(_seed(t)), col) for t in ts) if v is not None]
-            st = mean_interval(vals) if vals else None
-            cells.append(_cell(st) if st else "n/a")
-        lines.append(f"| {k} | {len(ts)} | {_converged(ts)} | " + " | ".join(cells) + " |")
-    lines.append("")
-    unconverged = [t for _, ts in rows for t in ts if t.user_attrs.get("converged") is False]
-    if unconverged:
-        lines += ["Not converged (stopped at max_epochs): " + ", ".join(
-            f"trial {t.number} ({k}, seed {_seed(t)})" for k, ts in rows for t in ts if t in unconverged) + ".", ""]
-
-    # the same images everywhere?
-    id_lists = {tuple(it["ids"]) for per in items.values() for it in per.values()}
-    same = len(id_lists) == 1
-    n_items = len(next(iter(id_lists))) if same else 0
-    if not same:
-        lines += ["## Paired comparisons", "",
-                  "Not compared: the trials' test_items.csv list different test images "
-                  f"({len(id_lists)} different id lists; pin data.test_seed so every seed is tested on the same scenes)."
-                  if id_lists else "Not compared: no trial wrote test_items.csv.", ""]
-    else:
-        ks = sorted({len(per) for per in items.values() if per})
-        lines_method = _method(n_items, ks)
-        if spec.claims:
-            lines += ["## Claims", "", *lines_method, "", "| " + " | ".join(CLAIM_HEADER) + " |",
-                      "|---|---|---|---|" + "---:|" * 9 + "---|"]
-            results = [_claim_result(items, c) for c in spec.claims]
-            for c, r, verdict in zip(spec.claims, results, claim_verdicts(spec.claims, results)):
-                if r is None:
-                    lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {c['metric']} | | | | | | | | | | {verdict} |")
-                    continue
-                it = r["item"]
-                lines.append(f"| {c['name']} | {c['a']} | {c['b']} | {_claim_metric(c)} | {_pct(r['acc_a'])} | {_pct(r['acc_b'])} | "
-                             f"{_diff_ci(r)} | {_seed_diffs(r)} | {_p(r['p'])} | {_p(r['p_holm'])} | "
-                             f"[{100 * it['lo']:+.1f}, {100 * it['hi']:+.1f}] | {_p(it['p'])} | {_mcnemar_cell(r)} | {verdict} |")
-            lines.append("")
-            if any(str(test_column(c["metric"])).startswith("drop:") for c in spec.claims):
-                lines += ["`drop_X_Y`: the share of test images whose top-1 grasp is right at IoU X but wrong at IoU Y "
-                          "(%, lower is better); such a claim says that a drops less than b.", ""]
-        names = [k for k, _ in rows if items.get(k)]
-        if len(names) >= 2:
-            lines += ["## Paired comparisons at IoU 0.25", "",
-                      ("As for the claims; these comparisons of every two rows are exploratory: no multiplicity "
-                       "adjustment, no verdict." if spec.claims else " ".join(lines_method) + " No multiplicity adjustment."), "",
-                      "| a | b | a − b [95% CI] | p (seeds and images) | p (these networks) | McNemar p |",
-                      "|---|---|---:|---:|---:|---:|"]
-            for i, a in enumerate(names):
-                for b in names[i + 1:]:
-                    r = _compare(items, a, b, "acc_iou25")
-                    if r is not None:
-                        lines.append(f"| {a} | {b} | {_diff_ci(r)} | {_p(r['p'])} | {_p(r['item']['p'])} | {_mcnemar_cell(r)} |")
-            lines.append("")
-
-    lines += sim_section(rows, out_dir / SIM_CSV)
-    lines += _charts(spec, rows, out_dir)
-    return lines
+    kit = ReportKit(seed_of=_seed, converged=_converged, claim_verdict=claim_verdict,
+                    curves=lambda rs, figures: curves_section(_learning_curves(spec, rs, out_dir) + list(figures)),
+                    supplements=lambda rs: supplements(plugin.thread, rs, out_dir))
+    return plugin.section(spec, rows, out_dir, kit)
 
 
-def sim_section(rows, path: Path) -> list[str]:
-    """The simulated-success table of the rows (``[(name, trials)]``) from a ``false_positives.csv``
-    of their checkpoints (see the module docstring); ``[]`` when the file is missing."""
-    path = Path(path)
-    if not path.is_file():
+def curves_section(figures: list[tuple[str, str]]) -> list[str]:
+    """``## Curves``: the notes of ``figures`` (``[(png name, note)]``, drawn in the report's folder),
+    then the pictures; ``[]`` without a figure."""
+    if not figures:
         return []
-    with open(path, newline="") as f:
-        read = [r for r in csv.DictReader(f) if r.get("run_dir")]
-    # joined by run folder: its resolved path, else its last two parts (<study>/trial-NNNN), so a
-    # file written from another working directory, or a study's records moved elsewhere, still join
-    measured = {str(Path(r["run_dir"]).resolve()): r for r in read}
-    by_tail = {Path(r["run_dir"]).parts[-2:]: r for r in read}
-
-    def lookup(t):
-        run = t.user_attrs.get("run_dir")
-        if not run:
-            return None
-        return measured.get(str(Path(run).resolve())) or by_tail.get(Path(run).parts[-2:])
-
-    lines = ["## Simulated grasp success", "",
-             f"Each trial's tested checkpoint on single synthetic shapes in PyBullet (`{path.name}`; "
-             "`zoo simulate mode=false_positives`): top-1 grasp judged by the rectangle metric against the object's "
-             "projected ground truth, executed, and checked against the analytic shape. Mean ± sd over seeds, in %; "
-             "FP = rectangle-correct grasps that fail (in simulation / the geometric check) over rectangle-correct "
-             "grasps; counts summed over seeds.", "",
-             "| configuration | seeds | scenes | " + " | ".join(h for h, _ in SIM_COLUMNS) + " | rect. correct → sim. fail |",
-             "|---|---:|---:|" + "---:|" * len(SIM_COLUMNS) + "---:|"]
-    found = 0
-    for k, ts in rows:
-        got = [r for r in map(lookup, ts) if r is not None]
-        if not got:
-            continue
-        found += len(got)
-        cells = []
-        for _, col in SIM_COLUMNS:
-            vals = [float(r[col]) for r in got if r.get(col) not in (None, "", "nan")]
-            vals = [v for v in vals if math.isfinite(v)]
-            if not vals:
-                cells.append("n/a")
-                continue
-            sd = f" ± {100 * float(np.std(vals, ddof=1)):.1f}" if len(vals) > 1 else ""
-            cells.append(f"{100 * float(np.mean(vals)):.1f}{sd}")
-        scenes = sum(int(float(r.get("evaluated") or 0)) for r in got)
-        fails = sum(int(float(r.get("rect_correct_sim_fail") or 0)) for r in got)
-        correct = sum(int(float(r.get("rect_correct") or 0)) for r in got)
-        lines.append(f"| {k} | {len(got)} | {scenes} | " + " | ".join(cells) + f" | {fails}/{correct} |")
-    if not found:
-        return lines[:2] + [f"`{path}` holds none of this study's trials (joined by run folder).", ""]
-    return lines + [""]
+    return ["## Curves", "", *(note for _, note in figures), ""] + [f"![{n}]({n})" for n, _ in figures] + [""]
 
 
-def _charts(spec, rows, out_dir: Path) -> list[str]:
-    from zoo.charts import curves
-
-    pngs = []
+def _learning_curves(spec, rows, out_dir: Path) -> list[tuple[str, str]]:
+    """``learning_curves.png`` (the spec's metric per epoch, mean ± 1 sd over each row's seeds) drawn
+    into ``out_dir``: ``[(png, note)]``, ``[]`` when no trial logged the metric."""
     series = {}
     for k, ts in rows:
         per_epoch: dict[int, list[float]] = {}
@@ -434,36 +146,25 @@ def _charts(spec, rows, out_dir: Path) -> list[str]:
             m = np.array([np.mean(per_epoch[e]) for e in es])
             sd = np.array([np.std(per_epoch[e], ddof=1) if len(per_epoch[e]) > 1 else 0.0 for e in es])
             series[f"{k} (n={len(ts)})"] = ([e + 1 for e in es], m, m - sd, m + sd)
-    if series:
-        unit = all(0 <= v <= 1 for _, m, _, _ in series.values() for v in m)
-        curves(out_dir / "learning_curves.png", f"{spec.study}: {spec.metric} per epoch (mean ± 1 sd over seeds)",
-               "epoch", spec.metric, {"": series}, band=True, integer_x=True, ylim=(-0.02, 1.02) if unit else None)
-        pngs.append("learning_curves.png")
-    panels: dict[str, dict] = {}
-    for angle, suffix in ((30, ""), (15, "_ang15")):
-        panel = {}
-        for k, ts in rows:
-            pts = []
-            for iou in IOUS:
-                col = f"acc_iou{round(iou * 100)}{suffix}"
-                vals = [v for v in (_test_value(t, None, col) for t in ts) if v is not None]
-                if not vals:
-                    vals = [float(it[col].mean()) for it in (read_items(t) for t in ts) if it and col in it]
-                pts.append(mean_interval(vals) if vals else None)
-            if all(p is not None for p in pts):
-                panel[k] = (list(IOUS), [p["mean"] for p in pts], [p["lo"] for p in pts], [p["hi"] for p in pts])
-        if panel:
-            panels[f"angle {angle}°"] = panel
-    if panels:
-        curves(out_dir / "accuracy_vs_iou.png", f"{spec.study}: test accuracy vs IoU threshold (mean, 95% t interval)",
-               "IoU threshold", "test accuracy", panels, xticks=IOUS, dodge=0.003, ylim=(-0.02, 1.02))
-        pngs.append("accuracy_vs_iou.png")
-    if not pngs:
+    if not series:
         return []
-    notes = []
-    if "learning_curves.png" in pngs:
-        notes.append("Learning curves: a run stopped on the plateau is held at its last value up to its row's longest "
-                     "run, so each row's mean is over all its seeds.")
-    if "accuracy_vs_iou.png" in pngs:
-        notes.append("Accuracy vs IoU: error bars are 95% t intervals over seeds, cut at 0 and 1.")
-    return ["## Curves", "", *notes, ""] + [f"![{n}]({n})" for n in pngs] + [""]
+    unit = all(0 <= v <= 1 for _, m, _, _ in series.values() for v in m)
+    curves(out_dir / "learning_curves.png", f"{spec.study}: {spec.metric} per epoch (mean ± 1 sd over seeds)",
+           "epoch", spec.metric, {"": series}, band=True, integer_x=True, ylim=(-0.02, 1.02) if unit else None)
+    return [("learning_curves.png", "Learning curves: a run stopped on the plateau is held at its last value up to its "
+                                    "row's longest run, so each row's mean is over all its seeds.")]
+
+
+# -- the names that moved to the thread plug-ins: found here for one release ----------------------
+def _planar_claim_verdicts(claims, results, alpha=ALPHA):
+    return importlib.import_module("zoo.planar.report").claim_verdicts(claims, results, claim_verdict, alpha)
+
+
+#: old name -> (module, name there); a callable stands for an adapter of the old signature
+MOVED = {**{n: ("zoo.planar.report", n) for n in ("read_items", "seed_note", "TEST_COLUMNS", "N_BOOT", "CLAIM_HEADER", "IOUS")},
+         "claim_verdicts": ("zoo.planar.report", _planar_claim_verdicts),
+         **{n: ("zoo.sim.report", n) for n in ("sim_section", "SIM_CSV", "SIM_COLUMNS")}}
+
+
+def __getattr__(name: str):
+    return moved(__name__, MOVED, name)

@@ -6,9 +6,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from zoo.errors import ConfigError
+from zoo.sweep.plugins import claim_examples, claim_thread, moved
 
 __all__ = ["Spec", "load_spec", "check_study_name", "find_spec", "trial_overrides", "override_value", "hydra_quote", "first_value",
-           "config_overrides", "test_column", "repeat_distributions", "repeat_points", "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
+           "config_overrides", "repeat_distributions", "repeat_points", "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]
 
 FIELDS = ("study", "description", "base", "space", "metric", "direction", "sampler", "pruner", "trials", "sizes", "verb",
           "test", "claims", "reuse")
@@ -271,15 +272,20 @@ def load_spec(path: str | Path, size: str = "smoke", extra: list[str] | None = N
 
 
 CLAIM_FIELDS = ("name", "a", "b", "metric", "margin")
-#: test metrics of task-oriented grasping a claim can name (the grouped mAPs of zoo.sweep.tog_seeds)
-TOG_CLAIM_METRICS = tuple(f"{g}_map{v}" for v in ("", "_stage2", "_all") for g in ("instance", "class", "task"))
+#: names that moved to the thread report plug-ins (zoo.sweep.plugins), found here for one release
+MOVED = {"TOG_CLAIM_METRICS": ("zoo.tog.report", "MAP_METRICS"), "test_column": ("zoo.planar.report", "test_column")}
+
+
+def __getattr__(name: str):
+    return moved(__name__, MOVED, name)
 
 
 def _check_claims(raw, sampler: dict) -> list[dict]:
-    """``claims: [{name, a, b, metric}]``: configuration ``a`` beats ``b`` on a test metric (``iou_0.25``
-    or a test_items column such as ``acc_iou25`` / ``acc_iou25_ang15``; for task-oriented grasping
-    ``instance_map``, ``class_map``, ``task_map`` or their ``_stage2`` / ``_all`` variants); ``a`` and
-    ``b`` are names of the repeat sampler's configurations. The report tests each on the same test
+    """``claims: [{name, a, b, metric}]``: configuration ``a`` beats ``b`` on a test metric, one that a
+    thread's report plug-in tests (:func:`zoo.sweep.plugins.claim_thread`: for planar grasp detection
+    ``iou_0.25`` or a test_items column such as ``acc_iou25`` / ``acc_iou25_ang15``, for task-oriented
+    grasping ``instance_map``, ``class_map``, ``task_map`` or their ``_stage2`` / ``_all`` variants); ``a``
+    and ``b`` are names of the repeat sampler's configurations. The report tests each on the same test
     images (instances). ``margin`` (optional, >= 0, in the metric's units) turns the claim into
     ``a >= b - margin`` (``a`` at most ``margin`` worse than ``b``)."""
     if raw is None:
@@ -301,9 +307,10 @@ def _check_claims(raw, sampler: dict) -> list[dict]:
         if c["a"] == c["b"]:
             raise _err(f"claims[{i}]", f"compares {c['a']!r} with itself")
         metric = c.get("metric", "iou_0.25")
-        if not isinstance(metric, str) or (test_column(metric) is None and metric not in TOG_CLAIM_METRICS):
-            raise _err(f"claims[{i}].metric", f"expected a test metric such as iou_0.25, iou_0.45, angle_15, "
-                                              f"acc_iou25_ang15, drop_0.25_0.45 or instance_map, got {metric!r}")
+        if not isinstance(metric, str) or claim_thread(metric) is None:
+            examples = claim_examples()
+            such = ", ".join(examples[:-1]) + f" or {examples[-1]}" if len(examples) > 1 else "".join(examples)
+            raise _err(f"claims[{i}].metric", f"expected a test metric such as {such}, got {metric!r}")
         margin = c.get("margin")
         if margin is not None and (isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < math.inf):
             raise _err(f"claims[{i}].margin", f"expected a number >= 0 (a ≥ b − margin), got {margin!r}")
@@ -312,33 +319,6 @@ def _check_claims(raw, sampler: dict) -> list[dict]:
             claim["margin"] = float(margin)
         out.append(claim)
     return out
-
-
-def test_column(metric: str) -> str | None:
-    """A claim's metric -> the column of ``test_items.csv`` (``None`` if it names none).
-
-    ``iou_0.25`` .. (IoU threshold, angle 30°) -> ``acc_iou25``; ``angle_15`` (IoU 0.25) ->
-    ``acc_iou25_ang15``; ``iou_0.30_angle_15`` -> ``acc_iou30_ang15``; a column name is itself.
-    ``drop_0.25_0.45`` (how a row degrades as the IoU threshold tightens) -> ``drop:acc_iou25:acc_iou45``:
-    per image, right at IoU 0.25 but wrong at 0.45 (lower is better; a claim on it says that ``a``
-    drops less than ``b``)."""
-    import re
-
-    m = re.fullmatch(r"drop_(0?\.\d+)_(0?\.\d+)", metric)
-    if m:
-        lo, hi = (test_column(f"iou_{g}") for g in m.groups())
-        return f"drop:{lo}:{hi}" if lo and hi and float(m.group(1)) < float(m.group(2)) else None
-    m = re.fullmatch(r"acc_iou(\d{2})(?:_ang(\d{1,2}))?", metric)
-    if m:
-        return metric
-    m = re.fullmatch(r"(?:iou_(0?\.\d+))?(?:_?angle_(\d{1,2}))?", metric)
-    if not m or not (m.group(1) or m.group(2)):
-        return None
-    iou = round(float(m.group(1)) * 100) if m.group(1) else 25
-    deg = int(m.group(2)) if m.group(2) else 30
-    if not 0 < iou < 100 or not 0 < deg <= 90:
-        return None
-    return f"acc_iou{iou}" + ("" if deg == 30 else f"_ang{deg}")
 
 
 def config_overrides(config: dict) -> list[str]:

@@ -34,8 +34,11 @@ class TrialRunner:
     metric) -> (value, metrics)`` runs it and returns the objective and every metric it logged
     (raising ``optuna.TrialPruned`` to prune, ``ConfigError('spec.metric', ...)`` when ``metric``
     is not among them); ``overrides`` are appended to every trial's overrides; ``report_extras(study,
-    out_dir, spec)`` adds the verb's sections to ``zoo sweep report``; ``config_file`` is the name of
-    the resolved config the verb writes into a trial's run folder (what ``reuse`` compares).
+    out_dir, spec)`` adds what is the verb's own to ``zoo sweep report`` once the report is written
+    (``zoo classify``'s accuracy-per-value plots); the seed-study sections of a research thread come
+    from that thread's report plug-in instead (:mod:`zoo.sweep.plugins`), chosen by what the trials
+    recorded, since one verb (``fit``) trains every thread; ``config_file`` is the name of the resolved
+    config the verb writes into a trial's run folder (what ``reuse`` compares).
     """
 
     compose: Callable[[list[str]], tuple]
