@@ -24,8 +24,10 @@ demo: $(STAMP)
 	$(PY) -m zoo predict ckpt=$(DEMO)/checkpoints/last.ckpt input=$(DEMO)/scenes/01/pcd0100d.tiff output=$(DEMO)/overlay.png
 	@echo "demo: checkpoint $(DEMO)/checkpoints/last.ckpt, overlay $(DEMO)/overlay.png"
 
+# two test processes by default (the suite is mostly single-threaded CLI runs); TEST_WORKERS=0 runs in one
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS)
 
 # every command README.md and docs/*.md show, run at smoke size (tests/test_readme_commands.py; the cheap ones are in `make test`)
 readme-check: $(STAMP)

@@ -223,7 +223,7 @@ def _predict_stream(cfg) -> int:
             fh.flush()
             bar.update(task, advance=len(files[start:start + batch_size]), skipped=len(skipped))
     for path, reason in skipped:
-        console.print(f"skipped {path}: {reason}", markup=False, highlight=False)
+        console.print(f"skipped {path}: {reason}", markup=False, highlight=False, soft_wrap=True)
     warning = small_image_warning(model, small)
     if warning:
         console.print(warning, markup=False, highlight=False)
