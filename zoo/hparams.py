@@ -4,7 +4,9 @@ A model's hyper-parameters are one frozen dataclass (e.g. :class:`zoo.planar.hpa
 whose fields are its top-level options (architecture, input) and its groups — nested
 :class:`HParams` dataclasses of the options that govern one thing (target encoding, loss,
 decoding, affordance, optimiser). ``configs/model/*.yaml`` mirror the groups as nested keys
-(``model.targets.sigma_q``) and document the same defaults (a test checks they are equal).
+(``model.targets.sigma_q``) and document the same defaults (a test checks they are equal). The
+optimiser group is one class for every thread, :class:`zoo.optim.Optim`, which each thread
+subclasses with its defaults alone.
 
 :meth:`HParams.from_config` builds one from plain values (a Hydra node, a checkpoint's
 ``hyper_parameters``, keyword arguments): it checks types and ranges, raising

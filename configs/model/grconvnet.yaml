@@ -17,7 +17,8 @@ decoding:                 # maps -> rectangles
   nms_window: 21          # peak suppression (max-pool) window (px)
   quality_threshold: 0.2
   jaw_ratio: 0.5          # decoded jaw = jaw_ratio * opening
-optim:                    # Adam
+optim:
+  optimizer: adam         # adam | adamw (Adam's weight decay is an L2 term, AdamW's decoupled)
   lr: 1.0e-3
   weight_decay: 0.0
   scheduler: constant     # constant | cosine (decay over all optimiser steps to lr * min_lr_ratio)

@@ -29,7 +29,8 @@ loss:
   pos_weight: 1.0
   class_dropout: 0.1
   graph_dropout: 0.25     # graph=data: train-time share of tasks / classes read from their graph edges alone
-optim:                    # AdamW
+optim:
+  optimizer: adamw        # adamw | adam
   lr: 1.0e-3
   weight_decay: 1.0e-4
   scheduler: cosine

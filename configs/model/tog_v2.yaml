@@ -33,7 +33,8 @@ affordance:
   weight: 0.5             # lambda of the affordance loss; 0 disables it
   sigma: 0.03             # metres, Gaussian target around the representative point
   rep_alpha: 0.5          # representative point: argmax -|p - c+| + alpha |p - c-|, alpha in [0, 1)
-optim:                    # AdamW
+optim:
+  optimizer: adamw        # adamw | adam
   lr: 1.0e-3
   weight_decay: 1.0e-4
   scheduler: cosine       # cosine | constant (cosine over all optimiser steps)

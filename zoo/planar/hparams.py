@@ -12,7 +12,8 @@ group          options                                                          
                ``angle_pixels``, ``positive_weight``
 ``decoding``   maps -> rectangles: ``quality_sigma``, ``angle_sigma``, ``width_sigma``,     all
                ``nms_window``, ``quality_threshold``, ``jaw_ratio``; ``angle_readout``
-``optim``      ``lr``, ``weight_decay`` (Adam)                                             all
+``optim``      ``optimizer`` (Adam), ``lr``, ``weight_decay``, ``scheduler``,               all
+               ``min_lr_ratio`` (:class:`zoo.optim.Optim`)
 =============  ==========================================================================  ==========
 
 ``configs/model/<name>.yaml`` holds the same keys nested the same way (``model.targets.sigma_q``).
@@ -25,7 +26,7 @@ from dataclasses import dataclass, field
 
 from zoo.errors import check
 from zoo.hparams import HParams, check_positive
-from zoo.optim import check_schedule
+from zoo.optim import Optim as BaseOptim
 
 __all__ = ["INPUT_MODES", "Targets", "GaussianTargets", "GaussianLoss", "Decoding", "GaussianDecoding", "Optim",
            "PlanarHParams", "GRConvNetHParams", "GaussianGCNNHParams"]
@@ -186,21 +187,14 @@ class GaussianDecoding(Decoding):
 
 
 @dataclass(frozen=True)
-class Optim(HParams):
-    """Adam's learning rate and weight decay, and the schedule: ``scheduler`` ``constant``
-    (default, as GG-CNN and GR-ConvNet train) or ``cosine`` (decay over the run's optimiser steps
-    to ``lr·min_lr_ratio``; :mod:`zoo.optim`), which the fixed-budget studies use so that each
-    run ends on a plateau."""
+class Optim(BaseOptim):
+    """The planar defaults of :class:`zoo.optim.Optim`: Adam, no weight decay, ``scheduler``
+    ``constant`` (as GG-CNN and GR-ConvNet train); ``cosine`` is what the fixed-budget studies use,
+    so that each run ends on a plateau."""
 
-    lr: float = 1e-3
+    optimizer: str = "adam"
     weight_decay: float = 0.0
     scheduler: str = "constant"
-    min_lr_ratio: float = 0.01
-
-    def check(self, prefix: str) -> None:
-        check(self.lr > 0, f"{prefix}.lr", f"must be > 0, got {self.lr}")
-        check(self.weight_decay >= 0, f"{prefix}.weight_decay", f"must be >= 0, got {self.weight_decay}")
-        check_schedule(self.scheduler, self.min_lr_ratio, prefix)
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from zoo.metrics import rectangle_accuracy_collection
-from zoo.optim import configure as configure_optim
+from zoo.optim import configure_optimizers as configure_optim
 from zoo.planar.decode import decode_at_peaks, gaussian_blur, grasps_to_metric
 from zoo.planar.fast import to_inference
 from zoo.planar.hparams import PlanarHParams
@@ -157,10 +157,10 @@ class PlanarGraspModule(L.LightningModule):
         return self._eval_step(batch, "test", self.test_metrics)
 
     def configure_optimizers(self):
-        # the fast training path also takes Adam's fused kernel (one pass over all parameters
+        # the fast training path also takes the optimiser's fused kernel (one pass over all parameters
         # instead of a loop of small tensor operations per parameter; the same update to rounding)
         fused = bool(self.hp.fast_train) and all(p.is_floating_point() for p in self.parameters())
-        return configure_optim(self, torch.optim.Adam, self.hp.optim, fused=fused or None)
+        return configure_optim(self, self.hp.optim, fused=fused or None)
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
         """A checkpoint that stores no value for an option whose default has since changed

@@ -12,7 +12,8 @@ group           options                                                         
                 ``score_chunk``
 ``loss``        ``pos_weight``, ``class_dropout``, ``graph_dropout``                         both
 ``affordance``  ``weight`` (λ), ``sigma``, ``rep_alpha``                                     TOG-v2
-``optim``       ``lr``, ``weight_decay`` (AdamW), ``scheduler``, ``min_lr_ratio``            both
+``optim``       ``optimizer`` (AdamW), ``lr``, ``weight_decay``, ``scheduler``,               both
+                ``min_lr_ratio`` (:class:`zoo.optim.Optim`)
 ==============  ===========================================================================  ======
 
 ``configs/model/tog_v1.yaml`` and ``tog_v2.yaml`` hold the same keys nested the same way
@@ -32,7 +33,7 @@ from typing import ClassVar
 from zoo.errors import check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH
 from zoo.hparams import HParams, check_positive
-from zoo.optim import check_schedule
+from zoo.optim import Optim as BaseOptim
 
 __all__ = ["Loss", "Affordance", "Optim", "TOGHParams", "TOGv1HParams", "TOGv2HParams", "check_grouping", "GRAPH_MODES"]
 
@@ -88,19 +89,13 @@ class Affordance(HParams):
 
 
 @dataclass(frozen=True)
-class Optim(HParams):
-    """AdamW's ``lr`` and ``weight_decay``; ``scheduler`` ``cosine`` (decay over the run's
-    optimiser steps to ``lr·min_lr_ratio``) or ``constant``."""
+class Optim(BaseOptim):
+    """The TOG defaults of :class:`zoo.optim.Optim`: AdamW with weight decay 1e-4 and ``scheduler``
+    ``cosine`` (decay over the run's optimiser steps to ``lr·min_lr_ratio``)."""
 
-    lr: float = 1e-3
+    optimizer: str = "adamw"
     weight_decay: float = 1e-4
     scheduler: str = "cosine"
-    min_lr_ratio: float = 0.01
-
-    def check(self, prefix: str) -> None:
-        check(self.lr > 0, f"{prefix}.lr", f"must be > 0, got {self.lr}")
-        check(self.weight_decay >= 0, f"{prefix}.weight_decay", f"must be >= 0, got {self.weight_decay}")
-        check_schedule(self.scheduler, self.min_lr_ratio, prefix)
 
 
 @dataclass(frozen=True)

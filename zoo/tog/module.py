@@ -33,7 +33,7 @@ from zoo.metrics.affordance import AffordanceQuality
 from zoo.metrics.grouped_map import GroupedMAP
 from zoo.tog.hparams import TOGHParams, check_grouping  # noqa: F401  (check_grouping: its old home)
 from zoo.tog.pointops import farthest_point_sample, three_interpolate
-from zoo.optim import configure as configure_optim
+from zoo.optim import configure_optimizers as configure_optim
 
 __all__ = ["TOGModule", "TaskClassEmbedding", "control_points_from_poses", "grasp_centres", "instance_group_id",
            "GRIPPER_WIDTH", "GRIPPER_DEPTH"]
@@ -245,7 +245,8 @@ class TOGModule(L.LightningModule):
         loss.class_dropout: probability, in training, of replacing a sample's class by "unknown"
             so that ``score`` works without a class (default 0.1).
         loss.pos_weight: weight of the positive grasps in the BCE (1.0: none).
-        optim.lr, optim.weight_decay: AdamW settings.
+        optim.optimizer, optim.lr, optim.weight_decay: the optimiser (AdamW by default) and its
+            settings (:class:`zoo.optim.Optim`).
         optim.scheduler: ``cosine`` (cosine decay over the run's optimiser steps to
             ``lr·min_lr_ratio``) or ``constant``.
         optim.min_lr_ratio: final learning rate of the cosine schedule, as a fraction of ``lr``.
@@ -480,7 +481,7 @@ class TOGModule(L.LightningModule):
         self._log_affordance("test")
 
     def configure_optimizers(self):
-        return configure_optim(self, torch.optim.AdamW, self.hp.optim)
+        return configure_optim(self, self.hp.optim)
 
     # -- inference ------------------------------------------------------------------------------
     def _id(self, value, vocab: list[str], capacity: int, what: str) -> int:
