@@ -1,4 +1,10 @@
-"""The zoo: model name -> LightningModule class, and loading of any zoo checkpoint."""
+"""The zoo: model name -> LightningModule class, and loading of any zoo checkpoint.
+
+A model is in the zoo by one registration: a line of :data:`MODELS` (GraspZoo's own models, named
+``"module:Class"`` and imported on first use) or :func:`register` (users' code: ``@register("name")``
+on the class). Everything else that lists models (``zoo models``, :func:`load` and the name a
+checkpoint records, the command line's flat keys, the tests over :func:`models`) follows the registry.
+"""
 from __future__ import annotations
 
 import importlib
@@ -10,10 +16,11 @@ import torch
 
 from zoo.errors import CheckpointError, CheckpointNotFound
 
-__all__ = ["MODELS", "models", "get", "hparams_classes", "load", "describe", "read_checkpoint", "checkpoint_thread",
-           "THREAD_VERBS"]
+__all__ = ["MODELS", "models", "get", "register", "hparams_classes", "load", "describe", "read_checkpoint",
+           "checkpoint_thread", "THREAD_VERBS"]
 
-# name -> "module:Class"; imported on first use so that `import zoo` stays light.
+# name -> "module:Class"; imported on first use so that `import zoo` stays light. The class's
+# ``zoo_name`` (what its checkpoints record) is the same name (get() refuses a class that says otherwise).
 MODELS: dict[str, str] = {
     "ggcnn": "zoo.planar.ggcnn:GGCNN",
     "ggcnn2": "zoo.planar.ggcnn2:GGCNN2",
@@ -33,8 +40,54 @@ def get(name: str):
     """The LightningModule class registered under ``name``."""
     if name not in MODELS:
         raise KeyError(f"unknown model {name!r}; the zoo has: {', '.join(models())}")
-    module, cls = MODELS[name].split(":")
-    return getattr(importlib.import_module(module), cls)
+    module, qualname = MODELS[name].split(":")
+    cls = importlib.import_module(module)
+    for part in qualname.split("."):
+        cls = getattr(cls, part)
+    own = getattr(cls, "zoo_name", name)
+    if own != name:
+        raise ValueError(f"model {name!r} is registered as {MODELS[name]}, whose zoo_name is {own!r}: its checkpoints "
+                         f"would record another model; set zoo_name = {name!r}")
+    return cls
+
+
+_NAME = re.compile(r"[a-z][a-z0-9_]*")
+
+
+def register(name: str, target: str | type | None = None):
+    """Add the model ``target`` to the zoo as ``name``; returns ``target``.
+
+    ``@register("my_net")`` on a LightningModule class (defined at the top of an importable module)
+    registers it when its module is imported and sets its ``zoo_name``, so that its checkpoints
+    record ``my_net`` and :func:`load` finds it; ``register("my_net", "my_pkg.nets:MyNet")`` registers
+    a class by name without importing it, as a line of :data:`MODELS`. ``name``: lower-case letters,
+    digits and ``_``, the name of its ``configs/model/`` file. A name already registered for another
+    class is a ``ValueError``; registering the same class again (its module imported again) is not.
+    """
+    if target is None:
+        return lambda cls: register(name, cls)
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise ValueError(f"zoo model name must be lower-case letters, digits and _ (starting with a letter), "
+                         f"got {name!r}")
+    if isinstance(target, str):
+        path = target
+        if not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*", path):
+            raise ValueError(f"zoo model {name!r}: the target must be 'module:Class', got {path!r}")
+    else:
+        if "<locals>" in target.__qualname__:
+            raise ValueError(f"zoo model {name!r}: {target.__qualname__} is defined inside a function; "
+                             "register a class defined at the top of a module")
+        path = f"{target.__module__}:{target.__qualname__}"
+        own = target.__dict__.get("zoo_name")
+        if own and own != name:
+            raise ValueError(f"zoo model {name!r}: {path} has zoo_name {own!r}; register it as {own!r} "
+                             "or drop its zoo_name")
+    if MODELS.get(name, path) != path:
+        raise ValueError(f"zoo model {name!r} is already registered as {MODELS[name]}; choose another name for {path}")
+    if not isinstance(target, str):
+        target.zoo_name = name
+    MODELS[name] = path
+    return target
 
 
 def hparams_classes() -> list[type]:

@@ -1,4 +1,9 @@
-"""Planar grasp detection: dense quality/angle/width maps -> oriented grasp rectangles."""
+"""Planar grasp detection: dense quality/angle/width maps -> oriented grasp rectangles.
+
+The names below are the published models' public names. A model added later needs no line here: its
+config names its class by module (``zoo.planar.<name>.<Class>``) and ``zoo.registry.MODELS`` lists it
+(ARCHITECTURE.md, "Where a change goes").
+"""
 from zoo.planar.gaussian_gcnn import GaussianGCNN
 from zoo.planar.ggcnn import GGCNN
 from zoo.planar.ggcnn2 import GGCNN2
