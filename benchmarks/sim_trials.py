@@ -11,8 +11,9 @@ Both paths run every trial (:func:`zoo.sim.execute.run_trial`):
 
 - ``rebuild`` (today's path): per pose reset, load, settle and render; per grasp reset, load and
   settle again, then every step of the execution;
-- ``restore``: per pose :meth:`zoo.sim.world.World.drop` (settle once, ``saveState``) and render;
-  per grasp ``restoreState`` and the execution with ``early_exit``.
+- ``restore`` (what ``zoo simulate``, the false-positive mode and the kuka_diverse labeller run): per
+  pose :meth:`zoo.sim.world.World.drop` (settle once, ``saveState``) and render; per grasp
+  ``restoreState`` (one gripper kept parked in the saved scene) and the execution with ``early_exit``.
 
 The noise floor: a third run of every trial, the rebuild path with the object placed ``--nudge``
 (1e-5 m) off along x, compared with the rebuild path; trials whose outcome flips under so small a

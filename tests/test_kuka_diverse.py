@@ -194,6 +194,8 @@ def test_shared_trial_path_full_orientation_drop_and_after_lift(tmp_path):
         sim = SimParams()
         held = run_trial(w, snap, pose(0.0), GripperParams(), sim, after_lift=counted)
         assert held["success"] and held["reason"] == "lifted" and len(calls) == 1
+        # with an after_lift the lift is not cut short as carried: it runs to its top, then the shake
+        assert held["decided"] != "carried" and held["object_bottom"] >= sim.success_height
         missed = run_trial(w, snap, pose(0.09), GripperParams(), sim, after_lift=counted)
         assert not missed["success"] and len(calls) == 1           # nothing held: no shake
         lost = run_trial(w, snap, pose(0.0), GripperParams(), sim, after_lift=knock_off)

@@ -382,11 +382,19 @@ def test_restore_brings_back_the_settled_scene_before_each_attempt(pb, tmp_path)
             out = run_trial(w, snap, pose, GripperParams(), SimParams())
             assert out["replay_error"] == 0.0  # the pose before the grasp is the settled one, exactly
         moved, _ = w.object_pose()
-        assert out["success"] and np.abs(moved - snap.position).max() > 0.05  # the last attempt lifted the bar ...
+        assert out["success"] and moved[2] - snap.position[2] > 0.005  # the last attempt lifted the bar ...
         w.restore(snap)
         pos, orn = w.object_pose()
         assert pos.tolist() == list(snap.position) and orn.tolist() == list(snap.orientation)  # ... restored
-        assert w.p.getNumBodies() == 2  # table and bar: no gripper left behind
+        # one gripper served every attempt: loaded once, parked in the saved scene out of sight and reach
+        from zoo.sim.gripper import Gripper
+
+        assert w.p.getNumBodies() == 3
+        gripper = w.p.getBodyUniqueId(2)
+        assert w.p.getBasePositionAndOrientation(gripper)[0] == pytest.approx(Gripper.PARK)
+        assert not w.p.getClosestPoints(gripper, w.object_id, 1.0) and not w.p.getClosestPoints(gripper, w.plane_id, 1.0)
+        again, _ = w.render()
+        assert np.array_equal(again, depth)  # the camera sees the settled scene as before the attempts
         old = snap
         w.drop(bar, x, y, yaw)
         with pytest.raises(ValueError, match="last drop"):
@@ -413,10 +421,74 @@ def test_restore_path_outcomes_equal_the_rebuild_path(pb, tmp_path):
     reb, res = outcomes["rebuild"], outcomes["restore"]
     assert [o["reason"] for o in reb] == ["lifted", "missed", "blocked"]
     assert [(o["success"], o["reason"]) for o in res] == [(o["success"], o["reason"]) for o in reb]
-    assert res[0]["object_bottom"] == pytest.approx(reb[0]["object_bottom"], abs=2e-3)
-    # the same descent to a micrometre, although the hover was skipped and the free flight leapt over
-    assert res[0]["descent_error"] == pytest.approx(reb[0]["descent_error"], abs=1e-6)
-    assert all(a["steps"] < b["steps"] for a, b in zip(res, reb))  # fewer steps simulated
+    assert [o["close"]["reason"] for o in res] == [o["close"]["reason"] for o in reb]
+    # the lift is decided once the bar rides with the gripper clear of the table, long before the full
+    # path has it at success_height; the full path then lifts it all the way
+    assert res[0]["decided"] == "carried" and res[0]["object_bottom"] < SimParams().success_height
+    assert reb[0]["object_bottom"] > 0.15 and reb[0]["decided"] is None
+    assert res[1]["decided"] == res[2]["decided"] == "lost"
+    # the same descent to 10 micrometres, although the hover was skipped and the free flight leapt over
+    assert res[0]["descent_error"] == pytest.approx(reb[0]["descent_error"], abs=1e-5)
+    assert all(3 * a["steps"] < b["steps"] for a, b in zip(res, reb))  # far fewer steps simulated
+
+
+@pytest.mark.parametrize("case", ["weak_fingers", "slippery_fingers", "one_finger_on_top"])
+def test_early_exits_keep_the_outcome_of_every_step(pb, tmp_path, case):
+    """Grasps whose outcome an early exit could get wrong: fingers too weak (3 N) or too slippery (friction
+    0.05) to hold the bar at once, which slides before it is carried, must not be called carried while
+    it slips; a grasp off the bar's centre puts one finger on its top, the other closes to shut beside
+    it (the decided stall of the close) and the lift loses the bar. Each keeps the outcome, the close's
+    reason and the descent of the rebuild path, which simulates every step."""
+    from zoo.sim.execute import SimParams, run_trial
+    from zoo.sim.gripper import GripperParams
+    from zoo.sim.world import World
+
+    bar, (x, y, yaw), _ = _fixed_trials(tmp_path)
+    across = yaw + math.pi / 2
+    centre, width, gp = (x, y), 0.055, GripperParams()
+    if case == "weak_fingers":
+        gp = GripperParams(finger_force=3.0)
+    elif case == "slippery_fingers":
+        gp = GripperParams(friction=0.05)
+    else:
+        centre, width = (x + math.cos(across) * 0.03, y + math.sin(across) * 0.03), 0.06
+    out = {}
+    for path in ("rebuild", "restore"):
+        with World(CAM) as w:
+            snap = w.drop(bar, x, y, yaw)
+            depth, _ = w.render()
+            top = w.p.getAABB(w.object_id)[1][2]
+            pose = rect_to_grasp_pose(grasp_pose_to_rect([centre[0], centre[1], top], across, width, CAM), depth, CAM)
+            out[path] = run_trial(w, snap, pose, gp, SimParams(), path)
+    reb, res = out["rebuild"], out["restore"]
+    assert (res["success"], res["reason"], res["close"]["reason"]) == (reb["success"], reb["reason"], reb["close"]["reason"])
+    assert res["descent_error"] == pytest.approx(reb["descent_error"], abs=1e-4)
+    assert res["steps"] < reb["steps"] / 3
+    if case == "one_finger_on_top":
+        assert reb["reason"] == "blocked" and reb["close"]["reason"] == "stalled" and res["decided"] == "lost"
+    else:
+        assert reb["success"] and res["decided"] == "carried"
+        assert reb["close"]["reason"] == ("stalled" if case == "weak_fingers" else "contact")
+
+
+def test_a_slipping_object_is_not_called_carried():
+    """The carried verdict needs the object riding with the rising gripper in both fingers, clear of the
+    table: a slip faster than ``slip_speed``, a finger off it, the lift's speed-up or the table still
+    near each withhold it (and any one breaks the streak)."""
+    from zoo.sim.execute import SimParams, _Watch
+
+    class G:
+        params = type("P", (), {"lift_speed": 0.25})()
+
+    w = _Watch.__new__(_Watch)
+    w.g = G()
+    ok = dict(lin=(0.0, 0.0, 0.249), glin=(0.0, 0.0, 0.25), forces=(40.0, 40.0))
+    assert w._carrying(**ok)
+    assert not w._carrying(**{**ok, "lin": (0.0, 0.06, 0.25)})        # sliding along the jaw
+    assert not w._carrying(**{**ok, "lin": (0.0, 0.0, 0.18)})         # left behind, falling back
+    assert not w._carrying(**{**ok, "forces": (40.0, 0.0)})           # one finger off it
+    assert not w._carrying(**{**ok, "glin": (0.0, 0.0, 0.2), "lin": (0.0, 0.0, 0.2)})  # still speeding up
+    assert _Watch.lifted_off > 0 and _Watch.lifted_off < SimParams().success_height
 
 
 def test_unknown_trial_path_is_a_config_error(pb, tmp_path):

@@ -214,7 +214,7 @@ class SimParams:
 
 
 def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams, early_exit: bool = False,
-                  after_lift: Callable | None = None) -> dict:
+                  after_lift: Callable | None = None, gripper: Gripper | None = None) -> dict:
     """Run one grasp on the object in ``world`` (already placed and settled); returns the outcome.
 
     ``{"success", "reason", "object_bottom", "close": {...}, "descent_error", "steps"}``; reasons:
@@ -227,10 +227,19 @@ def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams, ear
 
     With ``early_exit`` the steps that decide nothing are skipped (:class:`_Watch`): the hover at
     the pre-grasp pose; the free flight of the descent once the gripper moves steadily, up to
-    ``clearance`` from the object's and the table's bounding boxes; the steady carrying of a held
-    object clear of the table; and the rest of the lift and hold once the outcome is decided (the
-    object below ``success_height``, out of the gripper's reach and unable to rise to it; or held
-    still in the stopped gripper, well above ``success_height``). ``steps`` counts the steps simulated.
+    ``clearance`` from the object's and the table's bounding boxes or, measured by distances, ``gap``
+    from the object; the dwell of a gripper held still where it presses; the free closing of the
+    fingers, and the rest of a close whose free fingers can only run to shut; the lift's start while
+    the gripper is held still where it pressed; the steady carrying of a held object clear of the
+    table; and the rest of the lift and hold once the outcome is decided (the object below
+    ``success_height``, out of the gripper's reach and unable to rise to it; or, without
+    ``after_lift``, carried: off the table, in both fingers and riding with the gripper once the
+    lift's speed-up is over, which then counts as lifted; or held still in the stopped gripper, well
+    above ``success_height``). ``steps`` counts the steps simulated; ``decided`` says which verdict
+    ended the lift early (``"carried"``, ``"held"``, ``"lost"``; ``None``: every step ran), and
+    ``object_bottom`` is then the object's height at that moment. ``gripper``: a loaded
+    :class:`~zoo.sim.gripper.Gripper` to place (:meth:`~zoo.sim.gripper.Gripper.place`) and park
+    afterwards instead of loading one and removing it.
     """
     body = world.object_id
     goal = np.array(pose.position)
@@ -238,13 +247,18 @@ def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams, ear
     back = rot[:, 2]  # away from the object, against the approach
     orientation = pose.yaw if pose.rotation is None else _quaternion(rot)
     start = goal + back * params.approach_height
-    g = Gripper(world, gripper_params, start, orientation, pose.opening)
-    watch = _Watch(world, g, body, params) if early_exit else None
+    if gripper is not None:  # a loaded gripper (parked in the restored scene) put at the pre-grasp pose
+        g = gripper.place(gripper_params, start, orientation, pose.opening)
+    else:
+        g = Gripper(world, gripper_params, start, orientation, pose.opening)
+    watch = _Watch(world, g, body, params, carry=after_lift is None, back=back) if early_exit else None
     steps = 0 if watch is not None and watch.object_at_rest() else g.move_to(start, gripper_params.approach_speed)
     steps += g.move_to(goal, gripper_params.approach_speed, monitor=watch.descent if watch else None)
     descent_error = float(np.dot(g.tcp() - goal, back))
-    close = g.close(body, params.close_time)
-    steps += close["steps"]
+    if watch is not None:
+        watch.limit_steps = int(params.close_time / world.physics.time_step)
+    close = g.close(body, params.close_time, monitor=watch.closing if watch else None)
+    steps += close["steps"] - close["leapt"]
     touched = max(close["forces"]) > 0 or g.touches(body)
     hold = int(round(params.hold_time / world.physics.time_step))
     lift_goal = goal + [0.0, 0.0, params.lift_height]
@@ -261,11 +275,12 @@ def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams, ear
         world.step(hold)
         steps += hold
     bottom = world.object_bottom()
-    held = bottom >= params.success_height
+    carried = watch is not None and watch.carried  # decided held on the way up (no after_lift)
+    held = carried or bottom >= params.success_height
     if after_lift is not None and held:
         steps += int(after_lift(world, g, lift_goal))
         bottom = world.object_bottom()
-    success = bottom >= params.success_height
+    success = carried or bottom >= params.success_height
     if success:
         reason = "lifted"
     elif held:
@@ -276,10 +291,13 @@ def execute_grasp(world, pose: GraspPose, gripper_params, params: SimParams, ear
         reason = "dropped"
     else:
         reason = "missed"
-    g.remove()
+    if gripper is not None:
+        g.park()
+    else:
+        g.remove()
     return {"success": bool(success), "reason": reason, "object_bottom": bottom, "descent_error": descent_error,
             "close": {"reason": close["reason"], "opening": close["opening"], "forces": list(close["forces"])},
-            "steps": steps}
+            "steps": steps, "decided": watch.verdict if watch is not None else None}
 
 
 def shake(distance: float, cycles: int = 1, speed: float = 0.5, rest_time: float = 0.25) -> Callable:
@@ -329,35 +347,56 @@ class _Watch:
 
     Hover and descent are skipped only while the object lies at rest (:meth:`object_at_rest`; an
     object still rocking after the settle moves on while the gripper hovers). Descent: after
-    ``run_in`` steps of the line (the gripper's lag behind its moving target is then
-    steady) the gripper and its target leap along the line, velocities and lag kept, to where the
-    gripper's bounding box comes within ``clearance`` of the object's or the table's (an analytic
-    bound from the boxes, :func:`free_distance`). Leaps by ``getClosestPoints`` distances were
-    tried and left out: on some ``random_urdfs`` meshes they let the fingers pass where the full
-    descent is blocked.
+    ``run_in`` steps of the line the gripper and its target leap along the line, velocities and
+    lag kept, to where the gripper's bounding box comes within ``clearance`` of the object's or the
+    table's (an analytic bound from the boxes, :func:`free_distance`), or further where
+    ``getClosestPoints`` distances allow (:meth:`_advance`: conservative advancement, keeping ``gap``
+    from the object, never past the table's bound); the dwell at the goal ends once the gripper rests
+    more than ``press_lead`` above its target (held up by what it presses) with the object at rest.
 
-    Lift: it leaps once over the carrying of a held object (both fingers on it, its bounding box
-    more than ``clearance`` above the table, moving with the gripper within ``held_speed`` /
-    ``held_spin``, for ``patience`` checks), velocities kept, keeping the last ``tail`` steps of the
-    line. Lift and hold stop, failed, once the object's bottom is below ``success_height``, nothing
-    of the gripper lies within ``reach`` of it and its upward speed cannot carry it to
-    ``success_height``; the hold stops, lifted, once the stopped gripper is nearly still (below
-    ``stop_speed``, ``still_spin``) with both fingers on the object, the object moving with it and
-    its bottom more than ``margin`` above ``success_height``, for ``patience`` checks.
+    Close (:meth:`closing`): with the object and the gripper's base slow (``slow_speed``,
+    ``slow_spin``), fingers closing freely at the drive's speed slide on to ``gap`` from the object;
+    when every closing finger has a free way to shut and the others rest pressing, the close ends
+    as the full close would (``stalled`` or ``closed``) with the free fingers put at their stop.
+
+    Lift: while the gripper and the object are slow and the target lies more than ``press_lead``
+    below the gripper (it stopped above its goal, pressing), the target moves on to ``press_lead``
+    below it at once (the press is at full force either way). Without ``after_lift``, the lift stops,
+    carried, once the object's bottom is ``lifted_off`` above the table, the gripper rises at
+    ``cruise`` of the lift speed or more (the speed-up, the largest load on the grasp, is over) and
+    both fingers press the object, which rises with the gripper within ``slip_speed``, for
+    ``patience`` checks: in every trial of ``benchmarks/sim_trials.py`` (seeds 0 and 1) run with
+    every step, an object so carried was still held at the end. Otherwise it leaps once over the
+    carrying of a held object (both fingers on it, its bounding box more than ``clearance`` above
+    the table, moving with the gripper within ``held_speed`` / ``held_spin``, for ``patience``
+    checks), velocities kept, keeping the last ``tail`` steps of the line. Lift and hold stop,
+    failed, once the object's bottom is below ``success_height``, nothing of the gripper lies
+    within ``reach`` of it and its upward speed cannot carry it to ``success_height``; the hold
+    stops, lifted, once the stopped gripper is nearly still (below ``stop_speed``, ``still_spin``)
+    with both fingers on the object, the object moving with it and its bottom more than ``margin``
+    above ``success_height``, for ``patience`` checks.
     """
 
     stop_speed, rest_speed, still_spin, patience, every = 1e-2, 1e-3, 1e-2, 2, 2
     held_speed, held_spin = 5e-3, 5e-2
     clearance, reach, tail, margin, run_in = 0.01, 0.003, 4, 0.02, 24
+    cruise, slip_speed, press_lead, lifted_off = 0.9, 0.05, 0.01, 0.005
+    slow_speed, slow_spin = 5e-3, 5e-2
+    probe, probes, gap, close_run_in, close_every, close_floor, tail_room = 0.1, 8, 0.003, 3, 4, 0.006, 120
 
-    def __init__(self, world, gripper, body: int, params: SimParams):
+    def __init__(self, world, gripper, body: int, params: SimParams, carry: bool = True, back=None):
         self.world, self.p, self.g, self.body, self.params = world, world.p, gripper, body, params
+        self.pb, self.client = world.pb, world.client
         self.dt = world.physics.time_step
         self.gravity = world.physics.gravity
+        self.carry = bool(carry)
+        self.back = np.array([0.0, 0.0, 1.0]) if back is None else np.asarray(back, np.float64)  # against the approach
+        self.carried, self.verdict = False, None
         self.reset()
 
     def reset(self) -> None:
         self.count, self.calls, self.leapt, self.decided, self.last = 0, 0, False, False, None
+        self.carry_count, self.pressed_leapt, self._press_leap = 0, False, 0
 
     def _due(self) -> bool:
         self.calls += 1
@@ -368,6 +407,8 @@ class _Watch:
         return self.count >= self.patience
 
     def descent(self, k: int, n: int):
+        if k >= n:  # the dwell at the goal: over once the gripper is held still where it presses
+            return "stop" if self._held_up() else None
         if k == self.run_in - 1:
             self.last = self.g.target.copy()  # for the length of a step of the line
         if k != self.run_in or k >= n or self.last is None or not self.object_at_rest():
@@ -380,48 +421,204 @@ class _Watch:
         lo, hi = np.min([b[0] for b in boxes], 0), np.max([b[1] for b in boxes], 0)
         olo, ohi = (np.asarray(v) for v in p.getAABB(self.body))
         table = ((-math.inf, -math.inf, -math.inf), (math.inf, math.inf, c))
-        free = free_distance(lo, hi, (self.g.target - self.last) / step, [(olo - c, ohi + c), table])
-        return int(free / step) - 1 if math.isfinite(free) else n
+        u = (self.g.target - self.last) / step
+        free = free_distance(lo, hi, u, [(olo - c, ohi + c), table])
+        leap = int(free / step) - 1 if math.isfinite(free) else n
+        room = free_distance(lo, hi, u, [table])  # the table alone bounds every leap
+        cap = min(n - k - 1, int(room / step) - 1 if math.isfinite(room) else n)
+        return max(leap, self._advance(u, step, cap)) if leap < cap else leap
+
+    def _advance(self, u, step: float, cap: int) -> int:
+        """Line steps (at most ``cap``) the gripper can move along ``u`` keeping ``clearance`` from the
+        object, by conservative advancement: nothing of the gripper lies nearer the object than the
+        distance ``getClosestPoints`` measures, so a move shorter than that distance less ``clearance``
+        touches nothing; the gripper is moved so far, measured again, up to ``probes`` times, and put back."""
+        p, gb = self.p, self.g.body
+        pos0, orn = p.getBasePositionAndOrientation(gb)
+        lin, ang = p.getBaseVelocity(gb)
+        total = 0
+        for _ in range(self.probes):
+            pts = p.getClosestPoints(gb, self.body, self.probe)
+            d = min((c[8] for c in pts), default=self.probe)
+            m = min(int((d - self.gap) / step), cap - total)
+            if m < 1:
+                break
+            total += m
+            if total >= cap:
+                break
+            p.resetBasePositionAndOrientation(gb, (np.asarray(pos0) + u * (step * total)).tolist(), orn)
+        if total:
+            p.resetBasePositionAndOrientation(gb, pos0, orn)
+            p.resetBaseVelocity(gb, lin, ang)
+        return total
+
+    def closing(self, steps: int):
+        """The close's leaps, checked every ``close_every`` steps from ``close_run_in`` while the object and
+        the gripper's base are at rest and each finger either closes at the drive's speed or rests.
+
+        A closing finger whose whole way to shut is free (no point of the object within its joint value
+        plus ``gap``, nor of the table) runs there; when every closing finger's way is free and a
+        resting finger presses the object or the table, the close is decided: ``"stalled"`` (or
+        ``"closed"`` when the resting fingers leave the opening shut), as the full close would end
+        once the free fingers reach their stop. Otherwise the closing fingers slide on by as many
+        steps as keep each ``gap`` from the object and its joint value above ``close_floor`` (where
+        the drive still runs at full speed).
+        """
+        if steps < self.close_run_in or (steps - self.close_run_in) % self.close_every:
+            return None
+        pb, client, g = self.pb, self.client, self.g
+        if not (self._slow(self.body) and self._slow(g.body)):
+            return None
+        speed, step = g.params.finger_speed, g.params.finger_speed * self.dt
+        states = pb.getJointStates(g.body, g.fingers, physicsClientId=client)
+        moving, resting = [], []
+        for j, (q, v) in zip(g.fingers, (st[:2] for st in states)):
+            if abs(v + speed) <= 1e-3 * speed:
+                moving.append((j, q, v))
+            elif abs(v) <= self.slow_speed:
+                resting.append((j, q))
+            else:
+                return None  # speeding up or slowing down
+        if not moving:
+            return None
+        left = self.limit_steps - steps
+        free, leaps = True, []
+        for j, q, v in moving:
+            room, shut = self._finger_room(j, q, v)
+            low = pb.getAABB(g.body, j, physicsClientId=client)[0][2]  # the table: its top at z = 0
+            drop = q * abs(self._closing_axis_z())
+            free = free and shut and low - drop > self.gap and q / step + self.tail_room < left
+            leaps.append(min(int(room / step), int((q - self.close_floor) / step)))
+        if free and resting:
+            presses = {c[3] for c in pb.getContactPoints(bodyA=g.body, physicsClientId=client) if c[9] > 0}
+            if all(j in presses for j, _ in resting):
+                return "closed" if sum(q for _, q in resting) <= 1e-3 else "stalled"
+        return max(0, min(leaps))
+
+    def _finger_room(self, j: int, q: float, v: float) -> tuple[float, bool]:
+        """``(room, shut)``: how far finger ``j`` (joint value ``q``, speed ``v``) closes before coming
+        within ``gap`` of the object, and whether that is all the way to shut; by conservative advancement
+        along its joint (the finger is moved there to measure, ``probes`` times at most, and put back)."""
+        pb, client, gb = self.pb, self.client, self.g.body
+        room, shut = 0.0, False
+        for _ in range(self.probes):
+            pts = pb.getClosestPoints(gb, self.body, self.probe, linkIndexA=j, physicsClientId=client)
+            free = min((c[8] for c in pts), default=self.probe) - self.gap
+            if free <= 0.0:
+                break
+            room += free
+            if room >= q:
+                room, shut = q, True
+                break
+            pb.resetJointState(gb, j, q - room, targetVelocity=v, physicsClientId=client)
+        if room > 0.0:
+            pb.resetJointState(gb, j, q, targetVelocity=v, physicsClientId=client)
+        return room, shut
+
+    def _slow(self, body: int) -> bool:
+        lin, ang = self.pb.getBaseVelocity(body, physicsClientId=self.client)
+        return max(map(abs, lin)) < self.slow_speed and max(map(abs, ang)) < self.slow_spin
+
+    def _closing_axis_z(self) -> float:
+        """The world z component of the gripper's closing axis (its local x): 0 for a top-down grasp."""
+        orn = self.pb.getBasePositionAndOrientation(self.g.body, physicsClientId=self.client)[1]
+        return self.pb.getMatrixFromQuaternion(orn)[6]
 
     def object_at_rest(self) -> bool:
         """The object lies still (below ``rest_speed`` / ``still_spin``): steps skipped while the gripper
         is away from it change nothing of it."""
-        lin, ang = self.p.getBaseVelocity(self.body)
+        lin, ang = self.pb.getBaseVelocity(self.body, physicsClientId=self.client)
         return max(map(abs, lin)) < self.rest_speed and max(map(abs, ang)) < self.still_spin
 
-    def _object_state(self):
-        p = self.p
-        lin, ang = p.getBaseVelocity(self.body)
-        return np.asarray(lin), np.asarray(ang), float(p.getAABB(self.body)[0][2])
+    def _contacts(self) -> tuple[float, float, bool]:
+        """``(left, right, near)``: each finger's summed normal force on the object (as
+        :meth:`Gripper.finger_forces`) and whether a contact point of the gripper lies within ``reach``."""
+        left = right = 0.0
+        near = False
+        for c in self.pb.getContactPoints(bodyA=self.g.body, bodyB=self.body, physicsClientId=self.client):
+            if c[3] == 0:
+                left += c[9]
+            elif c[3] == 1:
+                right += c[9]
+            near = near or c[8] <= self.reach
+        return left, right, near
 
-    def _lost(self, lin, bottom) -> bool:
+    def _lost(self, lin, bottom, near: bool) -> bool:
         """Failed for good: below success_height, out of reach, not rising fast enough to get there."""
         h = self.params.success_height
         rise = max(float(lin[2]), 0.0) ** 2 / (2 * self.gravity)
-        return bottom + rise < h and not self.p.getClosestPoints(self.g.body, self.body, self.reach)
+        return (bottom + rise < h and not near
+                and not self.pb.getClosestPoints(self.g.body, self.body, self.reach, physicsClientId=self.client))
 
-    def _held(self, lin, ang, glin) -> bool:
-        fl, fr = self.g.finger_forces(self.body)
-        return fl > 0 and fr > 0 and np.abs(lin - glin).max() < self.held_speed and np.abs(ang).max() < self.held_spin
+    def _held(self, lin, ang, glin, forces) -> bool:
+        fl, fr = forces
+        return (fl > 0 and fr > 0 and max(abs(a - b) for a, b in zip(lin, glin)) < self.held_speed
+                and max(map(abs, ang)) < self.held_spin)
+
+    def _held_up(self) -> bool:
+        """The gripper rests more than ``press_lead`` above its target (it presses on something with
+        all its force) and the object rests too: further steps change nothing."""
+        g = self.g
+        tcp = self.pb.getBasePositionAndOrientation(g.body, physicsClientId=self.client)[0]
+        return (float(np.dot(np.asarray(tcp) - g.target, self.back)) > self.press_lead
+                and self._slow(g.body) and self._slow(self.body))
+
+    def _pressing(self, k: int, n: int) -> bool:
+        """The lift starts below a gripper held still where it pressed (it stopped above its goal): while
+        the gripper and the object rest and the target lies more than ``press_lead`` below the gripper,
+        the gripper presses with all its force wherever the target is, so the target moves on to
+        ``press_lead`` below it in one go (``_press_leap`` line steps, once)."""
+        pb, client, g = self.pb, self.client, self.g
+        if not (self._slow(self.body) and self._slow(g.body)):
+            return False
+        tcp = pb.getBasePositionAndOrientation(g.body, physicsClientId=client)[0]
+        lead = tcp[2] - g.target[2]  # the lift runs along +z
+        step = self.g.params.lift_speed * self.dt
+        m = int((lead - self.press_lead) / step)
+        if m < 1:
+            return False
+        self._press_leap, self.pressed_leapt = m, True
+        return True
+
+    def _rests(self, body: int) -> bool:
+        lin, ang = self.pb.getBaseVelocity(body, physicsClientId=self.client)
+        return max(map(abs, lin)) < self.rest_speed and max(map(abs, ang)) < self.still_spin
+
+    def _carrying(self, lin, glin, forces) -> bool:
+        """The lift's speed-up is over (the gripper rises at ``cruise`` of ``lift_speed`` or more), both
+        fingers press the object and it rises with the gripper (within ``slip_speed``)."""
+        fl, fr = forces
+        return (glin[2] >= self.cruise * self.g.params.lift_speed and fl > 0 and fr > 0
+                and max(abs(a - b) for a, b in zip(lin, glin)) < self.slip_speed)
 
     def lift(self, k: int, n: int):
         if not self._due():
             return None
-        lin, ang, bottom = self._object_state()
-        if self._lost(lin, bottom):
-            self.decided = True
+        pb, client = self.pb, self.client
+        lin, ang = pb.getBaseVelocity(self.body, physicsClientId=client)
+        bottom = float(pb.getAABB(self.body, physicsClientId=client)[0][2])
+        fl, fr, near = self._contacts()
+        if self._lost(lin, bottom, near):
+            self.decided, self.verdict = True, "lost"
             return "stop"
-        glin, gang = (np.asarray(v) for v in self.p.getBaseVelocity(self.g.body))
+        glin, gang = pb.getBaseVelocity(self.g.body, physicsClientId=client)
+        if self.carry and k < n and bottom >= self.lifted_off:
+            self.carry_count = self.carry_count + 1 if self._carrying(lin, glin, (fl, fr)) else 0
+            if self.carry_count >= self.patience:
+                self.decided, self.carried, self.verdict = True, True, "carried"
+                return "stop"
+        if k < n and not self.pressed_leapt and self._pressing(k, n):
+            return ("target", self._press_leap)
         if k >= n:  # the target has stopped: the dwell, then the hold
-            still = (np.abs(glin).max() < self.stop_speed and np.abs(gang).max() < self.still_spin
-                     and bottom > self.params.success_height + self.margin and self._held(lin, ang, glin))
+            still = (max(map(abs, glin)) < self.stop_speed and max(map(abs, gang)) < self.still_spin
+                     and bottom > self.params.success_height + self.margin and self._held(lin, ang, glin, (fl, fr)))
             if self._streak(still):
-                self.decided = True
+                self.decided, self.verdict = True, "held"
                 return "stop"
             return None
         if self.leapt or k >= n - self.tail - 1:
             return None
-        if self._streak(bottom > self.clearance and self._held(lin, ang, glin)):
+        if self._streak(bottom > self.clearance and self._held(lin, ang, glin, (fl, fr))):
             self.count, self.leapt = 0, True
             return n - k - self.tail
         return None
@@ -436,13 +633,16 @@ def run_trial(world, snapshot, pose: GraspPose, gripper_params, params: SimParam
     :func:`execute_grasp`'s outcome plus ``replay_error``, the largest difference between the object's
     pose before the grasp and its settled pose.
 
-    ``trial_path="restore"`` brings the settled scene back (:meth:`~zoo.sim.world.World.restore`) and
-    executes with ``early_exit``; ``"rebuild"`` (the original path) rebuilds the scene and settles it
+    ``trial_path="restore"`` brings the settled scene back (:meth:`~zoo.sim.world.World.restore`) with
+    one gripper kept parked in it (:meth:`~zoo.sim.world.World.kept`: loaded on the first attempt of a
+    pose, placed and parked again on each) and executes with ``early_exit``; ``"rebuild"`` (the original path) rebuilds the scene and settles it
     again, then executes every step (the rebuilt scene replaces the snapshot's: it cannot be restored
     after a rebuild, while further rebuild trials of it can run). ``after_lift``: see :func:`execute_grasp`.
     """
+    gripper = None
     if trial_path == "restore":
         world.restore(snapshot)
+        gripper = world.kept(lambda: Gripper(world, gripper_params, Gripper.PARK, 0.0, 0.0))
     elif trial_path == "rebuild":
         world.reset()
         world.place_and_settle(snapshot.spec, snapshot.x, snapshot.y, snapshot.yaw, snapshot.drop_orientation,
@@ -450,7 +650,8 @@ def run_trial(world, snapshot, pose: GraspPose, gripper_params, params: SimParam
     else:
         raise ConfigError("trial_path", f"must be one of {', '.join(TRIAL_PATHS)}, got {trial_path!r}")
     pos, orn = world.object_pose()
-    out = execute_grasp(world, pose, gripper_params, params, early_exit=trial_path == "restore", after_lift=after_lift)
+    out = execute_grasp(world, pose, gripper_params, params, early_exit=trial_path == "restore", after_lift=after_lift,
+                        gripper=gripper)
     out["replay_error"] = float(max(np.abs(pos - np.asarray(snapshot.position)).max(),
                                     np.abs(orn - np.asarray(snapshot.orientation)).max()))
     return out

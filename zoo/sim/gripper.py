@@ -97,27 +97,64 @@ class Gripper:
     """The gripper in a :class:`~zoo.sim.world.World`, placed at ``position`` (TCP) with ``opening``.
 
     ``orientation`` is a yaw about +z (a top-down grasp) or an ``(x, y, z, w)`` quaternion of the
-    gripper frame (z away from the object).
+    gripper frame (z away from the object). :meth:`place` puts a loaded gripper at a new pre-grasp
+    pose as a freshly loaded one would be (at rest, fingers at ``opening``, driven there), so one
+    gripper serves many attempts (:meth:`zoo.sim.world.World.kept`); :meth:`park` moves it out of the scene.
     """
+
+    PARK = (0.0, 0.0, -50.0)  # below the table's collision box (z in [-10, 0]): touches nothing, seen by no camera
 
     def __init__(self, world, params: GripperParams, position, orientation, opening: float):
         p = world.p
         self.world, self.p, self.params = world, p, params
-        orientation = np.asarray(orientation, np.float64).reshape(-1)
-        self.orn = (p.getQuaternionFromEuler([0.0, 0.0, float(orientation[0])]) if orientation.size == 1
-                    else tuple(float(q) for q in orientation))
+        self._pb, self._client = world.pb, world.client
+        self.orn = self._orientation(orientation)
         self.target = np.asarray(position, np.float64).copy()
         self.body = p.loadURDF(str(GRIPPER_URDF), self.target.tolist(), self.orn)
         self.fingers = (0, 1)
+        self._limits(params)
         half = float(np.clip(opening, 0.0, params.max_opening)) / 2
         for j in self.fingers:
-            p.changeDynamics(self.body, j, jointLowerLimit=0.0, jointUpperLimit=params.max_opening / 2,
-                             lateralFriction=params.friction)
             p.resetJointState(self.body, j, half)
         self._drive(half)
         self.cid = p.createConstraint(self.body, -1, -1, -1, world.pb.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
                                       self.target.tolist(), childFrameOrientation=self.orn)
         p.changeConstraint(self.cid, self.target.tolist(), jointChildFrameOrientation=self.orn, maxForce=params.move_force)
+
+    def _orientation(self, orientation) -> tuple:
+        orientation = np.asarray(orientation, np.float64).reshape(-1)
+        return (self.p.getQuaternionFromEuler([0.0, 0.0, float(orientation[0])]) if orientation.size == 1
+                else tuple(float(q) for q in orientation))
+
+    def _limits(self, params: GripperParams) -> None:
+        for j in self.fingers:
+            self.p.changeDynamics(self.body, j, jointLowerLimit=0.0, jointUpperLimit=params.max_opening / 2,
+                                  lateralFriction=params.friction)
+
+    def place(self, params: GripperParams, position, orientation, opening: float) -> "Gripper":
+        """Put this (loaded) gripper at ``position`` / ``orientation``, at rest, fingers at ``opening``
+        and driven there, its constraint holding it there: the state :meth:`__init__` leaves."""
+        p = self.p
+        self.params = params
+        self.orn = self._orientation(orientation)
+        self.target = np.asarray(position, np.float64).copy()
+        p.resetBasePositionAndOrientation(self.body, self.target.tolist(), self.orn)
+        p.resetBaseVelocity(self.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+        self._limits(params)
+        half = float(np.clip(opening, 0.0, params.max_opening)) / 2
+        for j in self.fingers:
+            p.resetJointState(self.body, j, half)
+        self._drive(half)
+        p.changeConstraint(self.cid, self.target.tolist(), jointChildFrameOrientation=self.orn, maxForce=params.move_force)
+        return self
+
+    def park(self) -> None:
+        """Move the gripper out of the scene (:data:`PARK`), at rest, its constraint holding it there."""
+        p = self.p
+        self.target = np.array(self.PARK, np.float64)
+        p.resetBasePositionAndOrientation(self.body, list(self.PARK), self.orn)
+        p.resetBaseVelocity(self.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+        p.changeConstraint(self.cid, list(self.PARK), jointChildFrameOrientation=self.orn, maxForce=self.params.move_force)
 
     def _drive(self, half: float) -> None:
         for j in self.fingers:
@@ -126,21 +163,24 @@ class Gripper:
 
     # -- state --------------------------------------------------------------------------------
     def opening(self) -> float:
-        return float(sum(self.p.getJointState(self.body, j)[0] for j in self.fingers))
+        a, b = self._pb.getJointStates(self.body, self.fingers, physicsClientId=self._client)
+        return float(a[0] + b[0])
 
     def tcp(self) -> np.ndarray:
-        return np.array(self.p.getBasePositionAndOrientation(self.body)[0])
+        return np.array(self._pb.getBasePositionAndOrientation(self.body, physicsClientId=self._client)[0])
 
     def finger_forces(self, body: int) -> tuple[float, float]:
         """Summed normal contact force between each finger and ``body`` (newtons)."""
-        out = []
-        for j in self.fingers:
-            pts = self.p.getContactPoints(bodyA=self.body, bodyB=body, linkIndexA=j)
-            out.append(float(sum(c[9] for c in pts)))
-        return out[0], out[1]
+        left = right = 0.0
+        for c in self._pb.getContactPoints(bodyA=self.body, bodyB=body, physicsClientId=self._client):
+            if c[3] == 0:
+                left += c[9]
+            elif c[3] == 1:
+                right += c[9]
+        return float(left), float(right)
 
     def touches(self, body: int) -> bool:
-        return len(self.p.getContactPoints(bodyA=self.body, bodyB=body)) > 0
+        return len(self._pb.getContactPoints(bodyA=self.body, bodyB=body, physicsClientId=self._client)) > 0
 
     # -- motion -------------------------------------------------------------------------------
     def move_to(self, position, speed: float, dwell_steps: int = 12, monitor=None, carry: tuple = ()) -> int:
@@ -151,30 +191,38 @@ class Gripper:
         of ``n``; ``k = n`` during the dwell) and answers ``None`` (go on), ``"stop"`` (end the move
         now: its outcome is decided) or a number of line steps to leap over: the gripper and the
         bodies in ``carry`` are translated by that part of the line in one go, velocities and
-        contacts kept (:meth:`shift`), where the motion is a steady translation with nothing near.
+        contacts kept (:meth:`shift`), where the motion is a steady translation with nothing near;
+        or ``("target", m)``: the target alone moves ``m`` line steps on, the bodies staying where
+        they are (where the gripper is held still by what it presses, whatever the target does).
         """
         goal = np.asarray(position, np.float64)
         dt = self.world.physics.time_step
         n = max(1, int(np.ceil(np.linalg.norm(goal - self.target) / (speed * dt))))
         start = self.target
+        pb, client, force = self._pb, self._client, self.params.move_force
+        (sx, sy, sz), (dx, dy, dz) = start.tolist(), (goal - start).tolist()
         k, steps = 0, 0
         while k < n:
             k += 1
-            self.target = start + (goal - start) * (k / n)
-            self.p.changeConstraint(self.cid, self.target.tolist(), jointChildFrameOrientation=self.orn,
-                                    maxForce=self.params.move_force)
-            self.p.stepSimulation()
+            f = k / n
+            target = [sx + dx * f, sy + dy * f, sz + dz * f]  # start + (goal - start) * (k / n), per coordinate
+            self.target = np.array(target)
+            pb.changeConstraint(self.cid, target, jointChildFrameOrientation=self.orn, maxForce=force,
+                                physicsClientId=client)
+            pb.stepSimulation(physicsClientId=client)
             steps += 1
             act = monitor(k, n) if monitor is not None else None
             if act == "stop":
                 return steps
-            if act:
+            if isinstance(act, tuple) and act[0] == "target":  # the target alone moves on, the bodies stay
+                k += max(0, min(int(act[1]), n - k - 1))
+            elif act:
                 leap = min(int(act), n - k - 1)
                 if leap > 0:
                     self.shift((goal - start) * (leap / n), carry)
                     k += leap
         for _ in range(int(dwell_steps)):
-            self.p.stepSimulation()
+            pb.stepSimulation(physicsClientId=client)
             steps += 1
             if monitor is not None and monitor(n, n) == "stop":
                 break
@@ -191,18 +239,26 @@ class Gripper:
             self.p.resetBaseVelocity(body, lin, ang)
         self.target = self.target + delta
 
-    def close(self, body: int, max_time: float = 1.0) -> dict:
+    def close(self, body: int, max_time: float = 1.0, monitor=None) -> dict:
         """Drive the fingers closed until each presses ``body`` with ``contact_force`` or they are shut.
 
         Returns ``{"reason": "contact" | "closed" | "stalled" | "timeout", "steps", "opening",
-        "forces"}``; the motors keep squeezing afterwards (position target closed, force-limited).
+        "forces", "leapt"}`` (``steps`` of closing time, ``leapt`` of them leapt over); the motors keep squeezing afterwards (position target closed, force-limited).
+        ``monitor(steps)`` (optional) is called after every step that ends nothing and answers ``None``,
+        a number of steps to leap over (the closing fingers slide on along their joints as that many
+        steps of their present speed would take them, :meth:`slide`, where they close freely with nothing
+        near), or ``"stalled"`` / ``"closed"``: the close is decided, the closing fingers having a free
+        path to shut and the rest at rest; they are put there (:meth:`shut_free`) and the close ends so.
         """
         self._drive(0.0)
         dt = self.world.physics.time_step
-        steps, last, still = 0, self.opening(), 0
+        steps, last, still, leapt = 0, self.opening(), 0, 0
         reason = "timeout"
-        for steps in range(1, int(max_time / dt) + 1):
-            self.p.stepSimulation()
+        pb, client = self._pb, self._client
+        limit = int(max_time / dt)
+        while steps < limit:
+            steps += 1
+            pb.stepSimulation(physicsClientId=client)
             fl, fr = self.finger_forces(body)
             op = self.opening()
             if fl >= self.params.contact_force and fr >= self.params.contact_force:
@@ -216,7 +272,38 @@ class Gripper:
             if still >= 24:
                 reason = "stalled"
                 break
-        return {"reason": reason, "steps": steps, "opening": self.opening(), "forces": self.finger_forces(body)}
+            act = monitor(steps) if monitor is not None else None
+            if act in ("stalled", "closed"):  # decided: the free fingers run on to shut, nothing in their way
+                self.shut_free()
+                reason = act
+                break
+            leap = min(int(act or 0), limit - steps)
+            if leap > 0:
+                self.slide(leap * dt)
+                steps += leap
+                leapt += leap
+                last = self.opening()
+        return {"reason": reason, "steps": steps, "opening": self.opening(), "forces": self.finger_forces(body),
+                "leapt": leapt}
+
+    def _closing(self, v: float) -> bool:
+        return abs(v) > 0.5 * self.params.finger_speed  # at the drive's speed, not resting on something
+
+    def slide(self, seconds: float) -> None:
+        """Move each closing finger (faster than half the drive's speed) along its joint by its speed times
+        ``seconds``, keeping the speed; the other fingers stay where they are."""
+        for j in self.fingers:
+            q, v = self._pb.getJointState(self.body, j, physicsClientId=self._client)[:2]
+            if self._closing(v):
+                self._pb.resetJointState(self.body, j, q + v * seconds, targetVelocity=v, physicsClientId=self._client)
+
+    def shut_free(self) -> None:
+        """Put each closing finger (as :meth:`slide`) where its drive ends, shut (joint value 0) and at
+        rest; the other fingers stay where they are."""
+        for j in self.fingers:
+            v = self._pb.getJointState(self.body, j, physicsClientId=self._client)[1]
+            if self._closing(v):
+                self._pb.resetJointState(self.body, j, 0.0, targetVelocity=0.0, physicsClientId=self._client)
 
     def remove(self) -> None:
         self.p.removeConstraint(self.cid)

@@ -22,7 +22,9 @@ iterations, deterministic overlapping pairs, and every :meth:`World.reset` start
 simulation, so the same calls give bit-identical states. :meth:`World.drop` settles an object and
 keeps the settled scene in memory (PyBullet's ``saveState``, a :class:`SceneSnapshot`);
 :meth:`World.restore` brings it back (``restoreState``: poses, velocities and the contact cache),
-so every grasp on one pose starts from the same settled scene without rebuilding and settling it.
+so every grasp on one pose starts from the same settled scene without rebuilding and settling it;
+:meth:`World.kept` adds a body (the gripper, parked out of the scene) to that saved scene once, so
+that no body is loaded or removed per attempt.
 """
 from __future__ import annotations
 
@@ -479,6 +481,7 @@ class World:
 
         self.pb = pybullet
         self.p = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self.client = self.p._client  # for pybullet's module functions in the hot loops (physicsClientId)
         self.camera = camera
         self.physics = physics or PhysicsParams()
         self.data_dir = _pybullet_data_dir()
@@ -486,6 +489,8 @@ class World:
         self.plane_id: int | None = None
         self._state: int | None = None  # the saved state of the last drop()
         self._snapshot: SceneSnapshot | None = None
+        self._kept = None                 # kept(): the body parked in the saved scene, and that scene
+        self._kept_state: int | None = None
         self._view = camera.view_matrix()
         self._proj = camera.projection_matrix()
 
@@ -495,6 +500,9 @@ class World:
         if self._state is not None:
             p.removeState(self._state)
             self._state, self._snapshot = None, None
+        if self._kept_state is not None:
+            p.removeState(self._kept_state)
+        self._kept, self._kept_state = None, None
         p.resetSimulation()
         p.setPhysicsEngineParameter(fixedTimeStep=ph.time_step, numSolverIterations=int(ph.solver_iterations),
                                     numSubSteps=0, deterministicOverlappingPairs=1)
@@ -573,12 +581,28 @@ class World:
         since (a gripper) must have been removed. A snapshot of an earlier drop is a ``ValueError``."""
         if snapshot is not self._snapshot or self._state is None:
             raise ValueError("this snapshot's scene is gone: restore only the snapshot of the world's last drop()")
-        self.p.restoreState(snapshot.state)
+        self.p.restoreState(snapshot.state if self._kept_state is None else self._kept_state)
         self.object_id = snapshot.object_id
 
+    def kept(self, make):
+        """The body kept in the settled scene of the last :meth:`drop`, made by ``make()`` on the first call
+        (e.g. a gripper, parked out of the scene: it must touch nothing and be seen by no camera).
+
+        Call it right after :meth:`restore` (nothing stepped since): the first call saves the scene again
+        with the new body in it, so that every later :meth:`restore` brings back the settled scene with
+        the body where ``make`` left it, and no body need be loaded or removed per attempt. Returns
+        what ``make`` returned; the next :meth:`drop` or :meth:`reset` drops it."""
+        if self._state is None:
+            raise ValueError("kept(): no settled scene; drop() an object first")
+        if self._kept is None:
+            self._kept = make()
+            self._kept_state = self.p.saveState()
+        return self._kept
+
     def step(self, n: int = 1) -> None:
+        pb, client = self.pb, self.client
         for _ in range(int(n)):
-            self.p.stepSimulation()
+            pb.stepSimulation(physicsClientId=client)
 
     def settle(self) -> None:
         self.step(self.physics.settle_steps)
