@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from datamodules.planar.shapes import SHAPES, draw_shape
-from datamodules.planar.synthetic import SyntheticPlanarGenerator
+from datamodules.geometry.planar_scenes import SyntheticPlanarGenerator
+from datamodules.geometry.shapes import SHAPES, draw_shape
 from zoo.sim.false_positives import (
     ObjectPose,
     dense_grasps,
@@ -63,7 +63,7 @@ def test_projected_ground_truth_of_a_known_box_lands_where_it_should():
 
 def test_projected_ground_truth_matches_the_rendered_box(tmp_path):
     pytest.importorskip("pybullet")
-    from datamodules.planar.synthetic import SyntheticPlanarGenerator as Gen
+    from datamodules.geometry.planar_scenes import SyntheticPlanarGenerator as Gen
     from zoo.sim.false_positives import object_pose
     from zoo.sim.world import PhysicsParams, World, resolve_object
 

@@ -12,10 +12,10 @@ import pytest
 
 from datamodules.planar import synthetic as sp
 from grasp_probes import lookup, raised_along_opening
+from datamodules.geometry.tabletop import Camera
 from datamodules.planar.synthetic import (
     CORNELL_SIZE,
     SHAPES,
-    Camera,
     SyntheticPlanarGenerator,
     make_cornell_dataset,
     write_cornell_sample,
@@ -319,7 +319,7 @@ def test_cornell_writer_depth_kinds(tmp_path):
 
 
 def test_draw_shape_is_the_public_shape_draw():
-    from datamodules.planar.shapes import EXTRA_SHAPES, draw_shape
+    from datamodules.geometry.shapes import EXTRA_SHAPES, draw_shape
 
     for name in SHAPES + EXTRA_SHAPES:
         a = draw_shape(name, np.random.default_rng([3, 1]), 0.006)

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 import torch
 
-from datamodules.tog.synthetic import (CLASSES, PARTS, TASK_PARTS, TASKS, Primitive, SyntheticTOGGenerator,
-                                       render_partial, sample_surface, tog_split)
+from datamodules.geometry.parts import Primitive, sample_surface
+from datamodules.geometry.views import render_partial
+from datamodules.tog.synthetic import CLASSES, PARTS, TASK_PARTS, TASKS, SyntheticTOGGenerator, tog_split
 from datamodules.tog import TOGDataModule, TOGSamples, collate_tog
 from zoo.geometry import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points, look_at
 
@@ -249,7 +250,7 @@ def test_padding_and_train_augmentation_keep_grasps_on_their_parts():
     rec = train.source.record(train.indices[0])
     assert not torch.allclose(sample["grasps"][: len(rec["grasps"])], torch.as_tensor(rec["grasps"]))   # rotated
     # the rotation moved points and grasps together: positives still hold the task part
-    from datamodules.tog.synthetic import grasp_regions, held_parts
+    from datamodules.geometry.antipodal import grasp_regions, held_parts
 
     n = len(rec["grasps"])
     inst = train.source.generator.instance(rec["class_name"], int(rec["instance_id"].split("_")[0]))
@@ -265,7 +266,8 @@ def test_padding_and_train_augmentation_keep_grasps_on_their_parts():
 
 
 def test_synthetic_graph_follows_the_generative_structure():
-    from datamodules.tog.synthetic import SUPERCLASSES, class_parts, synthetic_graph
+    from datamodules.geometry.parts import class_parts
+    from datamodules.tog.synthetic import SUPERCLASSES, synthetic_graph
 
     g = synthetic_graph()
     assert {n for n, k in zip(g.nodes, g.kinds) if k == "task"} == set(TASKS)

@@ -1,11 +1,11 @@
 """Planar grasp data: the synthetic generator, the Cornell and Jacquard readers, one DataModule.
 
 Modules: :mod:`~datamodules.planar.base` (dataset bases, augmentation, collate),
-:mod:`~datamodules.planar.synthetic` (procedural scenes and the Cornell-format writer),
-:mod:`~datamodules.planar.shapes` (the scenes' object shapes, also drawn by the simulator),
-:mod:`~datamodules.planar.cornell`, :mod:`~datamodules.planar.jacquard` (on-disk readers) and
-:mod:`~datamodules.planar.datamodule` (:class:`PlanarGraspDataModule`, ``data=synthetic_planar |
-cornell | jacquard``). They import the shared :mod:`datamodules.images`, :mod:`datamodules.splits`,
+:mod:`~datamodules.planar.synthetic` (the procedural scenes of :mod:`datamodules.geometry` as a
+source, and the Cornell-format writer), :mod:`~datamodules.planar.cornell`,
+:mod:`~datamodules.planar.jacquard` (on-disk readers) and :mod:`~datamodules.planar.datamodule`
+(:class:`PlanarGraspDataModule`, ``data=synthetic_planar | cornell | jacquard``). They import the
+shared :mod:`datamodules.geometry`, :mod:`datamodules.images`, :mod:`datamodules.splits`,
 :mod:`datamodules.loaders`, and of the rest of GraspZoo only :mod:`zoo.errors`,
 :mod:`zoo.geometry` and :mod:`zoo.imaging`.
 
@@ -45,14 +45,15 @@ into
   ``affine``, 6 floats (row-major 2×3) mapping the source file's pixels to the network-input
   pixels of the sample (:func:`~datamodules.planar.jacquard.grasps_to_source` inverts it).
 """
+from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES, draw_shape
+from datamodules.geometry.tabletop import Camera
 from datamodules.planar.base import (AUGMENT_DEFAULTS, CROPS, FilePlanarDataset, PlanarDataset, SyntheticPlanarDataset,
                                      augment_affine, collate_planar, transform_rects)
 from datamodules.planar.cornell import CornellDataset, convert_cornell, read_cornell_rectangles
 from datamodules.planar.datamodule import SOURCES, PlanarGraspDataModule
 from datamodules.planar.jacquard import (JacquardDataset, JacquardPredictionWriter, grasps_to_source,
                                          read_jacquard_grasps, write_jacquard_grasps)
-from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES, draw_shape
-from datamodules.planar.synthetic import Camera, SyntheticPlanarGenerator, make_cornell_dataset
+from datamodules.planar.synthetic import SyntheticPlanarGenerator, make_cornell_dataset
 
 __all__ = [
     "AUGMENT_DEFAULTS", "CROPS", "SOURCES", "augment_affine", "transform_rects", "collate_planar",

@@ -1,9 +1,9 @@
 """Task-oriented grasping (TOG) data: the synthetic part-labelled benchmark, the TaskGrasp reader, one DataModule.
 
-Modules: :mod:`~datamodules.tog.synthetic` (procedural objects, tasks, antipodal grasps, partial
-views, splits), :mod:`~datamodules.tog.taskgrasp` (the TaskGrasp release) and
-:mod:`~datamodules.tog.datamodule` (:class:`TOGDataModule`, ``data=synthetic_tog | taskgrasp``).
-Of the rest of GraspZoo they import only :mod:`zoo.errors` and :mod:`zoo.geometry` (poses and the
+Modules: :mod:`~datamodules.tog.synthetic` (the procedural objects of :mod:`datamodules.geometry`
+as a source: tasks, samples, splits, the semantic graph), :mod:`~datamodules.tog.taskgrasp` (the
+TaskGrasp release) and :mod:`~datamodules.tog.datamodule` (:class:`TOGDataModule`, ``data=synthetic_tog
+| taskgrasp``). Of the rest of GraspZoo they import only :mod:`zoo.errors` and :mod:`zoo.geometry` (poses and the
 gripper frame of :mod:`zoo.geometry.poses`: approach ``+z``, closing ``+x``, metres).
 
 Record and batch
@@ -49,11 +49,12 @@ every batch, so it travels with the DataModule (and a checkpoint), not in each b
 Every source is brought to that one gripper frame before it reaches a batch (TaskGrasp's own
 frame is mapped by :data:`~datamodules.tog.taskgrasp.TASKGRASP_TO_GRIPPER`).
 """
+from datamodules.geometry.views import render_partial
 from datamodules.tog.datamodule import (AUGMENT_DEFAULTS, GRAPHS, SOURCES, SPLITS, VIEWS, TOGDataModule, TOGSamples,
                                         collate_tog)
 from datamodules.tog.graph import SemanticGraph, read_edge_list
 from datamodules.tog.synthetic import (CLASSES, PARTS, TASK_PARTS, TASKS, SyntheticTOGDataset, SyntheticTOGGenerator,
-                                       render_partial, synthetic_graph, tog_split)
+                                       synthetic_graph, tog_split)
 from datamodules.tog.taskgrasp import (TASKGRASP_TO_GRIPPER, TaskGraspDataset, parse_annotation, read_taskgrasp_graph,
                                        taskgrasp_vocab)
 

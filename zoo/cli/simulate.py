@@ -425,7 +425,7 @@ def _run_false_positives(cfg) -> int:
         raise ConfigError("false_positives.labels", f"needs one label per checkpoint ({len(paths)}), got {len(labels)}")
     shapes = fp.get("shapes")
     shapes = None if shapes is None else ([str(shapes)] if isinstance(shapes, str) else [str(x) for x in shapes])
-    from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES
+    from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES
 
     for name in shapes or ():
         if name not in SHAPES + EXTRA_SHAPES:

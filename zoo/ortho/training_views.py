@@ -3,7 +3,7 @@
 ``zoo simulate ... views=ortho`` (:mod:`zoo.sim.ortho`) shows a planar model not the camera image
 but the object's most informative orthographic view, rendered at the camera's pixel size with the
 table as background. :class:`OrthoViewGenerator` renders the procedural scenes of
-:class:`~datamodules.synthetic_planar.SyntheticPlanarGenerator` the same way, so that a model can
+:class:`~datamodules.geometry.planar_scenes.SyntheticPlanarGenerator` the same way, so that a model can
 be fitted on the images it will be shown:
 
 1. a scene with one object (``min_objects = max_objects = 1`` by default, as in the simulator);
@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from datamodules.planar.synthetic import SyntheticPlanarGenerator
+from datamodules.geometry.planar_scenes import SyntheticPlanarGenerator
 from zoo.geometry.rectangles import wrap_angle
 from zoo.ortho.grasps import view_depth_image
 
@@ -48,7 +48,7 @@ def _fit_table(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class OrthoViewGenerator:
-    """:class:`~datamodules.synthetic_planar.SyntheticPlanarGenerator` scenes as orthographic views.
+    """:class:`~datamodules.geometry.planar_scenes.SyntheticPlanarGenerator` scenes as orthographic views.
 
     Args:
         order_bins: bins of the GOOD distributions that rank the views (15, as the simulator).

@@ -288,8 +288,8 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
     """
     import tempfile
 
-    from datamodules.planar.shapes import EXTRA_SHAPES, SHAPES
-    from datamodules.planar.synthetic import SyntheticPlanarGenerator
+    from datamodules.geometry.planar_scenes import SyntheticPlanarGenerator
+    from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES
     from zoo.sim.execute import TRIAL_PATHS, SimParams, object_pose_for, rect_to_grasp_pose, run_trial, top_down_planner
     from zoo.sim.gripper import GripperParams
     from zoo.sim.metric import default_camera

@@ -1,6 +1,6 @@
 """Occluded table-top scenes for view planning: a synthetic TOG object among box occluders.
 
-One scene = one object instance of :class:`datamodules.tog.synthetic.SyntheticTOGGenerator`
+One scene = one object instance of :class:`datamodules.geometry.tog_objects.SyntheticTOGObjects`
 (part-labelled points, antipodal grasps with their held parts), one task the class affords,
 a random heading, box occluders and an initial camera. Everything is a pure function of
 ``(seed, class, instance, task)``.
@@ -18,7 +18,7 @@ a random heading, box occluders and an initial camera. Everything is a pure func
 * **Distractors**: ``n_distractors`` further boxes at random azimuths around the object.
 * **Segmentation is given** (as in GCNGrasp-VP's setting): the scene cloud is
   ``object points`` followed by ``occluder points``; a view (:meth:`OccludedScene.view`) renders
-  the union with :func:`~datamodules.tog.synthetic.render_partial` (so occluders hide the object
+  the union with :func:`~datamodules.geometry.views.render_partial` (so occluders hide the object
   and the object hides occluders) and splits the visible indices back into the two sets.
 
 Scene families (``family``; ``all`` = every family, each scene key then names its family). In
@@ -58,7 +58,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from datamodules.tog.synthetic import PARTS, TASK_PARTS, TASKS, SyntheticTOGGenerator, grasp_regions, render_partial
+from datamodules.geometry.antipodal import grasp_regions
+from datamodules.geometry.parts import PARTS, TASK_PARTS, TASKS
+from datamodules.geometry.tog_objects import SyntheticTOGObjects
+from datamodules.geometry.views import render_partial
 from zoo.errors import ConfigError
 from zoo.geometry.poses import look_at, rotation_z
 
@@ -98,7 +101,7 @@ def box_surface(centre, size, yaw: float, density: float, rng: np.random.Generat
 
 def grasp_collides(grasps: np.ndarray, widths: np.ndarray, points: np.ndarray) -> np.ndarray:
     """``(G,)`` bool: whether any of ``points`` lies in a grasp's palm or finger boxes (the
-    generator's own collision rule, :func:`~datamodules.tog.synthetic.grasp_regions`)."""
+    generator's own collision rule, :func:`~datamodules.geometry.antipodal.grasp_regions`)."""
     if len(points) == 0 or len(grasps) == 0:
         return np.zeros(len(grasps), bool)
     reg = grasp_regions(np.asarray(points, np.float32), np.asarray(grasps, np.float64), np.asarray(widths, np.float64))
@@ -232,7 +235,7 @@ class SceneGenerator:
         distractor_height: distractor box heights (metres); their widths/depths use the ranges above.
         occluder_density: occluder surface points per m² (25,000).
         n_points, grasps_per_instance: object cloud size and grasps (the DataModule's 2048 and 32).
-        render: keyword arguments of :func:`~datamodules.tog.synthetic.render_partial`.
+        render: keyword arguments of :func:`~datamodules.geometry.views.render_partial`.
         ring: azimuths searched for the ``grazing`` and ``self_occlusion`` initial cameras (24).
         grazing_min_visibility: share of the task part a ``grazing`` camera must still see (0.05).
         decoy_width, decoy_margin: the decoy box's width (0.16-0.22 m) and how far its top rises
@@ -302,9 +305,9 @@ class SceneGenerator:
         self.camera_distance, self.clearance = float(cfg["camera_distance"]), float(cfg["clearance"])
         self.occluder_density = float(cfg["occluder_density"])
         self.render = dict(cfg["render"] or {})
-        self.generator = SyntheticTOGGenerator(seed=self.seed, n_instances_per_class=1, classes=self.classes,
-                                               n_points=int(cfg["n_points"]), grasps_per_instance=int(cfg["grasps_per_instance"]),
-                                               n_views=0, render=self.render)
+        self.generator = SyntheticTOGObjects(seed=self.seed, n_instances_per_class=1, classes=self.classes,
+                                             n_points=int(cfg["n_points"]), grasps_per_instance=int(cfg["grasps_per_instance"]),
+                                             n_views=0, render=self.render)
 
     def keys(self) -> list[tuple[str, int, str, str]]:
         """``(class, instance, task, family)`` of every scene: afforded pairs with a positive grasp, per family."""
