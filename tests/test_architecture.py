@@ -136,3 +136,39 @@ def test_report_plugins_import_nothing_of_sweep():
     for module in REPORTS.values():
         assert module in graph.modules, module
         assert graph.find_shortest_chain(importer=module, imported="zoo.sweep", as_packages=True) is None, module
+
+
+# -- the synthetic geometry (datamodules.geometry) below its importers -------------------------------
+GEOMETRY_CONTRACTS = ("geometry-importers", "geometry")
+
+
+def test_geometry_contracts_are_kept_and_fail_when_broken(tmp_path):
+    kept = lint(ROOT, GEOMETRY_CONTRACTS, tmp_path)
+    assert all(r["kept"] for r in kept.values()), {cid: r["report"][-3000:] for cid, r in kept.items()}
+    tree = _copy_tree(tmp_path / "tree")
+    _append(tree / "zoo" / "sim" / "metric.py", "import datamodules.planar.synthetic  # noqa")         # sim -> a source
+    _append(tree / "zoo" / "tog" / "scenes.py", "from datamodules.tog.synthetic import tog_split  # noqa")  # scenes -> a source
+    _append(tree / "zoo" / "ortho" / "grasps.py", "import datamodules.planar.shapes  # noqa")         # ortho -> the old shapes
+    _append(tree / "datamodules" / "geometry" / "shapes.py", "import datamodules.splits  # noqa")      # geometry -> data
+    _append(tree / "datamodules" / "geometry" / "views.py", "import lightning  # noqa")                # geometry -> Lightning
+    broken = lint(tree, GEOMETRY_CONTRACTS, tmp_path)
+    assert not any(r["kept"] for r in broken.values())
+    report = broken["geometry-importers"]["report"]
+    for chain in ("zoo.sim.metric -> datamodules.planar.synthetic", "zoo.tog.scenes -> datamodules.tog.synthetic",
+                  "zoo.ortho.grasps -> datamodules.planar.shapes"):
+        assert chain in report, report[-3000:]
+    report = broken["geometry"]["report"]
+    assert "datamodules.geometry.shapes -> datamodules.splits" in report, report[-3000:]
+    assert "datamodules.geometry.views -> lightning" in report, report[-3000:]
+
+
+def test_geometry_imports_load_no_dataset_module():
+    """Importing the geometry loads neither a DataModule package nor Lightning (the data layer's
+    package ``datamodules`` itself imports nothing)."""
+    code = ("import sys, datamodules.geometry.planar_scenes, datamodules.geometry.tog_objects; "
+            "print(sorted(m for m in sys.modules if m == 'lightning' or m.startswith(('datamodules.planar', "
+            "'datamodules.tog', 'datamodules.objects'))))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "[]", proc.stdout
