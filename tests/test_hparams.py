@@ -67,7 +67,8 @@ def test_numbers_are_stored_as_the_field_type_and_flat_keys_go_to_their_group():
     assert type(m.hparams.targets["sigma_q"]) is float and m.hp.targets.sigma_q == 1.0
     assert type(m.hparams.decoding["nms_window"]) is int and m.hp.decoding.nms_window == 9
     assert m.hp.optim.lr == 1.0 and "sigma_q" not in m.hparams
-    t = TOGv2(width=4, affordance_weight=1, affordance_sigma=0.02)
+    with pytest.warns(DeprecationWarning, match=r"model\.affordance_weight is an earlier name of model\.affordance\.weight"):
+        t = TOGv2(width=4, affordance_weight=1, affordance_sigma=0.02)
     assert type(t.hparams.affordance["weight"]) is float and t.hp.affordance.weight == 1.0
     assert t.hp.affordance.sigma == 0.02
     with pytest.raises(ConfigError, match=r"model\.channels: must be an int"):
@@ -79,9 +80,13 @@ def test_numbers_are_stored_as_the_field_type_and_flat_keys_go_to_their_group():
 
 
 def test_flat_command_line_keys_are_rewritten_to_their_group():
-    out = translate_overrides(["model=gaussian_gcnn", "model.sigma_q=0.1", "+model.lr=2e-3", "model.channels=4",
-                               "model.affordance_weight=1", "model.targets.band=0.5", "data.band=1", "model.k=3"],
-                              hparams_classes)
+    with pytest.warns(DeprecationWarning) as record:
+        out = translate_overrides(["model=gaussian_gcnn", "model.sigma_q=0.1", "+model.lr=2e-3", "model.channels=4",
+                                   "model.affordance_weight=1", "model.targets.band=0.5", "data.band=1", "model.k=3"],
+                                  hparams_classes)
+    # the one flat key that was another name of its option warns; flat paths of the same name do not
+    assert [str(w.message).split(":")[0] for w in record if issubclass(w.category, DeprecationWarning)] == \
+        ["model.affordance_weight is an earlier name of model.affordance.weight"]
     assert out == ["model=gaussian_gcnn", "model.targets.sigma_q=0.1", "+model.optim.lr=2e-3", "model.channels=4",
                    "model.affordance.weight=1", "model.targets.band=0.5", "data.band=1", "model.k=3"]
 

@@ -4,6 +4,7 @@ recorded when they were made: maps, loss (target encoding + loss weights), decod
 (decoding settings); for TOG-v2 scores, affordance and the loss parts (affordance settings)."""
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 import torch
 
 import zoo
+from zoo.tog import TOGv2
 
 DATA = Path(__file__).resolve().parent / "data" / "legacy"
 
@@ -50,3 +52,18 @@ def test_tog_v2_legacy_checkpoint():
     for k, v in losses.items():
         np.testing.assert_allclose(float(v), ref["loss_" + k][0], rtol=1e-5, err_msg=k)
     assert {"loss_grasp", "loss_affordance"} <= set(ref.files)
+
+
+def test_tog_v2_legacy_checkpoint_reads_its_earlier_names_without_a_warning():
+    """The legacy checkpoint stores affordance_weight / affordance_sigma (earlier names of
+    model.affordance.weight / .sigma): it loads into the one name, with no DeprecationWarning
+    (the user cannot respell a checkpoint), by zoo.load and by load_from_checkpoint."""
+    stored = torch.load(DATA / "tog_v2.ckpt", map_location="cpu", weights_only=True)["hyper_parameters"]
+    assert stored["affordance_weight"] == 0.7 and "affordance" not in stored
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", ".* is an earlier name of ", DeprecationWarning)
+        for model in (zoo.load(DATA / "tog_v2.ckpt"), TOGv2.load_from_checkpoint(DATA / "tog_v2.ckpt", map_location="cpu")):
+            assert model.hp.affordance.weight == 0.7 and model.hp.affordance.sigma == 0.02
+            assert model.hparams["affordance"] == {"weight": 0.7, "sigma": 0.02, "rep_alpha": 0.3}
+    with pytest.warns(DeprecationWarning, match=r"model\.affordance_weight"):
+        TOGv2(**{k: v for k, v in stored.items()})          # the same names given by hand do warn

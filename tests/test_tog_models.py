@@ -2,6 +2,7 @@
 import dataclasses
 import subprocess
 import sys
+import warnings
 
 import lightning as L
 import numpy as np
@@ -165,7 +166,7 @@ def test_names_ids_and_errors():
     with pytest.raises(ConfigError, match="model.coupling"):
         TOGv2(coupling="v1")
     with pytest.raises(ConfigError, match="model.affordance.weight"):
-        TOGv2(affordance_weight=-1)
+        TOGv2(affordance={"weight": -1})
     with pytest.raises(ConfigError, match="model.bogus"):
         TOGv1(bogus=1)
 
@@ -211,7 +212,7 @@ def test_overfits_a_tiny_batch(cls, kwargs):
 def test_lambda_zero_cuts_the_affordance_gradient():
     torch.manual_seed(0)
     batch = make_batch(seed=2)
-    model = TOGv2(**TINY_V2, affordance_weight=0.0)
+    model = TOGv2(**TINY_V2, affordance={"weight": 0.0})
     parts = model.compute_loss(model(batch), batch)
     assert "affordance" not in parts
     parts["loss"].backward()
@@ -224,7 +225,7 @@ def test_lambda_zero_cuts_the_affordance_gradient():
         if n in grads0:
             torch.testing.assert_close(p.grad, grads0[n])
     # lambda > 0: the affordance head learns, and the loss adds lambda * affordance loss
-    model2 = TOGv2(**TINY_V2, affordance_weight=2.0)
+    model2 = TOGv2(**TINY_V2, affordance={"weight": 2.0})
     model2.load_state_dict(model.state_dict())
     p2 = model2.compute_loss(model2(batch), batch)
     torch.testing.assert_close(p2["loss"], p2["grasp"] + 2.0 * p2["affordance"])
@@ -232,10 +233,41 @@ def test_lambda_zero_cuts_the_affordance_gradient():
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model2.affordance_head.parameters())
 
 
+def test_affordance_weight_has_one_name_and_its_earlier_names_warn():
+    """model.affordance.weight (λ) is the one name: the group key configs write, the attribute the
+    loss reads (hp.affordance.weight), the checkpoint's hparams["affordance"]["weight"]. The flat
+    names of earlier versions still work, with a DeprecationWarning naming the new key, attributed
+    to the line that wrote them."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", ".* is an earlier name of ", DeprecationWarning)
+        model = TOGv2(**TINY_V2, affordance={"weight": 0.2, "sigma": 0.02})
+    assert model.hp.affordance.weight == 0.2 and model.hparams["affordance"]["weight"] == 0.2
+    assert "affordance_weight" not in model.hparams
+    with pytest.warns(DeprecationWarning) as record:
+        old = TOGv2(**TINY_V2, affordance_weight=0.2, affordance_sigma=0.02)
+    messages = sorted(str(w.message) for w in record if issubclass(w.category, DeprecationWarning))
+    assert any(m.startswith("model.affordance_weight is an earlier name of model.affordance.weight") for m in messages), messages
+    assert any(m.startswith("model.affordance_sigma is an earlier name of model.affordance.sigma") for m in messages), messages
+    assert {w.filename for w in record if "earlier name" in str(w.message)} == {__file__}
+    assert old.hp == model.hp and old.hparams == model.hparams
+    batch = make_batch(seed=2)
+    torch.manual_seed(0)
+    a = TOGv2(**TINY_V2, affordance={"weight": 3.0})
+    with pytest.warns(DeprecationWarning, match=r"model\.affordance\.weight"):
+        b = TOGv2(**TINY_V2, affordance_weight=3.0)
+    b.load_state_dict(a.state_dict())
+    with torch.no_grad():
+        pa, pb = a.compute_loss(a(batch), batch), b.compute_loss(b(batch), batch)
+    torch.testing.assert_close(pa["loss"], pa["grasp"] + 3.0 * pa["affordance"])
+    torch.testing.assert_close(pb["loss"], pa["loss"])
+    with pytest.raises(ConfigError, match=r"model\.affordance_weight: given twice, also as model\.affordance\.weight"):
+        TOGv2(affordance={"weight": 0.1}, affordance_weight=0.2)
+
+
 def test_affordance_training_peaks_at_the_representative_point():
     torch.manual_seed(0)
     batch = make_batch(b=1, g=8, seed=4)
-    model = TOGv2(**TINY_V2, affordance_weight=5.0, affordance_sigma=0.04)
+    model = TOGv2(**TINY_V2, affordance={"weight": 5.0, "sigma": 0.04})
     _fit_batch(model, batch, 40)
     idx, _ = representative_point(batch["points"], grasp_centres(batch["control_points"]), batch["labels"])
     rep = batch["points"][0, idx[0]]
@@ -337,7 +369,7 @@ def _toy_graph(t2_part="A"):
 def _train_seen_tasks(mode, graph, seed, steps=60):
     """TOG-v2 trained on tasks t0 and t1 only (t2's grasp labels withheld)."""
     torch.manual_seed(seed)
-    model = TOGv2(**TINY_V2, graph=mode, affordance_weight=0.0)
+    model = TOGv2(**TINY_V2, graph=mode, affordance={"weight": 0.0})
     model._set_vocab(["t0", "t1", "t2"], ["toy"], "the test")
     if mode == "data":
         model.set_graph(graph)

@@ -14,22 +14,55 @@ subclasses with its defaults alone.
 (``model.targets.sigma_q: must be > 0``), converts numbers to the field's type (an integer given
 for a float field is stored as a float), and accepts the flat keys of earlier versions
 (``sigma_q`` for ``targets.sigma_q``; :meth:`HParams.flat_names`), so older checkpoints and
-keyword arguments keep working. :meth:`HParams.as_dict` gives the plain nested values that a
-checkpoint stores (no dataclass pickles: checkpoints load with ``weights_only``).
+keyword arguments keep working. A flat name that is another name of the option, not its flat path
+(``affordance_weight`` for ``affordance.weight``: a group's ``flat_aliases``), is read with a
+:class:`DeprecationWarning` naming the option's one name, until the next release; values stored
+by a checkpoint are read in :func:`reading_stored`, without it (such checkpoints keep loading).
+:meth:`HParams.as_dict` gives the plain nested values that a checkpoint stores (no dataclass
+pickles: checkpoints load with ``weights_only``).
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import math
+import sys
 import typing
-from collections.abc import Callable, Iterable, Mapping
+import warnings
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any, ClassVar, TypeVar
 
 from zoo.errors import ConfigError
 
-__all__ = ["HParams", "translate_overrides"]
+__all__ = ["HParams", "translate_overrides", "reading_stored"]
 
 T = TypeVar("T", bound="HParams")
+
+_STORED: contextvars.ContextVar[bool] = contextvars.ContextVar("zoo_hparams_stored", default=False)
+
+
+@contextlib.contextmanager
+def reading_stored() -> Iterator[None]:
+    """Within it, the hyper-parameters read are a checkpoint's stored values: the earlier names
+    they may hold (``affordance_weight``) are read without a :class:`DeprecationWarning`, since
+    the user cannot respell them."""
+    token = _STORED.set(True)
+    try:
+        yield
+    finally:
+        _STORED.reset(token)
+
+
+def _warn_renamed(old: str, new: str) -> None:
+    if _STORED.get():
+        return
+    # attributed to the first caller outside GraspZoo and Lightning (the line that wrote the old name)
+    level, frame = 1, sys._getframe(1)
+    while frame is not None and str(frame.f_globals.get("__name__", "")).partition(".")[0] in ("zoo", "lightning", "hydra"):
+        level, frame = level + 1, frame.f_back
+    warnings.warn(f"{old} is an earlier name of {new}: write {new} ({old} is read until the next release)",
+                  DeprecationWarning, stacklevel=level + 1)
 
 
 def _is_group(tp: Any) -> bool:
@@ -71,6 +104,12 @@ class HParams:
         return out
 
     @classmethod
+    def renamed(cls) -> dict[str, tuple[str, str]]:
+        """The flat names of :meth:`flat_names` that are another name of their option (a group's
+        ``flat_aliases``, e.g. ``affordance_weight`` -> ``("affordance", "weight")``), not its flat path."""
+        return {k: v for k, v in cls.flat_names().items() if k != v[1]}
+
+    @classmethod
     def from_config(cls: type[T], values: Mapping | None = None, prefix: str = "model") -> T:
         """Validated instance from plain values (nested mappings for the groups; flat keys accepted)."""
         obj = cls(**cls._kwargs(values, prefix, build=True))
@@ -108,6 +147,8 @@ class HParams:
             g, name = flat[key]
             if name in nested[g]:
                 raise ConfigError(f"{prefix}.{key}", f"given twice, also as {prefix}.{g}.{name}")
+            if key != name:
+                _warn_renamed(f"{prefix}.{key}", f"{prefix}.{g}.{name}")
             nested[g][name] = values.pop(key)
         kwargs: dict[str, Any] = {}
         hints = cls._hints()
@@ -205,7 +246,9 @@ def translate_overrides(overrides: list[str],
     the models to translate for, or a function returning them, called only when an override may
     need it (the command line passes :func:`zoo.registry.hparams_classes`, which imports every zoo
     model). A flat name is rewritten only where every model that has it puts it in the same group;
-    other overrides pass unchanged."""
+    other overrides pass unchanged. A flat name that is another name of its option
+    (:meth:`HParams.renamed`: ``model.affordance_weight`` -> ``model.affordance.weight``) is
+    rewritten with a :class:`DeprecationWarning` naming the new key."""
     def split(o: str) -> tuple[str, str, str]:
         head, eq, rest = o.partition("=")
         sign = head[:len(head) - len(head.lstrip("+~"))]
@@ -218,7 +261,9 @@ def translate_overrides(overrides: list[str],
         hparams_classes = hparams_classes()
     table: dict[str, str] = {}
     clash: set[str] = set()
+    renamed: set[str] = set()
     for cls in hparams_classes:
+        renamed |= set(cls.renamed())
         for name, (group, field) in cls.flat_names().items():
             path = f"{group}.{field}"
             if table.get(name, path) != path:
@@ -229,6 +274,8 @@ def translate_overrides(overrides: list[str],
         sign, key, tail = split(o)
         name = key[len("model."):]
         if o in candidates and name in table and name not in clash:
+            if name in renamed:
+                _warn_renamed(f"model.{name}", f"model.{table[name]}")
             o = f"{sign}model.{table[name]}{tail}"
         out.append(o)
     return out

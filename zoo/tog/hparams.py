@@ -17,8 +17,10 @@ group           options                                                         
 ==============  ===========================================================================  ======
 
 ``configs/model/tog_v1.yaml`` and ``tog_v2.yaml`` hold the same keys nested the same way
-(``model.affordance.weight``). The flat names of earlier versions (``model.affordance_weight``,
-``model.lr``) are still accepted and put into their group (:meth:`zoo.hparams.HParams.from_config`).
+(``model.affordance.weight``). The flat names of earlier versions (``model.lr``) are still accepted
+and put into their group (:meth:`zoo.hparams.HParams.from_config`); the two that were other names
+(``model.affordance_weight``, ``model.affordance_sigma``, :attr:`Affordance.flat_aliases`) are read
+with a DeprecationWarning until the next release, and without one from a checkpoint that stores them.
 
 ``graph`` was a boolean before the semantic graph came (true: the task-class graph learnt from the
 training pairs, false: none); a stored or given boolean is read as ``learnt`` / ``none``, so every

@@ -31,6 +31,7 @@ from zoo.errors import ConfigError, check
 from zoo.geometry.poses import GRIPPER_DEPTH, GRIPPER_WIDTH, control_points
 from zoo.metrics.affordance import AffordanceQuality
 from zoo.metrics.grouped_map import GroupedMAP
+from zoo.hparams import reading_stored
 from zoo.tog.hparams import TOGHParams, check_grouping  # noqa: F401  (check_grouping: its old home)
 from zoo.tog.pointops import farthest_point_sample, three_interpolate
 from zoo.optim import configure_optimizers as configure_optim
@@ -267,6 +268,14 @@ class TOGModule(L.LightningModule):
     coupling_kind: ClassVar[str] = ""
 
     hparams_class: ClassVar[type[TOGHParams]] = TOGHParams
+
+    @classmethod
+    def load_from_checkpoint(cls, *args: Any, **kwargs: Any):
+        """Lightning's ``load_from_checkpoint``; the stored hyper-parameters are read in
+        :func:`zoo.hparams.reading_stored` (a checkpoint's earlier names, such as
+        ``affordance_weight``, load without a DeprecationWarning)."""
+        with reading_stored():
+            return super().load_from_checkpoint(*args, **kwargs)
 
     def __init__(self, **config: Any):
         super().__init__()

@@ -24,9 +24,10 @@ The object cloud is encoded once per view, whatever the number of grasps:
    per-point logit; :meth:`TOGv2.affordance` upsamples it to all input points (3-NN inverse-
    distance interpolation of the probabilities).
 
-Loss: grasp BCE (labels −1 ignored) + ``affordance_weight`` (λ) · affordance BCE against a soft
-Gaussian target (σ = ``affordance_sigma``) around the :func:`representative_point` of each sample
-that has a positive grasp. λ = 0 leaves the affordance head out of the loss (and its gradients).
+Loss: grasp BCE (labels −1 ignored) + ``affordance.weight`` (λ) · affordance BCE against a soft
+Gaussian target (σ = ``affordance.sigma``) around the :func:`representative_point` of each sample
+that has a positive grasp (config keys ``model.affordance.weight``, ``model.affordance.sigma``).
+λ = 0 leaves the affordance head out of the loss (and its gradients).
 
 Parameters (default constructor: ``width=16``, ``embed_dim=32``, 64-entry tables, ``graph=data``): 133,474.
 """
@@ -246,11 +247,11 @@ class TOGv2(TOGModule):
     def compute_loss(self, outputs: dict, batch: dict) -> dict[str, torch.Tensor]:
         grasp = self.grasp_loss(outputs["logits"], batch["labels"])
         parts = {"grasp": grasp}
-        lam = self.hp.affordance.weight
-        if lam > 0:
+        weight = self.hp.affordance.weight                   # model.affordance.weight (λ)
+        if weight > 0:
             aff, n = self.affordance_loss(outputs, batch)
             parts.update(affordance=aff, affordance_samples=n)
-            parts["loss"] = grasp + lam * aff
+            parts["loss"] = grasp + weight * aff
         else:
             parts["loss"] = grasp
         return parts
