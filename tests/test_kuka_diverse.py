@@ -21,6 +21,7 @@ from zoo.sim.labelling import (  # noqa: E402
     LabelParams,
     antipodal_check,
     benchmark_scenes,
+    candidates,
     label_stats,
     make_kuka_diverse,
     object_split,
@@ -67,6 +68,102 @@ def test_antipodal_check_on_a_box():
     score = antipodal_check(rects, depth, cam, SimParams(), cone_deg=30.0)
     assert score[0] > 0.9
     assert score[1] == 0 and score[2] == 0 and score[3] == 0
+
+
+def _antipodal_reference(rects, depth, cam, sim, cone_deg):
+    """The antipodal check one rectangle at a time (as first written): the vectorised check must score alike."""
+    from zoo.sim.gripper import FINGER_SIZE
+
+    h_img, w_img = depth.shape
+    height = np.where(depth > 0, cam.z - depth, 0.0).astype(np.float32)
+    smooth = cv2.GaussianBlur(height, (0, 0), 2.0)
+    gx, gy = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
+    out = np.zeros(len(rects), np.float32)
+    for i, (u, v, a, w, j) in enumerate(np.asarray(rects, np.float64)):
+        r, c = int(round(v)), int(round(u))
+        patch = depth[max(0, r - 2):r + 3, max(0, c - 2):c + 3]
+        z = patch[patch > 0]
+        zc = float(np.median(z)) if z.size else 0.0
+        if zc <= 0:
+            continue
+        tip = max(cam.z - zc - sim.grasp_depth, sim.table_clearance)
+        t = FINGER_SIZE[0] * cam.fx / zc
+        d, n = np.array([math.cos(a), -math.sin(a)]), np.array([math.sin(a), math.cos(a)])
+        s = np.arange(-(w / 2 + t), w / 2 + t + 1e-9, 1.0)
+        pts = np.array([u, v]) + s[None, :, None] * d + np.linspace(-j / 2, j / 2, 3)[:, None, None] * n
+        ix, iy = np.rint(pts[..., 0]).astype(int), np.rint(pts[..., 1]).astype(int)
+        inside = (ix >= 0) & (ix < w_img) & (iy >= 0) & (iy < h_img)
+        prof = np.where(inside, height[iy.clip(0, h_img - 1), ix.clip(0, w_img - 1)], 0.0).max(0)
+        foot = np.abs(s) >= w / 2
+        solid = (prof > tip + 0.003) & ~foot
+        if (prof[foot] > tip).any() or not solid.any():
+            continue
+        idx = np.nonzero(solid)[0]
+        cos = []
+        for k, sign in ((idx[-1], 1.0), (idx[0], -1.0)):
+            x, y = int(ix[1, k].clip(0, w_img - 1)), int(iy[1, k].clip(0, h_img - 1))
+            g = -np.array([gx[y, x], gy[y, x]], np.float64)
+            norm = float(np.linalg.norm(g))
+            cos.append(float(np.dot(g, d) * sign / norm) if norm > 1e-9 else 0.0)
+        if min(cos) >= math.cos(math.radians(cone_deg)):
+            out[i] = min(cos)
+    return out
+
+
+def test_antipodal_check_scores_as_the_per_rectangle_check():
+    """A box, a box turned by 30 degrees, a lying cylinder and a hole in the depth, some shapes cut
+    by the image border: every candidate's score is the one-at-a-time check's, to the bit."""
+    cam = SimCamera.from_fov((240, 240), 0.6, 0.3)
+    depth = np.full((240, 240), 0.6, np.float32)
+    depth[40:90, 30:60] = 0.565
+    turned = cv2.boxPoints(((160.0, 70.0), (60.0, 28.0), 30.0)).astype(np.int32)
+    cv2.fillPoly(depth, [turned], 0.57)
+    xs = np.arange(240)
+    depth[150:230, :] = np.where(np.abs(xs - 120) < 25, 0.6 - np.sqrt(np.clip(25.0 ** 2 - (xs - 120.0) ** 2, 0, None)) / 500,
+                                 0.6)[None, :].astype(np.float32)
+    depth[0:30, 200:240] = 0.58                                  # cut by the border
+    depth[60:64, 40:44] = 0.0                                    # no depth here
+    rng = np.random.default_rng(0)
+    params = LabelParams(image_size=240, positions=60, angles=12, openings=(0.03, 0.05, 0.08, 0.11))
+    rects, _ = candidates(depth < 0.599, depth, cam, params, rng)
+    rects = np.concatenate([rects, [[239.0, 0.0, 0.3, 40.0, 8.0], [0.0, 120.0, 1.2, 3.0, 2.0]]]).astype(np.float32)
+    for cone in (30.0, 45.0, 60.0):
+        score = antipodal_check(rects, depth, cam, SimParams(), cone)
+        ref = _antipodal_reference(rects, depth, cam, SimParams(), cone)
+        assert np.array_equal(score, ref), cone
+        assert 0 < (score > 0).sum() < len(score)
+    assert antipodal_check(np.zeros((0, 5), np.float32), depth, cam, SimParams(), 45.0).shape == (0,)
+
+
+def test_batched_grasp_poses_equal_one_at_a_time():
+    from zoo.sim.execute import rect_to_grasp_pose, rects_to_grasp_poses
+
+    cam = SimCamera.from_fov((160, 160), 0.6, 0.3)
+    depth = np.full((160, 160), 0.6, np.float32)
+    depth[60:100, 70:90] = 0.55
+    depth[:10, :10] = 0.0
+    rows = np.array([[80, 80, 0.3, 30, 8], [2, 2, -1.0, 20, 5], [150, 20, 1.5, 200, 5]], np.float64)
+    batch = rects_to_grasp_poses(rows, depth, cam, max_opening=0.1)
+    assert [repr(g) for g in batch] == [repr(rect_to_grasp_pose(r, depth, cam, max_opening=0.1)) for r in rows]  # nan quality
+    assert batch[1] is None and batch[2].clipped and rects_to_grasp_poses(np.zeros((0, 5)), depth, cam) == []
+
+
+def test_scene_seconds_are_the_workers_cpu_time(monkeypatch, tmp_path):
+    """A scene's ``seconds`` (the record's, and what the CLI's "s of one core" averages) is this process's
+    CPU time, not the wall clock: on a shared machine the wall clock counts other work too."""
+    import types
+
+    import zoo.sim.labelling as labelling
+
+    ticks = iter(range(0, 10 ** 6, 100))
+    fake = types.SimpleNamespace(process_time=lambda: float(next(ticks)), perf_counter=lambda: 0.0)
+    monkeypatch.setattr(labelling, "time", fake)
+    params = LabelParams(image_size=96, positions=2, angles=2, openings=(0.08,), budget=1)
+    record, _ = labelling.label_scene(labelling.Scene("random_urdfs/001", 0), params, tmp_path)
+    assert record["seconds"] == 100.0
+    summary = labelling._label_job((labelling.Scene("random_urdfs/002", 0), params.to_dict(), str(tmp_path / "o"),
+                                    str(tmp_path)))
+    assert summary["seconds"] == 200.0                            # labelling and writing the files
 
 
 @pytest.fixture(scope="module")

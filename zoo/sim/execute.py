@@ -66,6 +66,7 @@ __all__ = [
     "pixel_to_world",
     "world_to_pixel",
     "rect_to_grasp_pose",
+    "rects_to_grasp_poses",
     "grasp_pose_to_rect",
     "object_pose_for",
     "top_down_planner",
@@ -140,21 +141,32 @@ def rect_to_grasp_pose(rect, depth: np.ndarray, camera, grasp_depth: float = 0.0
     for the conventions; ``grasp_depth`` (2.5 cm: about half the object heights of the training
     shapes, below the 6 cm fingers) and ``table_clearance`` (4 mm) place the fingertips.
     """
+    r = np.asarray(rect, np.float64).reshape(-1)
+    return rects_to_grasp_poses(r[None], depth, camera, grasp_depth, table_clearance, max_opening, window)[0]
+
+
+def rects_to_grasp_poses(rects, depth: np.ndarray, camera, grasp_depth: float = 0.025, table_clearance: float = 0.004,
+                         max_opening: float = math.inf, window: int = 5) -> list[GraspPose | None]:
+    """:func:`rect_to_grasp_pose` of each row of ``rects`` ``(k, 5+)``, reading ``depth`` once."""
     from zoo.planar.decode import grasps_to_metric
 
-    r = np.asarray(rect, np.float64).reshape(-1)
-    metric = grasps_to_metric(r[None], depth, camera.fx, camera.fy, camera.cx, camera.cy, window=window)[0]
-    if not np.isfinite(metric[:6]).all():
-        return None
-    X, Y, Z, angle, width_m, jaw_m = metric[:6]
-    surface_z = camera.z - Z
-    tip_z = max(surface_z - grasp_depth, table_clearance)
-    centre = (camera.x + X, camera.y - Y, tip_z)
-    yaw = float(angle)
-    quality = float(r[5]) if r.size > 5 else float("nan")
-    return GraspPose(position=tuple(float(c) for c in centre), yaw=yaw, opening=float(min(width_m, max_opening)),
-                     width=float(width_m), jaw=float(jaw_m), surface_z=float(surface_z), quality=quality,
-                     rect=tuple(float(x) for x in r[:6]), clipped=bool(width_m > max_opening))
+    rows = np.asarray(rects, np.float64)
+    rows = rows.reshape(-1, rows.shape[-1] if rows.size else 5)
+    out: list[GraspPose | None] = []
+    for r, metric in zip(rows, grasps_to_metric(rows, depth, camera.fx, camera.fy, camera.cx, camera.cy, window=window)):
+        if not np.isfinite(metric[:6]).all():
+            out.append(None)
+            continue
+        X, Y, Z, angle, width_m, jaw_m = metric[:6]
+        surface_z = camera.z - Z
+        tip_z = max(surface_z - grasp_depth, table_clearance)
+        centre = (camera.x + X, camera.y - Y, tip_z)
+        quality = float(r[5]) if r.size > 5 else float("nan")
+        out.append(GraspPose(position=tuple(float(c) for c in centre), yaw=float(angle),
+                             opening=float(min(width_m, max_opening)), width=float(width_m), jaw=float(jaw_m),
+                             surface_z=float(surface_z), quality=quality, rect=tuple(float(x) for x in r[:6]),
+                             clipped=bool(width_m > max_opening)))
+    return out
 
 
 def grasp_pose_to_rect(centre_xyz, yaw: float, width: float, camera, jaw: float = 0.02) -> np.ndarray:

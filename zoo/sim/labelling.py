@@ -52,7 +52,7 @@ import numpy as np
 
 from datamodules.planar.jacquard import write_jacquard_grasps
 from zoo.errors import ConfigError, DataError
-from zoo.sim.execute import SimParams, rect_to_grasp_pose, run_trial, shake
+from zoo.sim.execute import SimParams, rects_to_grasp_poses, run_trial, shake
 from zoo.sim.gripper import FINGER_SIZE, GripperParams
 from zoo.sim.world import PhysicsParams, SimCamera, World, linearise_depth, resolve_object
 
@@ -306,48 +306,86 @@ def antipodal_check(rects: np.ndarray, depth: np.ndarray, camera: SimCamera, sim
     meets a surface above them whose outward normal (the smoothed height map's gradient) is within
     ``cone_deg`` of the closing axis. The score is the smaller cosine of the two normals to the axis.
     """
-    h_img, w_img = depth.shape
+    rects = np.asarray(rects, np.float64)
+    rects = rects.reshape(0, 5) if rects.size == 0 else rects[:, :5]
     height = np.where(depth > 0, camera.z - depth, 0.0).astype(np.float32)
     smooth = cv2.GaussianBlur(height, (0, 0), 2.0)
     gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
     cos_min = math.cos(math.radians(cone_deg))
     out = np.zeros(len(rects), np.float32)
-    centre_depth: dict = {}
-    for i, (u, v, a, w, j) in enumerate(np.asarray(rects, np.float64)):
-        key = (int(round(v)), int(round(u)))
-        if key not in centre_depth:
-            z = _window(depth, key[0], key[1], 2)
-            centre_depth[key] = float(np.median(z)) if z.size else 0.0
-        zc = centre_depth[key]
-        if zc <= 0:
-            continue
-        tip = max(camera.z - zc - sim.grasp_depth, sim.table_clearance)
-        t = FINGER_SIZE[0] * camera.fx / zc
-        d = np.array([math.cos(a), -math.sin(a)])
-        n = np.array([math.sin(a), math.cos(a)])
-        s = np.arange(-(w / 2 + t), w / 2 + t + 1e-9, 1.0)
-        q = np.linspace(-j / 2, j / 2, 3)
-        pts = np.array([u, v]) + s[None, :, None] * d + q[:, None, None] * n   # (3, S, 2) x, y
-        ix, iy = np.rint(pts[..., 0]).astype(int), np.rint(pts[..., 1]).astype(int)
-        inside = (ix >= 0) & (ix < w_img) & (iy >= 0) & (iy < h_img)
-        prof = np.where(inside, height[iy.clip(0, h_img - 1), ix.clip(0, w_img - 1)], 0.0).max(0)   # (S,)
-        foot = np.abs(s) >= w / 2
-        if (prof[foot] > tip).any():
-            continue  # a finger would land on the object
-        solid = (prof > tip + 0.003) & ~foot
-        if not solid.any():
-            continue
-        idx = np.nonzero(solid)[0]
+    if not len(rects):
+        return out
+    u, v, a, w, j = rects.T
+    # the depth at each centre: the median of the valid depths in its 5 x 5 window (once per pixel)
+    keys = np.stack([np.rint(v), np.rint(u)], 1).astype(np.int64)
+    uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+    zu = np.zeros(len(uniq))
+    for i, (r, c) in enumerate(uniq):
+        z = _window(depth, int(r), int(c), 2)
+        zu[i] = float(np.median(z)) if z.size else 0.0
+    zc = zu[inv.reshape(-1)]
+    keep = zc > 0
+    if not keep.any():
+        return out
+    for lo in range(0, int(keep.sum()), _CHECK_CHUNK):   # bounded memory: (chunk, 3, samples) arrays
+        rows = np.nonzero(keep)[0][lo:lo + _CHECK_CHUNK]
+        out[rows] = _check_rows(rects[rows], zc[rows], height, gx, gy, camera, sim, cos_min)
+    return out
+
+
+_CHECK_CHUNK = 256
+
+
+def _check_rows(rects, zc, height, gx, gy, camera, sim, cos_min) -> np.ndarray:
+    """:func:`antipodal_check` of rectangles whose centre depth ``zc`` is known (> 0), all at once; the
+    arithmetic is that of the per-rectangle check it replaced (same samples, roundings and float32
+    comparisons), so that the scores are identical."""
+    h_img, w_img = height.shape
+    out = np.zeros(len(rects), np.float32)
+    u, v, a, w, j = rects.T
+    tip = np.maximum(camera.z - zc - sim.grasp_depth, sim.table_clearance)
+    t = FINGER_SIZE[0] * camera.fx / zc
+    ua, ia = np.unique(a, return_inverse=True)   # math's cos / sin, per angle
+    ca = np.array([math.cos(x) for x in ua])[ia.reshape(-1)]
+    sa = np.array([math.sin(x) for x in ua])[ia.reshape(-1)]
+    d0, d1, n0, n1 = ca, -sa, sa, ca               # closing axis d, jaw axis n
+    # samples along the closing axis, laid out as np.arange(-(w/2 + t), w/2 + t + 1e-9, 1.0) lays them
+    start = -(w / 2 + t)
+    stop = w / 2 + t + 1e-9
+    length = np.ceil(stop - start).astype(np.int64)
+    second = start + 1.0
+    k = np.arange(max(int(length.max()), 2))
+    s = start[:, None] + k[None, :] * (second - start)[:, None]
+    s[:, 0], s[:, 1] = start, second
+    valid = k[None, :] < length[:, None]                                     # (R, S)
+    q = np.stack([-j / 2, np.zeros_like(j), j / 2], 1)                       # (R, 3): across the jaw
+    px = (u[:, None, None] + s[:, None, :] * d0[:, None, None]) + q[:, :, None] * n0[:, None, None]
+    py = (v[:, None, None] + s[:, None, :] * d1[:, None, None]) + q[:, :, None] * n1[:, None, None]
+    ix, iy = np.rint(px).astype(np.int64), np.rint(py).astype(np.int64)     # (R, 3, S)
+    inside = (ix >= 0) & (ix < w_img) & (iy >= 0) & (iy < h_img)
+    prof = np.where(inside, height[iy.clip(0, h_img - 1), ix.clip(0, w_img - 1)], 0.0).max(1)   # (R, S)
+    foot = (np.abs(s) >= (w / 2)[:, None]) & valid
+    # the heights are float32 and compared in float32 (as against a Python float)
+    lands = (foot & (prof > tip.astype(np.float32)[:, None])).any(1)   # a finger would land on the object
+    solid = (prof > (tip + 0.003).astype(np.float32)[:, None]) & ~foot & valid
+    rows = np.nonzero(~lands & solid.any(1))[0]
+    if not len(rows):
+        return out
+    S = solid.shape[1]
+    contact = np.stack([S - 1 - np.argmax(solid[rows, ::-1], axis=1), np.argmax(solid[rows], axis=1)], 1)  # +, -
+    cx = ix[rows[:, None], 1, contact].clip(0, w_img - 1)
+    cy = iy[rows[:, None], 1, contact].clip(0, h_img - 1)
+    normals = -np.stack([gx[cy, cx], gy[cy, cx]], -1).astype(np.float64)   # (n, 2 contacts, 2): outward normals
+    for r, g2 in zip(rows, normals):
+        d = np.array([d0[r], d1[r]])
         cos = []
-        for k, sign in ((idx[-1], 1.0), (idx[0], -1.0)):  # the + contact, the - contact
-            x, y = int(ix[1, k].clip(0, w_img - 1)), int(iy[1, k].clip(0, h_img - 1))
-            g = -np.array([gx[y, x], gy[y, x]], np.float64)   # outward normal of the surface
+        for g, sign in zip(g2, (1.0, -1.0)):
             norm = float(np.linalg.norm(g))
             cos.append(float(np.dot(g, d) * sign / norm) if norm > 1e-9 else 0.0)
         c = min(cos)
         if c >= cos_min:
-            out[i] = c
+            out[r] = c
     return out
 
 
@@ -383,8 +421,9 @@ def _worlds(camera: SimCamera) -> _Worlds:
 
 def label_scene(scene: Scene, params: LabelParams, cache_dir: Path | None = None) -> tuple[dict, tuple]:
     """Label ``scene``: ``(record, (depth, rgb, mask))``; the record is JSON-ready (see the module
-    docstring) with float32 rectangles ``positives`` / ``negatives`` and their openings in metres."""
-    t0 = time.perf_counter()
+    docstring) with float32 rectangles ``positives`` / ``negatives`` and their openings in metres;
+    ``seconds`` is the CPU time of this process for the scene (PyBullet runs in it)."""
+    t0 = time.process_time()
     camera = params.camera()
     worlds = _worlds(camera)
     spec = resolve_object(scene.object, cache_dir)
@@ -407,9 +446,9 @@ def label_scene(scene: Scene, params: LabelParams, cache_dir: Path | None = None
     pos, neg, reasons = [], [], {}
     pass_pos = fail_pos = 0
     after_lift = shake(params.shake, params.shake_cycles, params.shake_speed) if params.shake > 0 else None
-    for k in chosen:
-        pose = rect_to_grasp_pose(rects[k].astype(np.float64), depth, camera, sim.grasp_depth, sim.table_clearance,
-                                  gripper.max_opening, sim.depth_window)
+    poses = rects_to_grasp_poses(rects[chosen].astype(np.float64), depth, camera, sim.grasp_depth,
+                                 sim.table_clearance, gripper.max_opening, sim.depth_window)
+    for k, pose in zip(chosen, poses):
         if pose is None:
             continue
         out = run_trial(world, snap, pose, gripper, sim, after_lift=after_lift)
@@ -427,7 +466,7 @@ def label_scene(scene: Scene, params: LabelParams, cache_dir: Path | None = None
         "reasons": dict(sorted(reasons.items())),
         "positives": rects[pos].tolist(), "positive_openings": widths[pos].tolist(),
         "negatives": rects[neg].tolist(), "negative_openings": widths[neg].tolist(),
-        "seconds": time.perf_counter() - t0,
+        "seconds": time.process_time() - t0,
     }
     return record, images
 
@@ -614,20 +653,23 @@ def _label_job(args) -> dict:
     scene, params_d, out, cache = args
     params = LabelParams.from_dict(params_d)
     record, images = label_scene(scene, params, Path(cache))
+    t0 = time.process_time()
     write_scene(Path(out), record, images, params.camera())
-    return {k: record[k] for k in ("sid", "split", "executed", "seconds")} | {"positives": len(record["positives"])}
+    # seconds: the worker's CPU time for the scene, labelling (the record's) and writing its files
+    return {k: record[k] for k in ("sid", "split", "executed")} | {
+        "positives": len(record["positives"]), "seconds": record["seconds"] + time.process_time() - t0}
 
 
 def _render_job(args) -> dict:
     record, params_d, out, cache = args
     params = LabelParams.from_dict(params_d)
     camera = params.camera()
+    t0 = time.process_time()
     spec = resolve_object(record["object"], Path(cache))
     images = render_pose(_worlds(camera).render, spec, record["position"], record["orientation"])
-    t0 = time.perf_counter()
     write_scene(Path(out), record, images, camera)
     return {"sid": record["sid"], "split": record["split"], "executed": record["executed"],
-            "positives": len(record["positives"]), "seconds": time.perf_counter() - t0}
+            "positives": len(record["positives"]), "seconds": time.process_time() - t0}
 
 
 def _run_jobs(fn, jobs: list, workers: int, what: str, progress: bool) -> list[dict]:
