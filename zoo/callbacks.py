@@ -1,12 +1,18 @@
 """Lightning callbacks shared by every GraspZoo run."""
 from __future__ import annotations
 
+import csv
+import json
 import math
 import random
+from pathlib import Path
 
 import lightning as L
 import numpy as np
 import torch
+from lightning.pytorch.trainer.states import TrainerFn
+
+from zoo.errors import ConfigError, check
 
 __all__ = ["RNGState", "EMA", "PreciseBN", "Plateau", "plateau_check", "cosine_lr_ratio", "TestItems", "TOGTestItems", "test_items_callback"]
 
@@ -63,8 +69,6 @@ class EMA(L.pytorch.callbacks.EMAWeightAveraging):
     """
 
     def on_load_checkpoint(self, trainer, pl_module, checkpoint) -> None:
-        from lightning.pytorch.trainer.states import TrainerFn
-
         if trainer.state.fn == TrainerFn.FITTING:
             super().on_load_checkpoint(trainer, pl_module, checkpoint)
 
@@ -86,8 +90,6 @@ class PreciseBN(L.Callback):
 
     def __init__(self, batches: int = 100):
         if not isinstance(batches, int) or isinstance(batches, bool) or batches < 0:
-            from zoo.errors import ConfigError
-
             raise ConfigError("callbacks.precise_bn.batches", f"must be an integer >= 0, got {batches!r}")
         self.batches = batches
 
@@ -100,8 +102,6 @@ class PreciseBN(L.Callback):
             return
         step = getattr(pl_module, "statistics_step", None)
         if step is None:
-            from zoo.errors import ConfigError
-
             raise ConfigError("callbacks.precise_bn", f"{type(pl_module).__name__} has no statistics_step(batch); "
                                                       "remove callbacks.precise_bn for it")
         loader = trainer.train_dataloader
@@ -200,8 +200,6 @@ class Plateau(L.Callback):
 
     def __init__(self, monitor: str = "val/acc", min_delta: float = 0.01, patience: int = 3, min_epochs: int = 1,
                  dirpath: str | None = None, trend_window: int = 5, lr_fraction: float | None = 0.25):
-        from zoo.errors import check
-
         check(isinstance(monitor, str) and bool(monitor), "callbacks.plateau.monitor",
               f"expected a logged metric name such as val/acc, got {monitor!r}")
         check(float(min_delta) > 0, "callbacks.plateau.min_delta", f"must be > 0, got {min_delta}")
@@ -243,8 +241,6 @@ class Plateau(L.Callback):
             return
         value = trainer.callback_metrics.get(self.monitor)
         if value is None:
-            from zoo.errors import ConfigError
-
             raise ConfigError("callbacks.plateau.monitor", f"{self.monitor!r} was not logged; logged: "
                                                            f"{', '.join(sorted(trainer.callback_metrics))}")
         epoch = int(trainer.current_epoch)
@@ -270,9 +266,6 @@ class Plateau(L.Callback):
 
     def on_fit_end(self, trainer, pl_module) -> None:
         if self.dirpath and trainer.is_global_zero:
-            import json
-            from pathlib import Path
-
             out = Path(self.dirpath)
             out.mkdir(parents=True, exist_ok=True)
             (out / self.FILE).write_text(json.dumps(self.summary(), indent=1) + "\n")
@@ -311,14 +304,10 @@ class TestItems(L.Callback):
 
     def on_test_start(self, trainer, pl_module) -> None:
         if trainer.world_size > 1:
-            from zoo.errors import ConfigError
-
             raise ConfigError("test_best", f"per-image test results need one process, the trainer has {trainer.world_size}")
         metrics = getattr(pl_module, "test_metrics", None)
         keys = list(metrics.keys(keep_base=True)) if metrics is not None and hasattr(metrics, "keys") else []
         if not keys or not all(hasattr(metrics[k], "hits") for k in keys):
-            from zoo.errors import ConfigError
-
             raise ConfigError("test_best", f"per-image test results need rectangle-accuracy test metrics (the planar "
                                            f"models'); {type(pl_module).__name__} has none")
         self.rows = []
@@ -337,9 +326,6 @@ class TestItems(L.Callback):
             self.rows.append(row)
 
     def on_test_end(self, trainer, pl_module) -> None:
-        import csv
-        from pathlib import Path
-
         out = Path(self.path)
         out.parent.mkdir(parents=True, exist_ok=True)
         fields = list(self.rows[0]) if self.rows else ["item", "id"]
@@ -371,8 +357,6 @@ class TOGTestItems(L.Callback):
 
     def on_test_start(self, trainer, pl_module) -> None:
         if trainer.world_size > 1:
-            from zoo.errors import ConfigError
-
             raise ConfigError("test_best", f"per-grasp test results need one process, the trainer has {trainer.world_size}")
         self.rows, self.samples = [], 0
 
@@ -392,9 +376,6 @@ class TOGTestItems(L.Callback):
             self.samples += 1
 
     def on_test_end(self, trainer, pl_module) -> None:
-        import csv
-        from pathlib import Path
-
         out = Path(self.path)
         out.parent.mkdir(parents=True, exist_ok=True)
         with open(out, "w", newline="") as f:

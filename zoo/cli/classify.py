@@ -22,7 +22,7 @@ from zoo.cli.common import Verb, compose_verb, metrics_table, quiet_libraries
 from zoo.errors import ConfigError, DataError
 from zoo.runs import (check_checkpoint, check_output_path, check_types, compose, instantiate, load_checkpoint, resolve_run,
                       write_run_config)
-from zoo.sweep import TrialRunner
+from zoo.sweep import TrialRunner, plot_points
 
 __all__ = ["VERB", "TRIAL", "run", "compose_classify", "classify_run", "classify_report_extras"]
 
@@ -51,7 +51,7 @@ def _int(cfg_value, key: str, low: int) -> int:
 
 
 def _validate(cfg) -> None:
-    from zoo.ortho.knn import DISTANCES, FEATURES
+    from zoo.ortho.knn import DISTANCES, FEATURES  # local: light entry point
 
     _int(cfg.model.k, "model.k", 1)
     _int(cfg.model.bins, "model.bins", 1)
@@ -62,7 +62,7 @@ def _validate(cfg) -> None:
     if cfg.eval.protocol not in PROTOCOLS:
         raise ConfigError("eval.protocol", f"must be one of {', '.join(PROTOCOLS)}, got {cfg.eval.protocol!r}")
     if cfg.eval.get("partitions") is not None:
-        from datamodules.objects.splits import parse_partition_scheme
+        from datamodules.objects.splits import parse_partition_scheme  # local: light entry point
 
         n = parse_partition_scheme(cfg.eval.partitions)[1]
         if cfg.eval.fold is not None and not (isinstance(cfg.eval.fold, int) and 0 <= cfg.eval.fold < n):
@@ -96,7 +96,7 @@ def _dataset(cfg, progress: bool):
 
 
 def _features(cfg, data_key: str, items: list[dict], progress: bool) -> np.ndarray:
-    from zoo.ortho.knn import object_features
+    from zoo.ortho.knn import object_features  # local: light entry point
 
     key = (data_key, cfg.model.feature, int(cfg.model.bins), str(cfg.ckpt), int(cfg.seed) if cfg.model.feature == "ggcnn" and not cfg.ckpt else 0)
     if key not in _CACHE:
@@ -114,7 +114,7 @@ def _features(cfg, data_key: str, items: list[dict], progress: bool) -> np.ndarr
 
 
 def _partitions(cfg, ds, kept: np.ndarray, labels: np.ndarray, groups: list[str]) -> list[tuple[np.ndarray, np.ndarray]]:
-    from datamodules.objects import kfold_splits, partition_scheme, train_test_split
+    from datamodules.objects import kfold_splits, partition_scheme, train_test_split  # local: light entry point
 
     seed = int(cfg.eval.split_seed)
     if cfg.eval.get("partitions") is not None:
@@ -147,7 +147,7 @@ def classify_run(cfg, choices: dict | None = None, progress: bool = False) -> di
         raise ConfigError("model.k", f"K={cfg.model.k} is larger than the training set ({smallest} items)")
     feats = _features(cfg, data_key, items, progress)
     dist_cache = _CACHE.setdefault(("dist", data_key, cfg.model.feature, int(cfg.model.bins), str(cfg.ckpt), int(cfg.seed)), {})
-    from zoo.ortho.evaluation import draw_confusion, evaluate_knn
+    from zoo.ortho.evaluation import draw_confusion, evaluate_knn  # local: light entry point
 
     m = evaluate_knn(feats, labels, parts, int(cfg.model.k), len(ds.classes), cfg.model.distance, dist_cache)
     write_run_config(cfg, "classify")
@@ -203,8 +203,6 @@ def run(argv: list[str]) -> int:
 def classify_report_extras(study, out_dir: Path, spec) -> None:
     """Add to a ``verb: classify`` study's report: accuracy per value (table + plot), best run's confusion matrix."""
     from optuna.trial import TrialState
-
-    from zoo.sweep import plot_points
 
     out_dir = Path(out_dir)
     md_path = out_dir / "report.md"

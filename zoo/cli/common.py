@@ -21,6 +21,7 @@ from typing import Callable
 
 from zoo.errors import ConfigError, DataError
 from zoo.runs import config as configs
+from zoo.sweep.spec import hydra_quote
 
 __all__ = ["Verb", "UsageError", "Interrupted", "run_verb", "error_line", "quiet_libraries", "compose_verb",
            "split_args", "print_cfg", "metrics_table", "verb_help", "config_keys", "is_path_key",
@@ -247,8 +248,6 @@ def quote_path_overrides(argv: list[str]) -> list[str]:
     Any other ``key=value`` that Hydra cannot read is refused with a :class:`UsageError` that says
     how to quote it. Arguments without ``=`` and options are passed through.
     """
-    from zoo.sweep.spec import hydra_quote
-
     out = []
     for arg in argv:
         key, eq, value = arg.partition("=")
@@ -271,8 +270,6 @@ def _check_override_syntax(key: str, value: str, arg: str) -> None:
     try:
         OverridesParser.create().parse_override(arg)
     except Exception as exc:
-        from zoo.sweep.spec import hydra_quote
-
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         quoted = f"{key}={hydra_quote(value)}"
         raise UsageError(f"{key}: Hydra cannot read the value {value!r} ({reason}); quote it for Hydra: {quoted} "

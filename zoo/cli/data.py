@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import re
+from pathlib import Path
 
 from zoo.cli.common import UsageError, Verb
 from zoo.errors import ConfigError
@@ -78,7 +79,7 @@ def run(argv: list[str]) -> int:
     parser, _ = _parsers()
     args = parser.parse_args(argv)
     if args.action == "convert":
-        from datamodules.planar.cornell import convert_cornell
+        from datamodules.planar.cornell import convert_cornell  # local: light entry point
 
         res = convert_cornell(args.root, force=args.force, progress=True)
         print(f"Cornell depth images in {args.root}: {res['converted']} converted, "
@@ -96,6 +97,7 @@ def run(argv: list[str]) -> int:
         n = sum(1 for _ in out.iterdir())
         raise ConfigError("--out", f"{out} is not empty ({n} entr{'y' if n == 1 else 'ies'}); "
                                    f"give an empty or new folder, or --force to write into it")
+    # local: light entry point
     from datamodules.planar.synthetic import SyntheticPlanarGenerator, estimate_cornell_bytes, make_cornell_dataset
 
     width, height = int(m.group(1)), int(m.group(2))
@@ -113,8 +115,7 @@ def run(argv: list[str]) -> int:
 
 def _kuka_diverse(args) -> int:
     """``zoo data make kuka_diverse``: label (or, with --from-labels, re-render) into --out, skipping finished scenes."""
-    from pathlib import Path
-
+    # local: light entry point
     from zoo.sim.labelling import LabelParams, make_kuka_diverse, parse_objects, render_from_labels
 
     out = check_output_path(args.out, "--out", directory=True)

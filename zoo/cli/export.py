@@ -10,6 +10,7 @@ from pathlib import Path
 from zoo.cli.common import Verb, compose_verb
 from zoo.errors import ConfigError
 from zoo.runs import check_output_path, load_checkpoint
+from zoo.typecheck import check_value
 
 __all__ = ["VERB", "run"]
 
@@ -18,7 +19,7 @@ def run(argv: list[str]) -> int:
     """``zoo export ckpt=PATH [format=onnx|torchscript] [out=FILE] [opset=19] [size=N] [check=true]``."""
     from omegaconf import MissingMandatoryValue
 
-    from zoo.planar.export import FORMATS, check_export, export_model
+    from zoo.planar.export import FORMATS, check_export, export_model  # local: light entry point
 
     cfg, _, _ = compose_verb(argv, "export")
     if cfg is None:
@@ -30,8 +31,6 @@ def run(argv: list[str]) -> int:
     fmt = str(cfg.format)
     if fmt not in FORMATS:
         raise ConfigError("format", f"must be one of {', '.join(FORMATS)}, got {fmt!r}")
-    from zoo.typecheck import check_value
-
     check_value("size", cfg.get("size"), int)
     check_value("opset", cfg.get("opset"), int)
     check_value("tolerance", cfg.get("tolerance"), float)

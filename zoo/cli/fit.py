@@ -2,32 +2,33 @@
 from __future__ import annotations
 
 import json
+import shlex
+import sys
 from pathlib import Path
 
 from zoo.cli.common import Interrupted, Verb, metrics_table, print_cfg, quiet_libraries, split_args
-from zoo.errors import ConfigError
+from zoo.errors import CheckpointError, ConfigError
 from zoo.provenance import write as write_provenance
+from zoo.registry import get, read_checkpoint
 from zoo.runs import (RESUME_ALLOWED, RESUME_LOG, apply_changes, build_trainer, check_new_run_dir, check_no_symlinks,
                       check_targets, check_types, claim_run_dir, compose, discard_failed_start, flat, instantiate, is_inside,
                       lock_run, missing_folder, record_resume, resolve_run, resume_changes, run_config, run_dir_of,
                       scalar_metrics, write_run_config)
 from zoo.sweep import TrialRunner
+from zoo.typecheck import _target
 
 __all__ = ["VERB", "fit_run", "resume_config", "run", "TRIAL"]
 
 
 def _completed(ckpt: Path) -> tuple[int, int]:
     """``(completed epochs, global step)`` of an end-of-epoch checkpoint such as ``last.ckpt``."""
-    from zoo.loggers import resume_point
+    from zoo.loggers import resume_point  # local: light entry point
 
     epoch, step = resume_point(ckpt)
     return epoch + 1, step
 
 
 def _resume_command(run_dir: Path) -> str:
-    import shlex
-    import sys
-
     prog = "python -m zoo" if sys.argv and sys.argv[0].endswith("__main__.py") else "zoo"
     return f"{prog} fit resume={shlex.quote(str(run_dir))}"
 
@@ -93,7 +94,7 @@ def _fit_locked(cfg, run_dir: Path, datamodule, model, extra_callbacks, resumed,
         write_run_config(cfg, "fit")
     extra = list(extra_callbacks or [])
     if cfg.get("test_best"):
-        from zoo.callbacks import test_items_callback
+        from zoo.callbacks import test_items_callback  # local: light entry point
 
         extra.append(test_items_callback(model, str(run_dir / TEST_ITEMS)))
     trainer = build_trainer(cfg, extra)
@@ -156,7 +157,7 @@ def _best_checkpointer(trainer, cfg):
 
 
 def _plateau(trainer):
-    from zoo.callbacks import Plateau
+    from zoo.callbacks import Plateau  # local: light entry point
 
     return next((cb for cb in trainer.callbacks if isinstance(cb, Plateau)), None)
 
@@ -189,9 +190,6 @@ def _check_run_config(own, run: Path, name: str, ckpt: Path, key: str) -> None:
     GraspZoo instantiates, and the checkpoint and log folders are inside the run."""
     from omegaconf import OmegaConf
 
-    from zoo.registry import get
-    from zoo.typecheck import _target
-
     try:
         plain = OmegaConf.to_container(own, resolve=True)
     except Exception:
@@ -219,9 +217,6 @@ def resume_config(cfg, overrides: list[str]):
     with the command line's config in a new run directory, if its model is the config's.
     """
     from omegaconf import open_dict
-
-    from zoo.errors import CheckpointError
-    from zoo.registry import get, read_checkpoint
 
     res, ckpt = cfg.get("resume"), cfg.get("ckpt_path")
     if res and ckpt:
@@ -253,8 +248,6 @@ def resume_config(cfg, overrides: list[str]):
                                f"{', '.join(missing)}): not a checkpoint zoo fit wrote; to train from its weights start "
                                f"a new run")
     if run is None:                     # a checkpoint outside a run directory: the command line's config
-        from zoo.typecheck import _target
-
         target = _target(str(cfg.model.get("_target_", "")))
         if target is not None and target is not get(name):
             raise ConfigError("model", f"{ckpt} holds a {name} model, the config's model is {cfg.model._target_}: "

@@ -90,7 +90,7 @@ def _publish(tmp: Path, out: Path) -> None:
 def run_import(argv_or_cfg) -> int:
     """The ``zoo import`` verb: convert, print the inferred settings (and a JSON summary), return 0."""
     args = parse_args(argv_or_cfg)
-    from zoo.interop.foreign import import_checkpoint
+    from zoo.interop.foreign import import_checkpoint  # local: light entry point
 
     if not args["source"].is_file():
         raise FileNotFoundError(f"source: checkpoint not found: {args['source']}")

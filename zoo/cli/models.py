@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from zoo.cli.common import UsageError, Verb
+from zoo.registry import describe
 
 __all__ = ["VERB", "run"]
 
@@ -11,8 +12,6 @@ def run(argv: list[str]) -> int:
         raise UsageError(f"zoo models takes no arguments, got {' '.join(argv)}")
     from rich.console import Console
     from rich.table import Table
-
-    from zoo.registry import describe
 
     table = Table(title="GraspZoo models")
     for col, justify in (("name", "left"), ("thread", "left"), ("parameters", "right"), ("input", "left")):

@@ -24,6 +24,8 @@ import time
 import warnings
 from pathlib import Path
 
+import torch
+
 from zoo.cli.common import Verb, compose_verb, quiet_libraries
 from zoo.errors import ConfigError
 from zoo.runs import check_output_path, load_checkpoint, new_run_dir, write_run_config
@@ -49,7 +51,7 @@ def _scene_png(out: Path, extra: dict, title: str) -> None:
     """PNG of the first plan of a scene: affordance field, target region, candidate and chosen cameras."""
     import cv2
 
-    from zoo.viz import draw_view_plan
+    from zoo.viz import draw_view_plan  # local: light entry point
 
     det = extra.get("details")
     if det is None:
@@ -72,9 +74,9 @@ def run(argv: list[str]) -> int:
         return 0
     from omegaconf import open_dict
 
-    from zoo.tog.plan_pipeline import PlanPipeline, check_options, markdown_report, summarise
-    from zoo.tog.scenes import SceneGenerator
-    from zoo.tog.viewplan import AffordanceVP
+    from zoo.tog.plan_pipeline import PlanPipeline, check_options, markdown_report, summarise  # local: light entry point
+    from zoo.tog.scenes import SceneGenerator  # local: light entry point
+    from zoo.tog.viewplan import AffordanceVP  # local: light entry point
 
     report = report_verb or bool(cfg.report)
     if cfg.get("results"):
@@ -97,8 +99,6 @@ def run(argv: list[str]) -> int:
     quiet_libraries()
     model = load_tog_model(cfg.ckpt, cfg.device) if needs_model else None
     if model is not None:
-        import torch
-
         torch.set_grad_enabled(False)
         if cfg.threads:
             torch.set_num_threads(int(cfg.threads))
@@ -159,7 +159,7 @@ def _rebuild(path: Path) -> int:
     directory from the per-scene results (no scene is run again)."""
     from rich.console import Console
 
-    from zoo.tog.plan_pipeline import markdown_report, summarise
+    from zoo.tog.plan_pipeline import markdown_report, summarise  # local: light entry point
 
     if not path.is_file():
         raise ConfigError("results", f"not a file: {path}")
@@ -186,7 +186,7 @@ def write_csvs(run_dir: Path, summary: dict) -> None:
     """``plan_table.csv`` and ``plan_sign_tests.csv`` (:func:`zoo.tog.plan_pipeline.summary_rows`) in ``run_dir``."""
     import csv
 
-    from zoo.tog.plan_pipeline import summary_rows
+    from zoo.tog.plan_pipeline import summary_rows  # local: light entry point
 
     for name, rows in zip(("plan_table.csv", "plan_sign_tests.csv"), summary_rows(summary)):
         if not rows:

@@ -1,14 +1,20 @@
 """``zoo predict ckpt=PATH input=FILE|DIR|GLOB``: grasps of depth images (one overlay, or JSON lines)."""
 from __future__ import annotations
 
+import glob as globlib
 import json
 import re
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from zoo.charts import grasp_maps
 from zoo.cli.common import Verb, compose_verb
 from zoo.errors import ConfigError, DataError
 from zoo.runs import check_output_path, load_checkpoint
+from zoo.runtime import retain_freed_memory
+from zoo.typecheck import check_value
 
 __all__ = ["VERB", "run", "DEPTH_SUFFIXES", "IMAGE_SUFFIXES", "min_input_side", "small_image_warning"]
 
@@ -32,20 +38,15 @@ def run(argv: list[str]) -> int:
     _max_pixels(cfg)
     if cfg.get("camera"):          # a camera frame: metric grasps (zoo.interop.camera)
         return predict_camera(cfg)
-    import glob as globlib
-
-    from zoo.runtime import retain_freed_memory
-
     retain_freed_memory()          # an inference process: reuse freed feature maps (see its docstring)
 
     streaming = Path(str(inp)).is_dir() or globlib.has_magic(str(inp))
     if streaming:
         return _predict_stream(cfg)
     import cv2
-    import numpy as np
 
-    from datamodules.images import read_depth_image, read_rgb_image
-    from zoo.viz import draw_grasps
+    from datamodules.images import read_depth_image, read_rgb_image  # local: light entry point
+    from zoo.viz import draw_grasps  # local: light entry point
 
     out = Path(cfg.output) if cfg.get("output") else Path(inp).with_name(Path(inp).stem + "_grasps.png")
     check_output_path(out, "output", IMAGE_SUFFIXES)       # before the checkpoint is loaded
@@ -67,8 +68,6 @@ def run(argv: list[str]) -> int:
     background = depth if depth is not None else cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
     overlay = draw_grasps(background, grasps)
     if vis == "maps":
-        from zoo.charts import grasp_maps
-
         grasp_maps(out, cv2.cvtColor(overlay, cv2.COLOR_BGR2RGB), model.predict_maps(depth, rgb=rgb), grasps,
                    title=f"{Path(str(inp)).name}: {Path(str(ckpt)).name}")
     elif not cv2.imwrite(str(out), overlay) or not out.is_file():
@@ -90,8 +89,6 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")    
 
 def _positive_int(cfg, key: str) -> int:
     """``cfg[key]`` as an integer >= 1, or ``ConfigError(key, ...)``."""
-    from zoo.typecheck import check_value
-
     value = cfg.get(key)
     check_value(key, value, int)
     if int(value) < 1:
@@ -145,8 +142,6 @@ def small_image_warning(model, shapes: list[tuple[Path, tuple[int, int]]]) -> st
 
 def _stream_inputs(inp: str) -> tuple[list[Path], Path]:
     """``input=`` of streaming mode -> (sorted files, default output file)."""
-    import glob as globlib
-
     path = Path(inp)
     if path.is_dir():
         files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in DEPTH_SUFFIXES
@@ -164,7 +159,7 @@ def _stream_inputs(inp: str) -> tuple[list[Path], Path]:
 
 
 def _predict_stream(cfg) -> int:
-    from datamodules.images import read_depth_image
+    from datamodules.images import read_depth_image  # local: light entry point
 
     if cfg.get("rgb"):
         raise ConfigError("rgb", "streaming mode (input=DIR or a glob) reads depth images only; predict RGB "
@@ -174,7 +169,6 @@ def _predict_stream(cfg) -> int:
     files, default_out = _stream_inputs(str(cfg.input))
     out = Path(cfg.output) if cfg.get("output") else default_out
     check_output_path(out, "output", (".jsonl",))          # JSON lines; checked before the checkpoint is loaded
-    import numpy as np
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -236,11 +230,9 @@ def _predict_stream(cfg) -> int:
 def predict_camera(cfg) -> int:
     """``zoo predict camera=FILE input=DEPTH [rgb=COLOUR] [pixel_size=M] [distance=M]``: metric grasps as JSON."""
     import cv2
-    import numpy as np
 
-    from zoo.interop.camera import load_camera, predict_frame, read_frame
-    from zoo.errors import ConfigError
-    from zoo.viz import draw_grasps
+    from zoo.interop.camera import load_camera, predict_frame, read_frame  # local: light entry point
+    from zoo.viz import draw_grasps  # local: light entry point
 
     try:
         camera = load_camera(cfg.camera)

@@ -19,13 +19,19 @@ another thread, a missing URDF, PyBullet not installed, ``views=ortho`` without 
 """
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
+import math
+import sys
+import tempfile
+from dataclasses import fields, replace
 from pathlib import Path
 
 from zoo.cli.common import UsageError, Verb, quiet_libraries, split_args
 from zoo.errors import ConfigError
 from zoo.runs import check_output_path, compose, load_checkpoint, new_run_dir, run_dir_of, write_run_config
+from zoo.runtime import retain_freed_memory
 
 __all__ = ["VERB", "run", "load_planar_model", "camera_from_config", "checkpoint_runs"]
 
@@ -92,7 +98,7 @@ def _recorded_pixel_size(ckpt: Path) -> float | None:
 
 def camera_from_config(cam_cfg, ckpt: Path | None = None):
     """``camera`` config (+ the checkpoint, with ``match_ckpt``) -> ``(SimCamera, note)``."""
-    from zoo.sim.world import SimCamera
+    from zoo.sim.world import SimCamera  # local: light entry point
 
     size = list(cam_cfg.size) if not isinstance(cam_cfg.size, int) else [cam_cfg.size, cam_cfg.size]
     if len(size) != 2 or not all(int(s) >= 16 for s in size):
@@ -123,11 +129,9 @@ def camera_from_config(cam_cfg, ckpt: Path | None = None):
 
 
 def _params(cfg):
-    from dataclasses import fields
-
-    from zoo.sim.execute import SimParams
-    from zoo.sim.gripper import GripperParams
-    from zoo.sim.world import PhysicsParams
+    from zoo.sim.execute import SimParams  # local: light entry point
+    from zoo.sim.gripper import GripperParams  # local: light entry point
+    from zoo.sim.world import PhysicsParams  # local: light entry point
 
     out = []
     for key, cls in (("gripper", GripperParams), ("execution", SimParams), ("physics", PhysicsParams)):
@@ -150,8 +154,6 @@ def _params(cfg):
         rgba = list(phys.table_rgba)
         if len(rgba) != 4 or not all(isinstance(c, (int, float)) and 0 <= c <= 1 for c in rgba):
             raise ConfigError("physics.table_rgba", f"must be [r, g, b, a] in [0, 1] or null, got {rgba}")
-        from dataclasses import replace
-
         phys = replace(phys, table_rgba=tuple(float(c) for c in rgba))
     return grip, exe, phys
 
@@ -163,7 +165,7 @@ def _seeded_params(cfg):
         raise ConfigError("seed", f"must be >= 0, got {cfg.seed}")
     grip, exe, phys = _params(cfg)
     try:
-        from zoo.sim.world import require_pybullet
+        from zoo.sim.world import require_pybullet  # local: light entry point
 
         require_pybullet()
     except ImportError as exc:
@@ -172,7 +174,7 @@ def _seeded_params(cfg):
 
 def _trial_path(cfg) -> str:
     """``trial_path``: ``restore`` (the settled scene restored before each grasp) or ``rebuild``."""
-    from zoo.sim.execute import TRIAL_PATHS
+    from zoo.sim.execute import TRIAL_PATHS  # local: light entry point
 
     value = str(cfg.get("trial_path", "restore"))
     if value not in TRIAL_PATHS:
@@ -229,8 +231,6 @@ def run(argv: list[str]) -> int:
         raise ConfigError("mode", f"must be protocol or false_positives, got {mode!r}")
     if mode == "false_positives":
         return _run_false_positives(cfg)
-    from zoo.runtime import retain_freed_memory
-
     retain_freed_memory()          # an inference loop: reuse freed feature maps (see its docstring)
     try:
         ckpt = Path(cfg.ckpt)
@@ -244,7 +244,7 @@ def run(argv: list[str]) -> int:
             raise ConfigError(key, f"must be >= 1, got {cfg[key]}")
     if cfg.views not in ("top", "ortho"):
         raise ConfigError("views", f"must be top or ortho, got {cfg.views!r}")
-    from zoo.sim.execute import REPORTS
+    from zoo.sim.execute import REPORTS  # local: light entry point
 
     report = str(cfg.get("report", "top1"))
     if report not in REPORTS:
@@ -254,10 +254,8 @@ def run(argv: list[str]) -> int:
         raise ConfigError("views", "views=ortho needs zoo.ortho's grasps on orthographic views (zoo/ortho/grasps.py), "
                                    "which this installation does not have; use views=top")
     check_output_path(cfg.run_dir or cfg.runs_root, "run_dir" if cfg.run_dir else "runs_root", directory=True)
-    import tempfile
-
-    from zoo.sim.execute import category_table, markdown_table, run_protocol, summary_line
-    from zoo.sim.world import resolve_object
+    from zoo.sim.execute import category_table, markdown_table, run_protocol, summary_line  # local: light entry point
+    from zoo.sim.world import resolve_object  # local: light entry point
 
     cache = Path(tempfile.mkdtemp(prefix="graspzoo-sim-"))
     for name in objects:  # fail on a missing URDF before loading or creating anything
@@ -280,7 +278,7 @@ def run(argv: list[str]) -> int:
 
     planner = None
     if cfg.views == "ortho":
-        from zoo.sim.ortho import ortho_options, ortho_planner
+        from zoo.sim.ortho import ortho_options, ortho_planner  # local: light entry point
 
         planner = ortho_planner(model, camera, exe, grip.max_opening, n, **ortho_options(cfg.get("ortho")))
     stream = run_dir / "sim_objects.jsonl"
@@ -299,8 +297,6 @@ def run(argv: list[str]) -> int:
                               images_dir=run_dir / "images" if cfg.images else None, progress=True, cache_dir=cache,
                               planner=planner, trial_path=_trial_path(cfg), on_object=on_object)
     except KeyboardInterrupt:
-        import sys
-
         print(f"interrupted: {len(finished)} of {len(objects)} objects finished, their results in {stream}", file=sys.stderr)
         return 130
     result["views"] = str(cfg.views)
@@ -409,8 +405,6 @@ def checkpoint_runs(paths, labels=None, camera_cfg=None, device: str = "cpu"):
 def _run_false_positives(cfg) -> int:
     """``zoo simulate mode=false_positives ckpt=PATH`` (or ``false_positives.ckpts=[P1,...]``): :mod:`zoo.sim.false_positives`
     per checkpoint."""
-    import math
-
     from omegaconf import OmegaConf, open_dict
 
     paths = _fp_checkpoints(cfg)
@@ -425,7 +419,7 @@ def _run_false_positives(cfg) -> int:
         raise ConfigError("false_positives.labels", f"needs one label per checkpoint ({len(paths)}), got {len(labels)}")
     shapes = fp.get("shapes")
     shapes = None if shapes is None else ([str(shapes)] if isinstance(shapes, str) else [str(x) for x in shapes])
-    from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES
+    from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES  # local: light entry point
 
     for name in shapes or ():
         if name not in SHAPES + EXTRA_SHAPES:
@@ -443,10 +437,7 @@ def _run_false_positives(cfg) -> int:
         raise ConfigError("false_positives.scenes", f"must be >= 1, got {fp.get('scenes')}")
     grip, exe, phys = _seeded_params(cfg)
     check_output_path(cfg.run_dir or cfg.runs_root, "run_dir" if cfg.run_dir else "runs_root", directory=True)
-    import csv
-    import tempfile
-
-    from zoo.sim.false_positives import false_positives_table, summary_markdown
+    from zoo.sim.false_positives import false_positives_table, summary_markdown  # local: light entry point
 
     quiet_libraries()
 

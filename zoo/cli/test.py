@@ -39,7 +39,7 @@ def run(argv: list[str]) -> int:
     if cfg.get("jacquard_output"):
         if cfg.data.get("source") != "jacquard":
             raise ConfigError("jacquard_output", f"writes Jacquard grasp files, needs data=jacquard (source is {cfg.data.get('source')!r})")
-        from datamodules.planar.jacquard import JacquardPredictionWriter
+        from datamodules.planar.jacquard import JacquardPredictionWriter  # local: light entry point
 
         extra.append(JacquardPredictionWriter(cfg.jacquard_output))
     run_dir = resolve_run(cfg, choices, "test")

@@ -16,6 +16,9 @@ import sys
 import warnings
 from pathlib import Path
 
+import numpy as np
+
+import zoo
 from zoo.cli.common import Verb
 from zoo.errors import ConfigError, DataError
 from zoo.runs import check_output_path
@@ -88,9 +91,8 @@ def run_tog_predict(argv_or_cfg) -> int:
     cloud = Path(opts["cloud"])
     out = check_output_path(Path(opts.get("output") or cloud.with_name(cloud.stem + "_tog_grasps.json")), "output")
     picture = check_output_path(Path(opts.get("picture") or out.with_suffix(".png")), "picture", (".png",))
-    import zoo
-    from zoo.interop.cloud_grasps import draw_cloud_grasps, predict_cloud
-    from zoo.interop.clouds import read_cloud
+    from zoo.interop.cloud_grasps import draw_cloud_grasps, predict_cloud  # local: light entry point
+    from zoo.interop.clouds import read_cloud  # local: light entry point
 
     points, normals = read_cloud(opts["cloud"])
     points = points * scale
@@ -110,8 +112,6 @@ def run_tog_predict(argv_or_cfg) -> int:
         raise ConfigError(key, str(exc)) from None
     for w in caught:
         print(f"zoo tog: warning: {w.message}", file=sys.stderr)
-    import numpy as np
-
     top = np.array([g["pose"] for g in res["grasps"]]).reshape(-1, 4, 4)
     draw_cloud_grasps(picture, res["points"], top, res["affordance"], scores=res["scores"])
     record = {"cloud": str(cloud), "ckpt": str(opts["ckpt"]), "task": opts["task"], "object_class": opts.get("object_class"),

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
+from zoo.charts import matrix
 from zoo.errors import ConfigError, DataError
 from zoo.ortho.knn import KNNClassifier, classification_metrics
 
@@ -44,7 +45,5 @@ def evaluate_knn(features: np.ndarray, labels: np.ndarray, partitions, k: int, n
 def draw_confusion(conf: np.ndarray, classes, path: str | Path, title: str = "") -> Path:
     """Confusion matrix (rows true, columns predicted) as a PNG (matplotlib, :func:`zoo.charts.matrix`):
     row-normalised shading, counts in cells."""
-    from zoo.charts import matrix
-
     conf = np.asarray(conf)
     return matrix(path, conf, [str(c) for c in classes], [str(c) for c in classes], title=title[:80])

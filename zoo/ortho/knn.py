@@ -27,6 +27,8 @@ confusion matrix (rows = true class, columns = predicted).
 from __future__ import annotations
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 
 from zoo.errors import ConfigError, DataError
 from zoo.ortho.good import good_descriptor
@@ -183,13 +185,11 @@ def ggcnn_features(clouds, model=None, bins: int = 150, normalise: bool = True, 
     by default, randomly initialised with ``seed``). Views are rendered at ``bins`` pixels and
     resized (bilinear) to the model's ``input_size``.
     """
-    import torch
-    import torch.nn.functional as F
-
+    # local: light entry point (zoo classify with GOOD features loads no Lightning)
     from zoo.planar.preprocess import normalise_image
 
     if model is None:
-        from zoo.planar import GGCNN
+        from zoo.planar import GGCNN  # local: light entry point (zoo classify with GOOD features loads no Lightning)
 
         torch.manual_seed(int(seed))
         model = GGCNN()

@@ -47,6 +47,6 @@ __all__ = [
 
 def simulated_success(*args, **kwargs):
     """See :func:`zoo.sim.metric.simulated_success` (imported on first use)."""
-    from zoo.sim.metric import simulated_success as impl
+    from zoo.sim.metric import simulated_success as impl  # local: light entry point (import zoo.sim loads no Lightning)
 
     return impl(*args, **kwargs)

@@ -48,17 +48,20 @@ The metrics (:func:`run_protocol`'s ``overall``), over ``poses = objects x attem
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
+import cv2
 import numpy as np
 
 from zoo.errors import ConfigError
 from zoo.sim.gripper import Gripper, GripperParams
 from zoo.sim.world import PhysicsParams, World, resolve_object
+from zoo.viz import draw_grasps
 
 __all__ = [
     "GraspPose",
@@ -148,7 +151,7 @@ def rect_to_grasp_pose(rect, depth: np.ndarray, camera, grasp_depth: float = 0.0
 def rects_to_grasp_poses(rects, depth: np.ndarray, camera, grasp_depth: float = 0.025, table_clearance: float = 0.004,
                          max_opening: float = math.inf, window: int = 5) -> list[GraspPose | None]:
     """:func:`rect_to_grasp_pose` of each row of ``rects`` ``(k, 5+)``, reading ``depth`` once."""
-    from zoo.planar.decode import grasps_to_metric
+    from zoo.planar.decode import grasps_to_metric  # local: light entry point (import zoo.sim loads no Lightning)
 
     rows = np.asarray(rects, np.float64)
     rows = rows.reshape(-1, rows.shape[-1] if rows.size else 5)
@@ -748,8 +751,6 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
     metrics, "attempts_records": its tries}`` (``zoo simulate`` appends it to ``sim_objects.jsonl``, so an
     interrupted run keeps the finished objects).
     """
-    import tempfile
-
     params = (params or SimParams()).validate()
     gripper_params = (gripper_params or GripperParams()).validate()
     if int(attempts) < 1:
@@ -768,10 +769,6 @@ def run_protocol(predict: Callable[[np.ndarray, np.ndarray], np.ndarray] | None,
     cache = Path(cache_dir) if cache_dir is not None else Path(tempfile.mkdtemp(prefix="graspzoo-sim-"))
     specs = [resolve_object(name, cache) for name in objects]
     if images_dir is not None:
-        import cv2
-
-        from zoo.viz import draw_grasps
-
         images_dir = Path(images_dir)
         images_dir.mkdir(parents=True, exist_ok=True)
 

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import csv
 import math
+import tempfile
 import time
 import zlib
 from dataclasses import asdict, dataclass
@@ -54,9 +55,15 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
+from datamodules.geometry.planar_scenes import SyntheticPlanarGenerator
+from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES
 from zoo.errors import ConfigError
 from zoo.geometry.iou import rect_iou
 from zoo.geometry.rectangles import angle_difference, wrap_angle
+from zoo.sim.execute import (TRIAL_PATHS, SimParams, object_pose_for, pixel_to_world, rect_to_grasp_pose, run_trial,
+                             top_down_planner, world_to_pixel)
+from zoo.sim.gripper import GripperParams
+from zoo.sim.world import PhysicsParams, World, resolve_object, synthetic_shape
 
 __all__ = [
     "ObjectPose",
@@ -104,8 +111,6 @@ def object_pose(position, orientation) -> ObjectPose:
 
 def _top_projection(shape, pose: ObjectPose, camera) -> tuple[float, float, float]:
     """``(u, v, s)``: the pixel of the object's local origin lifted to its top, and pixels per metre there."""
-    from zoo.sim.execute import world_to_pixel
-
     if not math.isclose(camera.fx, camera.fy, rel_tol=1e-9):
         raise ValueError(f"the synthetic ground truth needs square pixels (fx == fy), got fx={camera.fx}, fy={camera.fy}")
     top = pose.z + float(shape.top)
@@ -131,8 +136,6 @@ def local_grasp(rect, shape, pose: ObjectPose, camera, max_opening: float = math
     """A rectangle ``(cx, cy, angle, width, ...)`` in pixels -> ``(u, v, alpha, opening)`` in the
     object's local frame: the centre back-projected at the object's top, the closing direction
     relative to its u axis, the opening in metres at that scale clipped to ``max_opening``."""
-    from zoo.sim.execute import pixel_to_world
-
     r = np.asarray(rect, np.float64).reshape(-1)
     _, _, s = _top_projection(shape, pose, camera)
     depth = camera.z - (pose.z + float(shape.top))
@@ -286,14 +289,7 @@ def rectangle_false_positives(model, shapes: Sequence[str] | None = None, scenes
         ``{"summary": {...}, "scenes": [one row per scene], "protocol": {...}, "seconds"}``;
         ``summary`` holds the counts and rates of :data:`SUMMARY_COLUMNS`.
     """
-    import tempfile
-
-    from datamodules.geometry.planar_scenes import SyntheticPlanarGenerator
-    from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES
-    from zoo.sim.execute import TRIAL_PATHS, SimParams, object_pose_for, rect_to_grasp_pose, run_trial, top_down_planner
-    from zoo.sim.gripper import GripperParams
-    from zoo.sim.metric import default_camera
-    from zoo.sim.world import PhysicsParams, World, resolve_object, synthetic_shape
+    from zoo.sim.metric import default_camera  # local: light entry point (zoo.sim.metric brings Lightning)
 
     shapes = (shapes,) if isinstance(shapes, str) else (tuple(shapes) if shapes is not None else SHAPES)
     if not shapes:

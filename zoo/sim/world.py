@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES, draw_shape
 from datamodules.objects import OBJECT_CLASSES, object_mesh
 from zoo._optional import MissingDependency, import_optional
 from zoo.errors import DataError
@@ -203,8 +204,6 @@ def synthetic_shape(shape: str, index: int = 0, min_part: float = 0.006):
     random stream after its draws, ``(shape, rng)``: its dimensions come from a generator seeded with
     ``(index, crc32(shape))``; the stream goes on to draw the shape's ground-truth grasp positions
     (:mod:`zoo.sim.false_positives`). An unknown shape is a ``DataError``."""
-    from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES, draw_shape
-
     if shape not in SHAPES + EXTRA_SHAPES:
         raise DataError(f"synthetic object: unknown shape {shape!r}; known: {', '.join(SHAPES + EXTRA_SHAPES)}")
     rng = np.random.default_rng([int(index), zlib.crc32(shape.encode())])

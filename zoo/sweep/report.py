@@ -23,6 +23,7 @@ import math
 import sys
 from pathlib import Path
 
+from zoo.charts import scatter
 from zoo.provenance import commits_section
 from zoo.stats import compare_groups
 from zoo.sweep.seeds import learning_curve, seed_study_section
@@ -44,8 +45,6 @@ def plot_points(path: Path, title: str, xlabel: str, ylabel: str, xs: list, ys: 
     ``means`` ``(mx, my)`` as a line with rings (e.g. the mean per value); ``labels`` name
     the integer x positions of a categorical axis. Returns ``path``.
     """
-    from zoo.charts import scatter
-
     return scatter(path, title, xlabel, ylabel, xs, ys, line=line, labels=labels, means=means)
 
 

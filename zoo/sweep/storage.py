@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from zoo.errors import ConfigError
-from zoo.sweep.spec import Spec
+from zoo.sweep.spec import Spec, repeat_distributions, repeat_points
 
 __all__ = ["HEARTBEAT_S", "GRACE_S", "KILL_ENV", "trial_seed", "make_sampler", "make_pruner", "default_storage", "open_storage",
            "open_study", "load_study", "next_point", "file_lock", "pg_lock", "study_lock", "counts", "reap", "boot_time", "heartbeat",
@@ -341,8 +341,6 @@ def next_point(spec: Spec, trials) -> dict | None:
     another place in the spec's list is refused (``ConfigError('spec.sampler.configs')``): trials
     record a configuration by its place, so new configurations go at the end."""
     from optuna.trial import TrialState
-
-    from zoo.sweep.spec import repeat_distributions, repeat_points
 
     repeat_distributions(spec, trials)      # a study that cannot record the spec's points is refused before any trial
     names = spec.config_names()

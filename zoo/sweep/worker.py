@@ -18,7 +18,8 @@ from typing import Callable
 from zoo.errors import ConfigError
 from zoo.sweep.report import locate_runs
 from zoo.sweep.spec import Spec, hydra_quote, trial_overrides
-from zoo.sweep.storage import counts, heartbeat, kill_point, next_point, open_storage, open_study, reap, study_lock, worker_record
+from zoo.sweep.storage import (counts, heartbeat, kill_point, load_study, next_point, open_storage, open_study, reap, study_lock,
+                               worker_record)
 
 __all__ = ["TrialRunner", "run_trial", "run_worker", "run_workers", "trial_setup", "config_key", "ran_config", "reuse_index", "reuse_trial",
            "STALL_FAILURES"]
@@ -210,8 +211,6 @@ def ran_config(spec: Spec, trial, study: str, name: str = "config.yaml") -> dict
 def _reused_study(name: str, spec: Spec, storage_url: str):
     """Study ``name`` of the spec's ``reuse`` list: in this study's storage, else in its own default
     storage next to the spec (``NAME.journal`` or ``NAME.db``); ``None`` when neither holds it."""
-    from zoo.sweep.storage import load_study
-
     urls = [storage_url, str((spec.root / f"{name}.journal").resolve()), f"sqlite:///{(spec.root / f'{name}.db').resolve()}"]
     for url in dict.fromkeys(urls):
         try:

@@ -77,7 +77,7 @@ def cpu_kernels(*tensors: torch.Tensor):
 def _kernels():
     if not _HAVE_NUMBA:
         raise RuntimeError("zoo.tog.contact's kernels need numba (pip install numba)")
-    from zoo.tog import _kernels
+    from zoo.tog import _kernels  # local: optional numba (slow to import; only the CPU kernels use it)
 
     return _kernels
 

@@ -53,7 +53,7 @@ import numpy as np
 
 from zoo.errors import ConfigError
 from zoo.geometry.poses import look_at
-from zoo.tog.scenes import OccludedScene, SceneView, grasp_collides
+from zoo.tog.scenes import FAMILIES, OccludedScene, SceneView, grasp_collides
 from zoo.tog.viewplan import AffordanceVP, hemisphere_positions
 
 __all__ = ["PIPELINE_DEFAULTS", "UNCERTAINTY_DEFAULTS", "PLANNERS", "Observation", "oracle_affordance", "candidate_grasps",
@@ -487,8 +487,6 @@ def summarise(results: list[dict], extra_views: int, differ_deg: float = DIFFER_
 
 
 def _family_order(name: str):
-    from zoo.tog.scenes import FAMILIES
-
     return (FAMILIES.index(name) if name in FAMILIES else len(FAMILIES), name)
 
 
