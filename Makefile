@@ -31,7 +31,7 @@ test: $(STAMP)
 
 # every command README.md and docs/*.md show, run at smoke size (tests/test_readme_commands.py; the cheap ones are in `make test`)
 readme-check: $(STAMP)
-	$(PY) -m pytest -q -m slow tests/test_readme_commands.py
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m slow tests/test_readme_commands.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
