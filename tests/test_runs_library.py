@@ -35,14 +35,14 @@ def test_every_old_name_of_zoo_cli_common_still_resolves():
 
 @pytest.mark.parametrize("name", sorted(common.MOVED))
 def test_a_moved_name_forwards_to_zoo_runs_with_a_deprecation_warning(name):
-    with pytest.warns(DeprecationWarning, match=rf"zoo\.cli\.common\.{name} is deprecated .*from zoo\.runs import {name}"):
+    with pytest.warns(DeprecationWarning, match=rf"zoo\.cli\.common\.{name} moved to zoo\.runs\..*from zoo\.runs import {name}"):
         obj = getattr(common, name)
     assert obj is getattr(zoo.runs, name)
     assert name in zoo.runs.__all__ and name not in vars(common)
 
 
 def test_from_import_of_a_moved_name_warns_and_an_unknown_name_is_an_attribute_error():
-    with pytest.warns(DeprecationWarning, match="zoo.cli.common.run_config is deprecated"):
+    with pytest.warns(DeprecationWarning, match="zoo.cli.common.run_config moved to zoo.runs.resume.run_config"):
         from zoo.cli.common import run_config
     assert run_config is zoo.runs.run_config
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):

@@ -5,8 +5,8 @@ importable from here for one release, with a ``DeprecationWarning`` naming its n
 """
 from __future__ import annotations
 
-import warnings
-from importlib import import_module
+from zoo.moved import moved
+
 
 __all__: list[str] = []
 
@@ -16,14 +16,7 @@ MOVED: dict[str, str] = dict.fromkeys(("SHAPES", "EXTRA_SHAPES", "HalfJaw", "dra
 
 
 def __getattr__(name: str):
-    """``datamodules.planar.shapes.NAME``: the object of :mod:`datamodules.geometry.shapes`, with a
-    ``DeprecationWarning`` (for one release)."""
-    if name in MOVED:
-        warnings.warn(f"datamodules.planar.shapes.{name} is deprecated and will be removed in the next release: "
-                      f"import it from {MOVED[name]} (from {MOVED[name]} import {name})",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(import_module(MOVED[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return moved(__name__, MOVED, name)
 
 
 def __dir__() -> list[str]:

@@ -21,8 +21,6 @@ from __future__ import annotations
 import csv
 import json
 import numbers
-import warnings
-from importlib import import_module
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -33,6 +31,7 @@ from datamodules.geometry.planar_scenes import SyntheticPlanarGenerator
 from datamodules.geometry.shapes import EXTRA_SHAPES, SHAPES
 from zoo.geometry.rectangles import rect_from_corners, rect_to_corners, wrap_angle  # noqa: F401 - as before
 from zoo.imaging import inpaint_depth
+from zoo.moved import moved
 
 if TYPE_CHECKING:
     from datamodules.geometry.tabletop import Camera
@@ -58,14 +57,7 @@ MOVED: dict[str, str] = {
 
 
 def __getattr__(name: str):
-    """``datamodules.planar.synthetic.NAME`` for a name of :data:`MOVED`: the object now in
-    :mod:`datamodules.geometry`, with a ``DeprecationWarning`` (for one release)."""
-    if name in MOVED:
-        warnings.warn(f"datamodules.planar.synthetic.{name} is deprecated and will be removed in the next release: "
-                      f"import it from {MOVED[name]} (from {MOVED[name]} import {name})",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(import_module(MOVED[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return moved(__name__, MOVED, name)
 
 
 def __dir__() -> list[str]:

@@ -36,8 +36,6 @@ geometry that moved (``CLASS_SPECS``, ``Primitive``, ``class_parts``, ``sample_s
 """
 from __future__ import annotations
 
-import warnings
-from importlib import import_module
 from typing import Sequence
 
 import numpy as np
@@ -48,6 +46,7 @@ from datamodules.geometry.tog_objects import SyntheticTOGObjects
 from datamodules.splits import _natural_key, make_split
 from datamodules.tog.graph import SemanticGraph
 from zoo.errors import ConfigError
+from zoo.moved import moved
 
 __all__ = [
     "CLASSES",
@@ -72,14 +71,7 @@ MOVED: dict[str, str] = {
 
 
 def __getattr__(name: str):
-    """``datamodules.tog.synthetic.NAME`` for a name of :data:`MOVED`: the object now in
-    :mod:`datamodules.geometry`, with a ``DeprecationWarning`` (for one release)."""
-    if name in MOVED:
-        warnings.warn(f"datamodules.tog.synthetic.{name} is deprecated and will be removed in the next release: "
-                      f"import it from {MOVED[name]} (from {MOVED[name]} import {name})",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(import_module(MOVED[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return moved(__name__, MOVED, name)
 
 
 def __dir__() -> list[str]:

@@ -16,10 +16,10 @@ import re
 import sys
 import warnings
 from dataclasses import dataclass, field
-from importlib import import_module
 from typing import Callable
 
 from zoo.errors import ConfigError, DataError
+from zoo.moved import moved
 from zoo.runs import config as configs
 from zoo.sweep.spec import hydra_quote
 
@@ -292,11 +292,4 @@ MOVED: dict[str, str] = {
 
 
 def __getattr__(name: str):
-    """``zoo.cli.common.NAME`` for a name of :data:`MOVED`: the object now in :mod:`zoo.runs`, with a
-    ``DeprecationWarning`` (for one release)."""
-    if name in MOVED:
-        warnings.warn(f"zoo.cli.common.{name} is deprecated and will be removed in the next release: "
-                      f"import it from zoo.runs (from zoo.runs import {name}; defined in {MOVED[name]})",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(import_module(MOVED[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return moved(__name__, MOVED, name, home="zoo.runs")

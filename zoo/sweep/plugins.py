@@ -35,14 +35,13 @@ thread, so the trials' own records say which plug-in reports them (:func:`plugin
 from __future__ import annotations
 
 import importlib
-import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable
 
 from zoo import registry
 
-__all__ = ["ReportPlugin", "ReportKit", "plugins", "plugin_for", "supplements", "claim_thread", "claim_examples", "moved"]
+__all__ = ["ReportPlugin", "ReportKit", "plugins", "plugin_for", "supplements", "claim_thread", "claim_examples"]
 
 
 @dataclass(frozen=True)
@@ -136,13 +135,3 @@ def claim_examples() -> tuple[str, ...]:
     return tuple(m for p in plugins() for m in p.claim_examples)
 
 
-def moved(old: str, table: dict, name: str):
-    """The object that ``old.name`` names now (``table``: name -> (module, name or adapter)), with a
-    DeprecationWarning; AttributeError for a name not in ``table``."""
-    if name not in table:
-        raise AttributeError(f"module {old!r} has no attribute {name!r}")
-    module, new = table[name]
-    shown = new if isinstance(new, str) else name
-    warnings.warn(f"{old}.{name} moved to {module}.{shown} (the old name goes in the next release)", DeprecationWarning,
-                  stacklevel=3)
-    return getattr(importlib.import_module(module), new) if isinstance(new, str) else new

@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from zoo.charts import curves
-from zoo.sweep.plugins import ReportKit, moved, plugin_for, supplements
+from zoo.moved import moved
+from zoo.sweep.plugins import ReportKit, plugin_for, supplements
 
 __all__ = ["seed_study_section", "study_rows", "learning_curve", "claim_verdict", "curves_section", "ALPHA"]
 

@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from zoo.errors import ConfigError
-from zoo.sweep.plugins import claim_examples, claim_thread, moved
+from zoo.moved import moved
+from zoo.sweep.plugins import claim_examples, claim_thread
 
 __all__ = ["Spec", "load_spec", "check_study_name", "find_spec", "trial_overrides", "override_value", "hydra_quote", "first_value",
            "config_overrides", "repeat_distributions", "repeat_points", "FIELDS", "PARAM_TYPES", "SAMPLERS", "PRUNERS"]

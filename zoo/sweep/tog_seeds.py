@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 
+from zoo.moved import moved
 from zoo.sweep import seeds as _seeds
 
 _TOG = "zoo.tog.report"
@@ -26,4 +27,4 @@ MOVED = {**{n: (_TOG, n) for n in ("TOG_FIELDS", "MAP_METRICS", "N_BOOT", "ALPHA
 
 
 def __getattr__(name: str):
-    return _seeds.moved(__name__, MOVED, name)
+    return moved(__name__, MOVED, name)
