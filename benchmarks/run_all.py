@@ -252,7 +252,7 @@ def run(names: list[str], full: bool) -> list[dict]:
 
 
 def _summary_row(r: dict) -> str:
-    return (f"| [{r['name']}](#{r['name'].replace('_', '-')}) | {r['what']} | "
+    return (f"| [{r['name']}](#{r['name']}) | {r['what']} | "
             f"{r.get('rc', 'skipped')} | {r.get('wall_s', 0):.0f} |")
 
 
@@ -321,7 +321,7 @@ def write_results(runs: list[dict], full: bool, merge: bool = False) -> Path:
         lines += [f"| {k} | {v} |" for k, v in m.items()] + [""]
     names = [n for n in BENCHMARKS if n in ran or n in old_sections]
     lines += ["## Summary", "", "| benchmark | measures | exit | wall (s) |", "|---|---|---:|---:|"]
-    lines += [_summary_row(ran[n]) if n in ran else old_rows.get(n, f"| [{n}](#{n.replace('_', '-')}) | {BENCHMARKS[n][0]} | | |")
+    lines += [_summary_row(ran[n]) if n in ran else old_rows.get(n, f"| [{n}](#{n}) | {BENCHMARKS[n][0]} | | |")
               for n in names]
     lines.append("")
     for n in names:
