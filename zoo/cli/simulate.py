@@ -30,7 +30,7 @@ from pathlib import Path
 
 from zoo.cli.common import UsageError, Verb, quiet_libraries, split_args
 from zoo.errors import ConfigError
-from zoo.runs import check_output_path, compose, load_checkpoint, new_run_dir, run_dir_of, write_run_config
+from zoo.runs import check_output_path, compose, load_checkpoint, new_run_dir, run_dir_of, tested_checkpoint, write_run_config
 from zoo.runtime import retain_freed_memory
 
 __all__ = ["VERB", "run", "load_planar_model", "camera_from_config", "checkpoint_runs"]
@@ -317,23 +317,6 @@ def run(argv: list[str]) -> int:
     return 0
 
 
-def _tested_checkpoint(metrics: Path) -> str:
-    """The checkpoint a run's ``test_metrics.json`` says was tested (found again under the run's own
-    ``checkpoints/`` when the run folder has moved)."""
-    import json
-
-    try:
-        ckpt = Path(json.loads(metrics.read_text())["ckpt"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ConfigError("false_positives.runs_dir", f"{metrics}: unreadable test record ({type(exc).__name__}: {exc})") from None
-    here = metrics.parent / "checkpoints" / ckpt.name
-    if here.is_file():
-        return str(here)
-    if ckpt.is_file():
-        return str(ckpt)
-    raise ConfigError("false_positives.runs_dir", f"{metrics}: the tested checkpoint {ckpt} is missing")
-
-
 def _fp_checkpoints(cfg) -> list[str]:
     """``false_positives.ckpts`` (a list) if given, else ``ckpt``; ``oracle`` stands for the labels themselves."""
     from omegaconf import MissingMandatoryValue, OmegaConf
@@ -348,7 +331,7 @@ def _fp_checkpoints(cfg) -> list[str]:
             raise ConfigError("false_positives.runs_dir", f"not a folder: {root}")
         name = str(fp.get("checkpoint") or "last.ckpt")
         if name == "tested":        # the checkpoint each run tested (test_best=true: the best on validation)
-            paths = [_tested_checkpoint(m) for m in sorted(root.glob("*/test_metrics.json"))]
+            paths = [tested_checkpoint(m, "false_positives.runs_dir") for m in sorted(root.glob("*/test_metrics.json"))]
             if not paths:
                 raise ConfigError("false_positives.runs_dir", f"no run in {root} has a test_metrics.json (runs fitted with test_best=true)")
             return paths
