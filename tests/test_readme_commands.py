@@ -260,6 +260,17 @@ TABLE: dict[str, Case] = {
     "python block: import zoo": Case(thread=DEMO, after=(DEMO_FIT,), data=("depth.tiff",)),
     ".venv/bin/python -m zoo data make synthetic_planar --out data/synthetic --n 500": Case(
         smoke="--n 2 --size 160x120", files=("data/synthetic/01/pcd0100d.tiff",)),
+    # -- the real-mesh set: labelled by physics at smoke size, re-rendered from the committed named-object labels
+    "python -m zoo data make kuka_diverse --out data/kuka_diverse --workers 2": Case(
+        smoke="--objects 1,10 --scenes-per-object 1 --budget 4 --positions 8 --image-size 128 --workers 1",
+        prints=("2 scenes, 2 labelled",), files=("data/kuka_diverse/train/random_001/0_random_001_grasps.txt",
+                                                  "data/kuka_diverse/test/random_010/0_random_010_perfect_depth.tiff")),
+    "python -m zoo data make kuka_diverse --out data/kuka_rendered --from-labels datasets/kuka_diverse/labels": Case(
+        copy=("datasets",), replace=(("datasets/kuka_diverse/labels", "datasets/kuka_diverse/labels/named.npz"),),
+        prints=("rendered from the labels",), files=("data/kuka_rendered/named/duck/0_duck_RGB.png",)),
+    "python benchmarks/kuka_reexecute.py": Case(
+        copy=("datasets", "benchmarks"), smoke="--n 3 --labels datasets/kuka_diverse/labels/named.npz",
+        prints=("positives: ", "lifted again")),
     # -- foreign checkpoints, camera frames, TOG on a point cloud
     IMPORT: Case(thread="import", data=("path/to/epoch_30_iou_0.97",), prints=("input_mode: rgbd",),
                  files=("checkpoints/imported/grconvnet.ckpt",)),
@@ -298,6 +309,7 @@ TABLE: dict[str, Case] = {
     "python -m zoo VERB ...": Case(skip=SKIP_SYNOPSIS),
     "zoo sweep SPEC.yaml": Case(skip=SKIP_SYNOPSIS),
     "zoo test ckpt=RUN/checkpoints/X.ckpt": Case(skip=SKIP_SYNOPSIS),
+    "zoo data make kuka_diverse": Case(skip=SKIP_SYNOPSIS),     # a heading; its commands are rows above
     "zoo repro RUN": Case(skip=SKIP_SYNOPSIS),               # run by tests/test_provenance.py on a tiny fit
     "OMP_NUM_THREADS=1 python -m zoo repro studies/gaussian_ablation/records/runs/trial-0024 out=/tmp/repro24": Case(
         skip="a study trial trained again at its protocol (about 20 min of one core); zoo repro itself is tested on a "
