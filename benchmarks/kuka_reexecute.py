@@ -22,9 +22,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from zoo.sim.execute import SimParams, rects_to_grasp_poses, run_trial, shake  # noqa: E402
-from zoo.sim.gripper import GripperParams  # noqa: E402
-from zoo.sim.labelling import read_labels, render_pose  # noqa: E402
+from zoo.sim.execute import run_trial  # noqa: E402
+from zoo.sim.labelling import label_poses, read_labels, render_pose, trial_settings  # noqa: E402
 from zoo.sim.world import PhysicsParams, World, resolve_object  # noqa: E402
 
 
@@ -40,8 +39,7 @@ def draw(records: list[dict], key: str, n: int, rng) -> list[tuple[int, int]]:
 def reexecute(records: list[dict], params, picks: dict[str, list[tuple[int, int]]]) -> dict:
     camera = params.camera()
     physics, render = World(camera, PhysicsParams()), World(camera, PhysicsParams())
-    sim, gripper = SimParams(), GripperParams()
-    after_lift = shake(params.shake, params.shake_cycles, params.shake_speed) if params.shake > 0 else None
+    sim, gripper, after_lift = trial_settings(params)
     by_scene: dict[int, list[tuple[str, int]]] = {}
     for key, rows in picks.items():
         for i, j in rows:
@@ -54,9 +52,7 @@ def reexecute(records: list[dict], params, picks: dict[str, list[tuple[int, int]
             depth, _, _ = render_pose(render, spec, r["position"], r["orientation"])
             snap = physics.drop(spec, r["position"][0], r["position"][1], orientation=r["orientation"], clearance=0.001,
                                 max_settle_steps=int(round(params.settle_time / physics.physics.time_step)))
-            rects = np.array([r[key][j] for key, j in items], np.float64)
-            poses = rects_to_grasp_poses(rects, depth, camera, sim.grasp_depth, sim.table_clearance,
-                                         gripper.max_opening, sim.depth_window)
+            poses = label_poses([r[key][j] for key, j in items], depth, camera, sim, gripper)
             for (key, _), pose in zip(items, poses):
                 res = out[key]
                 res["executed"] += 1

@@ -419,6 +419,19 @@ def _worlds(camera: SimCamera) -> _Worlds:
     return _WORLDS[key]
 
 
+def trial_settings(params: LabelParams) -> tuple[SimParams, GripperParams, object]:
+    """``(sim, gripper, after_lift)`` of a labelling trial: the default trial and gripper, the shake of
+    ``params`` after the lift (``None`` without one). A re-execution of a label uses the same."""
+    after_lift = shake(params.shake, params.shake_cycles, params.shake_speed) if params.shake > 0 else None
+    return SimParams(), GripperParams(), after_lift
+
+
+def label_poses(rects, depth: np.ndarray, camera: SimCamera, sim: SimParams, gripper: GripperParams) -> list:
+    """The grasp pose of each labelled rectangle ``(k, 5)`` on ``depth`` (``None`` where none fits)."""
+    return rects_to_grasp_poses(np.asarray(rects, np.float64), depth, camera, sim.grasp_depth, sim.table_clearance,
+                                gripper.max_opening, sim.depth_window)
+
+
 def label_scene(scene: Scene, params: LabelParams, cache_dir: Path | None = None) -> tuple[dict, tuple]:
     """Label ``scene``: ``(record, (depth, rgb, mask))``; the record is JSON-ready (see the module
     docstring) with float32 rectangles ``positives`` / ``negatives`` and their openings in metres;
@@ -427,7 +440,7 @@ def label_scene(scene: Scene, params: LabelParams, cache_dir: Path | None = None
     camera = params.camera()
     worlds = _worlds(camera)
     spec = resolve_object(scene.object, cache_dir)
-    sim, gripper = SimParams(), GripperParams()
+    sim, gripper, after_lift = trial_settings(params)
     x, y, q = scene_pose(scene, params)
     world = worlds.physics
     snap = world.drop(spec, x, y, orientation=q, clearance=params.drop_height,
@@ -445,9 +458,7 @@ def label_scene(scene: Scene, params: LabelParams, cache_dir: Path | None = None
     chosen.sort()
     pos, neg, reasons = [], [], {}
     pass_pos = fail_pos = 0
-    after_lift = shake(params.shake, params.shake_cycles, params.shake_speed) if params.shake > 0 else None
-    poses = rects_to_grasp_poses(rects[chosen].astype(np.float64), depth, camera, sim.grasp_depth,
-                                 sim.table_clearance, gripper.max_opening, sim.depth_window)
+    poses = label_poses(rects[chosen], depth, camera, sim, gripper)
     for k, pose in zip(chosen, poses):
         if pose is None:
             continue
